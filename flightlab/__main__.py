@@ -1,0 +1,3 @@
+from flightlab.cli import run
+
+run()

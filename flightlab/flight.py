@@ -1,0 +1,249 @@
+"""The canonical flight: metadata, streams at their native rates, and an aligned table.
+
+Every reader (ULog, MCAP) produces a :class:`Flight`; everything downstream
+(metrics, replay, report) reads only this. Columns are documented in
+docs/flight-format.md.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+CORE_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r",
+                "x_ref", "y_ref", "z_ref", "yaw_ref")
+"""Column names other tools rely on; always present in :meth:`Flight.table`."""
+
+STATE_STREAMS = ("position", "attitude", "rates", "truth")
+"""Streams that are interpolated linearly onto the grid (continuous states)."""
+
+HELD_STREAMS = ("reference", "thrust_setpoint", "torque_setpoint", "controls", "motors", "pwm",
+                "command", "status")
+"""Streams held (zero-order) onto the grid: setpoints, commands, modes."""
+
+ANGLE_COLUMNS = frozenset({"roll", "pitch", "yaw", "roll_true", "pitch_true", "yaw_true"})
+
+HOLD_LIMIT_S = 1.0
+"""A held value older than this [s] is treated as absent (NaN) on the grid."""
+
+
+@dataclass(frozen=True)
+class ModeSegment:
+    """A span of constant flight mode.
+
+    Attributes
+    ----------
+    start, end : float
+        Span [s] on the flight's time axis.
+    nav_state : int
+        PX4 ``vehicle_status.nav_state``.
+    name : str
+        Its name, e.g. ``POSCTL``.
+    """
+
+    start: float
+    end: float
+    nav_state: int
+    name: str
+
+
+@dataclass
+class FlightMeta:
+    """What is known about a flight besides its samples.
+
+    Attributes
+    ----------
+    source : str
+        Path of the log file.
+    format : str
+        ``ulog`` or ``mcap``.
+    sha256 : str
+        Hex digest of the file's bytes (of the decompressed bytes for ``.gz``).
+    duration_s : float
+        Span of the state streams [s] (not the log's last timestamp).
+    t0_us : int
+        Raw log timestamp [us] of t = 0 (the first state sample).
+    vehicle_type : str
+        Vehicle type, e.g. ``quadrotor``; ``unknown`` where the log does not say.
+    is_quadrotor : bool
+        True if the log says quadrotor (MAV_TYPE 2).
+    firmware : str or None
+        Firmware version, e.g. ``v1.15.1``.
+    hardware : str or None
+        Flight controller board.
+    start_time_utc : str or None
+        ISO 8601 UTC time of t = 0 where the log has GPS time.
+    controller : str or None
+        Controller label where the log says it (``bs-smc``, ``pd``).
+    modes : list of ModeSegment
+        Flight modes over time.
+    reference_segments : list of (float, float)
+        Spans [s] with a full position reference.
+    output_instance : int or None
+        The ``actuator_outputs`` instance taken as motor PWM.
+    output_choice : str
+        Why that instance was chosen.
+    dropouts : int
+        Number of logging dropouts.
+    dropout_ms : float
+        Total duration of the dropouts [ms].
+    info : dict
+        The log's info fields (strings, numbers), flightlab's own under ``flightlab_*``.
+    parameters : dict
+        Initial parameter values.
+    warnings : list of str
+        Problems a user should know before trusting the data.
+    """
+
+    source: str
+    format: str
+    sha256: str
+    duration_s: float
+    t0_us: int
+    vehicle_type: str = "unknown"
+    is_quadrotor: bool = False
+    firmware: str | None = None
+    hardware: str | None = None
+    start_time_utc: str | None = None
+    controller: str | None = None
+    modes: list[ModeSegment] = field(default_factory=list)
+    reference_segments: list[tuple[float, float]] = field(default_factory=list)
+    output_instance: int | None = None
+    output_choice: str = ""
+    dropouts: int = 0
+    dropout_ms: float = 0.0
+    info: dict[str, Any] = field(default_factory=dict)
+    parameters: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dictionary (without the parameter table)."""
+        out = asdict(self)
+        out.pop("parameters")
+        out["modes"] = [asdict(m) for m in self.modes]
+        return out
+
+
+class Flight:
+    """One flight in the paper frame (x North, y East, z up), SI units, time in seconds.
+
+    Parameters
+    ----------
+    meta : FlightMeta
+        Metadata.
+    streams : dict of str to DataFrame
+        Canonical streams at native rate, each with a ``t`` column [s].
+    """
+
+    def __init__(self, meta: FlightMeta, streams: dict[str, pd.DataFrame]) -> None:
+        self.meta = meta
+        self.streams = streams
+        self._tables: dict[float, pd.DataFrame] = {}
+
+    def __repr__(self) -> str:
+        return (f"Flight({self.meta.source!r}, {self.meta.duration_s:.1f} s, "
+                f"streams={sorted(self.streams)})")
+
+    def stream_rates(self) -> dict[str, float]:
+        """Median sample rate [Hz] of each stream (0 for a single sample)."""
+        rates = {}
+        for name, df in self.streams.items():
+            dt = np.diff(df["t"].to_numpy())
+            rates[name] = float(1.0 / np.median(dt)) if len(dt) and np.median(dt) > 0 else 0.0
+        return rates
+
+    def table(self, rate_hz: float = 100.0) -> pd.DataFrame:
+        """The flight on a uniform time grid.
+
+        States are interpolated linearly (angles unwrapped first); setpoints, commands
+        and modes are held from their last sample for at most :data:`HOLD_LIMIT_S`.
+
+        Parameters
+        ----------
+        rate_hz : float
+            Grid rate [Hz].
+
+        Returns
+        -------
+        DataFrame
+            Column ``t`` [s] from 0 to the duration, the :data:`CORE_COLUMNS` (NaN where
+            the log has no such data) and every other stream's columns.
+        """
+        if rate_hz not in self._tables:
+            self._tables[rate_hz] = _align(self, rate_hz)
+        return self._tables[rate_hz]
+
+
+def _align(flight: Flight, rate_hz: float) -> pd.DataFrame:
+    n = int(np.floor(flight.meta.duration_s * rate_hz + 1e-9)) + 1
+    grid = np.arange(n) / rate_hz
+    columns: dict[str, np.ndarray] = {"t": grid}
+    for name, df in flight.streams.items():
+        t = df["t"].to_numpy()
+        if name in STATE_STREAMS:
+            for col in df.columns.drop("t"):
+                columns[col] = _interpolate(t, df[col].to_numpy(), grid, col in ANGLE_COLUMNS)
+        elif name in HELD_STREAMS:
+            idx, fresh = _hold_index(t, grid)
+            for col in df.columns.drop("t"):
+                values = df[col].to_numpy()
+                if values.dtype.kind == "f":
+                    held = np.where(fresh, values[idx], np.nan)
+                else:
+                    held = np.where(fresh, values[idx], 0).astype(values.dtype)
+                columns[col] = held
+    for col in CORE_COLUMNS:
+        columns.setdefault(col, np.full(n, np.nan))
+    return pd.DataFrame(columns)
+
+
+def _interpolate(t: np.ndarray, values: np.ndarray, grid: np.ndarray, is_angle: bool) -> np.ndarray:
+    if values.dtype.kind == "b":
+        idx, fresh = _hold_index(t, grid)
+        return np.where(fresh, values[idx], False)
+    values = values.astype(np.float64)
+    if len(t) == 0:
+        return np.full(len(grid), np.nan)
+    if is_angle:
+        finite = np.isfinite(values)
+        values = values.copy()
+        values[finite] = np.unwrap(values[finite])
+    out = np.interp(grid, t, values, left=np.nan, right=np.nan)
+    if is_angle:
+        out = (out + np.pi) % (2 * np.pi) - np.pi
+    return out
+
+
+def _hold_index(t: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Index of the last sample at or before each grid time, and whether it is fresh."""
+    idx = np.searchsorted(t, grid + 1e-9, side="right") - 1
+    valid = idx >= 0
+    idx = np.clip(idx, 0, max(len(t) - 1, 0))
+    if len(t) == 0:
+        return idx, np.zeros(len(grid), dtype=bool)
+    fresh = valid & (grid - t[idx] <= HOLD_LIMIT_S)
+    return idx, fresh
+
+
+@lru_cache(maxsize=1)
+def column_units() -> dict[str, str]:
+    """Unit of every canonical column (as documented in docs/flight-format.md)."""
+    units = {"t": "s"}
+    for c in ("x", "y", "z", "x_ref", "y_ref", "z_ref", "x_true", "y_true", "z_true"):
+        units[c] = "m"
+    for c in ("vx", "vy", "vz", "vx_ref", "vy_ref", "vz_ref", "vx_true", "vy_true", "vz_true"):
+        units[c] = "m/s"
+    for c in ("ax_ref", "ay_ref", "az_ref"):
+        units[c] = "m/s^2"
+    for c in ("roll", "pitch", "yaw", "yaw_ref", "roll_true", "pitch_true", "yaw_true"):
+        units[c] = "rad"
+    for c in ("p", "q", "r", "yawrate_ref", "p_true", "q_true", "r_true"):
+        units[c] = "rad/s"
+    units.update({"thrust_n": "N", "tau_roll": "N m", "tau_pitch": "N m", "tau_yaw": "N m"})
+    for i in range(1, 9):
+        units[f"pwm_{i}"] = "us"
+        units[f"motor_{i}"] = "1"
+    return units

@@ -1,0 +1,92 @@
+"""Frame conventions: PX4 NED/FRD <-> the paper frame, quaternions <-> Euler angles.
+
+The paper frame is x North, y East, z altitude up (NED with z negated). Angles are
+PX4's roll, pitch, yaw (ZYX Euler angles of the FRD body relative to NED), unchanged.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def ned_to_paper(north, east, down):
+    """Convert NED coordinates to the paper frame.
+
+    Parameters
+    ----------
+    north, east, down : array_like
+        NED components (positions [m], velocities [m/s] or accelerations [m/s^2]).
+
+    Returns
+    -------
+    x, y, z : ndarray
+        Paper-frame components: x = North, y = East, z = up = -down.
+    """
+    return np.asarray(north), np.asarray(east), -np.asarray(down)
+
+
+def quaternion_to_euler(q0, q1, q2, q3):
+    """Hamilton quaternion [w, x, y, z] (FRD body to NED) to ZYX Euler angles.
+
+    Parameters
+    ----------
+    q0, q1, q2, q3 : array_like
+        Quaternion components, scalar first. Need not be exactly normalised.
+
+    Returns
+    -------
+    roll, pitch, yaw : ndarray
+        Euler angles [rad]; pitch in [-pi/2, pi/2], roll and yaw in (-pi, pi].
+    """
+    w, x, y, z = (np.asarray(c, dtype=np.float64) for c in (q0, q1, q2, q3))
+    norm = np.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def euler_to_quaternion(roll, pitch, yaw):
+    """ZYX Euler angles [rad] to a Hamilton quaternion [w, x, y, z] (FRD body to NED).
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        Unit quaternion, scalar first.
+    """
+    cr, sr = np.cos(np.asarray(roll) / 2), np.sin(np.asarray(roll) / 2)
+    cp, sp = np.cos(np.asarray(pitch) / 2), np.sin(np.asarray(pitch) / 2)
+    cy, sy = np.cos(np.asarray(yaw) / 2), np.sin(np.asarray(yaw) / 2)
+    return np.stack(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ],
+        axis=-1,
+    )
+
+
+def wrap_angle(angle):
+    """Wrap angles [rad] into [-pi, pi)."""
+    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def rotate_to_heading(ex, ey, yaw):
+    """Rotate horizontal world-frame vectors into the yaw (heading) frame.
+
+    Parameters
+    ----------
+    ex, ey : array_like
+        North and East components.
+    yaw : array_like
+        Heading [rad].
+
+    Returns
+    -------
+    forward, right : ndarray
+        Components along the heading and to its right.
+    """
+    c, s = np.cos(yaw), np.sin(yaw)
+    return c * ex + s * ey, -s * ex + c * ey

@@ -1,0 +1,44 @@
+"""Log readers and writers. :func:`load` picks the reader from the file's content."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from flightlab.errors import LogFormatError
+from flightlab.flight import Flight
+
+LOG_SUFFIXES = (".ulg", ".ulg.gz", ".mcap")
+"""File endings that batch commands pick up in a folder."""
+
+
+def load(path: str | Path) -> Flight:
+    """Read a ULog or MCAP file into a Flight.
+
+    Parameters
+    ----------
+    path : str or Path
+        The log file. ``.mcap`` files go to the MCAP reader, everything else to the
+        ULog reader (which rejects non-ULog content with a clear error).
+
+    Raises
+    ------
+    FlightlabError
+        A subclass naming the file and the problem.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise LogFormatError(path, "no such file")
+    if path.is_dir():
+        raise LogFormatError(path, "is a folder, not a log file")
+    if path.suffix == ".mcap":
+        from flightlab.io.mcap import read_mcap
+
+        return read_mcap(path)
+    from flightlab.io.ulog import read_ulog
+
+    return read_ulog(path)
+
+
+def find_logs(folder: str | Path) -> list[Path]:
+    """Log files below a folder (recursively), sorted by path."""
+    folder = Path(folder)
+    return sorted(p for p in folder.rglob("*") if p.is_file() and p.name.endswith(LOG_SUFFIXES))

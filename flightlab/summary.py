@@ -1,0 +1,48 @@
+"""Human-readable and JSON summaries of a Flight (what ``flightlab info`` prints)."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from flightlab.flight import Flight
+
+
+def summary_dict(flight: Flight) -> dict[str, Any]:
+    """Metadata plus streams with their sample counts and rates, JSON-ready."""
+    out = flight.meta.to_dict()
+    rates = flight.stream_rates()
+    out["streams"] = {name: {"samples": len(df), "rate_hz": round(rates[name], 2),
+                             "columns": [c for c in df.columns if c != "t"]}
+                      for name, df in sorted(flight.streams.items())}
+    return out
+
+
+def summary_text(flight: Flight) -> str:
+    """A readable multi-line summary of one flight."""
+    m = flight.meta
+    rates = flight.stream_rates()
+    rows: list[tuple[str, str]] = [
+        ("format", f"{m.format}, sha256 {m.sha256[:16]}"),
+        ("vehicle", f"{m.vehicle_type}" + (f" ({m.hardware})" if m.hardware else "")),
+        ("firmware", m.firmware or "unknown"),
+        ("start", f"{m.start_time_utc} UTC" if m.start_time_utc else "unknown (no GPS time)"),
+        ("duration", f"{m.duration_s:.2f} s"),
+    ]
+    if m.controller:
+        rows.append(("controller", m.controller))
+    sim = {k[len("flightlab_"):]: v for k, v in m.info.items()
+           if k.startswith("flightlab_") and k != "flightlab_controller"}
+    if sim:
+        rows.append(("simulation", ", ".join(f"{k}={v}" for k, v in sorted(sim.items()))))
+    rows.append(("streams", ", ".join(f"{n} {len(df)} @ {rates[n]:.1f} Hz"
+                                      for n, df in sorted(flight.streams.items()))))
+    rows.append(("modes", ", ".join(f"{s.name} {s.start:.1f}-{s.end:.1f} s" for s in m.modes) or "none logged"))
+    rows.append(("setpoints", ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in m.reference_segments)
+                 or "no position-setpoint segments"))
+    rows.append(("pwm outputs", m.output_choice or "none"))
+    lines = [Path(m.source).name]
+    lines += [f"  {k:<12} {v}" for k, v in rows]
+    if m.warnings:
+        lines.append("  warnings")
+        lines += [f"    - {w}" for w in m.warnings]
+    return "\n".join(lines)

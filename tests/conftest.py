@@ -1,0 +1,26 @@
+"""Shared fixtures: the real third-party logs and a temporary working folder."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def real_logs_dir() -> Path:
+    """Folder of real third-party logs: $FLIGHTLAB_REAL_LOGS or ../shared/real_logs."""
+    env = os.environ.get("FLIGHTLAB_REAL_LOGS")
+    return Path(env) if env else REPO.parent / "shared" / "real_logs"
+
+
+@pytest.fixture(scope="session")
+def real_logs() -> Path:
+    folder = real_logs_dir()
+    if not (folder / "ulog").is_dir():
+        reason = f"real logs not found at {folder} (set FLIGHTLAB_REAL_LOGS)"
+        if os.environ.get("CI") == "true":
+            pytest.fail(reason)
+        pytest.skip(reason)
+    return folder
