@@ -21,7 +21,7 @@ STATE_STREAMS = ("position", "attitude", "rates", "truth")
 """Streams that are interpolated linearly onto the grid (continuous states)."""
 
 HELD_STREAMS = ("reference", "thrust_setpoint", "torque_setpoint", "controls", "motors", "pwm",
-                "command", "status")
+                "status")
 """Streams held (zero-order) onto the grid: setpoints, commands, modes."""
 
 ANGLE_COLUMNS = frozenset({"roll", "pitch", "yaw", "roll_true", "pitch_true", "yaw_true"})
@@ -242,7 +242,6 @@ def column_units() -> dict[str, str]:
         units[c] = "rad"
     for c in ("p", "q", "r", "yawrate_ref", "p_true", "q_true", "r_true"):
         units[c] = "rad/s"
-    units.update({"thrust_n": "N", "tau_roll": "N m", "tau_pitch": "N m", "tau_yaw": "N m"})
     for i in range(1, 9):
         units[f"pwm_{i}"] = "us"
         units[f"motor_{i}"] = "1"

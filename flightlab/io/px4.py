@@ -115,12 +115,6 @@ STREAM_MAPS: dict[str, list[TopicMap]] = {
             required=("x", "y", "z"),
         ),
     ],
-    "command": [
-        TopicMap("flightlab_control",
-                 {"thrust_n": "thrust", "tau_roll": "torque[0]", "tau_pitch": "torque[1]",
-                  "tau_yaw": "torque[2]"},
-                 required=("thrust_n",)),
-    ],
 }
 """Canonical stream name -> alternatives in the order they are tried."""
 
@@ -217,7 +211,7 @@ def to_paper_frame(stream: str, raw: pd.DataFrame) -> pd.DataFrame:
         out["thrust_sp"] = col("thrust")
         for axis in "xyz":
             out[f"torque_sp_{axis}"] = col(f"torque_{axis}")
-    elif stream in ("motors", "command"):
+    elif stream == "motors":
         for name in raw.columns.drop("t"):
             out[name] = col(name)
     elif stream == "status":

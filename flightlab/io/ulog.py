@@ -112,5 +112,7 @@ def _info(ulog: ULog) -> dict[str, Any]:
     if release:
         info["firmware"] = release
     elif "ver_sw" in info:
-        info["firmware"] = f"git {str(info['ver_sw'])[:8]}"
+        version = str(info["ver_sw"])
+        is_hash = all(c in "0123456789abcdef" for c in version.lower())
+        info["firmware"] = f"git {version[:8]}" if is_hash else version
     return info

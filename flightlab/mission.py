@@ -1,0 +1,124 @@
+"""Reference trajectories with their derivatives, selectable by name.
+
+``paper``: the printed mission (takeoff 0-10 s, 48-degree arc of radius 10 m 10-58 s,
+landing 58-73 s), including its reference jumps at t = 10 s (0 -> -10 m in x) and
+t = 58 s ((-6.69, -7.43) -> (0, 0)). ``paper-smooth``: the same pieces with each jump
+replaced by a quintic (minimum-jerk) blend from the previous piece to the next.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from flightlab.errors import ConfigError
+
+Piece = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+"""t [s] -> position [m], velocity [m/s], acceleration [m/s^2], each (n, 3) in the paper frame."""
+
+ARC_RATE = np.pi / 180.0
+"""Angular rate of the paper's arc [rad/s] (one degree per second)."""
+
+BLEND_S = 8.0
+"""Duration of each smoothing blend in ``paper-smooth`` [s]."""
+
+
+def _stack(*cols):
+    return np.stack([np.broadcast_to(c, cols[0].shape) for c in cols], axis=-1)
+
+
+def _takeoff(t):
+    tt = np.minimum(t, 10.0)
+    z = tt / 2.0
+    vz = np.where(t < 10.0, 0.5, 0.0)
+    zero = np.zeros_like(t)
+    return _stack(zero, zero, z), _stack(zero, zero, vz), _stack(zero, zero, zero)
+
+
+def _arc(t):
+    a = ARC_RATE * (t - 10.0)
+    w = ARC_RATE
+    zero = np.zeros_like(t)
+    pos = _stack(-10.0 * np.cos(a), -10.0 * np.sin(a), zero + 5.0)
+    vel = _stack(10.0 * w * np.sin(a), -10.0 * w * np.cos(a), zero)
+    acc = _stack(10.0 * w * w * np.cos(a), 10.0 * w * w * np.sin(a), zero)
+    return pos, vel, acc
+
+
+def _landing(t):
+    zero = np.zeros_like(t)
+    z = np.maximum((73.0 - t) / 3.0, 0.0)
+    vz = np.where(t < 73.0, -1.0 / 3.0, 0.0)
+    return _stack(zero, zero, z), _stack(zero, zero, vz), _stack(zero, zero, zero)
+
+
+def _quintic(tau):
+    tau = np.clip(tau, 0.0, 1.0)
+    s = tau**3 * (10 - 15 * tau + 6 * tau**2)
+    ds = 30 * tau**2 * (1 - tau) ** 2
+    dds = 60 * tau * (1 - tau) * (1 - 2 * tau)
+    return s, ds, dds
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A reference made of pieces switched at given times, optionally blended.
+
+    Attributes
+    ----------
+    name : str
+    pieces : tuple of Piece
+        Each piece is evaluated from its start on (and may be evaluated beyond its end
+        while blending into the next).
+    starts : tuple of float
+        Start time of each piece after the first [s].
+    duration : float
+        Mission length [s].
+    blend : float
+        Blend duration at each switch [s]; 0 keeps the jumps.
+    yaw : float
+        Yaw reference [rad] (constant).
+    """
+
+    name: str
+    pieces: tuple[Piece, ...]
+    starts: tuple[float, ...]
+    duration: float
+    blend: float = 0.0
+    yaw: float = 0.0
+
+    def reference(self, t) -> np.ndarray:
+        """The reference at times ``t`` [s] as rows ``x y z vx vy vz ax ay az yaw yawrate yawacc``."""
+        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        pos, vel, acc = self.pieces[0](t)
+        for start, piece in zip(self.starts, self.pieces[1:]):
+            p_new, v_new, a_new = piece(t)
+            if self.blend > 0:
+                s, ds, dds = _quintic((t - start) / self.blend)
+                ds, dds = ds / self.blend, dds / self.blend**2
+                s, ds, dds = s[:, None], ds[:, None], dds[:, None]
+                acc = (1 - s) * acc + s * a_new + 2 * ds * (v_new - vel) + dds * (p_new - pos)
+                vel = (1 - s) * vel + s * v_new + ds * (p_new - pos)
+                pos = (1 - s) * pos + s * p_new
+            else:
+                after = (t >= start)[:, None]
+                pos, vel, acc = (np.where(after, p_new, pos), np.where(after, v_new, vel),
+                                 np.where(after, a_new, acc))
+        yaw = np.full((len(t), 1), self.yaw)
+        return np.hstack([pos, vel, acc, yaw, np.zeros((len(t), 2))])
+
+
+MISSIONS = {
+    "paper": Mission("paper", (_takeoff, _arc, _landing), (10.0, 58.0), 73.0),
+    "paper-smooth": Mission("paper-smooth", (_takeoff, _arc, _landing), (10.0, 58.0), 73.0, blend=BLEND_S),
+}
+"""Missions by name."""
+
+
+def get_mission(name: str) -> Mission:
+    """A mission by name (``paper``, ``paper-smooth``)."""
+    try:
+        return MISSIONS[name]
+    except KeyError:
+        raise ConfigError(None, f"unknown mission {name!r} (choose from {', '.join(MISSIONS)})") from None

@@ -1,0 +1,187 @@
+"""Quadrotor dynamics, integrated with fixed-step RK4 (compiled).
+
+Two models share one 17-element state layout:
+
+- full (``MODEL_FULL``): 6-DOF rigid body in NED/FRD. ``s[0:3]`` position NED [m],
+  ``s[3:6]`` velocity NED [m/s], ``s[6:10]`` attitude quaternion (w, x, y, z, body to NED),
+  ``s[10:13]`` body rates [rad/s], ``s[13:17]`` motor thrusts [N] (first-order lag).
+  Gyroscopic coupling, quadratic body drag against the air-relative velocity.
+- simplified (``MODEL_PAPER``): the paper's eq. (15) with gravity (17) in the paper frame.
+  ``s[0:3]`` x, y, z (up) [m], ``s[3:6]`` velocities, ``s[6:9]`` roll, pitch, yaw [rad],
+  ``s[9:12]`` their rates, ``s[12]`` unused, ``s[13:17]`` motor thrusts.
+
+Vehicle parameters come as :meth:`flightlab.vehicle.Vehicle.to_array`: mass, ixx, iyy, izz,
+arm, lever, k_thrust, k_drag, thrust_max, motor_tau, drag, thr_mdl_fac, pwm_min, pwm_max.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from flightlab.control._jit import jit
+from flightlab.vehicle import GRAVITY
+
+MODEL_FULL = 0
+MODEL_PAPER = 1
+MODELS = {"full": MODEL_FULL, "paper": MODEL_PAPER}
+STATE_SIZE = 17
+
+
+@jit
+def motor_wrench(thrusts, veh):
+    """Collective thrust [N] and body torques (roll, pitch, yaw) [N m] of four motor thrusts."""
+    lever, c = veh[5], veh[7] / veh[6]
+    t1, t2, t3, t4 = thrusts[0], thrusts[1], thrusts[2], thrusts[3]
+    return (t1 + t2 + t3 + t4, lever * (-t1 + t2 + t3 - t4), lever * (t1 - t2 + t3 - t4),
+            c * (t1 + t2 - t3 - t4))
+
+
+@jit
+def derivative_full(s, cmd, wind, veh, ds):
+    """Time derivative of the full model's state (see module docstring)."""
+    inv_m, tau_m, drag = 1.0 / veh[0], veh[9], veh[10]
+    ixx, iyy, izz = veh[1], veh[2], veh[3]
+    t1, t2, t3, t4 = s[13], s[14], s[15], s[16]
+    lever, c = veh[5], veh[7] / veh[6]
+    thrust = t1 + t2 + t3 + t4
+    tx = lever * (-t1 + t2 + t3 - t4)
+    ty = lever * (t1 - t2 + t3 - t4)
+    tz = c * (t1 + t2 - t3 - t4)
+    w, x, y, z = s[6], s[7], s[8], s[9]
+    # third column of the body-to-NED rotation matrix: the body z axis in NED
+    bz0 = 2.0 * (x * z + w * y)
+    bz1 = 2.0 * (y * z - w * x)
+    bz2 = 1.0 - 2.0 * (x * x + y * y)
+    ax, ay, az = s[3] - wind[0], s[4] - wind[1], s[5] - wind[2]
+    dv = drag * math.sqrt(ax * ax + ay * ay + az * az)
+    ds[0], ds[1], ds[2] = s[3], s[4], s[5]
+    ds[3] = (-thrust * bz0 - dv * ax) * inv_m
+    ds[4] = (-thrust * bz1 - dv * ay) * inv_m
+    ds[5] = (-thrust * bz2 - dv * az) * inv_m + GRAVITY
+    p, q, r = s[10], s[11], s[12]
+    ds[6] = 0.5 * (-x * p - y * q - z * r)
+    ds[7] = 0.5 * (w * p + y * r - z * q)
+    ds[8] = 0.5 * (w * q + z * p - x * r)
+    ds[9] = 0.5 * (w * r + x * q - y * p)
+    ds[10] = (tx - (izz - iyy) * q * r) / ixx
+    ds[11] = (ty - (ixx - izz) * p * r) / iyy
+    ds[12] = (tz - (iyy - ixx) * p * q) / izz
+    inv_tau = 1.0 / tau_m if tau_m > 0.0 else 0.0
+    for i in range(4):
+        ds[13 + i] = (cmd[i] - s[13 + i]) * inv_tau
+
+
+@jit
+def derivative_paper(s, cmd, wind, veh, ds):
+    """Time derivative of the paper's simplified model (eqs. 15 and 17), with wind drag."""
+    m, ixx, iyy, izz, tau_m, drag = veh[0], veh[1], veh[2], veh[3], veh[9], veh[10]
+    u, tau_phi, tau_theta, tau_psi = motor_wrench(s[13:17], veh)
+    phi, theta = s[6], s[7]
+    dphi, dtheta, dpsi = s[9], s[10], s[11]
+    ax, ay, az = s[3] - wind[0], s[4] - wind[1], s[5] + wind[2]
+    speed = math.sqrt(ax * ax + ay * ay + az * az)
+    for i in range(3):
+        ds[i] = s[3 + i]
+    ds[3] = -u / m * math.sin(theta) - drag * speed * ax / m
+    ds[4] = u / m * math.cos(theta) * math.sin(phi) - drag * speed * ay / m
+    ds[5] = u / m * math.cos(theta) * math.cos(phi) - GRAVITY - drag * speed * az / m
+    ds[6], ds[7], ds[8] = dphi, dtheta, dpsi
+    ds[9] = dtheta * dpsi * (iyy - izz) / ixx + tau_phi / ixx
+    ds[10] = dphi * dpsi * (ixx - izz) / iyy + tau_theta / iyy
+    ds[11] = dphi * dtheta * (iyy - ixx) / izz + tau_psi / izz
+    ds[12] = 0.0
+    for i in range(4):
+        ds[13 + i] = (cmd[i] - s[13 + i]) / tau_m if tau_m > 0.0 else 0.0
+
+
+@jit
+def _derivative(model, s, cmd, wind, veh, ds):
+    if model == MODEL_FULL:
+        derivative_full(s, cmd, wind, veh, ds)
+    else:
+        derivative_paper(s, cmd, wind, veh, ds)
+
+
+@jit
+def rk4_step(model, s, cmd, wind, veh, dt, work):
+    """Advance ``s`` in place by one RK4 step of ``dt`` [s]; ``work`` is (5, 17) scratch."""
+    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
+    _derivative(model, s, cmd, wind, veh, k1)
+    for i in range(STATE_SIZE):
+        tmp[i] = s[i] + 0.5 * dt * k1[i]
+    _derivative(model, tmp, cmd, wind, veh, k2)
+    for i in range(STATE_SIZE):
+        tmp[i] = s[i] + 0.5 * dt * k2[i]
+    _derivative(model, tmp, cmd, wind, veh, k3)
+    for i in range(STATE_SIZE):
+        tmp[i] = s[i] + dt * k3[i]
+    _derivative(model, tmp, cmd, wind, veh, k4)
+    for i in range(STATE_SIZE):
+        s[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    if model == MODEL_FULL:
+        norm = math.sqrt(s[6] * s[6] + s[7] * s[7] + s[8] * s[8] + s[9] * s[9])
+        for i in range(6, 10):
+            s[i] /= norm
+    if veh[9] <= 0.0:
+        for i in range(4):
+            s[13 + i] = cmd[i]
+
+
+@jit
+def quat_to_euler(w, x, y, z):
+    """ZYX Euler angles of a quaternion (same arithmetic as :func:`flightlab.frames.quaternion_to_euler`)."""
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(min(max(2.0 * (w * y - z * x), -1.0), 1.0))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+@jit
+def euler_to_quat(roll, pitch, yaw, q):
+    """Quaternion (w, x, y, z) of ZYX Euler angles, written into ``q``."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    q[0] = cr * cp * cy + sr * sp * sy
+    q[1] = sr * cp * cy - cr * sp * sy
+    q[2] = cr * sp * cy + sr * cp * sy
+    q[3] = cr * cp * sy - sr * sp * cy
+
+
+@jit
+def true_state(model, s, paper, truth):
+    """Paper-frame state (12) and the NED truth record (pos, vel, q, body rates: 13) of ``s``."""
+    if model == MODEL_FULL:
+        paper[0], paper[1], paper[2] = s[0], s[1], -s[2]
+        paper[3], paper[4], paper[5] = s[3], s[4], -s[5]
+        paper[6], paper[7], paper[8] = quat_to_euler(s[6], s[7], s[8], s[9])
+        paper[9], paper[10], paper[11] = s[10], s[11], s[12]
+        for i in range(13):
+            truth[i] = s[i]
+    else:
+        phi, theta = s[6], s[7]
+        for i in range(9):
+            paper[i] = s[i]
+        dphi, dtheta, dpsi = s[9], s[10], s[11]
+        paper[9] = dphi - math.sin(theta) * dpsi
+        paper[10] = math.cos(phi) * dtheta + math.sin(phi) * math.cos(theta) * dpsi
+        paper[11] = -math.sin(phi) * dtheta + math.cos(phi) * math.cos(theta) * dpsi
+        truth[0], truth[1], truth[2] = s[0], s[1], -s[2]
+        truth[3], truth[4], truth[5] = s[3], s[4], -s[5]
+        euler_to_quat(s[6], s[7], s[8], truth[6:10])
+        truth[10], truth[11], truth[12] = paper[9], paper[10], paper[11]
+
+
+def initial_state(model: int, thrust_per_motor: float, position=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """State at rest at a paper-frame position, level, motors at the given thrust [N]."""
+    s = np.zeros(STATE_SIZE)
+    if model == MODEL_FULL:
+        s[0], s[1], s[2] = position[0], position[1], -position[2]
+        s[6] = 1.0
+    else:
+        s[0:3] = position
+    s[13:17] = thrust_per_motor
+    return s

@@ -1,0 +1,100 @@
+"""Write a simulated flight as a PX4 v1.14+-style ULog (same topics and field names, float32)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+import flightlab
+from flightlab.io.ulog_writer import Topic, write_ulog
+from flightlab.sim.runner import SimResult
+from flightlab.vehicle import motor_pwm, thrust_to_command
+
+BOOT_US = 20_000_000
+"""Timestamp of t = 0 [us since boot]."""
+
+NAV_OFFBOARD, ARMED = 14, 2
+
+TRUTH_DECIMATION = 2
+"""The true state is logged every second control period (50 Hz)."""
+
+
+def _topic(name: str, stamps: np.ndarray, **fields: np.ndarray) -> Topic:
+    dtype = [("timestamp", "u8")]
+    for key, value in fields.items():
+        value = np.asarray(value)
+        dtype.append((key, value.dtype.str, value.shape[1:]) if value.ndim > 1 else (key, value.dtype.str))
+    data = np.zeros(len(stamps), dtype=dtype)
+    data["timestamp"] = stamps
+    for key, value in fields.items():
+        data[key] = value
+    return Topic(name, data)
+
+
+def ulog_topics(sim: SimResult) -> list[Topic]:
+    """The ULog topics of a simulated flight (estimate, reference, commands, outputs, truth)."""
+    f4 = np.float32
+    stamps = BOOT_US + np.round(sim.t * 1e6).astype(np.uint64)
+    n = len(stamps)
+    seen, ref, veh = sim.seen, sim.reference, sim.vehicle
+    ned = np.array([1.0, 1.0, -1.0])
+    rp_max, yaw_max = veh.max_torques()
+    command = thrust_to_command(sim.motor_thrust / veh.thrust_max, veh.thr_mdl_fac)
+    motors = np.full((n, 12), np.nan, dtype=f4)
+    motors[:, :4] = command
+    outputs = np.zeros((n, 16), dtype=f4)
+    outputs[:, :4] = motor_pwm(sim.motor_thrust, veh)
+    valid = np.ones(n, dtype=bool)
+    status_idx = np.arange(0, n, 100)
+    truth_idx = np.arange(0, n, TRUTH_DECIMATION)
+    truth = sim.truth[truth_idx]
+    return [
+        _topic("vehicle_local_position", stamps,
+               x=seen[:, 0].astype(f4), y=seen[:, 1].astype(f4), z=(-seen[:, 2]).astype(f4),
+               vx=seen[:, 3].astype(f4), vy=seen[:, 4].astype(f4), vz=(-seen[:, 5]).astype(f4),
+               xy_valid=valid, z_valid=valid, v_xy_valid=valid, v_z_valid=valid),
+        _topic("vehicle_attitude", stamps, q=sim.q_seen.astype(f4)),
+        _topic("vehicle_angular_velocity", stamps, xyz=seen[:, 9:12].astype(f4)),
+        _topic("trajectory_setpoint", stamps,
+               position=(ref[:, 0:3] * ned).astype(f4), velocity=(ref[:, 3:6] * ned).astype(f4),
+               acceleration=(ref[:, 6:9] * ned).astype(f4), jerk=np.zeros((n, 3), f4),
+               yaw=ref[:, 9].astype(f4), yawspeed=ref[:, 10].astype(f4)),
+        _topic("vehicle_thrust_setpoint", stamps,
+               xyz=np.column_stack([np.zeros(n), np.zeros(n),
+                                    -sim.control[:, 0] / (4 * veh.thrust_max)]).astype(f4)),
+        _topic("vehicle_torque_setpoint", stamps,
+               xyz=(sim.control[:, 1:4] / np.array([rp_max, rp_max, yaw_max])).astype(f4)),
+        _topic("actuator_motors", stamps, control=motors),
+        _topic("actuator_outputs", stamps, noutputs=np.full(n, 4, np.uint32), output=outputs),
+        _topic("vehicle_status", stamps[status_idx],
+               nav_state=np.full(len(status_idx), NAV_OFFBOARD, np.uint8),
+               arming_state=np.full(len(status_idx), ARMED, np.uint8)),
+        _topic("flightlab_true_state", stamps[truth_idx], position=truth[:, 0:3].astype(f4),
+               velocity=truth[:, 3:6].astype(f4), q=truth[:, 6:10].astype(f4),
+               rates=truth[:, 10:13].astype(f4)),
+    ]
+
+
+def ulog_metadata(sim: SimResult) -> tuple[dict, dict]:
+    """Info fields and parameters of a simulated log."""
+    info = {"sys_name": "flightlab-sim", "ver_hw": "SITL", "ver_sw": f"flightlab {flightlab.__version__}"}
+    info.update({f"flightlab_{k}": v for k, v in sim.settings.items()})
+    info["flightlab_crashed_at"] = "none" if sim.crashed_at is None else f"{sim.crashed_at:.2f}"
+    params = {"MAV_TYPE": 2, "THR_MDL_FAC": float(sim.vehicle.thr_mdl_fac)}
+    params.update({f"PWM_MAIN_FUNC{i}": 100 + i for i in range(1, 5)})
+    return info, params
+
+
+def write_sim_ulog(sim: SimResult, path: str | Path) -> Path:
+    """Write ``sim`` to ``path`` (``.ulg``, or ``.ulg.gz`` compressed reproducibly)."""
+    import gzip
+
+    from flightlab.atomic import write_atomic
+    from flightlab.io.ulog_writer import encode_ulog
+
+    info, params = ulog_metadata(sim)
+    data = encode_ulog(ulog_topics(sim), info, params, BOOT_US)
+    path = Path(path)
+    if path.suffix == ".gz":
+        data = gzip.compress(data, compresslevel=6, mtime=0)
+    return write_atomic(path, lambda p: p.write_bytes(data))

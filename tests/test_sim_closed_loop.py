@@ -1,0 +1,101 @@
+"""Closed-loop flights of the bundled simulator, the logs it writes and sample_logs/."""
+from __future__ import annotations
+
+import gzip
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import flightlab
+from flightlab.mission import Mission
+from flightlab.sim.batch import plan_runs
+from flightlab.sim.log import write_sim_ulog
+from flightlab.sim.runner import simulate
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _max_error(result):
+    return np.max(np.abs(result.true[:, :3] - result.reference[:, :3]), axis=0)
+
+
+@pytest.mark.parametrize("controller, bound", [("bs-smc", (0.10, 0.08, 0.04)), ("pd", (0.10, 0.08, 0.13))])
+def test_smooth_mission_without_disturbances(controller, bound):
+    result = simulate(controller, mission="paper-smooth", wind="none", noise="none")
+    assert result.crashed_at is None
+    assert np.all(_max_error(result) < bound)
+
+
+def test_printed_mission_jumps():
+    """The printed reference jumps 10 m at t = 10 s: tuned BS+SMC and PD survive it, Table 1 does not."""
+    for controller in ("bs-smc", "pd"):
+        result = simulate(controller, mission="paper", wind="none", noise="none")
+        assert result.crashed_at is None
+        assert _max_error(result)[0] == pytest.approx(10.0, abs=0.01)   # the jump itself
+        late = result.t > 50
+        assert np.max(np.abs(result.true[late, 0] - result.reference[late, 0])[:700]) < 0.15
+    tilt = np.degrees(np.max(np.abs(simulate("bs-smc", mission="paper", wind="none", noise="none").true[:, 7])))
+    assert 45 < tilt < 60  # the tuned set tilts about 51 degrees on the jump
+    paper = simulate("bs-smc", gains="paper", mission="paper", wind="none", noise="none")
+    assert paper.crashed_at == pytest.approx(10.12, abs=0.05)
+
+
+def test_paper_gains_fly_the_smooth_mission_without_disturbances():
+    result = simulate("bs-smc", gains="paper", mission="paper-smooth", wind="none", noise="none")
+    assert result.crashed_at is None and np.all(_max_error(result) < 0.1)
+
+
+def test_pd_step_response():
+    """No overshoot on a 1 m step in x and z; 2 % settling 4.1 s (x), 2.9 s (z), as in pd.toml."""
+    def hold(t):
+        zero = np.zeros_like(t)
+        return np.stack([zero, zero, zero + 5], -1), np.zeros((len(t), 3)), np.zeros((len(t), 3))
+
+    def step(t):
+        zero = np.zeros_like(t)
+        return np.stack([zero + 1, zero, zero + 6], -1), np.zeros((len(t), 3)), np.zeros((len(t), 3))
+
+    mission = Mission("step", (hold, step), (1.0,), 12.0)
+    result = simulate("pd", mission=mission, wind="none", noise="none")
+    t = result.t - 1.0
+    for axis, settle in ((0, 4.08), (2, 2.91)):
+        x = result.true[:, axis] - result.true[0, axis]
+        assert x.max() < 1.0 + 0.01   # no overshoot beyond 1 %
+        outside = np.nonzero(np.abs(x - 1.0) > 0.02)[0]
+        assert t[outside[-1]] == pytest.approx(settle, abs=0.05)
+
+
+def test_deterministic_from_seed():
+    a, b = simulate("pd", seed=5), simulate("pd", seed=5)
+    np.testing.assert_array_equal(a.seen, b.seen)
+    assert not np.array_equal(a.seen, simulate("pd", seed=6).seen)
+
+
+@pytest.mark.parametrize("suffix", [".ulg", ".ulg.gz"])
+def test_ulog_round_trip(tmp_path, suffix):
+    result = simulate("bs-smc", seed=2)
+    path = write_sim_ulog(result, tmp_path / f"run{suffix}")
+    flight = flightlab.load(path)
+    table = flight.table()
+    assert flight.meta.controller == "bs-smc" and flight.meta.info["flightlab_seed"] == 2
+    assert flight.meta.duration_s == pytest.approx(73.0)
+    for col, k in (("x", 0), ("y", 1), ("z", 2), ("vz", 5), ("p", 9)):
+        np.testing.assert_array_equal(table[col].to_numpy(), result.seen[:, k])
+    np.testing.assert_allclose(table[["roll", "pitch", "yaw"]].to_numpy(), result.seen[:, 6:9], atol=1e-6)
+    for col, k in (("x_ref", 0), ("z_ref", 2), ("vx_ref", 3), ("az_ref", 8)):
+        np.testing.assert_array_equal(table[col].to_numpy(), result.reference[:, k])
+    np.testing.assert_allclose(table["x_true"].to_numpy()[::2], result.true[::2, 0], atol=1e-5)
+    assert np.nanmax(np.abs(table["pwm_1"] - flight.streams["pwm"]["pwm_1"].to_numpy())) == 0
+
+
+def test_sample_logs_regenerate_exactly(tmp_path):
+    committed = sorted((REPO / "sample_logs").glob("*.ulg.gz"))
+    assert len(committed) == 20
+    spec = next(s for s in plan_runs(["pd"], 10, 0, "paper-smooth", tmp_path) if s.run == 7)
+    write_sim_ulog(simulate("pd", seed=spec.seed), spec.path)
+    original = REPO / "sample_logs" / spec.path.name
+    assert hashlib.sha256(gzip.decompress(spec.path.read_bytes())).digest() == \
+        hashlib.sha256(gzip.decompress(original.read_bytes())).digest()
+    assert sum(p.stat().st_size for p in committed) < 30e6
