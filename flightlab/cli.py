@@ -138,6 +138,102 @@ def simulate(
         typer.echo(line)
 
 
+@app.command()
+@user_errors
+def replay(
+    log: Annotated[Path, typer.Argument(help="ULog or MCAP file with states and a position reference.")],
+    controller: Annotated[str, typer.Option("--controller", "-c", help="bs-smc or pd.")] = "bs-smc",
+    gains: Annotated[Optional[str], typer.Option(help="Gain set name or TOML file.")] = None,
+    output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Table (.csv or .parquet).")] = None,
+    plot: Annotated[Optional[Path], typer.Option(help="PNG or SVG: reconstructed vs logged PWM.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary.")] = False,
+) -> None:
+    """Re-run a controller on the logged states: thrust, torques, motors, PWM, control percent."""
+    from flightlab.analysis.replay import replay as run_replay
+    from flightlab.atomic import write_atomic
+    from flightlab.io import load
+
+    result = run_replay(load(log), controller, gains)
+    if output:
+        writer = (lambda p: result.table.to_parquet(p, index=False)) if output.suffix == ".parquet" \
+            else (lambda p: result.table.to_csv(p, index=False, float_format="%.9g"))
+        write_atomic(output, writer)
+    if plot:
+        from flightlab.report.figures import replay_pwm_figure
+
+        fig = replay_pwm_figure(result, title=log.name)
+        write_atomic(plot, lambda p: fig.savefig(p, format=plot.suffix.lstrip(".") or "png"))
+    if as_json:
+        typer.echo(json.dumps(result.summary(), indent=2, default=float))
+        return
+    typer.echo(result.note)
+    if result.comparison is not None:
+        typer.echo(result.comparison.to_string(float_format=lambda v: f"{v:.4g}"))
+    else:
+        typer.echo("no motor PWM in the log to compare with")
+    for target in (output, plot):
+        if target:
+            typer.echo(f"wrote {target}")
+
+
+class OutputFormat(str, Enum):
+    text = "text"
+    json = "json"
+    csv = "csv"
+    markdown = "markdown"
+
+
+@app.command()
+@user_errors
+def analyse(
+    folder: Annotated[Path, typer.Argument(help="Folder of logs (searched recursively).")] = Path("sample_logs"),
+    manifest: Annotated[Optional[Path], typer.Option(help="CSV (file,label) or TOML [labels] file.")] = None,
+    window: Annotated[str, typer.Option(help="whole, reference or START:END [s].")] = "reference",
+    fmt: Annotated[OutputFormat, typer.Option("--format", help="Output format.")] = OutputFormat.text,
+    fail_if: Annotated[Optional[list[str]], typer.Option(
+        "--fail-if", help='Exit 1 if any group breaks a threshold, e.g. "iae_x > 1500".')] = None,
+) -> None:
+    """Metrics per run, Table 2 per controller (with the published values) and the statistical tests."""
+    from rich.progress import Progress
+
+    from flightlab.analysis.compare import analyse as run_analyse
+    from flightlab.analysis.compare import table2_text
+    from flightlab.analysis.metrics import Window
+    from flightlab.analysis.thresholds import check_thresholds
+    from flightlab.io import find_logs
+
+    total = len(find_logs(folder)) if folder.is_dir() else 0
+    with Progress(transient=True) as progress:
+        task = progress.add_task("analysing", total=total)
+        result = run_analyse(folder, manifest, Window.parse(window), lambda _: progress.advance(task))
+    runs = result.runs
+    if fmt is OutputFormat.json:
+        typer.echo(json.dumps({"window": result.window.describe(), "runs": runs.to_dict(orient="records"),
+                               "table2": result.table2.reset_index().to_dict(orient="records"),
+                               "tests": result.tests.reset_index().to_dict(orient="records"),
+                               "skipped": [{"file": f, "reason": r} for f, r in result.skipped]},
+                              indent=2, default=float))
+    elif fmt is OutputFormat.csv:
+        typer.echo(runs.to_csv(index=False, float_format="%.6g"), nl=False)
+    else:
+        columns = ["file", "group"] + [f"iae_paper_{a}" for a in ("x", "y", "z")]
+        if not runs.empty:
+            shown = runs[columns].rename(columns=lambda c: c.replace("iae_paper_", "IAE "))
+            typer.echo(shown.to_markdown(index=False, floatfmt=".1f") if fmt is OutputFormat.markdown
+                       else shown.to_string(index=False, float_format=lambda v: f"{v:.1f}"))
+            typer.echo("")
+            typer.echo(table2_text(result))
+        else:
+            typer.echo("no log could be analysed")
+        for name, reason in result.skipped:
+            typer.echo(f"skipped {name}: {reason}")
+    failures = check_thresholds(result.table2, fail_if or [])
+    for line in failures:
+        typer.echo(f"threshold broken: {line}", err=True)
+    if failures:
+        raise typer.Exit(1)
+
+
 def run() -> None:
     """Console-script entry point."""
     try:

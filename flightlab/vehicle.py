@@ -204,3 +204,14 @@ def channel_percent(thrust, tau_roll, tau_pitch, tau_yaw, vehicle: Vehicle) -> d
         "yaw": 100.0 * np.asarray(tau_yaw) / yaw_max,
         "roll": 100.0 * np.asarray(tau_roll) / rp_max,
     }
+
+
+@jit
+def allocate_rows(wrenches, lever, yaw_per_newton, thrust_max, out):
+    """:func:`allocate` for each row of ``wrenches`` (n, 4); NaN rows give NaN motors."""
+    for k in range(wrenches.shape[0]):
+        if np.isnan(wrenches[k, 0]):
+            out[k, :] = np.nan
+        else:
+            allocate(wrenches[k, 0], wrenches[k, 1], wrenches[k, 2], wrenches[k, 3], lever,
+                     yaw_per_newton, thrust_max, out[k])

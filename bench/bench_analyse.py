@@ -1,0 +1,48 @@
+"""``analyse`` of the 20 sample logs and one replay, against a pyulog-only parse of the same files.
+
+Run:  python bench/bench_analyse.py
+Goal: analyse (cold) at most 2x the bare parse. Best of 3 rounds each, in one process.
+"""
+from __future__ import annotations
+
+import gzip
+import io
+import time
+from pathlib import Path
+
+from pyulog import ULog
+
+import flightlab
+from flightlab.analysis.compare import analyse
+from flightlab.analysis.replay import replay
+from flightlab.io.px4 import all_topics
+
+SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
+
+
+def best(fn, rounds=3):
+    times = []
+    for _ in range(rounds):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def bare_parse():
+    for path in sorted(SAMPLES.glob("*.ulg.gz")):
+        ULog(io.BytesIO(gzip.decompress(path.read_bytes())), all_topics())
+
+
+def main() -> None:
+    flight = flightlab.load(SAMPLES / "bs-smc_paper-smooth_run00.ulg.gz")
+    replay(flight, "bs-smc")  # warm-up (compiled cache)
+    parse = best(bare_parse)
+    cold = best(lambda: analyse(SAMPLES))
+    one = best(lambda: replay(flight, "bs-smc"), rounds=5)
+    print(f"pyulog parse of 20 logs {parse:5.2f} s | analyse {cold:5.2f} s, ratio {cold / parse:4.2f} (goal <= 2) "
+          f"| one replay {one * 1e3:5.1f} ms, ratio {one / (parse / 20):4.2f} of one parse")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,99 @@
+"""Offline replay on the sample logs and on real logs; ``flightlab analyse`` end to end."""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import flightlab
+from flightlab.analysis.compare import analyse
+from flightlab.analysis.replay import replay
+from flightlab.cli import app
+
+REPO = Path(__file__).resolve().parent.parent
+SAMPLES = REPO / "sample_logs"
+GOLDEN = Path(__file__).parent / "golden"
+
+
+@pytest.mark.parametrize("log", sorted(p.name for p in SAMPLES.glob("*.ulg.gz")))
+def test_replay_reproduces_logged_pwm(log):
+    flight = flightlab.load(SAMPLES / log)
+    result = replay(flight, flight.meta.controller)
+    comparison = result.comparison
+    # every sample within 0.1 % of full scale (1 us); the only difference is float32 logging
+    assert comparison["within_0p1pct"].min() == 1.0
+    assert comparison["max_us"].max() < 1e-3
+    assert "reconstruction vs logged PWM" in result.note
+
+
+def test_replay_other_controller_says_what_it_means():
+    flight = flightlab.load(SAMPLES / "pd_paper-smooth_run00.ulg.gz")
+    result = replay(flight, "bs-smc")
+    assert result.note.startswith("log flown by pd: shows what bs-smc (tuned) would have commanded")
+    pct = result.table["pct_altitude"]
+    assert 25 < pct.mean() < 40   # hover at about 32 % (Fig. 7 convention)
+
+
+def test_replay_real_log(real_logs):
+    flight = flightlab.load(real_logs / "ulog" / "sample_px4_events.ulg")
+    result = replay(flight, "pd")
+    assert "vehicle's own controller" in result.note and "not an error" in result.note
+    assert result.comparison is not None and np.isfinite(result.table["pwm_1"]).sum() > 2000
+
+
+def test_replay_cli(tmp_path):
+    out, plot = tmp_path / "r.parquet", tmp_path / "r.png"
+    result = CliRunner().invoke(app, ["replay", str(SAMPLES / "bs-smc_paper-smooth_run01.ulg.gz"),
+                                      "-o", str(out), "--plot", str(plot), "--json"])
+    assert result.exit_code == 0, result.output
+    summary = json.loads(result.output)
+    assert summary["within_0p1pct_all"] == 1.0 and out.stat().st_size > 0 and plot.stat().st_size > 10_000
+
+
+def test_analyse_sample_logs_golden():
+    result = CliRunner().invoke(app, ["analyse", str(SAMPLES)])
+    assert result.exit_code == 0, result.output
+    golden = GOLDEN / "analyse_sample_logs.txt"
+    if os.environ.get("FLIGHTLAB_REGOLD"):
+        golden.write_text(result.output)
+    assert result.output == golden.read_text()
+    assert "bs-smc" in result.output and "( 1351.6)" in result.output and "(  662.5)" in result.output
+
+
+def test_analyse_table2_numbers():
+    a = analyse(SAMPLES)
+    assert list(a.table2.index) == ["bs-smc", "pd"] and (a.table2["runs"] == 10).all()
+    assert a.table2.loc["bs-smc", "iae_z"] < a.table2.loc["pd", "iae_z"]
+    assert a.tests.loc["z", "welch_p"] < 1e-3
+    assert set(a.runs["label_source"]) == {"log metadata"}
+    assert (a.runs["true_iae_paper_x"] > a.runs["iae_paper_x"]).all()  # GPS bias: the true error is larger
+
+
+def test_analyse_real_logs(real_logs):
+    a = analyse(real_logs / "ulog")
+    assert sorted(a.runs["file"]) == ["battery_brownout.ulg", "motor_failure.ulg", "sample_px4_events.ulg"]
+    reasons = dict(a.skipped)
+    assert reasons["sample_log_small.ulg"].startswith("not a quadrotor")
+    assert reasons["sample.ulg"].startswith("no position-setpoint segment")
+    assert len(reasons) == 4
+
+
+def test_analyse_skips_bad_files_and_groups_by_manifest(tmp_path):
+    for name in ("a.ulg.gz", "b.ulg.gz"):
+        (tmp_path / name).write_bytes((SAMPLES / "pd_paper-smooth_run00.ulg.gz").read_bytes())
+    (tmp_path / "broken.ulg").write_bytes(b"junk")
+    manifest = tmp_path / "m.csv"
+    manifest.write_text("file,label\na.ulg.gz,first\n")
+    a = analyse(tmp_path, manifest)
+    assert dict(a.skipped)["broken.ulg"].startswith("not a ULog file")
+    assert set(a.runs["group"]) == {"pd"}  # the log's own metadata takes precedence over the manifest
+
+
+def test_analyse_fail_if_exit_code():
+    result = CliRunner().invoke(app, ["analyse", str(SAMPLES), "--fail-if", "iae_z > 500", "--format", "csv"])
+    assert result.exit_code == 1
+    assert "pd: iae_z = 594.2 > 500" in result.output
