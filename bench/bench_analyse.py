@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import gzip
 import io
-import time
 from pathlib import Path
 
 from pyulog import ULog
+from timing import best_of
 
 import flightlab
 from flightlab.analysis.compare import analyse
@@ -20,13 +20,6 @@ from flightlab.io.px4 import all_topics
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
 
 
-def best(fn, rounds=3):
-    times = []
-    for _ in range(rounds):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
 
 
 def bare_parse():
@@ -37,9 +30,9 @@ def bare_parse():
 def main() -> None:
     flight = flightlab.load(SAMPLES / "bs-smc_paper-smooth_run00.ulg.gz")
     replay(flight, "bs-smc")  # warm-up (compiled cache)
-    parse = best(bare_parse)
-    cold = best(lambda: analyse(SAMPLES))
-    one = best(lambda: replay(flight, "bs-smc"), rounds=5)
+    parse = best_of(bare_parse)
+    cold = best_of(lambda: analyse(SAMPLES))
+    one = best_of(lambda: replay(flight, "bs-smc"), rounds=5)
     print(f"pyulog parse of 20 logs {parse:5.2f} s | analyse {cold:5.2f} s, ratio {cold / parse:4.2f} (goal <= 2) "
           f"| one replay {one * 1e3:5.1f} ms, ratio {one / (parse / 20):4.2f} of one parse")
 

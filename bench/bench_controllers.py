@@ -5,9 +5,9 @@ Goal: <= 2 us per BS+SMC step compiled; the 73 s, 100 Hz mission (7300 steps) in
 """
 from __future__ import annotations
 
-import time
 
 import numpy as np
+from timing import best_of
 
 from flightlab.control.controllers import N_OUT, Controller, run_kernel
 
@@ -22,13 +22,6 @@ def inputs(seed: int = 0):
     return states.astype(np.float32).astype(np.float64), refs
 
 
-def best(fn, rounds=7):
-    out = []
-    for _ in range(rounds):
-        t = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t)
-    return min(out)
 
 
 def main() -> None:
@@ -36,14 +29,14 @@ def main() -> None:
     for name in ("tuned", "pd"):
         ctrl = Controller(name)
         outs = np.empty((STEPS, N_OUT))
-        compiled = best(lambda: run_kernel(ctrl.kernel, states, refs, ctrl.params, ctrl.memory, outs))
+        compiled = best_of(lambda: run_kernel(ctrl.kernel, states, refs, ctrl.params, ctrl.memory, outs))
         py_kernel = ctrl.kernel.py_func
 
         def python_loop():
             for k in range(STEPS):
                 py_kernel(states[k], refs[k], ctrl.params, ctrl.memory, outs[k])
 
-        python = best(python_loop, rounds=1)
+        python = best_of(python_loop, rounds=1)
         print(f"{ctrl.name:7s} compiled {compiled / STEPS * 1e6:6.2f} us/step ({compiled * 1e3:5.1f} ms for "
               f"{STEPS} steps)  python {python / STEPS * 1e6:7.1f} us/step  speed-up {python / compiled:6.0f}x")
 

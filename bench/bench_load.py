@@ -7,22 +7,13 @@ Each figure is the best of 5 rounds, both measured in the same process.
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 from pyulog import ULog
+from timing import best_of
 
 import flightlab
 from flightlab.io.px4 import all_topics
-
-
-def best_of(fn, rounds: int = 5) -> float:
-    times = []
-    for _ in range(rounds):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def main() -> None:

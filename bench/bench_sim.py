@@ -12,6 +12,8 @@ import sys
 import tempfile
 import time
 
+from timing import best_of
+
 FLIGHT = "from flightlab.sim.runner import simulate; import time; t = time.perf_counter(); " \
          "simulate('bs-smc', seed=0); print(time.perf_counter() - t)"
 
@@ -20,7 +22,7 @@ def main() -> None:
     from flightlab.sim.runner import simulate
 
     simulate("bs-smc", seed=0)  # warm-up (loads the compiled cache)
-    compiled = min(_timed(lambda: simulate("bs-smc", seed=0)) for _ in range(5))
+    compiled = best_of(lambda: simulate("bs-smc", seed=0))
     env = dict(os.environ, FLIGHTLAB_NO_JIT="1")
     python = float(subprocess.run([sys.executable, "-c", FLIGHT], env=env, check=True,
                                   capture_output=True, text=True).stdout)
@@ -32,12 +34,6 @@ def main() -> None:
                        capture_output=True)
         whole = time.perf_counter() - start
     print(f"20 sample runs simulated and written (whole process): {whole:5.2f} s  (goal < 10 s)")
-
-
-def _timed(fn) -> float:
-    start = time.perf_counter()
-    fn()
-    return time.perf_counter() - start
 
 
 if __name__ == "__main__":
