@@ -8,22 +8,6 @@ from __future__ import annotations
 import numpy as np
 
 
-def ned_to_paper(north, east, down):
-    """Convert NED coordinates to the paper frame.
-
-    Parameters
-    ----------
-    north, east, down : array_like
-        NED components (positions [m], velocities [m/s] or accelerations [m/s^2]).
-
-    Returns
-    -------
-    x, y, z : ndarray
-        Paper-frame components: x = North, y = East, z = up = -down.
-    """
-    return np.asarray(north), np.asarray(east), -np.asarray(down)
-
-
 def quaternion_to_euler(q0, q1, q2, q3):
     """Hamilton quaternion [w, x, y, z] (FRD body to NED) to ZYX Euler angles.
 
@@ -72,21 +56,3 @@ def wrap_angle(angle):
     """Wrap angles [rad] into [-pi, pi)."""
     return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
 
-
-def rotate_to_heading(ex, ey, yaw):
-    """Rotate horizontal world-frame vectors into the yaw (heading) frame.
-
-    Parameters
-    ----------
-    ex, ey : array_like
-        North and East components.
-    yaw : array_like
-        Heading [rad].
-
-    Returns
-    -------
-    forward, right : ndarray
-        Components along the heading and to its right.
-    """
-    c, s = np.cos(yaw), np.sin(yaw)
-    return c * ex + s * ey, -s * ex + c * ey

@@ -6,7 +6,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 import flightlab
-from flightlab.frames import euler_to_quaternion, quaternion_to_euler, rotate_to_heading, wrap_angle
+from flightlab.control.controllers import _heading_errors
+from flightlab.frames import euler_to_quaternion, quaternion_to_euler, wrap_angle
 
 
 def test_known_quaternions():
@@ -26,7 +27,9 @@ def test_euler_round_trip(angles):
 
 def test_wrap_and_heading():
     assert_allclose(wrap_angle([3 * np.pi / 2, -3 * np.pi / 2]), [-np.pi / 2, np.pi / 2])
-    fwd, right = rotate_to_heading(0.0, 1.0, np.pi / 2)  # East error seen facing East
+    state = np.zeros(12)
+    state[1], state[8] = 1.0, np.pi / 2  # 1 m East of the reference, facing East
+    fwd, right = _heading_errors(state, np.zeros(12), True)[:2]
     assert_allclose((fwd, right), (1.0, 0.0), atol=1e-12)
 
 

@@ -36,6 +36,41 @@ SIGNALS = {
 CONTROL_PERIOD = 0.01
 """Controller period [s] (the paper's T = 0.01 s on a Pixhawk)."""
 
+CHAIN_FIELDS = ("alpha1", "k1", "beta1", "k2", "beta2", "k3", "beta3")
+"""Order of one backstepping chain's gains inside a parameter vector."""
+
+BS_SMC_PARAMETERS = (
+    ("mass", "gravity", "ixx", "iyy", "izz", "dt", "thrust_filter_s", "thrust_floor")
+    + tuple(f"x_{f}" for f in CHAIN_FIELDS) + tuple(f"y_{f}" for f in CHAIN_FIELDS)
+    + ("yaw_alpha", "yaw_k", "tilt_saturation", "angle_limit", "heading_frame",
+       "rho", "big_r", "gamma", "eps", "boundary_layer", "cos_floor", "feedforward",
+       "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max"))
+"""Layout of :func:`bs_smc_step`'s parameter vector (units as in the gain set and Vehicle)."""
+
+PD_PARAMETERS = ("mass", "gravity", "ixx", "iyy", "izz", "kp_xy", "kd_xy", "kp_z", "kd_z",
+                 "kp_att", "kd_att", "kp_yaw", "kd_yaw", "tilt_limit", "cos_floor",
+                 "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max")
+"""Layout of :func:`pd_step`'s parameter vector."""
+
+PD_COS_FLOOR = 0.2
+"""Floor of cos(roll) cos(pitch) in the PD's thrust compensation."""
+
+# Indices into the parameter vectors: plain ints, frozen into the compiled kernels.
+_B = {name: i for i, name in enumerate(BS_SMC_PARAMETERS)}
+_P = {name: i for i, name in enumerate(PD_PARAMETERS)}
+B_MASS, B_G, B_IXX, B_IYY, B_IZZ, B_DT = (_B[k] for k in ("mass", "gravity", "ixx", "iyy", "izz", "dt"))
+B_FILTER, B_FLOOR, B_X, B_Y = _B["thrust_filter_s"], _B["thrust_floor"], _B["x_alpha1"], _B["y_alpha1"]
+B_YAW_ALPHA, B_YAW_K, B_TILT, B_LIMIT, B_HEADING = (
+    _B[k] for k in ("yaw_alpha", "yaw_k", "tilt_saturation", "angle_limit", "heading_frame"))
+B_RHO, B_R, B_GAMMA, B_EPS, B_PHI, B_CC, B_FF = (
+    _B[k] for k in ("rho", "big_r", "gamma", "eps", "boundary_layer", "cos_floor", "feedforward"))
+B_UMIN, B_UMAX, B_TRP, B_TYAW = (_B[k] for k in ("thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max"))
+P_MASS, P_G, P_IXX, P_IYY, P_IZZ = (_P[k] for k in ("mass", "gravity", "ixx", "iyy", "izz"))
+P_KP_XY, P_KD_XY, P_KP_Z, P_KD_Z, P_KP_ATT, P_KD_ATT, P_KP_YAW, P_KD_YAW = (
+    _P[k] for k in ("kp_xy", "kd_xy", "kp_z", "kd_z", "kp_att", "kd_att", "kp_yaw", "kd_yaw"))
+P_TILT, P_CC, P_UMIN, P_UMAX, P_TRP, P_TYAW = (
+    _P[k] for k in ("tilt_limit", "cos_floor", "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max"))
+
 
 @jit
 def euler_rates(roll, pitch, p, q, r):
@@ -83,28 +118,30 @@ def bs_smc_step(st, rf, prm, mem, out):
     if _reference_missing(rf):
         out[:] = np.nan
         return
-    m, g, ixx, iyy, izz, dt, tau_f, floor = prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6], prm[7]
+    m, g, dt = prm[B_MASS], prm[B_G], prm[B_DT]
+    ixx, iyy, izz = prm[B_IXX], prm[B_IYY], prm[B_IZZ]
     roll, pitch = st[6], st[7]
     roll_dot, pitch_dot, yaw_dot = euler_rates(roll, pitch, st[9], st[10], st[11])
-    u = smc_thrust(st[2] - rf[2], st[5] - rf[5], rf[8], roll, pitch, m, g, prm[28], prm[29],
-                   prm[27], prm[30], prm[31], prm[32], prm[33] > 0.5, prm[34], prm[35])
-    mem[0] += dt / (tau_f + dt) * (u - mem[0])
-    u_used = max(mem[0], floor * m * g)
-    ex, ey, evx, evy, axr, ayr = _heading_errors(st, rf, prm[26] > 0.5)
-    limit = prm[25]
-    theta = _clip(pitch, limit)
-    phi = _clip(roll, limit)
-    acc_pitch, k1x, _, _ = chain_law(ex, evx, theta, pitch_dot, -u_used / m, -axr,
-                                     prm[8], prm[9], prm[10], prm[11], prm[12], prm[13], prm[14], prm[24])
-    acc_roll, k1y, _, _ = chain_law(ey, evy, phi, roll_dot, u_used * math.cos(theta) / m, -ayr,
-                                    prm[15], prm[16], prm[17], prm[18], prm[19], prm[20], prm[21], prm[24])
-    acc_yaw = yaw_law(_wrap(st[8] - rf[9]), yaw_dot - rf[10], rf[11], prm[22], prm[23])
+    xi1, xi2 = st[2] - rf[2], st[5] - rf[5]
+    u = smc_thrust(xi1, xi2, rf[8], roll, pitch, m, g, prm[B_R], prm[B_GAMMA], prm[B_RHO], prm[B_EPS],
+                   prm[B_PHI], prm[B_CC], prm[B_FF] > 0.5, prm[B_UMIN], prm[B_UMAX])
+    mem[0] += dt / (prm[B_FILTER] + dt) * (u - mem[0])
+    u_used = max(mem[0], prm[B_FLOOR] * m * g)
+    ex, ey, evx, evy, axr, ayr = _heading_errors(st, rf, prm[B_HEADING] > 0.5)
+    theta = _clip(pitch, prm[B_LIMIT])
+    phi = _clip(roll, prm[B_LIMIT])
+    x, y, sat = B_X, B_Y, prm[B_TILT]
+    acc_pitch, k1x, _, _ = chain_law(ex, evx, theta, pitch_dot, -u_used / m, -axr, prm[x], prm[x + 1],
+                                     prm[x + 2], prm[x + 3], prm[x + 4], prm[x + 5], prm[x + 6], sat)
+    acc_roll, k1y, _, _ = chain_law(ey, evy, phi, roll_dot, u_used * math.cos(theta) / m, -ayr, prm[y],
+                                    prm[y + 1], prm[y + 2], prm[y + 3], prm[y + 4], prm[y + 5], prm[y + 6], sat)
+    acc_yaw = yaw_law(_wrap(st[8] - rf[9]), yaw_dot - rf[10], rf[11], prm[B_YAW_ALPHA], prm[B_YAW_K])
     k1c, k2c, k3c = (iyy - ixx) / izz, (ixx - izz) / iyy, (iyy - izz) / ixx
     out[0] = u
-    out[1] = _clip(ixx * (acc_roll - k3c * pitch_dot * yaw_dot), prm[36])
-    out[2] = _clip(iyy * (acc_pitch - k2c * roll_dot * yaw_dot), prm[36])
-    out[3] = _clip(izz * (acc_yaw - k1c * roll_dot * pitch_dot), prm[37])
-    out[4] = surface(st[2] - rf[2], st[5] - rf[5], prm[28], prm[29], prm[30])[0]
+    out[1] = _clip(ixx * (acc_roll - k3c * pitch_dot * yaw_dot), prm[B_TRP])
+    out[2] = _clip(iyy * (acc_pitch - k2c * roll_dot * yaw_dot), prm[B_TRP])
+    out[3] = _clip(izz * (acc_yaw - k1c * roll_dot * pitch_dot), prm[B_TYAW])
+    out[4] = surface(xi1, xi2, prm[B_R], prm[B_GAMMA], prm[B_EPS])[0]
     out[5] = u_used
     out[6] = k1x
     out[7] = k1y
@@ -119,21 +156,24 @@ def pd_step(st, rf, prm, mem, out):
     if _reference_missing(rf):
         out[:] = np.nan
         return
-    m, g, ixx, iyy, izz = prm[0], prm[1], prm[2], prm[3], prm[4]
+    m, g = prm[P_MASS], prm[P_G]
+    ixx, iyy, izz = prm[P_IXX], prm[P_IYY], prm[P_IZZ]
+    kp_att, kd_att, tilt, trp = prm[P_KP_ATT], prm[P_KD_ATT], prm[P_TILT], prm[P_TRP]
     roll, pitch = st[6], st[7]
     roll_dot, pitch_dot, yaw_dot = euler_rates(roll, pitch, st[9], st[10], st[11])
     ex, ey, evx, evy, axr, ayr = _heading_errors(st, rf, True)
-    ax = axr - prm[5] * ex - prm[6] * evx
-    ay = ayr - prm[5] * ey - prm[6] * evy
-    az = rf[8] - prm[7] * (st[2] - rf[2]) - prm[8] * (st[5] - rf[5])
+    ax = axr - prm[P_KP_XY] * ex - prm[P_KD_XY] * evx
+    ay = ayr - prm[P_KP_XY] * ey - prm[P_KD_XY] * evy
+    az = rf[8] - prm[P_KP_Z] * (st[2] - rf[2]) - prm[P_KD_Z] * (st[5] - rf[5])
     lift = max(g + az, 0.1 * g)
-    pitch_d = _clip(-math.atan2(ax, lift), prm[13])
-    roll_d = _clip(math.atan2(ay * math.cos(pitch_d), lift), prm[13])
-    cc = max(math.cos(roll) * math.cos(pitch), prm[14])
-    out[0] = min(max(m * (g + az) / cc, prm[15]), prm[16])
-    out[1] = _clip(ixx * (prm[9] * (roll_d - roll) - prm[10] * roll_dot), prm[17])
-    out[2] = _clip(iyy * (prm[9] * (pitch_d - pitch) - prm[10] * pitch_dot), prm[17])
-    out[3] = _clip(izz * (prm[11] * _wrap(rf[9] - st[8]) + prm[12] * (rf[10] - yaw_dot)), prm[18])
+    pitch_d = _clip(-math.atan2(ax, lift), tilt)
+    roll_d = _clip(math.atan2(ay * math.cos(pitch_d), lift), tilt)
+    cc = max(math.cos(roll) * math.cos(pitch), prm[P_CC])
+    out[0] = min(max(m * (g + az) / cc, prm[P_UMIN]), prm[P_UMAX])
+    out[1] = _clip(ixx * (kp_att * (roll_d - roll) - kd_att * roll_dot), trp)
+    out[2] = _clip(iyy * (kp_att * (pitch_d - pitch) - kd_att * pitch_dot), trp)
+    out[3] = _clip(izz * (prm[P_KP_YAW] * _wrap(rf[9] - st[8]) + prm[P_KD_YAW] * (rf[10] - yaw_dot)),
+                   prm[P_TYAW])
     out[4] = roll_d
     out[5] = pitch_d
     out[6] = ax
@@ -147,31 +187,46 @@ def run_kernel(kernel, states, refs, prm, mem, outs):
         kernel(states[k], refs[k], prm, mem, outs[k])
 
 
-def _limits(vehicle: Vehicle) -> list[float]:
+def _common(vehicle: Vehicle) -> dict[str, float]:
     rp_max, yaw_max = vehicle.max_torques()
-    return [0.0, 4.0 * vehicle.thrust_max, rp_max, yaw_max]
+    return {"mass": vehicle.mass, "gravity": GRAVITY, "ixx": vehicle.ixx, "iyy": vehicle.iyy,
+            "izz": vehicle.izz, "thrust_min": 0.0, "thrust_max": 4.0 * vehicle.thrust_max,
+            "torque_rp_max": rp_max, "torque_yaw_max": yaw_max}
+
+
+def _vector(layout: tuple[str, ...], values: dict[str, float]) -> np.ndarray:
+    missing, extra = set(layout) - set(values), set(values) - set(layout)
+    if missing or extra:
+        raise ValueError(f"parameter layout mismatch: missing {sorted(missing)}, extra {sorted(extra)}")
+    return np.array([float(values[name]) for name in layout], dtype=np.float64)
 
 
 def bs_smc_parameters(gains: GainSet, vehicle: Vehicle, dt: float) -> np.ndarray:
-    """Parameter vector of :func:`bs_smc_step` for a gain set and vehicle."""
+    """Parameter vector of :func:`bs_smc_step` (layout :data:`BS_SMC_PARAMETERS`)."""
     bs, smc = gains.backstepping, gains.sliding_mode
-    prm = [vehicle.mass, GRAVITY, vehicle.ixx, vehicle.iyy, vehicle.izz, dt, bs.thrust_filter_s, bs.thrust_floor]
-    for chain in (bs.x, bs.y):
+    values = _common(vehicle) | {
+        "dt": dt, "thrust_filter_s": bs.thrust_filter_s, "thrust_floor": bs.thrust_floor,
+        "yaw_alpha": bs.yaw_alpha, "yaw_k": bs.yaw_k,
+        "tilt_saturation": math.sin(math.radians(bs.tilt_saturation_deg)),
+        "angle_limit": math.radians(bs.angle_limit_deg), "heading_frame": bs.heading_frame,
+        "rho": smc.rho, "big_r": smc.R, "gamma": smc.p / smc.q, "eps": smc.eps,
+        "boundary_layer": smc.boundary_layer, "cos_floor": smc.cos_floor,
+        "feedforward": smc.form == "feedforward"}
+    for axis, chain in (("x", bs.x), ("y", bs.y)):
         beta1, beta2, beta3 = lyapunov_weights(chain.alpha2, chain.alpha3, bs.lyapunov_weights)
-        prm += [chain.alpha1, chain.k1, beta1, chain.k2, beta2, chain.k3, beta3]
-    prm += [bs.yaw_alpha, bs.yaw_k, math.sin(math.radians(bs.tilt_saturation_deg)),
-            math.radians(bs.angle_limit_deg), float(bs.heading_frame),
-            smc.rho, smc.R, smc.p / smc.q, smc.eps, smc.boundary_layer, smc.cos_floor,
-            float(smc.form == "feedforward")]
-    return np.array(prm + _limits(vehicle), dtype=np.float64)
+        gains_in_order = (chain.alpha1, chain.k1, beta1, chain.k2, beta2, chain.k3, beta3)
+        values |= {f"{axis}_{name}": v for name, v in zip(CHAIN_FIELDS, gains_in_order)}
+    return _vector(BS_SMC_PARAMETERS, values)
 
 
 def pd_parameters(gains: GainSet, vehicle: Vehicle) -> np.ndarray:
-    """Parameter vector of :func:`pd_step`."""
+    """Parameter vector of :func:`pd_step` (layout :data:`PD_PARAMETERS`)."""
     g = gains.pd
-    prm = [vehicle.mass, GRAVITY, vehicle.ixx, vehicle.iyy, vehicle.izz, g.kp_xy, g.kd_xy, g.kp_z,
-           g.kd_z, g.kp_att, g.kd_att, g.kp_yaw, g.kd_yaw, math.radians(g.tilt_limit_deg), 0.2]
-    return np.array(prm + _limits(vehicle), dtype=np.float64)
+    values = _common(vehicle) | {
+        "kp_xy": g.kp_xy, "kd_xy": g.kd_xy, "kp_z": g.kp_z, "kd_z": g.kd_z, "kp_att": g.kp_att,
+        "kd_att": g.kd_att, "kp_yaw": g.kp_yaw, "kd_yaw": g.kd_yaw,
+        "tilt_limit": math.radians(g.tilt_limit_deg), "cos_floor": PD_COS_FLOOR}
+    return _vector(PD_PARAMETERS, values)
 
 
 @dataclass(frozen=True)

@@ -1,12 +1,14 @@
 """Write a simulated flight as a PX4 v1.14+-style ULog (same topics and field names, float32)."""
 from __future__ import annotations
 
+import gzip
 from pathlib import Path
 
 import numpy as np
 
 import flightlab
-from flightlab.io.ulog_writer import Topic, write_ulog
+from flightlab.atomic import write_atomic
+from flightlab.io.ulog_writer import Topic, encode_ulog
 from flightlab.sim.runner import SimResult
 from flightlab.vehicle import motor_pwm, thrust_to_command
 
@@ -87,11 +89,6 @@ def ulog_metadata(sim: SimResult) -> tuple[dict, dict]:
 
 def write_sim_ulog(sim: SimResult, path: str | Path) -> Path:
     """Write ``sim`` to ``path`` (``.ulg``, or ``.ulg.gz`` compressed reproducibly)."""
-    import gzip
-
-    from flightlab.atomic import write_atomic
-    from flightlab.io.ulog_writer import encode_ulog
-
     info, params = ulog_metadata(sim)
     data = encode_ulog(ulog_topics(sim), info, params, BOOT_US)
     path = Path(path)
