@@ -1,12 +1,14 @@
 """``analyse`` of the 20 sample logs and one replay, against a pyulog-only parse of the same files.
 
 Run:  python bench/bench_analyse.py
-Goal: analyse (cold) at most 2x the bare parse. Best of 3 rounds each, in one process.
+Goals: analyse cold (no cache, parallel) at most 2x the bare parse; with the cache warm at most
+0.3x. Best of 3 rounds each, in one process.
 """
 from __future__ import annotations
 
 import gzip
 import io
+import tempfile
 from pathlib import Path
 
 from pyulog import ULog
@@ -32,9 +34,14 @@ def main() -> None:
     replay(flight, "bs-smc")  # warm-up (compiled cache)
     parse = best_of(bare_parse)
     cold = best_of(lambda: analyse(SAMPLES))
+    with tempfile.TemporaryDirectory() as cache:
+        analyse(SAMPLES, cache_dir=Path(cache))  # fills the cache
+        warm = best_of(lambda: analyse(SAMPLES, cache_dir=Path(cache)))
     one = best_of(lambda: replay(flight, "bs-smc"), rounds=5)
-    print(f"pyulog parse of 20 logs {parse:5.2f} s | analyse {cold:5.2f} s, ratio {cold / parse:4.2f} (goal <= 2) "
-          f"| one replay {one * 1e3:5.1f} ms, ratio {one / (parse / 20):4.2f} of one parse")
+    print(f"pyulog parse of 20 logs: {parse:5.2f} s")
+    print(f"analyse cold (no cache): {cold:5.2f} s, ratio {cold / parse:4.2f}  (goal <= 2)")
+    print(f"analyse, cache warm:     {warm:5.2f} s, ratio {warm / parse:4.2f}  (goal <= 0.3)")
+    print(f"one replay:              {one * 1e3:5.1f} ms, ratio {one / (parse / 20):4.2f} of one log's parse")
 
 
 if __name__ == "__main__":

@@ -192,6 +192,8 @@ def analyse(
     fmt: Annotated[OutputFormat, typer.Option("--format", help="Output format.")] = OutputFormat.text,
     fail_if: Annotated[Optional[list[str]], typer.Option(
         "--fail-if", help='Exit 1 if any group breaks a threshold, e.g. "iae_x > 1500".')] = None,
+    cache: Annotated[bool, typer.Option(help="Use the parse cache ($FLIGHTLAB_CACHE or ~/.cache/flightlab).")] = True,
+    jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
 ) -> None:
     """Metrics per run, Table 2 per controller (with the published values) and the statistical tests."""
     from rich.progress import Progress
@@ -201,11 +203,13 @@ def analyse(
     from flightlab.analysis.metrics import Window
     from flightlab.analysis.thresholds import check_thresholds
     from flightlab.io import find_logs
+    from flightlab.io.cache import default_cache_dir
 
     total = len(find_logs(folder)) if folder.is_dir() else 0
     with Progress(transient=True) as progress:
         task = progress.add_task("analysing", total=total)
-        result = run_analyse(folder, manifest, Window.parse(window), lambda _: progress.advance(task))
+        result = run_analyse(folder, manifest, Window.parse(window), lambda _: progress.advance(task),
+                             cache_dir=default_cache_dir() if cache else None, jobs=jobs)
     runs = result.runs
     if fmt is OutputFormat.json:
         typer.echo(json.dumps({"window": result.window.describe(), "runs": runs.to_dict(orient="records"),

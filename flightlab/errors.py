@@ -24,6 +24,9 @@ class FlightlabError(Exception):
         self.problem = problem
         super().__init__(f"{self.source}: {problem}" if self.source else problem)
 
+    def __reduce__(self):
+        return type(self), (self.source, self.problem)
+
 
 class LogFormatError(FlightlabError):
     """The file is not a readable log of the expected format."""

@@ -15,6 +15,12 @@ def real_logs_dir() -> Path:
     return Path(env) if env else REPO.parent / "shared" / "real_logs"
 
 
+@pytest.fixture(autouse=True)
+def private_cache(tmp_path_factory, monkeypatch):
+    """Every test gets a parse cache of its own, never the user's."""
+    monkeypatch.setenv("FLIGHTLAB_CACHE", str(tmp_path_factory.mktemp("cache")))
+
+
 @pytest.fixture(scope="session")
 def real_logs() -> Path:
     folder = real_logs_dir()

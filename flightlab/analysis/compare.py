@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 import csv
+import os
 import tomllib
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -13,7 +15,8 @@ from scipy import stats
 
 from flightlab.analysis.metrics import Window, flight_metrics
 from flightlab.errors import ConfigError, FlightlabError
-from flightlab.io import find_logs, load
+from flightlab.io import find_logs
+from flightlab.io.cache import load_cached
 
 PUBLISHED = {
     "bs-smc": {"iae_x": 1351.63, "iae_y": 1128.32, "iae_z": 493.70, "sigma_x": 0.077, "sigma_y": 0.07, "sigma_z": 0.06},
@@ -75,9 +78,10 @@ def group_of(path: Path, root: Path, controller: str | None, manifest: dict[str,
     return "unlabelled", "none"
 
 
-def analyse_file(path: Path, root: Path, manifest: dict[str, str], window: Window) -> dict:
+def analyse_file(path: Path, root: Path, manifest: dict[str, str], window: Window,
+                 cache_dir: Path | None = None) -> dict:
     """Metrics of one log, or raise FlightlabError saying why it cannot be analysed."""
-    flight = load(path)
+    flight = load_cached(path, cache_dir)
     meta = flight.meta
     if not meta.is_quadrotor:
         raise FlightlabError(path, f"not a quadrotor ({meta.vehicle_type})")
@@ -91,21 +95,56 @@ def analyse_file(path: Path, root: Path, manifest: dict[str, str], window: Windo
             "sha256": meta.sha256, **metrics}
 
 
+def _analyse_one(path: Path, root: Path, manifest: dict[str, str], window: Window,
+                 cache_dir: Path | None) -> tuple[str, object]:
+    """("ok", row) or ("skip", reason): a batch never stops at one file."""
+    try:
+        return "ok", analyse_file(path, root, manifest, window, cache_dir)
+    except FlightlabError as exc:
+        return "skip", exc.problem
+    except Exception as exc:  # a bug in a reader must not lose the other files' results
+        return "skip", f"unexpected error ({type(exc).__name__}: {exc}); please report it"
+
+
 def analyse(folder: str | Path, manifest: str | Path | None = None, window: Window = Window(),
-            progress: Callable[[Path], None] | None = None) -> Analysis:
-    """Analyse every log below ``folder``; bad files are skipped with the reason."""
+            progress: Callable[[Path], None] | None = None, cache_dir: Path | None = None,
+            jobs: int | None = None) -> Analysis:
+    """Analyse every log below ``folder``; bad files are skipped with the reason.
+
+    Parameters
+    ----------
+    folder : str or Path
+    manifest : str or Path, optional
+        CSV or TOML file -> label map (see :func:`read_manifest`).
+    window : Window
+    progress : callable, optional
+        Called with each file's path when it is done.
+    cache_dir : Path, optional
+        Parse cache folder (None: parse every file).
+    jobs : int, optional
+        Worker processes (default: the number of CPUs; 1 runs in this process).
+    """
     root = Path(folder)
     if not root.is_dir():
         raise ConfigError(root, "not a folder")
     labels = read_manifest(manifest) if manifest else {}
-    rows, skipped = [], []
-    for path in find_logs(root):
-        try:
-            rows.append(analyse_file(path, root, labels, window))
-        except FlightlabError as exc:
-            skipped.append((str(path.relative_to(root)), exc.problem))
-        if progress:
-            progress(path)
+    files = find_logs(root)
+    jobs = jobs or os.cpu_count() or 1
+    outcomes: dict[Path, tuple[str, object]] = {}
+    if jobs > 1 and len(files) > 2:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(files))) as pool:
+            futures = {pool.submit(_analyse_one, p, root, labels, window, cache_dir): p for p in files}
+            for future in as_completed(futures):
+                outcomes[futures[future]] = future.result()
+                if progress:
+                    progress(futures[future])
+    else:
+        for path in files:
+            outcomes[path] = _analyse_one(path, root, labels, window, cache_dir)
+            if progress:
+                progress(path)
+    rows = [outcomes[p][1] for p in files if outcomes[p][0] == "ok"]
+    skipped = [(str(p.relative_to(root)), outcomes[p][1]) for p in files if outcomes[p][0] == "skip"]
     runs = pd.DataFrame(rows)
     return Analysis(runs, table2(runs), group_tests(runs), skipped, window)
 
