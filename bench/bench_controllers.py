@@ -29,7 +29,7 @@ def main() -> None:
     for name in ("tuned", "pd"):
         ctrl = Controller(name)
         outs = np.empty((STEPS, N_OUT))
-        compiled = best_of(lambda: run_kernel(ctrl.kernel, states, refs, ctrl.params, ctrl.memory, outs))
+        compiled = best_of(lambda: run_kernel(ctrl.kernel_id, states, refs, ctrl.params, ctrl.memory, outs))
         py_kernel = ctrl.kernel.py_func
 
         def python_loop():

@@ -180,11 +180,25 @@ def pd_step(st, rf, prm, mem, out):
     out[7] = ay
 
 
+KERNELS = {"bs-smc": 0, "pd": 1}
+"""Controller name -> kernel id. Compiled loops take the id, not the kernel: numba cannot
+reliably cache functions that take another compiled function as an argument."""
+
+
 @jit
-def run_kernel(kernel, states, refs, prm, mem, outs):
-    """Run a step kernel over rows of states and references (one row per control period)."""
+def step_kernel(kind, st, rf, prm, mem, out):
+    """One step of the controller with kernel id ``kind`` (see :data:`KERNELS`)."""
+    if kind == 0:
+        bs_smc_step(st, rf, prm, mem, out)
+    else:
+        pd_step(st, rf, prm, mem, out)
+
+
+@jit
+def run_kernel(kind, states, refs, prm, mem, outs):
+    """Run controller ``kind`` over rows of states and references (one row per control period)."""
     for k in range(states.shape[0]):
-        kernel(states[k], refs[k], prm, mem, outs[k])
+        step_kernel(kind, states[k], refs[k], prm, mem, outs[k])
 
 
 def _common(vehicle: Vehicle) -> dict[str, float]:
@@ -259,6 +273,7 @@ class Controller:
         self.vehicle = vehicle or Vehicle()
         self.dt = dt
         self.name = self.gains.controller
+        self.kernel_id = KERNELS[self.name]
         if self.name == "bs-smc":
             self.kernel, self.params = bs_smc_step, bs_smc_parameters(self.gains, self.vehicle, dt)
         else:
@@ -306,7 +321,7 @@ class Controller:
     def run(self, states: np.ndarray, references: np.ndarray) -> np.ndarray:
         """Run over rows (one per control period) from the current state; returns (n, 8)."""
         outs = np.empty((len(states), N_OUT))
-        run_kernel(self.kernel, as_float32_values(states), as_float32_values(references),
+        run_kernel(self.kernel_id, as_float32_values(states), as_float32_values(references),
                    self.params, self.memory, outs)
         return outs
 

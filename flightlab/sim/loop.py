@@ -6,6 +6,7 @@ import math
 import numpy as np
 
 from flightlab.control._jit import jit
+from flightlab.control.controllers import step_kernel
 from flightlab.sim.dynamics import STATE_SIZE, euler_to_quat, quat_to_euler, rk4_step, true_state
 from flightlab.vehicle import allocate
 
@@ -22,7 +23,7 @@ def _f32(v):
 
 
 @jit
-def fly(model, s, kernel, ctrl_params, ctrl_mem, refs, noise, wind, veh, substeps, dt,
+def fly(model, s, kind, ctrl_params, ctrl_mem, refs, noise, wind, veh, substeps, dt,
         out_true, out_truth, out_seen, out_q, out_ref, out_ctrl, out_motor):
     """Fly ``len(refs)`` control periods from state ``s`` (modified in place).
 
@@ -32,8 +33,8 @@ def fly(model, s, kernel, ctrl_params, ctrl_mem, refs, noise, wind, veh, substep
         MODEL_FULL or MODEL_PAPER.
     s : ndarray (17,)
         Initial state.
-    kernel, ctrl_params, ctrl_mem
-        Controller step kernel, its parameters and memory.
+    kind, ctrl_params, ctrl_mem
+        Controller kernel id (:data:`flightlab.control.controllers.KERNELS`), its parameters and memory.
     refs, noise : ndarray (n, 12)
         Reference and estimate error per control period.
     wind : ndarray (n * substeps, 3)
@@ -83,7 +84,7 @@ def fly(model, s, kernel, ctrl_params, ctrl_mem, refs, noise, wind, veh, substep
         for i in range(12):
             est[i] = _f32(est[i])
             rf[i] = _f32(refs[k, i])
-        kernel(est, rf, ctrl_params, ctrl_mem, out_ctrl[k])
+        step_kernel(kind, est, rf, ctrl_params, ctrl_mem, out_ctrl[k])
         allocate(out_ctrl[k, 0], out_ctrl[k, 1], out_ctrl[k, 2], out_ctrl[k, 3], lever, ypn, tmax, cmd)
         for i in range(12):
             out_true[k, i] = paper[i]

@@ -108,7 +108,7 @@ def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str 
     arrays = {"true": (n, 12), "truth": (n, 13), "seen": (n, 12), "q_seen": (n, 4),
               "reference": (n, 12), "control": (n, 8), "motor_thrust": (n, 4)}
     out = {k: np.zeros(shape) for k, shape in arrays.items()}
-    steps, crashed = fly(MODELS[model], state, ctrl.kernel, ctrl.params, ctrl.memory, refs, errors,
+    steps, crashed = fly(MODELS[model], state, ctrl.kernel_id, ctrl.params, ctrl.memory, refs, errors,
                          wind_ned, vehicle.to_array(), substeps, 1.0 / PHYSICS_HZ, *out.values())
     settings = {"controller": ctrl.name, "gains": ctrl.gains.name, "seed": seed, "mission": plan.name,
                 "wind": spec.name, "mean_wind": mean_wind, "noise": sensors.name, "model": model}
