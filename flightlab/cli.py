@@ -49,6 +49,7 @@ def main(debug: Annotated[bool, typer.Option(help="Show tracebacks for errors.")
 def info(
     logs: Annotated[list[Path], typer.Argument(help="ULog (.ulg, .ulg.gz) or MCAP files.")],
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+    mapping: Annotated[Optional[Path], typer.Option(help="MCAP channel mapping (TOML).")] = None,
 ) -> None:
     """Summarise logs: vehicle, firmware, duration, streams, modes, setpoints, warnings."""
     from flightlab.io import load
@@ -57,7 +58,7 @@ def info(
     results, failed = [], False
     for path in logs:
         try:
-            flight = load(path)
+            flight = load(path, mapping)
         except FlightlabError as exc:
             failed = True
             typer.echo(f"flightlab: error: {exc}", err=True)
@@ -85,18 +86,24 @@ def export(
     to: Annotated[TableFormat, typer.Option("--to", help="Output format.")] = TableFormat.csv,
     output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Output file.")] = None,
     rate: Annotated[float, typer.Option(help="Grid rate [Hz].")] = 100.0,
+    mapping: Annotated[Optional[Path], typer.Option(help="MCAP channel mapping (TOML).")] = None,
 ) -> None:
     """Write the aligned table (uniform time grid, paper frame, SI units)."""
     from flightlab.atomic import write_atomic
     from flightlab.io import load
 
-    table = load(log).table(rate)
+    table = load(log, mapping).table(rate)
     target = output or log.with_name(log.name.split(".")[0] + f".{to.value}")
     if to is TableFormat.csv:
         write_atomic(target, lambda p: table.to_csv(p, index=False, float_format="%.9g"))
     else:
         write_atomic(target, lambda p: table.to_parquet(p, index=False))
     typer.echo(f"wrote {target} ({len(table)} rows, {len(table.columns)} columns)")
+
+
+class LogFormat(str, Enum):
+    ulog = "ulog"
+    mcap = "mcap"
 
 
 @app.command()
@@ -112,6 +119,7 @@ def simulate(
     noise: Annotated[str, typer.Option(help="Sensor errors: none or paper.")] = "paper",
     gains: Annotated[Optional[str], typer.Option(help="Gain set name or TOML file.")] = None,
     model: Annotated[str, typer.Option(help="full (6-DOF) or paper (simplified eq. 15).")] = "full",
+    fmt: Annotated[LogFormat, typer.Option("--format", help="ulog (.ulg.gz) or mcap (ROS 2, px4_msgs).")] = "ulog",
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("sample_logs"),
 ) -> None:
     """Simulate the paper's mission and write PX4-style ULogs (defaults: the sample_logs/ conditions)."""
@@ -121,7 +129,8 @@ def simulate(
     from flightlab.sim.batch import plan_runs, simulate_runs
 
     get_mission(mission)
-    specs = plan_runs(controller or ["bs-smc", "pd"], runs, seed, mission, out)
+    suffix = ".mcap" if LogFormat(fmt) is LogFormat.mcap else ".ulg.gz"
+    specs = plan_runs(controller or ["bs-smc", "pd"], runs, seed, mission, out, suffix)
     conditions = dict(mission=mission, wind=wind, mean_wind=mean_wind, noise=noise, gains=gains, model=model)
     crashes = []
     with Progress(transient=True) as progress:

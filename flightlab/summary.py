@@ -42,6 +42,9 @@ def summary_text(flight: Flight) -> str:
     rows.append(("pwm outputs", m.output_choice or "none"))
     lines = [Path(m.source).name]
     lines += [f"  {k:<12} {v}" for k, v in rows]
+    if m.info.get("mcap_channels"):
+        lines.append("  channels")
+        lines += [f"    - {c}" for c in m.info["mcap_channels"]]
     if m.warnings:
         lines.append("  warnings")
         lines += [f"    - {w}" for w in m.warnings]

@@ -10,7 +10,7 @@ LOG_SUFFIXES = (".ulg", ".ulg.gz", ".mcap")
 """File endings that batch commands pick up in a folder."""
 
 
-def load(path: str | Path) -> Flight:
+def load(path: str | Path, mapping: str | Path | None = None) -> Flight:
     """Read a ULog or MCAP file into a Flight.
 
     Parameters
@@ -18,6 +18,8 @@ def load(path: str | Path) -> Flight:
     path : str or Path
         The log file. ``.mcap`` files go to the MCAP reader, everything else to the
         ULog reader (which rejects non-ULog content with a clear error).
+    mapping : str or Path, optional
+        For MCAP: a TOML file saying which channels hold the flight (docs/mcap-mapping.md).
 
     Raises
     ------
@@ -32,7 +34,7 @@ def load(path: str | Path) -> Flight:
     if path.suffix == ".mcap":
         from flightlab.io.mcap import read_mcap
 
-        return read_mcap(path)
+        return read_mcap(path, mapping)
     from flightlab.io.ulog import read_ulog
 
     return read_ulog(path)

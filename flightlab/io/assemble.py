@@ -58,16 +58,15 @@ def assemble(
     Raises
     ------
     MissingDataError
-        If the log has no position or attitude data.
+        If the log has no position data.
     """
     raw = {name: _pick_stream(topics, maps) for name, maps in STREAM_MAPS.items()}
     if raw["position"] is None:
         found = ", ".join(sorted(topics)) or "none"
         raise MissingDataError(source, f"no position data (vehicle_local_position); topics found: {found}")
-    if raw["attitude"] is None:
-        raise MissingDataError(source, "no attitude data (vehicle_attitude)")
-    t0_us = int(min(raw["position"]["timestamp"][0], raw["attitude"]["timestamp"][0]))
-    t_end_us = int(max(raw["position"]["timestamp"][-1], raw["attitude"]["timestamp"][-1]))
+    states = [raw[name]["timestamp"] for name in ("position", "attitude") if raw[name] is not None]
+    t0_us = int(min(s[0] for s in states))
+    t_end_us = int(max(s[-1] for s in states))
 
     streams: dict[str, pd.DataFrame] = {}
     for name, table in raw.items():
@@ -108,6 +107,8 @@ def assemble(
     meta.warnings.extend(_validity_warnings(streams["position"]))
     if dropouts:
         meta.warnings.append(f"{len(dropouts)} logging dropouts, {meta.dropout_ms:.0f} ms lost in total")
+    if "attitude" not in streams:
+        meta.warnings.append("no attitude data: roll, pitch and yaw are NaN")
     if "reference" not in streams:
         meta.warnings.append("no position setpoints: tracking errors cannot be computed")
     elif not meta.reference_segments:

@@ -136,8 +136,12 @@ _VERSION_SUFFIX = re.compile(r"_v\d+$")
 
 
 def canonical_topic(name: str) -> str:
-    """PX4 topic name without a ROS 2 ``/fmu/out/`` prefix or ``_vN`` version suffix."""
-    return _VERSION_SUFFIX.sub("", _ROS_PREFIX.sub("", name))
+    """PX4 topic name of a ROS 2 topic: ``/fmu/out/vehicle_status_v1`` -> ``vehicle_status``.
+
+    The ``/fmu/out/`` (or ``/fmu/in/``) prefix and a ``_vN`` version suffix go; other
+    namespaces join with underscores (``/flightlab/true_state`` -> ``flightlab_true_state``).
+    """
+    return _VERSION_SUFFIX.sub("", _ROS_PREFIX.sub("", name)).replace("/", "_")
 
 
 NAV_STATES = {

@@ -5,7 +5,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from flightlab.sim.log import write_sim_ulog
+from flightlab.sim.log import write_sim_log
 from flightlab.sim.runner import simulate
 
 SAMPLE_CONDITIONS = dict(mission="paper-smooth", wind="light", noise="paper", mean_wind=0.0,
@@ -41,7 +41,7 @@ def simulate_runs(specs: list[RunSpec], on_done: Callable[[RunSpec, float | None
     """Simulate and write each run; ``on_done(spec, crashed_at)`` after each."""
     for spec in specs:
         result = simulate(controller=spec.controller, seed=spec.seed, **conditions)
-        write_sim_ulog(result, spec.path)
+        write_sim_log(result, spec.path)
         if on_done:
             on_done(spec, result.crashed_at)
         yield spec

@@ -87,6 +87,19 @@ def ulog_metadata(sim: SimResult) -> tuple[dict, dict]:
     return info, params
 
 
+def write_sim_mcap(sim: SimResult, path: str | Path) -> Path:
+    """Write ``sim`` to ``path`` as a ROS 2 MCAP (px4_msgs, CDR, zstd chunks)."""
+    from flightlab.io.mcap_writer import write_mcap
+
+    info, params = ulog_metadata(sim)
+    return write_mcap(path, ulog_topics(sim), info, params)
+
+
+def write_sim_log(sim: SimResult, path: str | Path) -> Path:
+    """Write ``sim`` as MCAP for ``.mcap`` paths, else as ULog (``.ulg`` or ``.ulg.gz``)."""
+    return write_sim_mcap(sim, path) if Path(path).suffix == ".mcap" else write_sim_ulog(sim, path)
+
+
 def write_sim_ulog(sim: SimResult, path: str | Path) -> Path:
     """Write ``sim`` to ``path`` (``.ulg``, or ``.ulg.gz`` compressed reproducibly)."""
     info, params = ulog_metadata(sim)
