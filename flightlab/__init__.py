@@ -2,10 +2,18 @@
 
 The public API::
 
-    flight = flightlab.load("run.ulg")      # ULog or MCAP -> Flight (paper frame, SI)
-    flight.table()                         # aligned 100 Hz table
+    flight = flightlab.load("run.ulg")          # ULog or MCAP -> Flight (paper frame, SI)
+    flight.table()                              # aligned 100 Hz table
+    sim = flightlab.simulate("bs-smc", seed=1)  # the bundled simulator
+    flightlab.replay(flight, "pd")              # re-run a controller on the logged states
+    flightlab.analyse("sample_logs")            # per-run metrics, Table 2, tests
+    flightlab.report("sample_logs")             # the HTML comparison report
+
+The heavier entry points are imported on first use, so ``import flightlab`` stays light.
 """
 from __future__ import annotations
+
+from importlib import import_module
 
 from flightlab.errors import ConfigError, FlightlabError, LogFormatError, MissingDataError
 from flightlab.flight import Flight, FlightMeta
@@ -13,5 +21,19 @@ from flightlab.io import load
 
 __version__ = "0.1.0"
 
+_LAZY = {
+    "simulate": ("flightlab.sim.runner", "simulate"),
+    "replay": ("flightlab.analysis.replay", "replay"),
+    "analyse": ("flightlab.analysis.compare", "analyse"),
+    "report": ("flightlab.report.build", "build_report"),
+}
+
 __all__ = ["ConfigError", "Flight", "FlightMeta", "FlightlabError", "LogFormatError",
-           "MissingDataError", "__version__", "load"]
+           "MissingDataError", "__version__", "analyse", "load", "replay", "report", "simulate"]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        module, attr = _LAZY[name]
+        return getattr(import_module(module), attr)
+    raise AttributeError(f"module 'flightlab' has no attribute {name!r}")

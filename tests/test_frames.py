@@ -43,3 +43,4 @@ def test_climb_reads_as_z_up(real_logs):
     assert top > before + 2.0
     climbing = pos[(pos.t > 19.5) & (pos.t < 21.5)]
     assert (climbing["vz"] > 0.3).all()
+

@@ -181,7 +181,7 @@ def read_mcap(path: str | Path, mapping: str | Path | None = None) -> Flight:
     warnings = list(content.warnings)
     topics = px4_topics(content, warnings)
     info: dict[str, object] = {f"flightlab_{k}": _number(v) for k, v in content.metadata.get("flightlab", {}).items()}
-    info.update({k: v for k, v in content.metadata.get("info", {}).items()})
+    info.update(content.metadata.get("info", {}))
     parameters = {k: _number(v) for k, v in content.metadata.get("parameters", {}).items()}
     if mapping is not None:
         from flightlab.io.mcap_mapping import apply_mapping

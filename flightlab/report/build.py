@@ -183,8 +183,7 @@ def build_report(folder: str | Path = "sample_logs", output: str | Path | None =
     root = Path(folder)
     output = Path(output) if output else Path("reports") / f"{root.resolve().name}-report.html"
     step = progress or (lambda *_: None)
-    analysis = analyse(root, manifest, window, cache_dir=cache_dir, jobs=jobs,
-                       progress=lambda _: None)
+    analysis = analyse(root, manifest, window, cache_dir=cache_dir, jobs=jobs)
     step("analysed", 1, 3)
     groups, flights, settings = collect_groups(analysis, root, cache_dir) if not analysis.runs.empty else ([], {}, {})
     replays = replay_groups(groups, flights)
