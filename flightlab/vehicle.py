@@ -83,10 +83,6 @@ class Vehicle:
         """Full differential authority: (roll/pitch [N m], yaw [N m])."""
         return 2.0 * self.lever * self.thrust_max, 2.0 * self.yaw_per_newton * self.thrust_max
 
-    def to_array(self) -> np.ndarray:
-        """The parameters as a float64 vector in field order (for compiled code)."""
-        return np.array([getattr(self, f.name) for f in fields(self)], dtype=np.float64)
-
 
 VEHICLE_FIELDS = tuple(f.name for f in fields(Vehicle))
 

@@ -96,4 +96,4 @@ def test_analyse_skips_bad_files_and_groups_by_manifest(tmp_path):
 def test_analyse_fail_if_exit_code():
     result = CliRunner().invoke(app, ["analyse", str(SAMPLES), "--fail-if", "iae_z > 500", "--format", "csv"])
     assert result.exit_code == 1
-    assert "pd: iae_z = 594.2 > 500" in result.output
+    assert "pd: iae_z = 604.5 > 500" in result.output

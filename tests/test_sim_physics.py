@@ -4,18 +4,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flightlab.sim.dynamics import MODEL_FULL, MODEL_PAPER, derivative_full, initial_state, rk4_step
+from flightlab.sim.dynamics import (MODEL_FULL, MODEL_PAPER, derivative_full, initial_state,
+                                    physics_parameters, rk4_step)
 from flightlab.sim.wind import dryden_low_altitude, turbulence, wind_preset
 from flightlab.vehicle import GRAVITY, Vehicle
 
 VEH = Vehicle(drag=0.0, motor_tau=0.0)
-ARR = VEH.to_array()
+ARR = physics_parameters(VEH)
 
 
 def _fly(model, state, cmd, seconds, dt=1e-3, wind=np.zeros(3), veh=ARR):
-    work = np.zeros((5, 17))
+    scratch = [np.zeros(17) for _ in range(5)]
     for _ in range(int(round(seconds / dt))):
-        rk4_step(model, state, np.asarray(cmd, dtype=float), wind, veh, dt, work)
+        rk4_step(model, state, np.asarray(cmd, dtype=float), wind, veh, dt, *scratch)
     return state
 
 
@@ -48,7 +49,7 @@ def test_energy_balance_without_drag():
     rng = np.random.default_rng(0)
     s = initial_state(MODEL_FULL, VEH.hover_thrust)
     s[10:13] = [0.3, -0.2, 0.5]
-    work_done, dt, scratch, ds = 0.0, 1e-4, np.zeros((5, 17)), np.zeros(17)
+    work_done, dt, scratch, ds = 0.0, 1e-4, [np.zeros(17) for _ in range(5)], np.zeros(17)
     inertia = np.array([VEH.ixx, VEH.iyy, VEH.izz])
 
     def energy(x):
@@ -60,7 +61,7 @@ def test_energy_balance_without_drag():
             cmd = VEH.hover_thrust + rng.uniform(-0.3, 0.3, 4)
         derivative_full(s, cmd, np.zeros(3), ARR, ds)
         p0 = VEH.mass * (ds[3:6] - [0, 0, GRAVITY]) @ s[3:6] + (inertia * ds[10:13]) @ s[10:13]
-        rk4_step(MODEL_FULL, s, cmd, np.zeros(3), ARR, dt, scratch)
+        rk4_step(MODEL_FULL, s, cmd, np.zeros(3), ARR, dt, *scratch)
         derivative_full(s, cmd, np.zeros(3), ARR, ds)
         p1 = VEH.mass * (ds[3:6] - [0, 0, GRAVITY]) @ s[3:6] + (inertia * ds[10:13]) @ s[10:13]
         work_done += 0.5 * dt * (p0 + p1)  # power of thrust and torques (gyroscopic terms do no work)
@@ -75,7 +76,7 @@ def test_quaternion_stays_normalised():
 
 
 def test_drag_opposes_air_relative_velocity():
-    veh = Vehicle(drag=0.1, motor_tau=0.0).to_array()
+    veh = physics_parameters(Vehicle(drag=0.1, motor_tau=0.0))
     ds = np.zeros(17)
     s = initial_state(MODEL_FULL, VEH.hover_thrust)
     derivative_full(s, np.full(4, VEH.hover_thrust), np.array([3.0, 0.0, 0.0]), veh, ds)

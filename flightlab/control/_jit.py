@@ -17,9 +17,17 @@ if JIT_ENABLED:
     def jit(fn):
         """Compile ``fn`` in nopython mode with on-disk caching."""
         return numba.njit(cache=True, fastmath=False, error_model="numpy")(fn)
+
+    def jit_inline(fn):
+        """Like :func:`jit`, and inlined into its callers: for small functions called in hot
+        loops, where a real call (reference counting of every array argument) costs more
+        than the arithmetic."""
+        return numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")(fn)
 else:
 
     def jit(fn):
         """No-op: plain Python (FLIGHTLAB_NO_JIT is set)."""
         fn.py_func = fn
         return fn
+
+    jit_inline = jit

@@ -10,8 +10,8 @@ Two models share one 17-element state layout:
   ``s[0:3]`` x, y, z (up) [m], ``s[3:6]`` velocities, ``s[6:9]`` roll, pitch, yaw [rad],
   ``s[9:12]`` their rates, ``s[12]`` unused, ``s[13:17]`` motor thrusts.
 
-Vehicle parameters come as :meth:`flightlab.vehicle.Vehicle.to_array`: mass, ixx, iyy, izz,
-arm, lever, k_thrust, k_drag, thrust_max, motor_tau, drag, thr_mdl_fac, pwm_min, pwm_max.
+The compiled functions take vehicle parameters as :func:`physics_parameters`: a vector with
+the reciprocals precomputed, since divisions dominate the cost of a derivative evaluation.
 """
 from __future__ import annotations
 
@@ -19,35 +19,49 @@ import math
 
 import numpy as np
 
-from flightlab.control._jit import jit
-from flightlab.vehicle import GRAVITY
+from flightlab.control._jit import jit, jit_inline
+from flightlab.vehicle import GRAVITY, Vehicle
 
 MODEL_FULL = 0
 MODEL_PAPER = 1
 MODELS = {"full": MODEL_FULL, "paper": MODEL_PAPER}
 STATE_SIZE = 17
 
+PHYSICS_PARAMETERS = ("inv_mass", "drag", "ixx", "iyy", "izz", "inv_ixx", "inv_iyy", "inv_izz",
+                      "lever", "yaw_per_newton", "inv_motor_tau", "thrust_max")
+"""Layout of the physics parameter vector (``inv_motor_tau`` = 0: motors follow commands at once)."""
+_V = {name: i for i, name in enumerate(PHYSICS_PARAMETERS)}
+V_INV_M, V_DRAG, V_IXX, V_IYY, V_IZZ, V_INV_IXX, V_INV_IYY, V_INV_IZZ = (
+    _V[k] for k in PHYSICS_PARAMETERS[:8])
+V_LEVER, V_YPN, V_INV_TAU, V_TMAX = (_V[k] for k in PHYSICS_PARAMETERS[8:])
 
-@jit
-def motor_wrench(thrusts, veh):
-    """Collective thrust [N] and body torques (roll, pitch, yaw) [N m] of four motor thrusts."""
-    lever, c = veh[5], veh[7] / veh[6]
-    t1, t2, t3, t4 = thrusts[0], thrusts[1], thrusts[2], thrusts[3]
+
+def physics_parameters(vehicle: Vehicle) -> np.ndarray:
+    """The vehicle as the compiled dynamics take it (layout :data:`PHYSICS_PARAMETERS`)."""
+    values = {"inv_mass": 1.0 / vehicle.mass, "drag": vehicle.drag, "ixx": vehicle.ixx,
+              "iyy": vehicle.iyy, "izz": vehicle.izz, "inv_ixx": 1.0 / vehicle.ixx,
+              "inv_iyy": 1.0 / vehicle.iyy, "inv_izz": 1.0 / vehicle.izz, "lever": vehicle.lever,
+              "yaw_per_newton": vehicle.yaw_per_newton,
+              "inv_motor_tau": 1.0 / vehicle.motor_tau if vehicle.motor_tau > 0 else 0.0,
+              "thrust_max": vehicle.thrust_max}
+    return np.array([values[name] for name in PHYSICS_PARAMETERS], dtype=np.float64)
+
+
+@jit_inline
+def motor_wrench(s, veh):
+    """Collective thrust [N] and body torques (roll, pitch, yaw) [N m] of the motors in state ``s``."""
+    lever, c = veh[V_LEVER], veh[V_YPN]
+    t1, t2, t3, t4 = s[13], s[14], s[15], s[16]
     return (t1 + t2 + t3 + t4, lever * (-t1 + t2 + t3 - t4), lever * (t1 - t2 + t3 - t4),
             c * (t1 + t2 - t3 - t4))
 
 
-@jit
+@jit_inline
 def derivative_full(s, cmd, wind, veh, ds):
     """Time derivative of the full model's state (see module docstring)."""
-    inv_m, tau_m, drag = 1.0 / veh[0], veh[9], veh[10]
-    ixx, iyy, izz = veh[1], veh[2], veh[3]
-    t1, t2, t3, t4 = s[13], s[14], s[15], s[16]
-    lever, c = veh[5], veh[7] / veh[6]
-    thrust = t1 + t2 + t3 + t4
-    tx = lever * (-t1 + t2 + t3 - t4)
-    ty = lever * (t1 - t2 + t3 - t4)
-    tz = c * (t1 + t2 - t3 - t4)
+    inv_m, drag = veh[V_INV_M], veh[V_DRAG]
+    ixx, iyy, izz = veh[V_IXX], veh[V_IYY], veh[V_IZZ]
+    thrust, tx, ty, tz = motor_wrench(s, veh)
     w, x, y, z = s[6], s[7], s[8], s[9]
     # third column of the body-to-NED rotation matrix: the body z axis in NED
     bz0 = 2.0 * (x * z + w * y)
@@ -64,38 +78,43 @@ def derivative_full(s, cmd, wind, veh, ds):
     ds[7] = 0.5 * (w * p + y * r - z * q)
     ds[8] = 0.5 * (w * q + z * p - x * r)
     ds[9] = 0.5 * (w * r + x * q - y * p)
-    ds[10] = (tx - (izz - iyy) * q * r) / ixx
-    ds[11] = (ty - (ixx - izz) * p * r) / iyy
-    ds[12] = (tz - (iyy - ixx) * p * q) / izz
-    inv_tau = 1.0 / tau_m if tau_m > 0.0 else 0.0
+    ds[10] = (tx - (izz - iyy) * q * r) * veh[V_INV_IXX]
+    ds[11] = (ty - (ixx - izz) * p * r) * veh[V_INV_IYY]
+    ds[12] = (tz - (iyy - ixx) * p * q) * veh[V_INV_IZZ]
+    _motor_lag(s, cmd, veh, ds)
+
+
+@jit_inline
+def derivative_paper(s, cmd, wind, veh, ds):
+    """Time derivative of the paper's simplified model (eqs. 15 and 17), with wind drag."""
+    inv_m, drag = veh[V_INV_M], veh[V_DRAG]
+    ixx, iyy, izz = veh[V_IXX], veh[V_IYY], veh[V_IZZ]
+    u, tau_phi, tau_theta, tau_psi = motor_wrench(s, veh)
+    phi, theta = s[6], s[7]
+    dphi, dtheta, dpsi = s[9], s[10], s[11]
+    ax, ay, az = s[3] - wind[0], s[4] - wind[1], s[5] + wind[2]
+    dv = drag * math.sqrt(ax * ax + ay * ay + az * az)
+    for i in range(3):
+        ds[i] = s[3 + i]
+    ds[3] = (-u * math.sin(theta) - dv * ax) * inv_m
+    ds[4] = (u * math.cos(theta) * math.sin(phi) - dv * ay) * inv_m
+    ds[5] = (u * math.cos(theta) * math.cos(phi) - dv * az) * inv_m - GRAVITY
+    ds[6], ds[7], ds[8] = dphi, dtheta, dpsi
+    ds[9] = (dtheta * dpsi * (iyy - izz) + tau_phi) * veh[V_INV_IXX]
+    ds[10] = (dphi * dpsi * (ixx - izz) + tau_theta) * veh[V_INV_IYY]
+    ds[11] = (dphi * dtheta * (iyy - ixx) + tau_psi) * veh[V_INV_IZZ]
+    ds[12] = 0.0
+    _motor_lag(s, cmd, veh, ds)
+
+
+@jit_inline
+def _motor_lag(s, cmd, veh, ds):
+    inv_tau = veh[V_INV_TAU]
     for i in range(4):
         ds[13 + i] = (cmd[i] - s[13 + i]) * inv_tau
 
 
-@jit
-def derivative_paper(s, cmd, wind, veh, ds):
-    """Time derivative of the paper's simplified model (eqs. 15 and 17), with wind drag."""
-    m, ixx, iyy, izz, tau_m, drag = veh[0], veh[1], veh[2], veh[3], veh[9], veh[10]
-    u, tau_phi, tau_theta, tau_psi = motor_wrench(s[13:17], veh)
-    phi, theta = s[6], s[7]
-    dphi, dtheta, dpsi = s[9], s[10], s[11]
-    ax, ay, az = s[3] - wind[0], s[4] - wind[1], s[5] + wind[2]
-    speed = math.sqrt(ax * ax + ay * ay + az * az)
-    for i in range(3):
-        ds[i] = s[3 + i]
-    ds[3] = -u / m * math.sin(theta) - drag * speed * ax / m
-    ds[4] = u / m * math.cos(theta) * math.sin(phi) - drag * speed * ay / m
-    ds[5] = u / m * math.cos(theta) * math.cos(phi) - GRAVITY - drag * speed * az / m
-    ds[6], ds[7], ds[8] = dphi, dtheta, dpsi
-    ds[9] = dtheta * dpsi * (iyy - izz) / ixx + tau_phi / ixx
-    ds[10] = dphi * dpsi * (ixx - izz) / iyy + tau_theta / iyy
-    ds[11] = dphi * dtheta * (iyy - ixx) / izz + tau_psi / izz
-    ds[12] = 0.0
-    for i in range(4):
-        ds[13 + i] = (cmd[i] - s[13 + i]) / tau_m if tau_m > 0.0 else 0.0
-
-
-@jit
+@jit_inline
 def _derivative(model, s, cmd, wind, veh, ds):
     if model == MODEL_FULL:
         derivative_full(s, cmd, wind, veh, ds)
@@ -104,9 +123,12 @@ def _derivative(model, s, cmd, wind, veh, ds):
 
 
 @jit
-def rk4_step(model, s, cmd, wind, veh, dt, work):
-    """Advance ``s`` in place by one RK4 step of ``dt`` [s]; ``work`` is (5, 17) scratch."""
-    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
+def rk4_step(model, s, cmd, wind, veh, dt, k1, k2, k3, k4, tmp):
+    """Advance ``s`` in place by one RK4 step of ``dt`` [s].
+
+    ``k1`` ... ``k4`` and ``tmp`` are scratch arrays of the state's size, passed in so that no
+    array is created per step (that costs more than the arithmetic).
+    """
     _derivative(model, s, cmd, wind, veh, k1)
     for i in range(STATE_SIZE):
         tmp[i] = s[i] + 0.5 * dt * k1[i]
@@ -123,7 +145,7 @@ def rk4_step(model, s, cmd, wind, veh, dt, work):
         norm = math.sqrt(s[6] * s[6] + s[7] * s[7] + s[8] * s[8] + s[9] * s[9])
         for i in range(6, 10):
             s[i] /= norm
-    if veh[9] <= 0.0:
+    if veh[V_INV_TAU] == 0.0:
         for i in range(4):
             s[13 + i] = cmd[i]
 

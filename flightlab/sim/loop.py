@@ -7,7 +7,8 @@ import numpy as np
 
 from flightlab.control._jit import jit
 from flightlab.control.controllers import step_kernel
-from flightlab.sim.dynamics import STATE_SIZE, euler_to_quat, quat_to_euler, rk4_step, true_state
+from flightlab.sim.dynamics import (STATE_SIZE, V_LEVER, V_TMAX, V_YPN, euler_to_quat, quat_to_euler,
+                                    rk4_step, true_state)
 from flightlab.vehicle import allocate
 
 CRASH_ALTITUDE = -2.0
@@ -37,10 +38,11 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, noise, wind, veh, substeps,
         Controller kernel id (:data:`flightlab.control.controllers.KERNELS`), its parameters and memory.
     refs, noise : ndarray (n, 12)
         Reference and estimate error per control period.
-    wind : ndarray (n * substeps, 3)
-        Wind (NED) per physics step [m/s].
+    wind : ndarray (n, 3)
+        Wind (NED) per control period [m/s], held over its physics steps (turbulence and gusts
+        vary far slower than 100 Hz).
     veh : ndarray
-        Vehicle parameters.
+        Vehicle parameters (:func:`flightlab.sim.dynamics.physics_parameters`).
     substeps : int
         Physics steps per control period.
     dt : float
@@ -56,14 +58,15 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, noise, wind, veh, substeps,
         Control periods flown (fewer than n if it crashed).
     crashed : bool
     """
-    work = np.zeros((5, STATE_SIZE))
+    k1, k2, k3, k4, stage = (np.zeros(STATE_SIZE), np.zeros(STATE_SIZE), np.zeros(STATE_SIZE),
+                             np.zeros(STATE_SIZE), np.zeros(STATE_SIZE))
     paper = np.zeros(12)
     truth = np.zeros(13)
     est = np.zeros(12)
     qe = np.zeros(4)
     rf = np.zeros(12)
     cmd = np.zeros(4)
-    lever, ypn, tmax = veh[5], veh[7] / veh[6], veh[8]
+    lever, ypn, tmax = veh[V_LEVER], veh[V_YPN], veh[V_TMAX]
     n = refs.shape[0]
     for k in range(n):
         true_state(model, s, paper, truth)
@@ -95,6 +98,7 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, noise, wind, veh, substeps,
         for i in range(4):
             out_q[k, i] = qe[i]
             out_motor[k, i] = cmd[i]
+        gust = wind[k]
         for j in range(substeps):
-            rk4_step(model, s, cmd, wind[k * substeps + j], veh, dt, work)
+            rk4_step(model, s, cmd, gust, veh, dt, k1, k2, k3, k4, stage)
     return n, False

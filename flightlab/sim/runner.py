@@ -9,7 +9,7 @@ import numpy as np
 from flightlab.control.controllers import Controller
 from flightlab.errors import ConfigError
 from flightlab.mission import Mission, get_mission
-from flightlab.sim.dynamics import MODELS, initial_state
+from flightlab.sim.dynamics import MODELS, initial_state, physics_parameters
 from flightlab.sim.loop import fly
 from flightlab.sim.sensors import NoiseSpec, estimate_errors, noise_preset
 from flightlab.sim.wind import WindSpec, wind_field, wind_preset
@@ -101,7 +101,7 @@ def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str 
     substeps = PHYSICS_HZ // CONTROL_HZ
     t = np.arange(n) / CONTROL_HZ
     wind_rng, noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
-    wind_ned = wind_field(spec, np.arange(n * substeps) / PHYSICS_HZ, wind_rng)
+    wind_ned = wind_field(spec, t, wind_rng)
     errors = estimate_errors(sensors, n, 1.0 / CONTROL_HZ, noise_rng)
     refs = plan.reference(t)
     state = initial_state(MODELS[model], vehicle.hover_thrust, tuple(refs[0, :3]))
@@ -109,7 +109,7 @@ def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str 
               "reference": (n, 12), "control": (n, 8), "motor_thrust": (n, 4)}
     out = {k: np.zeros(shape) for k, shape in arrays.items()}
     steps, crashed = fly(MODELS[model], state, ctrl.kernel_id, ctrl.params, ctrl.memory, refs, errors,
-                         wind_ned, vehicle.to_array(), substeps, 1.0 / PHYSICS_HZ, *out.values())
+                         wind_ned, physics_parameters(vehicle), substeps, 1.0 / PHYSICS_HZ, *out.values())
     settings = {"controller": ctrl.name, "gains": ctrl.gains.name, "seed": seed, "mission": plan.name,
                 "wind": spec.name, "mean_wind": mean_wind, "noise": sensors.name, "model": model}
     return SimResult(settings=settings, vehicle=vehicle, t=t[:steps],
