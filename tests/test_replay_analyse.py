@@ -24,9 +24,12 @@ def test_replay_reproduces_logged_pwm(log):
     flight = flightlab.load(SAMPLES / log)
     result = replay(flight, flight.meta.controller)
     comparison = result.comparison
-    # every sample within 0.1 % of full scale (1 us); the only difference is float32 logging
+    # every sample within 0.1 % of full scale (1 us, 0.1 % of a channel): the only difference
+    # is float32 logging
+    assert list(comparison.index) == ["motor_1", "motor_2", "motor_3", "motor_4", "altitude", "pitch", "yaw", "roll"]
     assert comparison["within_0p1pct"].min() == 1.0
-    assert comparison["max_us"].max() < 1e-3
+    motors = comparison[comparison.unit == "us"]
+    assert motors["max_error"].max() < 1e-3 and comparison["max_error"].max() < 1e-4 * 100
     assert "reconstruction vs logged PWM" in result.note
 
 

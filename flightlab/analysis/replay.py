@@ -6,6 +6,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from flightlab.analysis.metrics import CHANNELS
 from flightlab.control.controllers import Controller
 from flightlab.errors import MissingDataError
 from flightlab.flight import Flight
@@ -26,7 +27,9 @@ class ReplayResult:
         t, thrust [N], tau_roll/pitch/yaw [N m], motor_thrust_1..4 [N], pwm_1..4 [us]
         (reconstructed), pwm_logged_1..4, pct_altitude/pitch/yaw/roll [%].
     comparison : DataFrame or None
-        Per motor: rmse_us, max_us, correlation, within_1pct, within_0p1pct (shares of samples).
+        One row per motor (PWM [us]) and per Fig. 7 channel (altitude, pitch, yaw, roll [%]):
+        unit, samples, rmse, max_error, correlation, and the shares of samples within 1 % and
+        0.1 % of full scale (1000 us of PWM, 100 % of a channel).
     note : str
         What the replay means for this log.
     """
@@ -40,8 +43,9 @@ class ReplayResult:
         out = {"note": self.note, "samples": int(self.table["thrust"].notna().sum())}
         if self.comparison is not None:
             out["comparison"] = self.comparison.to_dict(orient="index")
-            out["within_0p1pct_all"] = float(self.comparison["within_0p1pct"].min())
-            out["within_1pct_all"] = float(self.comparison["within_1pct"].min())
+            motors = self.comparison[self.comparison["unit"] == "us"]
+            out["within_0p1pct_all"] = float(motors["within_0p1pct"].min())
+            out["within_1pct_all"] = float(motors["within_1pct"].min())
         return out
 
 
@@ -103,12 +107,16 @@ def replay(flight: Flight, controller: str, gains: str | None = None, vehicle: V
         result[f"pwm_{i + 1}"] = pwm[:, i]
     for name, values in channel_percent(outs[:, 0], outs[:, 1], outs[:, 2], outs[:, 3], vehicle).items():
         result[f"pct_{name}"] = values
-    comparison = None
-    logged = [f"pwm_{i}" for i in range(1, 5) if f"pwm_{i}" in table]
-    if len(logged) == 4:
+    pairs = []
+    if all(f"pwm_{i}" in table for i in range(1, 5)):
         for i in range(1, 5):
             result[f"pwm_logged_{i}"] = table[f"pwm_{i}"].to_numpy()
-        comparison = compare_pwm(result)
+            pairs.append((f"motor_{i}", f"pwm_{i}", f"pwm_logged_{i}", "us", PWM_FULL_SCALE))
+    for channel, col in CHANNELS.items():
+        if col in table:
+            result[f"pct_{channel}_logged"] = 100.0 * table[col].to_numpy()
+            pairs.append((channel, f"pct_{channel}", f"pct_{channel}_logged", "%", 100.0))
+    comparison = compare(result, pairs) if pairs else None
     if logged_ctrl == controller:
         note = f"log flown by {controller} ({flight.meta.info.get('flightlab_gains')}): reconstruction vs logged PWM"
     elif logged_ctrl:
@@ -119,20 +127,34 @@ def replay(flight: Flight, controller: str, gains: str | None = None, vehicle: V
     return ReplayResult(result, comparison, note)
 
 
-def compare_pwm(result: pd.DataFrame) -> pd.DataFrame:
-    """Per motor: RMSE and max error [us], correlation, share within 1 % and 0.1 % of full scale."""
+def compare(result: pd.DataFrame, pairs) -> pd.DataFrame:
+    """Replayed against logged signals.
+
+    Parameters
+    ----------
+    result : DataFrame
+        The replay table with both columns of each pair.
+    pairs : list of (name, replayed column, logged column, unit, full scale)
+
+    Returns
+    -------
+    DataFrame
+        Per pair: unit, samples, rmse, max_error, correlation, within_1pct, within_0p1pct.
+    """
     rows = {}
-    for i in range(1, 5):
-        a, b = result[f"pwm_{i}"].to_numpy(), result[f"pwm_logged_{i}"].to_numpy()
+    for name, replayed, logged, unit, full_scale in pairs:
+        a, b = result[replayed].to_numpy(), result[logged].to_numpy()
         ok = np.isfinite(a) & np.isfinite(b)
         d = a[ok] - b[ok]
-        corr = float(np.corrcoef(a[ok], b[ok])[0, 1]) if ok.sum() > 2 and np.std(b[ok]) > 0 else np.nan
-        rows[f"motor_{i}"] = {
-            "samples": int(ok.sum()),
-            "rmse_us": float(np.sqrt(np.mean(d**2))) if ok.any() else np.nan,
-            "max_us": float(np.max(np.abs(d))) if ok.any() else np.nan,
+        any_ok = bool(ok.any())
+        corr = float(np.corrcoef(a[ok], b[ok])[0, 1]) if ok.sum() > 2 and np.std(b[ok]) > 0 and np.std(a[ok]) > 0 \
+            else np.nan
+        rows[name] = {
+            "unit": unit, "samples": int(ok.sum()),
+            "rmse": float(np.sqrt(np.mean(d**2))) if any_ok else np.nan,
+            "max_error": float(np.max(np.abs(d))) if any_ok else np.nan,
             "correlation": corr,
-            "within_1pct": float(np.mean(np.abs(d) <= 0.01 * PWM_FULL_SCALE)) if ok.any() else np.nan,
-            "within_0p1pct": float(np.mean(np.abs(d) <= 0.001 * PWM_FULL_SCALE)) if ok.any() else np.nan,
+            "within_1pct": float(np.mean(np.abs(d) <= 0.01 * full_scale)) if any_ok else np.nan,
+            "within_0p1pct": float(np.mean(np.abs(d) <= 0.001 * full_scale)) if any_ok else np.nan,
         }
     return pd.DataFrame(rows).T
