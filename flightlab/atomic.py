@@ -32,3 +32,11 @@ def write_atomic(target: str | Path, write: Callable[[Path], None]) -> Path:
     with atomic_path(target) as tmp:
         write(tmp)
     return Path(target)
+
+
+def write_table(table, target: str | Path, fmt: str | None = None) -> Path:
+    """Write a DataFrame atomically as ``parquet`` or ``csv`` (default: by the file's suffix)."""
+    target = Path(target)
+    if (fmt or ("parquet" if target.suffix == ".parquet" else "csv")) == "parquet":
+        return write_atomic(target, lambda p: table.to_parquet(p, index=False))
+    return write_atomic(target, lambda p: table.to_csv(p, index=False, float_format="%.9g"))

@@ -89,15 +89,12 @@ def export(
     mapping: Annotated[Optional[Path], typer.Option(help="MCAP channel mapping (TOML).")] = None,
 ) -> None:
     """Write the aligned table (uniform time grid, paper frame, SI units)."""
-    from flightlab.atomic import write_atomic
+    from flightlab.atomic import write_table
     from flightlab.io import load
 
     table = load(log, mapping).table(rate)
     target = output or log.with_name(log.name.split(".")[0] + f".{to.value}")
-    if to is TableFormat.csv:
-        write_atomic(target, lambda p: table.to_csv(p, index=False, float_format="%.9g"))
-    else:
-        write_atomic(target, lambda p: table.to_parquet(p, index=False))
+    write_table(table, target, to.value)
     typer.echo(f"wrote {target} ({len(table)} rows, {len(table.columns)} columns)")
 
 
@@ -159,14 +156,12 @@ def replay(
 ) -> None:
     """Re-run a controller on the logged states: thrust, torques, motors, PWM, control percent."""
     from flightlab.analysis.replay import replay as run_replay
-    from flightlab.atomic import write_atomic
+    from flightlab.atomic import write_atomic, write_table
     from flightlab.io import load
 
     result = run_replay(load(log), controller, gains)
     if output:
-        writer = (lambda p: result.table.to_parquet(p, index=False)) if output.suffix == ".parquet" \
-            else (lambda p: result.table.to_csv(p, index=False, float_format="%.9g"))
-        write_atomic(output, writer)
+        write_table(result.table, output)
     if plot:
         from flightlab.report.figures import replay_pwm_figure
 
