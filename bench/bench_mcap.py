@@ -13,9 +13,9 @@ import numpy as np
 from timing import best_of
 
 import flightlab
-from flightlab.io.mcap import decode_px4_channel, scan_mcap
-from flightlab.io.mcap_writer import write_mcap
-from flightlab.io.ulog_writer import Topic
+from flightlab.io.mcap.reader import decode_px4_channel, scan_mcap
+from flightlab.io.mcap.writer import write_mcap
+from flightlab.io.ulog.writer import Topic
 
 N = 100_000
 

@@ -8,7 +8,7 @@ from typer.testing import CliRunner
 import flightlab
 from flightlab.cli import app
 from flightlab.errors import LogFormatError, MissingDataError
-from flightlab.io.ulog_writer import Topic, write_ulog
+from flightlab.io.ulog.writer import Topic, write_ulog
 
 
 def _attitude_only(path):

@@ -32,10 +32,10 @@ def load(path: str | Path, mapping: str | Path | None = None) -> Flight:
     if path.is_dir():
         raise LogFormatError(path, "is a folder, not a log file")
     if path.suffix == ".mcap":
-        from flightlab.io.mcap import read_mcap
+        from flightlab.io.mcap.reader import read_mcap
 
         return read_mcap(path, mapping)
-    from flightlab.io.ulog import read_ulog
+    from flightlab.io.ulog.reader import read_ulog
 
     return read_ulog(path)
 

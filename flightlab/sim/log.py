@@ -8,7 +8,7 @@ import numpy as np
 
 import flightlab
 from flightlab.atomic import write_atomic
-from flightlab.io.ulog_writer import Topic, encode_ulog
+from flightlab.io.ulog.writer import Topic, encode_ulog
 from flightlab.sim.runner import SimResult
 from flightlab.vehicle import motor_pwm, thrust_to_command
 
@@ -89,7 +89,7 @@ def ulog_metadata(sim: SimResult) -> tuple[dict, dict]:
 
 def write_sim_mcap(sim: SimResult, path: str | Path) -> Path:
     """Write ``sim`` to ``path`` as a ROS 2 MCAP (px4_msgs, CDR, zstd chunks)."""
-    from flightlab.io.mcap_writer import write_mcap
+    from flightlab.io.mcap.writer import write_mcap
 
     info, params = ulog_metadata(sim)
     return write_mcap(path, ulog_topics(sim), info, params)

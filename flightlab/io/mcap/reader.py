@@ -3,7 +3,7 @@
 Records are read in order with the streaming reader, so a truncated file (no footer)
 yields every complete chunk before the cut, with a warning saying how much was lost.
 PX4 topics are decoded with the schema embedded in the file: fixed-size messages through
-one numpy dtype per channel (:mod:`flightlab.io.cdr`), others with mcap-ros2-support's
+one numpy dtype per channel (:mod:`flightlab.io.mcap.cdr`), others with mcap-ros2-support's
 generic decoder. Channels that cannot be decoded are skipped with a warning.
 """
 from __future__ import annotations
@@ -22,7 +22,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from flightlab.errors import LogFormatError, MissingDataError
 from flightlab.flight import Flight
 from flightlab.io.assemble import assemble
-from flightlab.io.cdr import decode_fixed, flatten_message, layout, parse_msgdef
+from flightlab.io.mcap.cdr import decode_fixed, flatten_message, layout, parse_msgdef
 from flightlab.io.px4 import all_topics, canonical_topic
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -184,7 +184,7 @@ def read_mcap(path: str | Path, mapping: str | Path | None = None) -> Flight:
     info.update(content.metadata.get("info", {}))
     parameters = {k: _number(v) for k, v in content.metadata.get("parameters", {}).items()}
     if mapping is not None:
-        from flightlab.io.mcap_mapping import apply_mapping
+        from flightlab.io.mcap.mapping import apply_mapping
 
         mapped, label = apply_mapping(content, mapping, warnings)
         topics.update(mapped)

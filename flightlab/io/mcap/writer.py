@@ -1,7 +1,7 @@
 """Write ROS 2-profile MCAP files with px4_msgs schemas (CDR, zstd chunks).
 
 Topics come as the same structured arrays the ULog writer takes; each becomes a
-``/fmu/out/<topic>`` channel with the message definition flightlab keeps in ``io/msg``.
+``/fmu/out/<topic>`` channel with the message definition flightlab keeps in ``io/mcap/msg``.
 """
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from mcap.writer import CompressionType, Writer
 
 import flightlab
 from flightlab.atomic import write_atomic
-from flightlab.io.cdr import encode_fixed, layout, parse_msgdef
-from flightlab.io.ulog_writer import Topic
+from flightlab.io.mcap.cdr import encode_fixed, layout, parse_msgdef
+from flightlab.io.ulog.writer import Topic
 
 MESSAGE_TYPES = {
     "vehicle_local_position": "px4_msgs/msg/VehicleLocalPosition",
@@ -39,7 +39,7 @@ def message_definition(datatype: str) -> str:
     """The ``.msg`` text flightlab keeps for a message type."""
     stem = datatype.rsplit("/", 1)[1]
     name = "FlightlabTrueState" if datatype.startswith("flightlab_msgs/") else stem
-    return resources.files("flightlab.io").joinpath(f"msg/{name}.msg").read_text()
+    return resources.files("flightlab.io.mcap").joinpath(f"msg/{name}.msg").read_text()
 
 
 def ros_topic(topic: str) -> str:

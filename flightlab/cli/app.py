@@ -1,0 +1,41 @@
+"""The typer app, its global options and the one-line error convention shared by every command."""
+from __future__ import annotations
+
+import functools
+from typing import Annotated
+
+import typer
+
+from flightlab.errors import FlightlabError
+
+app = typer.Typer(no_args_is_help=True, add_completion=False,
+                  help="Flight-log analysis for comparing quadrotor controllers (BS+SMC vs PD).")
+
+DEBUG = {"on": False}
+
+
+def fail(message: str) -> None:
+    """Print one error line and stop with exit code 2."""
+    typer.echo(f"flightlab: error: {message}", err=True)
+    raise typer.Exit(2)
+
+
+def user_errors(command):
+    """Turn FlightlabError into one line on stderr and exit code 2 (traceback with --debug)."""
+
+    @functools.wraps(command)
+    def wrapper(*args, **kwargs):
+        try:
+            return command(*args, **kwargs)
+        except FlightlabError as exc:
+            if DEBUG["on"]:
+                raise
+            fail(str(exc))
+
+    return wrapper
+
+
+@app.callback()
+def main(debug: Annotated[bool, typer.Option(help="Show tracebacks for errors.")] = False) -> None:
+    """flightlab: compare controllers across real and simulated flights."""
+    DEBUG["on"] = debug

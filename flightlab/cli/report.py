@@ -1,0 +1,39 @@
+"""`flightlab report`: the HTML comparison report."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from flightlab.cli.app import app, user_errors
+
+
+@app.command()
+@user_errors
+def report(
+    folder: Annotated[Path, typer.Argument(help="Folder of logs (searched recursively).")] = Path("sample_logs"),
+    output: Annotated[Optional[Path], typer.Option("-o", "--output", help="HTML file.")] = None,
+    manifest: Annotated[Optional[Path], typer.Option(help="CSV (file,label) or TOML [labels] file.")] = None,
+    window: Annotated[str, typer.Option(help="whole, reference or START:END [s].")] = "reference",
+    cache: Annotated[bool, typer.Option(help="Use the parse cache.")] = True,
+    jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
+) -> None:
+    """The comparison report: the paper's figures 2-13 and Table 2, and more, as one HTML file."""
+    from rich.progress import Progress
+
+    from flightlab.analysis.metrics import Window
+    from flightlab.io.cache import default_cache_dir
+    from flightlab.report.build import build_report
+
+    with Progress(transient=True) as progress:
+        task = progress.add_task("report", total=None)
+
+        def advance(stage, done, total):
+            progress.update(task, description=stage, completed=done, total=total)
+
+        path = build_report(folder, output, manifest, Window.parse(window),
+                            default_cache_dir() if cache else None, jobs, advance,
+                            command_line="flightlab " + " ".join(sys.argv[1:]))
+    typer.echo(f"wrote {path}")

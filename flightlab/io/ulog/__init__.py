@@ -1,0 +1,1 @@
+"""PX4 ULog: the reader (pyulog) and the vectorised writer."""
