@@ -1,15 +1,29 @@
-"""The compiled closed loop: sensors -> controller (100 Hz, zero-order hold) -> mixer -> RK4 (1 kHz)."""
+"""The compiled closed loop: sensing -> controller (100 Hz, zero-order hold) -> mixer -> motors -> RK4 (1 kHz).
+
+Two ways for the controller to see the vehicle (``view``):
+
+- ``VIEW_TRUE_PLUS_ERRORS``: the true state plus a precomputed error series (zero errors: the
+  ideal view; the estimate-error model of :func:`flightlab.sim.sensors.estimate_errors`);
+- ``VIEW_ONBOARD``: the onboard estimator (:mod:`flightlab.estimator`) fusing an IMU sampled at
+  the physics rate, a magnetometer heading, a delayed GPS and a barometer.
+
+Between the mixer and the rotors: an optional added loop delay, per-motor thrust gains (motor
+spread, failures) and the battery's voltage sag (:mod:`flightlab.sim.battery`).
+"""
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
-from flightlab.control._jit import jit
+from flightlab.control._jit import jit, jit_inline
 from flightlab.control.controllers import step_kernel
-from flightlab.sim.dynamics import (STATE_SIZE, V_LEVER, V_TMAX, V_YPN, euler_to_quat, quat_to_euler,
-                                    rk4_step, true_state)
-from flightlab.vehicle import allocate
+from flightlab.estimator.onboard import estimate_as_paper_state, onboard_step
+from flightlab.sim.battery import compensation_scale, pack_state, thrust_factor
+from flightlab.sim.dynamics import (STATE_SIZE, V_INV_M, V_LEVER, V_TMAX, V_YPN, euler_to_quat,
+                                    quat_to_euler, rk4_step, true_state)
+from flightlab.vehicle import GRAVITY, allocate
 
 CRASH_ALTITUDE = -2.0
 """Below this altitude [m] the vehicle has hit the ground: the run stops."""
@@ -17,15 +31,96 @@ CRASH_ALTITUDE = -2.0
 CRASH_DISTANCE = 100.0
 """Further than this [m] from the reference the run is lost: it stops."""
 
+VIEW_TRUE_PLUS_ERRORS = 0
+VIEW_ONBOARD = 1
 
-@jit
+
+class PlantSchedule(NamedTuple):
+    """What changes the plant during a flight, per control period.
+
+    Attributes
+    ----------
+    mass_scale : ndarray (n,)
+        Mass relative to the simulated vehicle's (payload steps).
+    motor_gain : ndarray (n, 4)
+        Thrust produced per thrust commanded, per motor (thrust-constant spread, motor failures).
+    delay_steps : int
+        Added loop delay: a command reaches the motors this many periods after it is computed.
+    """
+
+    mass_scale: np.ndarray
+    motor_gain: np.ndarray
+    delay_steps: int
+
+
+class FlightRecord(NamedTuple):
+    """Per control period: true paper state (12), NED truth (13), the float32 estimate the
+    controller saw (12), its attitude quaternion (4), the float32 reference (12), controller
+    outputs (8), motor thrust commands [N] (4), battery voltage [V], current [A] and state of charge (3)."""
+
+    true: np.ndarray
+    truth: np.ndarray
+    seen: np.ndarray
+    q_seen: np.ndarray
+    reference: np.ndarray
+    control: np.ndarray
+    motor_thrust: np.ndarray
+    battery: np.ndarray
+
+
+@jit_inline
 def _f32(v):
     return np.float64(np.float32(v))
 
 
+@jit_inline
+def _specific_force_body(q, a_ned, out):
+    """Add R(q)^T (a - g) to ``out``: what an accelerometer at the centre of mass reads [m/s^2]."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    f0, f1, f2 = a_ned[0], a_ned[1], a_ned[2] - GRAVITY
+    out[0] += (1 - 2 * (y * y + z * z)) * f0 + 2 * (x * y + w * z) * f1 + 2 * (x * z - w * y) * f2
+    out[1] += 2 * (x * y - w * z) * f0 + (1 - 2 * (x * x + z * z)) * f1 + 2 * (y * z + w * x) * f2
+    out[2] += 2 * (x * z + w * y) * f0 + 2 * (y * z - w * x) * f1 + (1 - 2 * (x * x + y * y)) * f2
+
+
+@jit_inline
+def _sense_and_estimate(sensors, i, f_true, w_true, yaw_true, down_true, gps_truth, gps_error_index,
+                        est_prm, est_mem, rate_m, f_m, gps_pos, gps_vel):
+    """Add the sensor errors of period ``i`` to the true signals and run the estimator once."""
+    for a in range(3):
+        rate_m[a] = w_true[a] + sensors.gyro[i, a]
+        f_m[a] = f_true[a] + sensors.accel[i, a]
+    psi_m = yaw_true + sensors.heading[i]
+    baro_down = down_true - sensors.baro[i]
+    gps_new = i % sensors.gps_period == 0
+    if gps_new:
+        j = max(gps_error_index, 0)
+        for a in range(3):
+            gps_pos[a] = gps_truth[a] + sensors.gps_pos[j, a]
+            gps_vel[a] = gps_truth[3 + a] + sensors.gps_vel[j, a]
+    onboard_step(est_mem, est_prm, rate_m, f_m, psi_m, baro_down, gps_new, gps_pos, gps_vel)
+
+
 @jit
-def fly(model, s, kind, ctrl_params, ctrl_mem, refs, noise, wind, veh, substeps, dt,
-        out_true, out_truth, out_seen, out_q, out_ref, out_ctrl, out_motor):
+def align(steps, truth0, sensors, est_prm, est_mem):
+    """Run the estimator for ``steps`` periods on a vehicle at rest in state ``truth0`` (NED truth, 13).
+
+    What a PX4 vehicle does on the ground between power-up and take-off: the filters converge
+    on the biases before the flight starts. Uses sensor periods 0 .. steps - 1.
+    """
+    f_true = np.zeros(3)
+    _specific_force_body(truth0[6:10], np.zeros(3), f_true)
+    w_true = np.zeros(3)
+    yaw = quat_to_euler(truth0[6], truth0[7], truth0[8], truth0[9])[2]
+    rate_m, f_m, gps_pos, gps_vel = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
+    for i in range(steps):
+        _sense_and_estimate(sensors, i, f_true, w_true, yaw, truth0[2], truth0, i - sensors.gps_delay,
+                            est_prm, est_mem, rate_m, f_m, gps_pos, gps_vel)
+
+
+@jit
+def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
+        view, errors, sensors, first, est_prm, est_mem, plant, battery, rec):
     """Fly ``len(refs)`` control periods from state ``s`` (modified in place).
 
     Parameters
@@ -36,21 +131,28 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, noise, wind, veh, substeps,
         Initial state.
     kind, ctrl_params, ctrl_mem
         Controller kernel id (:data:`flightlab.control.controllers.KERNELS`), its parameters and memory.
-    refs, noise : ndarray (n, 12)
-        Reference and estimate error per control period.
+    refs : ndarray (n, 12)
+        Reference per control period.
     wind : ndarray (n, 3)
-        Wind (NED) per control period [m/s], held over its physics steps (turbulence and gusts
-        vary far slower than 100 Hz).
-    veh : ndarray
+        Wind (NED) per control period [m/s], held over its physics steps.
+    veh0 : ndarray
         Vehicle parameters (:func:`flightlab.sim.dynamics.physics_parameters`).
     substeps : int
         Physics steps per control period.
     dt : float
         Physics step [s].
-    out_* : ndarray
-        Per control period: true paper state (12), NED truth (13), the float32 estimate the
-        controller saw (12), its attitude quaternion (4), the float32 reference (12), controller
-        outputs (8), motor thrust commands (4) [N].
+    view : int
+        VIEW_TRUE_PLUS_ERRORS or VIEW_ONBOARD.
+    errors : ndarray (n, 12)
+        Estimate errors (VIEW_TRUE_PLUS_ERRORS).
+    sensors : SensorSeries
+        Sensor errors (VIEW_ONBOARD); flight period k uses sensor period ``first + k``.
+    est_prm, est_mem : EstimatorParams, EstimatorMemory
+        The onboard estimator (VIEW_ONBOARD; already aligned).
+    plant : PlantSchedule
+    battery : BatteryModel
+    rec : FlightRecord
+        Filled per control period.
 
     Returns
     -------
@@ -60,13 +162,21 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, noise, wind, veh, substeps,
     """
     k1, k2, k3, k4, stage = (np.zeros(STATE_SIZE), np.zeros(STATE_SIZE), np.zeros(STATE_SIZE),
                              np.zeros(STATE_SIZE), np.zeros(STATE_SIZE))
-    paper = np.zeros(12)
-    truth = np.zeros(13)
-    est = np.zeros(12)
-    qe = np.zeros(4)
-    rf = np.zeros(12)
-    cmd = np.zeros(4)
+    veh = veh0.copy()
+    paper, truth, truth0 = np.zeros(12), np.zeros(13), np.zeros(13)
+    est, qe, rf = np.zeros(12), np.zeros(4), np.zeros(12)
+    cmd, thrust = np.zeros(4), np.zeros(4)
+    rate_m, f_m, gps_pos, gps_vel = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
+    f_imu, w_imu, q_start = np.zeros(3), np.zeros(3), np.zeros(4)
     lever, ypn, tmax = veh[V_LEVER], veh[V_YPN], veh[V_TMAX]
+    ring = plant.delay_steps + 1
+    pending = np.zeros((ring, 4))
+    for j in range(ring):
+        pending[j] = s[13:17]
+    soc = battery.soc0
+    volts, amps = pack_state(battery, soc, s[13:17])
+    true_state(model, s, paper, truth0)
+    _specific_force_body(truth0[6:10], np.zeros(3), f_imu)
     n = refs.shape[0]
     for k in range(n):
         true_state(model, s, paper, truth)
@@ -78,27 +188,55 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, noise, wind, veh, substeps,
         dist = math.sqrt((paper[0] - refs[k, 0]) ** 2 + (paper[1] - refs[k, 1]) ** 2)
         if not ok or paper[2] < CRASH_ALTITUDE or tilt < 0.0 or dist > CRASH_DISTANCE:
             return k, True
-        for i in range(12):
-            est[i] = paper[i] + noise[k, i]
-        euler_to_quat(est[6], est[7], est[8], qe)
+        if view == VIEW_ONBOARD:
+            past = k - sensors.gps_delay
+            gps_truth = rec.truth[past] if past >= 0 else truth0
+            _sense_and_estimate(sensors, first + k, f_imu, w_imu, paper[8], truth[2], gps_truth,
+                                first + past, est_prm, est_mem, rate_m, f_m, gps_pos, gps_vel)
+            estimate_as_paper_state(est_mem, rate_m, est, qe)
+        else:
+            for i in range(12):
+                est[i] = paper[i] + errors[k, i]
+            euler_to_quat(est[6], est[7], est[8], qe)
         for i in range(4):
             qe[i] = _f32(qe[i])
         est[6], est[7], est[8] = quat_to_euler(qe[0], qe[1], qe[2], qe[3])
         for i in range(12):
             est[i] = _f32(est[i])
             rf[i] = _f32(refs[k, i])
-        step_kernel(kind, est, rf, ctrl_params, ctrl_mem, out_ctrl[k])
-        allocate(out_ctrl[k, 0], out_ctrl[k, 1], out_ctrl[k, 2], out_ctrl[k, 3], lever, ypn, tmax, cmd)
-        for i in range(12):
-            out_true[k, i] = paper[i]
-            out_seen[k, i] = est[i]
-            out_ref[k, i] = rf[i]
-        for i in range(13):
-            out_truth[k, i] = truth[i]
+        out = rec.control[k]
+        step_kernel(kind, est, rf, ctrl_params, ctrl_mem, out)
+        scale = compensation_scale(battery, volts)
+        allocate(out[0] * scale, out[1] * scale, out[2] * scale, out[3] * scale, lever, ypn, tmax, cmd)
+        pending[k % ring] = cmd
+        gain = thrust_factor(battery, volts)
         for i in range(4):
-            out_q[k, i] = qe[i]
-            out_motor[k, i] = cmd[i]
+            thrust[i] = pending[(k + 1) % ring, i] * plant.motor_gain[k, i] * gain
+        veh[V_INV_M] = veh0[V_INV_M] / plant.mass_scale[k]
+        for i in range(12):
+            rec.true[k, i] = paper[i]
+            rec.seen[k, i] = est[i]
+            rec.reference[k, i] = rf[i]
+        for i in range(13):
+            rec.truth[k, i] = truth[i]
+        for i in range(4):
+            rec.q_seen[k, i] = qe[i]
+            rec.motor_thrust[k, i] = cmd[i]
+        rec.battery[k, 0], rec.battery[k, 1], rec.battery[k, 2] = volts, amps, soc
         gust = wind[k]
+        for i in range(3):
+            f_imu[i] = 0.0
+            w_imu[i] = 0.0
         for j in range(substeps):
-            rk4_step(model, s, cmd, gust, veh, dt, k1, k2, k3, k4, stage)
+            for i in range(4):
+                q_start[i] = s[6 + i]
+            for i in range(3):
+                w_imu[i] += s[10 + i]
+            rk4_step(model, s, thrust, gust, veh, dt, k1, k2, k3, k4, stage)
+            _specific_force_body(q_start, k1[3:6], f_imu)
+        for i in range(3):
+            f_imu[i] /= substeps
+            w_imu[i] /= substeps
+        volts, amps = pack_state(battery, soc, s[13:17])
+        soc -= amps * dt * substeps / battery.capacity
     return n, False

@@ -1,6 +1,7 @@
 """Simulate the paper's mission with either controller: :func:`simulate`."""
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -8,15 +9,27 @@ import numpy as np
 
 from flightlab.control.controllers import Controller
 from flightlab.errors import ConfigError
+from flightlab.estimator.onboard import initial_memory
+from flightlab.estimator.params import PX4_DEFAULTS
 from flightlab.mission import Mission, get_mission
-from flightlab.sim.dynamics import MODELS, initial_state, physics_parameters
-from flightlab.sim.loop import fly
-from flightlab.sim.sensors import NoiseSpec, estimate_errors, noise_preset
+from flightlab.sim.battery import IDEAL_BATTERY, BatteryModel
+from flightlab.sim.dynamics import MODEL_FULL, MODELS, initial_state, physics_parameters
+from flightlab.sim.loop import VIEW_ONBOARD, VIEW_TRUE_PLUS_ERRORS, FlightRecord, PlantSchedule, align, fly
+from flightlab.sim.sensors import (NoiseSpec, SensorSeries, estimate_errors, noise_preset, sensor_series,
+                                   sensors_for_noise)
 from flightlab.sim.wind import WindSpec, wind_field, wind_preset
 from flightlab.vehicle import Vehicle
 
+SENSOR_STREAMS = ("imu", "mag", "gps", "baro")
+
+ESTIMATORS = ("ekf", "ideal", "raw")
+"""What the controllers see: the onboard estimator, the true state, or the true state plus
+the estimate-error series of :func:`flightlab.sim.sensors.estimate_errors`."""
+
 PHYSICS_HZ = 1000
 CONTROL_HZ = 100
+PREFLIGHT = 10.0
+"""Time on the ground before take-off with the onboard estimator and no campaign [s]."""
 
 
 @dataclass
@@ -44,6 +57,8 @@ class SimResult:
         Controller outputs: thrust [N], torques [N m], four signals.
     motor_thrust : ndarray (n, 4)
         Motor thrust commands after the mixer [N].
+    battery : ndarray (n, 3)
+        Pack voltage [V], current [A] and state of charge.
     crashed_at : float or None
         Time of the crash [s], None if the flight completed.
     """
@@ -58,15 +73,22 @@ class SimResult:
     reference: np.ndarray
     control: np.ndarray
     motor_thrust: np.ndarray
+    battery: np.ndarray
     crashed_at: float | None = None
     signal_names: tuple[str, ...] = field(default=())
 
 
 def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str | Mission = "paper-smooth",
-             wind: str | WindSpec = "light", noise: str | NoiseSpec = "paper", seed: int = 0,
-             model: str = "full", vehicle: Vehicle | None = None, mean_wind: float = 0.0,
-             wind_direction_deg: float = 45.0) -> SimResult:
+             wind: str | WindSpec | None = None, noise: str | NoiseSpec | None = None, seed: int = 0,
+             model: str = "full", vehicle: Vehicle | None = None, mean_wind: float | None = None,
+             wind_direction_deg: float = 45.0, campaign: str | None = None, estimator: str | None = None,
+             control_delay: float = 0.0) -> SimResult:
     """Fly a mission in simulation; deterministic for a given seed.
+
+    Two ways to set the conditions: a campaign (``campaign="paper-outdoor"`` or a TOML file),
+    which draws run ``seed``'s wind, gusts, battery, vehicle, sensors and take-off point; or
+    explicit ``wind``, ``mean_wind`` and ``noise`` (the default: light Dryden turbulence, the
+    paper's sensors, no campaign).
 
     Parameters
     ----------
@@ -76,42 +98,151 @@ def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str 
         Gain-set name or TOML path (default: the controller's default set).
     mission : str or Mission
         ``paper`` (as printed, with reference jumps), ``paper-smooth``, or a Mission.
-    wind : str or WindSpec
-        ``none``, ``light``, ``moderate``, ``severe`` (Dryden at 5 m) or a full spec.
-    noise : str or NoiseSpec
-        ``none`` or ``paper``.
+    wind : str or WindSpec, optional
+        ``none``, ``light`` (default), ``moderate``, ``severe`` (Dryden at 5 m) or a full spec.
+    noise : str or NoiseSpec, optional
+        ``none`` or ``paper`` (default).
     seed : int
-        Seed of all random draws (turbulence, sensor noise).
+        Seed of all random draws.
     model : str
         ``full`` (6-DOF) or ``paper`` (the paper's simplified model).
     vehicle : Vehicle, optional
-    mean_wind : float
-        Mean wind speed [m/s] added to a named wind condition.
+        The nominal vehicle (the controller's design model; a campaign perturbs the plant only).
+    mean_wind : float, optional
+        Mean wind speed [m/s] added to a named wind condition (default 0).
     wind_direction_deg : float
         Direction the mean wind blows from [deg] (0 = North).
+    campaign : str, optional
+        A shipped campaign name or a campaign TOML file.
+    estimator : str, optional
+        ``ekf`` (the onboard estimator; default with a campaign), ``ideal`` (the true state) or
+        ``raw`` (true state plus the ``noise`` error series; default without a campaign).
+    control_delay : float
+        Added loop delay between the controller and the motors [s].
     """
     if model not in MODELS:
         raise ConfigError(None, f"unknown model {model!r} (full or paper)")
-    vehicle = vehicle or Vehicle()
-    ctrl = Controller.for_name(controller, gains, vehicle, dt=1.0 / CONTROL_HZ)
-    spec = wind if isinstance(wind, WindSpec) else wind_preset(wind, mean_wind, wind_direction_deg)
-    sensors = noise if isinstance(noise, NoiseSpec) else noise_preset(noise)
+    estimator = estimator or ("ekf" if campaign else "raw")
+    if estimator not in ESTIMATORS:
+        raise ConfigError(None, f"unknown estimator {estimator!r} ({', '.join(ESTIMATORS)})")
+    if estimator == "ekf" and MODELS[model] != MODEL_FULL:
+        raise ConfigError(None, "the onboard estimator needs the full 6-DOF model (--model full)")
+    if campaign and (wind is not None or noise is not None or mean_wind is not None):
+        raise ConfigError(None, "a campaign sets wind and sensor noise: leave wind, mean_wind and noise unset")
+    if not (control_delay >= 0.0):
+        raise ConfigError(None, f"control delay must be zero or positive, got {control_delay}")
+    nominal = vehicle or Vehicle()
+    ctrl = Controller.for_name(controller, gains, nominal, dt=1.0 / CONTROL_HZ)
     plan = mission if isinstance(mission, Mission) else get_mission(mission)
     n = int(round(plan.duration * CONTROL_HZ)) + 1
     substeps = PHYSICS_HZ // CONTROL_HZ
     t = np.arange(n) / CONTROL_HZ
-    wind_rng, noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
-    wind_ned = wind_field(spec, t, wind_rng)
-    errors = estimate_errors(sensors, n, 1.0 / CONTROL_HZ, noise_rng)
     refs = plan.reference(t)
-    state = initial_state(MODELS[model], vehicle.hover_thrust, tuple(refs[0, :3]))
-    arrays = {"true": (n, 12), "truth": (n, 13), "seen": (n, 12), "q_seen": (n, 4),
-              "reference": (n, 12), "control": (n, 8), "motor_thrust": (n, 4)}
-    out = {k: np.zeros(shape) for k, shape in arrays.items()}
-    steps, crashed = fly(MODELS[model], state, ctrl.kernel_id, ctrl.params, ctrl.memory, refs, errors,
-                         wind_ned, physics_parameters(vehicle), substeps, 1.0 / PHYSICS_HZ, *out.values())
+    if campaign:
+        conditions = _campaign_conditions(campaign, seed, plan.duration)
+        inputs = _campaign_inputs(conditions, nominal, t, estimator, seed)
+    else:
+        conditions = None
+        inputs = _explicit_inputs(wind if wind is not None else "light", noise if noise is not None else "paper",
+                                  mean_wind or 0.0, wind_direction_deg, nominal, t, estimator, seed)
+    start = (refs[0, 0] + inputs.takeoff_offset[0], refs[0, 1] + inputs.takeoff_offset[1], refs[0, 2])
+    state = initial_state(MODELS[model], inputs.plant.hover_thrust, start)
+    mem = initial_memory(PX4_DEFAULTS, (start[0], start[1], -start[2]))
+    view = VIEW_ONBOARD if estimator == "ekf" else VIEW_TRUE_PLUS_ERRORS
+    if view == VIEW_ONBOARD:
+        truth0 = np.zeros(13)
+        truth0[0:3] = (start[0], start[1], -start[2])
+        truth0[6] = 1.0
+        align(inputs.preflight, truth0, inputs.sensors, PX4_DEFAULTS, mem)
+    record = FlightRecord(true=np.zeros((n, 12)), truth=np.zeros((n, 13)), seen=np.zeros((n, 12)),
+                          q_seen=np.zeros((n, 4)), reference=np.zeros((n, 12)), control=np.zeros((n, 8)),
+                          motor_thrust=np.zeros((n, 4)), battery=np.zeros((n, 3)))
+    schedule = PlantSchedule(mass_scale=inputs.mass_scale, motor_gain=inputs.motor_gain,
+                             delay_steps=int(round(control_delay * CONTROL_HZ)))
+    steps, crashed = fly(MODELS[model], state, ctrl.kernel_id, ctrl.params, ctrl.memory, refs, inputs.wind,
+                         physics_parameters(inputs.plant), substeps, 1.0 / PHYSICS_HZ, view, inputs.errors,
+                         inputs.sensors, inputs.preflight, PX4_DEFAULTS, mem, schedule, inputs.battery, record)
     settings = {"controller": ctrl.name, "gains": ctrl.gains.name, "seed": seed, "mission": plan.name,
-                "wind": spec.name, "mean_wind": mean_wind, "noise": sensors.name, "model": model}
-    return SimResult(settings=settings, vehicle=vehicle, t=t[:steps],
+                **inputs.names, "model": model, "estimator": estimator}
+    if control_delay:
+        settings["control_delay"] = control_delay
+    if conditions is not None:
+        settings["campaign"] = conditions["campaign"]
+        settings["pair_id"] = f"{conditions['campaign']}:{seed}"
+        settings["conditions"] = json.dumps(conditions, sort_keys=True)
+    return SimResult(settings=settings, vehicle=nominal, t=t[:steps],
                      crashed_at=float(t[steps]) if crashed else None,
-                     signal_names=ctrl.signal_names, **{k: v[:steps] for k, v in out.items()})
+                     signal_names=ctrl.signal_names, **{k: v[:steps] for k, v in record._asdict().items()})
+
+
+def _campaign_conditions(campaign: str, seed: int, duration: float) -> dict:
+    from flightlab.campaign.draw import draw_conditions
+    from flightlab.campaign.spec import load_campaign
+
+    return draw_conditions(load_campaign(campaign), seed, duration)
+
+
+@dataclass
+class _Inputs:
+    """What the conditions decide, as the compiled loop takes it."""
+
+    plant: Vehicle
+    wind: np.ndarray
+    errors: np.ndarray
+    sensors: SensorSeries
+    preflight: int
+    takeoff_offset: tuple[float, float]
+    battery: BatteryModel
+    mass_scale: np.ndarray
+    motor_gain: np.ndarray
+    names: dict[str, Any]
+
+
+def _campaign_inputs(conditions: dict, nominal: Vehicle, t: np.ndarray, estimator: str, seed: int) -> _Inputs:
+    from flightlab.campaign.build import plant_schedule_arrays, run_setup
+    from flightlab.campaign.draw import component_streams
+
+    if estimator == "raw":
+        raise ConfigError(None, "a campaign's sensors need an estimator: use ekf or ideal")
+    setup = run_setup(conditions, nominal)
+    streams = component_streams(seed)
+    dt = float(t[1] - t[0])
+    preflight = int(round(setup.preflight / dt))
+    series = sensor_series(setup.sensors, preflight + len(t), dt,
+                           {name: streams[name][1] for name in SENSOR_STREAMS})
+    mass_scale, motor_gain = plant_schedule_arrays(setup, t)
+    return _Inputs(plant=setup.plant, wind=wind_field(setup.wind, t, streams["wind"][1]),
+                   errors=np.zeros((len(t), 12)), sensors=series, preflight=preflight,
+                   takeoff_offset=setup.takeoff_offset, battery=setup.battery, mass_scale=mass_scale,
+                   motor_gain=motor_gain, names={"wind": "campaign", "noise": "campaign",
+                                                 "mean_wind": float(np.linalg.norm(setup.wind.mean))})
+
+
+def _explicit_inputs(wind, noise, mean_wind: float, direction: float, nominal: Vehicle, t: np.ndarray,
+                     estimator: str, seed: int) -> _Inputs:
+    spec = wind if isinstance(wind, WindSpec) else wind_preset(wind, mean_wind, direction)
+    noise_spec = noise if isinstance(noise, NoiseSpec) else noise_preset(noise)
+    dt = float(t[1] - t[0])
+    wind_seq, noise_seq = np.random.SeedSequence(seed).spawn(2)
+    wind_ned = wind_field(spec, t, np.random.default_rng(wind_seq))
+    errors = np.zeros((len(t), 12))
+    preflight = 0
+    if estimator == "raw":
+        errors = estimate_errors(noise_spec, len(t), dt, np.random.default_rng(noise_seq))
+        series = _no_sensors()
+    elif estimator == "ekf":
+        preflight = int(round(PREFLIGHT / dt))
+        rngs = {name: np.random.default_rng(s) for name, s in zip(SENSOR_STREAMS, noise_seq.spawn(len(SENSOR_STREAMS)))}
+        series = sensor_series(sensors_for_noise(noise_spec), preflight + len(t), dt, rngs)
+    else:
+        series = _no_sensors()
+    return _Inputs(plant=nominal, wind=wind_ned, errors=errors, sensors=series, preflight=preflight,
+                   takeoff_offset=(0.0, 0.0), battery=IDEAL_BATTERY, mass_scale=np.ones(len(t)),
+                   motor_gain=np.ones((len(t), 4)),
+                   names={"wind": spec.name, "mean_wind": mean_wind, "noise": noise_spec.name})
+
+
+def _no_sensors() -> SensorSeries:
+    """An empty sensor series, for the views that read none."""
+    return SensorSeries(gyro=np.zeros((1, 3)), accel=np.zeros((1, 3)), heading=np.zeros(1), gps_pos=np.zeros((1, 3)),
+                        gps_vel=np.zeros((1, 3)), baro=np.zeros(1), gps_period=1, gps_delay=0)

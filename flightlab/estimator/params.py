@@ -1,0 +1,62 @@
+"""Estimator parameters, each with its source.
+
+Sources: PX4 ``src/modules/ekf2/module.yaml`` (EKF2 defaults, as tabulated in the project's
+outdoor fact sheet) and PX4 ``src/modules/attitude_estimator_q/attitude_estimator_q_params.c``
+(complementary-filter weights). See docs/simulator.md.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+
+class EstimatorParams(NamedTuple):
+    """What the onboard estimator assumes (not what the sensors do: see the campaign).
+
+    Attributes
+    ----------
+    dt : float
+        Filter step [s]: EKF2_PREDICT_US = 10000 us, equal to the control period.
+    acc_noise : float
+        Accelerometer process noise, EKF2_ACC_NOISE = 0.35 [m/s^2].
+    acc_bias_noise : float
+        Accelerometer bias process noise, EKF2_ACC_B_NOISE = 0.003 [m/s^3].
+    acc_bias_init : float
+        Initial 1-sigma accelerometer bias, EKF2_ABIAS_INIT = 0.2 [m/s^2].
+    acc_bias_limit : float
+        Clamp of the bias estimate, EKF2_ABL_LIM = 0.4 [m/s^2].
+    gps_pos_noise : float
+        GPS position observation noise, EKF2_GPS_P_NOISE = 0.5 [m].
+    gps_vel_noise : float
+        GPS velocity observation noise, EKF2_GPS_V_NOISE = 0.3 [m/s].
+    baro_noise : float
+        Barometric height observation noise, EKF2_BARO_NOISE = 3.5 [m].
+    gps_delay_steps : int
+        GPS measurement delay in filter steps: EKF2_GPS_DELAY = 110 ms = 11 steps. The fusion
+        horizon lags the present by this much.
+    w_acc : float
+        Accelerometer weight of the attitude filter, ATT_W_ACC = 0.2 [1/s].
+    w_mag : float
+        Heading weight, ATT_W_MAG = 0.1 [1/s].
+    w_gyro_bias : float
+        Gyro bias weight, ATT_W_GYRO_BIAS = 0.1 [1/s^2].
+    gyro_bias_max : float
+        Clamp of the gyro bias estimate, ATT_BIAS_MAX = 0.05 [rad/s].
+    """
+
+    dt: float = 0.01
+    acc_noise: float = 0.35
+    acc_bias_noise: float = 0.003
+    acc_bias_init: float = 0.2
+    acc_bias_limit: float = 0.4
+    gps_pos_noise: float = 0.5
+    gps_vel_noise: float = 0.3
+    baro_noise: float = 3.5
+    gps_delay_steps: int = 11
+    w_acc: float = 0.2
+    w_mag: float = 0.1
+    w_gyro_bias: float = 0.1
+    gyro_bias_max: float = 0.05
+
+
+PX4_DEFAULTS = EstimatorParams()
+"""The estimator as a PX4 vehicle runs it out of the box."""
