@@ -1,6 +1,8 @@
 """Human-readable and JSON summaries of a Flight (what ``flightlab info`` prints)."""
 from __future__ import annotations
 
+import json
+
 from pathlib import Path
 from typing import Any
 
@@ -32,8 +34,11 @@ def summary_text(flight: Flight) -> str:
         rows.append(("controller", m.controller))
     sim = {k[len("flightlab_"):]: v for k, v in m.info.items()
            if k.startswith("flightlab_") and k != "flightlab_controller"}
+    conditions = sim.pop("conditions", None)
     if sim:
         rows.append(("simulation", ", ".join(f"{k}={v}" for k, v in sorted(sim.items()))))
+    if conditions:
+        rows.append(("conditions", _conditions_line(conditions)))
     rows.append(("streams", ", ".join(f"{n} {len(df)} @ {rates[n]:.1f} Hz"
                                       for n, df in sorted(flight.streams.items()))))
     rows.append(("modes", ", ".join(f"{s.name} {s.start:.1f}-{s.end:.1f} s" for s in m.modes) or "none logged"))
@@ -49,3 +54,17 @@ def summary_text(flight: Flight) -> str:
         lines.append("  warnings")
         lines += [f"    - {w}" for w in m.warnings]
     return "\n".join(lines)
+
+
+def _conditions_line(text: str) -> str:
+    """The drawn campaign conditions that matter most, in one line (the full set is in --json)."""
+    try:
+        c = json.loads(text)
+        wind, gps, bat = c.get("wind", {}), c.get("gps", {}), c.get("battery", {})
+        parts = [f"wind {wind.get('mean_speed', 0):.2f} m/s from {wind.get('direction', 0):.0f} deg",
+                 f"{len(c.get('gusts', []))} gusts",
+                 f"GPS jitter {gps.get('jitter', 0):.2f} m, slow error {gps.get('bias', 0):.2f} m",
+                 f"battery {bat.get('resting_voltage', 0):.2f} V/cell, {1000 * bat.get('resistance', 0):.1f} mOhm"]
+        return ", ".join(parts)
+    except (ValueError, TypeError, AttributeError):
+        return "unreadable"

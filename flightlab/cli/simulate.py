@@ -8,6 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from flightlab.cli.app import app, user_errors
+from flightlab.errors import ConfigError
 
 
 class LogFormat(str, Enum):
@@ -23,24 +24,43 @@ def simulate(
     runs: Annotated[int, typer.Option(min=1, help="Runs per controller.")] = 10,
     seed: Annotated[int, typer.Option(help="Seed of run 0; run i uses seed + i.")] = 0,
     mission: Annotated[str, typer.Option(help="paper (as printed) or paper-smooth.")] = "paper-smooth",
-    wind: Annotated[str, typer.Option(help="none, light, moderate or severe (Dryden).")] = "light",
-    mean_wind: Annotated[float, typer.Option(help="Mean wind speed [m/s], from the North-East.")] = 0.0,
-    noise: Annotated[str, typer.Option(help="Sensor errors: none or paper.")] = "paper",
+    campaign: Annotated[str, typer.Option(
+        help="Run-to-run conditions: a campaign name, a campaign TOML file, or none "
+             "(then --wind, --mean-wind and --noise apply).")] = "paper-outdoor",
+    estimator: Annotated[Optional[str], typer.Option(
+        help="What the controllers see: ekf (onboard estimator), ideal (true state) or raw "
+             "(true state plus error series). Default: ekf with a campaign, raw without.")] = None,
+    wind: Annotated[Optional[str], typer.Option(
+        help="With --campaign none: none, light (default), moderate or severe (Dryden).")] = None,
+    mean_wind: Annotated[Optional[float], typer.Option(
+        help="With --campaign none: mean wind speed [m/s], from the North-East (default 0).")] = None,
+    noise: Annotated[Optional[str], typer.Option(
+        help="With --campaign none: sensor errors, none or paper (default).")] = None,
     gains: Annotated[Optional[str], typer.Option(help="Gain set name or TOML file.")] = None,
     model: Annotated[str, typer.Option(help="full (6-DOF) or paper (simplified eq. 15).")] = "full",
     fmt: Annotated[LogFormat, typer.Option("--format", help="ulog (.ulg.gz) or mcap (ROS 2, px4_msgs).")] = "ulog",
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("sample_logs"),
 ) -> None:
-    """Simulate the paper's mission and write PX4-style ULogs (defaults: the sample_logs/ conditions)."""
+    """Simulate the paper's mission and write PX4-style logs (defaults: the sample_logs/ conditions)."""
     from rich.progress import Progress
 
     from flightlab.mission import get_mission
-    from flightlab.sim.batch import plan_runs, simulate_runs
+    from flightlab.sim.batch import conditions_label, plan_runs, simulate_runs
 
     get_mission(mission)
+    conditions = dict(mission=mission, gains=gains, model=model, estimator=estimator)
+    if campaign != "none":
+        from flightlab.campaign.spec import load_campaign
+
+        load_campaign(campaign)
+        if wind is not None or mean_wind is not None or noise is not None:
+            raise ConfigError(None, "--wind, --mean-wind and --noise go with --campaign none; "
+                                    "a campaign draws the wind and the sensors")
+        conditions["campaign"] = campaign
+    else:
+        conditions.update(wind=wind or "light", mean_wind=mean_wind or 0.0, noise=noise or "paper")
     suffix = ".mcap" if LogFormat(fmt) is LogFormat.mcap else ".ulg.gz"
-    specs = plan_runs(controller or ["bs-smc", "pd"], runs, seed, mission, out, suffix)
-    conditions = dict(mission=mission, wind=wind, mean_wind=mean_wind, noise=noise, gains=gains, model=model)
+    specs = plan_runs(controller or ["bs-smc", "pd"], runs, seed, conditions_label(conditions), out, suffix)
     crashes = []
     with Progress(transient=True) as progress:
         task = progress.add_task("simulating", total=len(specs))

@@ -1,6 +1,14 @@
-"""Simulate many runs and write their logs: what ``flightlab simulate`` does."""
+"""Simulate many runs and write their logs: what ``flightlab simulate`` does.
+
+Runs are independent, so they fly in parallel: the first run in this process (which loads the
+compiled code), the rest in worker processes forked after it, each simulating, encoding and
+compressing its own log.
+"""
 from __future__ import annotations
 
+import itertools
+import multiprocessing
+import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -8,10 +16,13 @@ from pathlib import Path
 from flightlab.sim.log import write_sim_log
 from flightlab.sim.runner import simulate
 
-SAMPLE_CONDITIONS = dict(mission="paper-smooth", wind="light", noise="paper", mean_wind=0.0,
-                         model="full", seed=0, runs=10)
-"""The conditions of sample_logs/: paper mission without jumps, light Dryden turbulence, GPS
-and barometer errors of the paper's sensors; these are ``flightlab simulate``'s defaults."""
+SAMPLE_CONDITIONS = dict(campaign="paper-outdoor", mission="paper-smooth", estimator="ekf", model="full",
+                         seed=0, runs=10)
+"""The conditions of sample_logs/: the paper mission without its jumps, flown in the
+``paper-outdoor`` campaign with the onboard estimator; these are ``flightlab simulate``'s defaults."""
+
+PARALLEL_MIN_RUNS = 4
+"""Below this many runs a worker pool costs more than it saves."""
 
 
 @dataclass(frozen=True)
@@ -24,24 +35,61 @@ class RunSpec:
     path: Path
 
 
-def run_file_name(controller: str, mission: str, run: int, suffix: str = ".ulg.gz") -> str:
-    """File name saying controller, mission and run, e.g. ``bs-smc_paper-smooth_run03.ulg.gz``."""
-    return f"{controller}_{mission}_run{run:02d}{suffix}"
+def conditions_label(conditions: dict) -> str:
+    """The part of a run's file name that says its conditions: the campaign, else the mission."""
+    campaign = conditions.get("campaign")
+    return Path(campaign).stem if campaign else conditions["mission"]
 
 
-def plan_runs(controllers: list[str], runs: int, seed: int, mission: str, out: Path,
+def run_file_name(controller: str, label: str, run: int, suffix: str = ".ulg.gz") -> str:
+    """File name saying controller, conditions and run, e.g. ``bs-smc_paper-outdoor_run03.ulg.gz``."""
+    return f"{controller}_{label}_run{run:02d}{suffix}"
+
+
+def plan_runs(controllers: list[str], runs: int, seed: int, label: str, out: Path,
               suffix: str = ".ulg.gz") -> list[RunSpec]:
     """Runs for each controller; run i of every controller uses seed + i (paired conditions)."""
-    return [RunSpec(c, i, seed + i, out / run_file_name(c, mission, i, suffix))
+    return [RunSpec(c, i, seed + i, out / run_file_name(c, label, i, suffix))
             for c in controllers for i in range(runs)]
 
 
+def _fly_and_write(job: tuple[RunSpec, dict]) -> tuple[RunSpec, float | None]:
+    spec, conditions = job
+    result = simulate(controller=spec.controller, seed=spec.seed, **conditions)
+    write_sim_log(result, spec.path)
+    return spec, result.crashed_at
+
+
 def simulate_runs(specs: list[RunSpec], on_done: Callable[[RunSpec, float | None], None] | None = None,
-                  **conditions) -> Iterator[RunSpec]:
-    """Simulate and write each run; ``on_done(spec, crashed_at)`` after each."""
-    for spec in specs:
-        result = simulate(controller=spec.controller, seed=spec.seed, **conditions)
-        write_sim_log(result, spec.path)
-        if on_done:
-            on_done(spec, result.crashed_at)
-        yield spec
+                  jobs: int | None = None, **conditions) -> Iterator[RunSpec]:
+    """Simulate and write each run; ``on_done(spec, crashed_at)`` after each (in completion order).
+
+    Parameters
+    ----------
+    specs : list of RunSpec
+    on_done : callable, optional
+    jobs : int, optional
+        Worker processes (default: the CPUs; 1 runs everything in this process).
+    **conditions
+        Keyword arguments of :func:`flightlab.sim.runner.simulate` shared by every run.
+    """
+    jobs = jobs or os.cpu_count() or 1
+    work = [(spec, conditions) for spec in specs]
+    if not work:
+        return
+    first = _fly_and_write(work[0])
+    pool = None
+    if len(work) < PARALLEL_MIN_RUNS or jobs < 2:
+        rest = map(_fly_and_write, work[1:])
+    else:
+        pool = multiprocessing.get_context("fork").Pool(min(jobs, len(work) - 1))
+        rest = pool.imap_unordered(_fly_and_write, work[1:])
+    try:
+        for spec, crashed_at in itertools.chain([first], rest):
+            if on_done:
+                on_done(spec, crashed_at)
+            yield spec
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()

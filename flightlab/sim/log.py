@@ -20,6 +20,9 @@ NAV_OFFBOARD, ARMED = 14, 2
 TRUTH_DECIMATION = 2
 """The true state is logged every second control period (50 Hz)."""
 
+BATTERY_DECIMATION = 10
+"""``battery_status`` is logged every tenth control period (10 Hz)."""
+
 
 def _topic(name: str, stamps: np.ndarray, **fields: np.ndarray) -> Topic:
     dtype = [("timestamp", "u8")]
@@ -49,6 +52,8 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
     valid = np.ones(n, dtype=bool)
     status_idx = np.arange(0, n, 100)
     truth_idx = np.arange(0, n, TRUTH_DECIMATION)
+    battery_idx = np.arange(0, n, BATTERY_DECIMATION)
+    volts, amps, soc = (sim.battery[battery_idx, i] for i in range(3))
     truth = sim.truth[truth_idx]
     return [
         _topic("vehicle_local_position", stamps,
@@ -71,6 +76,10 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
         _topic("vehicle_status", stamps[status_idx],
                nav_state=np.full(len(status_idx), NAV_OFFBOARD, np.uint8),
                arming_state=np.full(len(status_idx), ARMED, np.uint8)),
+        _topic("battery_status", stamps[battery_idx], voltage_v=volts.astype(f4),
+               voltage_filtered_v=volts.astype(f4), current_a=amps.astype(f4),
+               remaining=soc.astype(f4),
+               connected=np.ones(len(battery_idx), dtype=bool)),
         _topic("flightlab_true_state", stamps[truth_idx], position=truth[:, 0:3].astype(f4),
                velocity=truth[:, 3:6].astype(f4), q=truth[:, 6:10].astype(f4),
                rates=truth[:, 10:13].astype(f4)),
