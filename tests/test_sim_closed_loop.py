@@ -7,10 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
 import flightlab
+from flightlab.cli import app
 from flightlab.mission import Mission
-from flightlab.sim.batch import plan_runs
 from flightlab.sim.log import write_sim_ulog
 from flightlab.sim.runner import simulate
 
@@ -90,12 +91,22 @@ def test_ulog_round_trip(tmp_path, suffix):
     assert np.nanmax(np.abs(table["pwm_1"] - flight.streams["pwm"]["pwm_1"].to_numpy())) == 0
 
 
-def test_sample_logs_regenerate_exactly(tmp_path):
+def _readme_regeneration_command() -> list[str]:
+    """The command the README gives for regenerating sample_logs/, as arguments."""
+    text = (REPO / "README.md").read_text()
+    block = text[text.index("Regenerate them exactly with"):].split("```")[1]
+    command = block.strip().split()
+    assert command[0] == "flightlab" and command[-2:] == ["--out", "sample_logs"]
+    return command[1:-1]
+
+
+def test_sample_logs_regenerate_exactly_with_the_readme_command(tmp_path):
     committed = sorted((REPO / "sample_logs").glob("*.ulg.gz"))
     assert len(committed) == 20
-    spec = next(s for s in plan_runs(["pd"], 10, 0, "paper-smooth", tmp_path) if s.run == 7)
-    write_sim_ulog(simulate("pd", seed=spec.seed), spec.path)
-    original = REPO / "sample_logs" / spec.path.name
-    assert hashlib.sha256(gzip.decompress(spec.path.read_bytes())).digest() == \
-        hashlib.sha256(gzip.decompress(original.read_bytes())).digest()
+    result = CliRunner().invoke(app, _readme_regeneration_command() + [str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    for original in committed:
+        fresh = tmp_path / original.name
+        assert hashlib.sha256(gzip.decompress(fresh.read_bytes())).digest() == \
+            hashlib.sha256(gzip.decompress(original.read_bytes())).digest(), original.name
     assert sum(p.stat().st_size for p in committed) < 30e6

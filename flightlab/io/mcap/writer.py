@@ -27,6 +27,7 @@ MESSAGE_TYPES = {
     "actuator_motors": "px4_msgs/msg/ActuatorMotors",
     "actuator_outputs": "px4_msgs/msg/ActuatorOutputs",
     "vehicle_status": "px4_msgs/msg/VehicleStatus",
+    "battery_status": "px4_msgs/msg/BatteryStatus",
     "flightlab_true_state": "flightlab_msgs/msg/TrueState",
 }
 """PX4 topic -> ROS 2 message type written for it."""
