@@ -84,7 +84,7 @@ def test_gain_sets_and_errors(tmp_path):
         Controller.for_name("lqr")
     bad = tmp_path / "bad.toml"
     bad.write_text('controller = "bs-smc"\n[backstepping]\nx = { alpha1 = 1 }\n')
-    with pytest.raises(ConfigError, match=r"bad.toml: \[backstepping.x\]"):
+    with pytest.raises(ConfigError, match=r"bad.toml: backstepping.x.k1: missing \(expected a finite number\)"):
         Controller(str(bad))
     paper = Controller("paper").gains
     assert (paper.sliding_mode.rho, paper.sliding_mode.R, paper.sliding_mode.p, paper.sliding_mode.q) == (18, 34, 1, 3)

@@ -1,12 +1,11 @@
 """Gain sets as TOML data files, chosen by name (``paper``, ``tuned``, ``pd``) or path."""
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
+from flightlab.config import Field, Schema, build, check, parse_toml, read_text, schema_of
 from flightlab.errors import ConfigError
 
 PRESETS = ("paper", "tuned", "pd")
@@ -121,41 +120,38 @@ class GainSet:
     pd: PDGains | None = None
 
 
-def _build(cls, table: dict[str, Any], where: str, source: str):
-    try:
-        return cls(**table)
-    except TypeError as exc:
-        raise ConfigError(source, f"[{where}]: {exc}") from None
+_CHAIN = schema_of(ChainGains)
+_COMMON: Schema = {"name": Field(str, required=False), "controller": Field(str, choices=("bs-smc", "pd")),
+                   "description": Field(str, required=False)}
+GAIN_SCHEMAS: dict[str, Schema] = {
+    "bs-smc": {**_COMMON,
+               "backstepping": schema_of(BacksteppingGains, x=_CHAIN, y=_CHAIN, yaw_alpha=None, yaw_k=None,
+                                         yaw={"alpha": Field(float), "k": Field(float)},
+                                         lyapunov_weights=Field(str, choices=("consistent", "paper"))),
+               "sliding_mode": schema_of(SlidingModeGains, form=Field(str, choices=("paper", "feedforward")))},
+    "pd": {**_COMMON, "pd": schema_of(PDGains)},
+}
+"""The layout of a gain-set TOML file, per controller (see control/presets/*.toml)."""
 
 
 def parse_gains(text: str, source: str) -> GainSet:
-    """Parse a gain-set TOML document (see control/presets/*.toml for the format)."""
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(source, f"not valid TOML ({exc})") from None
-    controller = doc.get("controller")
-    if controller not in ("bs-smc", "pd"):
-        raise ConfigError(source, f"'controller' must be 'bs-smc' or 'pd', not {controller!r}")
-    common = dict(name=str(doc.get("name", Path(source).stem)), controller=controller,
-                  description=str(doc.get("description", "")), source=source)
+    """Parse and check a gain-set TOML document (see control/presets/*.toml for the format)."""
+    doc = parse_toml(text, source)
+    check({k: v for k, v in doc.items() if k == "controller"}, {"controller": _COMMON["controller"]}, source)
+    controller = doc["controller"]
+    check(doc, GAIN_SCHEMAS[controller], source)
+    common = dict(name=doc.get("name", Path(source).stem), controller=controller,
+                  description=doc.get("description", ""), source=source)
     if controller == "pd":
-        return GainSet(**common, pd=_build(PDGains, doc.get("pd", {}), "pd", source))
-    bs = dict(doc.get("backstepping", {}))
-    for axis in ("x", "y"):
-        bs[axis] = _build(ChainGains, bs.get(axis, {}), f"backstepping.{axis}", source)
-    yaw = bs.pop("yaw", {})
-    bs["yaw_alpha"], bs["yaw_k"] = yaw.get("alpha"), yaw.get("k")
-    gains = GainSet(**common,
-                    backstepping=_build(BacksteppingGains, bs, "backstepping", source),
-                    sliding_mode=_build(SlidingModeGains, doc.get("sliding_mode", {}), "sliding_mode", source))
-    if gains.backstepping.lyapunov_weights not in ("paper", "consistent"):
-        raise ConfigError(source, "backstepping.lyapunov_weights must be 'paper' or 'consistent'")
-    if gains.sliding_mode.form not in ("paper", "feedforward"):
-        raise ConfigError(source, "sliding_mode.form must be 'paper' or 'feedforward'")
-    if not 0 < gains.sliding_mode.p < gains.sliding_mode.q:
-        raise ConfigError(source, "sliding_mode needs 0 < p < q")
-    return gains
+        return GainSet(**common, pd=build(PDGains, doc["pd"]))
+    bs = dict(doc["backstepping"])
+    x, y, yaw = bs.pop("x"), bs.pop("y"), bs.pop("yaw")
+    backstepping = build(BacksteppingGains, bs, x=build(ChainGains, x), y=build(ChainGains, y),
+                         yaw_alpha=float(yaw["alpha"]), yaw_k=float(yaw["k"]))
+    sliding_mode = build(SlidingModeGains, doc["sliding_mode"])
+    if not 0 < sliding_mode.p < sliding_mode.q:
+        raise ConfigError(source, "sliding_mode: needs 0 < p < q")
+    return GainSet(**common, backstepping=backstepping, sliding_mode=sliding_mode)
 
 
 def load_gains(name_or_path: str | Path) -> GainSet:
@@ -164,6 +160,6 @@ def load_gains(name_or_path: str | Path) -> GainSet:
         text = resources.files("flightlab.control").joinpath(f"presets/{name_or_path}.toml").read_text()
         return parse_gains(text, f"preset:{name_or_path}")
     path = Path(name_or_path)
-    if not path.is_file():
+    if not path.exists():
         raise ConfigError(path, f"no such gain file (presets: {', '.join(PRESETS)})")
-    return parse_gains(path.read_text(), str(path))
+    return parse_gains(read_text(path, "gain file"), str(path))
