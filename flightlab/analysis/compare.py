@@ -2,8 +2,8 @@
 from __future__ import annotations
 
 import csv
+import io
 import os
-import tomllib
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -14,7 +14,8 @@ import pandas as pd
 from scipy import stats
 
 from flightlab.analysis.metrics import Window, flight_metrics
-from flightlab.errors import ConfigError, FlightlabError
+from flightlab.config import Field, Schema, TableOf, read_text, read_toml
+from flightlab.errors import ConfigError, FlightlabError, MissingDataError
 from flightlab.io import find_logs
 from flightlab.io.cache import load_cached
 
@@ -25,6 +26,9 @@ PUBLISHED = {
 """The paper's Table 2 (IAE in its convention: sum of abs(e_k) at 100 Hz; sigma in m)."""
 
 TABLE_AXES = ("x", "y", "z")
+TABLE2_METRICS = ("runs",) + tuple(f"{kind}_{axis}" for axis in TABLE_AXES
+                                   for kind in ("iae", "iae_sd", "ci95", "sigma"))
+"""The columns of :func:`table2`: run count, then per axis mean IAE, its spread, 95 % CI, sigma."""
 
 
 @dataclass
@@ -52,17 +56,18 @@ class Analysis:
     window: Window = field(default_factory=Window)
 
 
+MANIFEST_SCHEMA: Schema = {"labels": TableOf(Field(str))}
+"""A TOML manifest: one ``[labels]`` table of file name (or path below the folder) -> group label."""
+
+
 def read_manifest(path: str | Path) -> dict[str, str]:
     """File name -> group label from a CSV (``file,label``) or TOML (``[labels]`` table) manifest."""
     path = Path(path)
-    try:
-        if path.suffix == ".toml":
-            doc = tomllib.loads(path.read_text())
-            return {str(k): str(v) for k, v in doc.get("labels", doc).items()}
-        with path.open(newline="") as fh:
-            return {row[0].strip(): row[1].strip() for row in csv.reader(fh) if len(row) >= 2 and row[0] != "file"}
-    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(path, f"cannot read manifest ({exc})") from None
+    if path.suffix == ".toml":
+        return read_toml(path, MANIFEST_SCHEMA, "manifest")["labels"]
+    text = read_text(path, "manifest")
+    return {row[0].strip(): row[1].strip() for row in csv.reader(io.StringIO(text))
+            if len(row) >= 2 and row[0] != "file"}
 
 
 def group_of(path: Path, root: Path, controller: str | None, manifest: dict[str, str]) -> tuple[str, str]:
@@ -147,6 +152,17 @@ def analyse(folder: str | Path, manifest: str | Path | None = None, window: Wind
     skipped = [(str(p.relative_to(root)), outcomes[p][1]) for p in files if outcomes[p][0] == "skip"]
     runs = pd.DataFrame(rows)
     return Analysis(runs, table2(runs), group_tests(runs), skipped, window)
+
+
+def require_runs(analysis: Analysis, folder: str | Path) -> Analysis:
+    """``analysis`` if it holds at least one run; else MissingDataError saying why nothing was analysed."""
+    if not analysis.runs.empty:
+        return analysis
+    if not analysis.skipped:
+        raise MissingDataError(folder, "no log could be analysed (no .ulg, .ulg.gz or .mcap files found)")
+    name, reason = analysis.skipped[0]
+    more = f" and {len(analysis.skipped) - 1} more skipped" if len(analysis.skipped) > 1 else ""
+    raise MissingDataError(folder, f"no log could be analysed ({name}: {reason}{more})")
 
 
 def table2(runs: pd.DataFrame) -> pd.DataFrame:

@@ -29,9 +29,14 @@ class Window:
             return cls(text)
         try:
             a, b = text.split(":")
-            return cls("span", float(a) if a else None, float(b) if b else None)
+            start, end = (float(a) if a else None), (float(b) if b else None)
         except ValueError:
             raise ConfigError(None, f"window {text!r}: use whole, reference or START:END in seconds") from None
+        if any(v is not None and not np.isfinite(v) for v in (start, end)):
+            raise ConfigError(None, f"window {text!r}: START and END must be finite")
+        if start is not None and end is not None and end <= start:
+            raise ConfigError(None, f"window {text!r}: END must be after START")
+        return cls("span", start, end)
 
     def describe(self) -> str:
         """One-line statement of the window, for reports."""

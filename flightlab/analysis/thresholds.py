@@ -1,38 +1,72 @@
-"""``--fail-if`` thresholds: ``METRIC OP VALUE`` checked against every group of Table 2."""
+"""``--fail-if`` thresholds: ``METRIC OP VALUE`` checked against every group of Table 2.
+
+Rules are parsed (and their metrics checked) with :func:`parse_rule` before any log is read, so a
+typo fails at once rather than after the analysis.
+"""
 from __future__ import annotations
 
+import math
 import operator
 import re
+from dataclasses import dataclass
 
 import pandas as pd
 
+from flightlab.analysis.compare import TABLE2_METRICS
 from flightlab.errors import ConfigError
 
 _OPS = {">": operator.gt, ">=": operator.ge, "<": operator.lt, "<=": operator.le}
-_PATTERN = re.compile(r"^\s*([a-z0-9_]+)\s*(>=|<=|>|<)\s*([-+0-9.eE]+)\s*$")
+_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_PATTERN = re.compile(rf"^\s*([a-z0-9_]+)\s*(>=|<=|>|<)\s*({_NUMBER})\s*$")
 
 
-def check_thresholds(table2: pd.DataFrame, rules: list[str]) -> list[str]:
+@dataclass(frozen=True)
+class Threshold:
+    """One failure condition: ``metric op value`` (e.g. ``iae_x > 1500``)."""
+
+    metric: str
+    op: str
+    value: float
+
+    def broken_by(self, table2: pd.DataFrame) -> list[str]:
+        """The groups of Table 2 that meet the condition (or where the metric is undefined), as lines."""
+        broken = []
+        for group, actual in table2[self.metric].items():
+            if not math.isfinite(actual):
+                broken.append(f"{group}: {self.metric} is undefined (too few runs), cannot check {self}")
+            elif _OPS[self.op](actual, self.value):
+                broken.append(f"{group}: {self.metric} = {actual:.4g} {self.op} {self.value:g}")
+        return broken
+
+    def __str__(self) -> str:
+        return f"{self.metric} {self.op} {self.value:g}"
+
+
+def parse_rule(rule: str) -> Threshold:
+    """A ``--fail-if`` rule; ConfigError if it is malformed, its number is not finite or its metric unknown."""
+    match = _PATTERN.match(rule)
+    if not match:
+        raise ConfigError(None, f"rule {rule!r}: use METRIC OP NUMBER, e.g. 'iae_x > 1500'")
+    metric, op, text = match.groups()
+    value = float(text)
+    if not math.isfinite(value):
+        raise ConfigError(None, f"rule {rule!r}: {text} is not a finite number")
+    if metric not in TABLE2_METRICS:
+        raise ConfigError(None, f"rule {rule!r}: unknown metric (one of {', '.join(TABLE2_METRICS)})")
+    return Threshold(metric, op, value)
+
+
+def check_thresholds(table2: pd.DataFrame, rules: list[str | Threshold]) -> list[str]:
     """The rules that some group breaks, as readable lines (empty if all hold).
 
     Parameters
     ----------
     table2 : DataFrame
-        Table 2 (index: group; columns such as ``iae_x``, ``sigma_z``).
-    rules : list of str
+        Table 2 (index: group; columns :data:`~flightlab.analysis.compare.TABLE2_METRICS`).
+    rules : list of str or Threshold
         Conditions that mean failure, e.g. ``"iae_x > 1500"``.
     """
-    broken = []
-    for rule in rules:
-        match = _PATTERN.match(rule)
-        if not match:
-            raise ConfigError(None, f"--fail-if {rule!r}: use METRIC OP VALUE, e.g. 'iae_x > 1500'")
-        metric, op, value = match.group(1), match.group(2), float(match.group(3))
-        if table2.empty:
-            continue
-        if metric not in table2.columns:
-            raise ConfigError(None, f"--fail-if {rule!r}: unknown metric (one of {', '.join(table2.columns)})")
-        for group, actual in table2[metric].items():
-            if _OPS[op](actual, value):
-                broken.append(f"{group}: {metric} = {actual:.4g} {op} {value:g}")
-    return broken
+    parsed = [rule if isinstance(rule, Threshold) else parse_rule(rule) for rule in rules]
+    if table2.empty:
+        return []
+    return [line for rule in parsed for line in rule.broken_by(table2)]

@@ -1,17 +1,19 @@
 """`flightlab analyse`: per-run metrics, Table 2 and the tests."""
 from __future__ import annotations
 
-import json
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from flightlab.cli.app import app, user_errors
+from flightlab.analysis.metrics import Window
+from flightlab.analysis.thresholds import Threshold, parse_rule
+from flightlab.cli.app import EXIT_THRESHOLD, JsonAlias, app, chosen_format, echo_json, parsed_by, progress_bar, \
+    user_errors
 
 
-class OutputFormat(str, Enum):
+class AnalysisFormat(str, Enum):
     text = "text"
     json = "json"
     csv = "csv"
@@ -23,51 +25,50 @@ class OutputFormat(str, Enum):
 def analyse(
     folder: Annotated[Path, typer.Argument(help="Folder of logs (searched recursively).")] = Path("sample_logs"),
     manifest: Annotated[Optional[Path], typer.Option(help="CSV (file,label) or TOML [labels] file.")] = None,
-    window: Annotated[str, typer.Option(help="whole, reference or START:END [s].")] = "reference",
-    fmt: Annotated[OutputFormat, typer.Option("--format", help="Output format.")] = OutputFormat.text,
-    fail_if: Annotated[Optional[list[str]], typer.Option(
-        "--fail-if", help='Exit 1 if any group breaks a threshold, e.g. "iae_x > 1500".')] = None,
+    window: Annotated[Window, typer.Option(parser=parsed_by(Window.parse), metavar="WINDOW",
+                                           help="whole, reference or START:END [s].")] = "reference",
+    fmt: Annotated[AnalysisFormat, typer.Option("--format", help="Output format.")] = AnalysisFormat.text,
+    as_json: JsonAlias = False,
+    fail_if: Annotated[Optional[list[Threshold]], typer.Option(
+        "--fail-if", parser=parsed_by(parse_rule), metavar="RULE",
+        help='Exit 1 if any group breaks a threshold, e.g. "iae_x > 1500" (repeatable).')] = None,
     cache: Annotated[bool, typer.Option(help="Use the parse cache ($FLIGHTLAB_CACHE or ~/.cache/flightlab).")] = True,
     jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
 ) -> None:
     """Metrics per run, Table 2 per controller (with the published values) and the statistical tests."""
-    from rich.progress import Progress
-
     from flightlab.analysis.compare import analyse as run_analyse
-    from flightlab.analysis.compare import table2_text
-    from flightlab.analysis.metrics import Window
+    from flightlab.analysis.compare import require_runs, table2_text
     from flightlab.analysis.thresholds import check_thresholds
     from flightlab.io import find_logs
     from flightlab.io.cache import default_cache_dir
 
+    output = chosen_format(fmt, as_json)
     total = len(find_logs(folder)) if folder.is_dir() else 0
-    with Progress(transient=True) as progress:
+    with progress_bar() as progress:
         task = progress.add_task("analysing", total=total)
-        result = run_analyse(folder, manifest, Window.parse(window), lambda _: progress.advance(task),
+        result = run_analyse(folder, manifest, window, lambda _: progress.advance(task),
                              cache_dir=default_cache_dir() if cache else None, jobs=jobs)
     runs = result.runs
-    if fmt is OutputFormat.json:
-        typer.echo(json.dumps({"window": result.window.describe(), "runs": runs.to_dict(orient="records"),
-                               "table2": result.table2.reset_index().to_dict(orient="records"),
-                               "tests": result.tests.reset_index().to_dict(orient="records"),
-                               "skipped": [{"file": f, "reason": r} for f, r in result.skipped]},
-                              indent=2, default=float))
-    elif fmt is OutputFormat.csv:
+    if output == "json":
+        echo_json({"window": result.window.describe(), "runs": runs.to_dict(orient="records"),
+                   "table2": result.table2.reset_index().to_dict(orient="records"),
+                   "tests": result.tests.reset_index().to_dict(orient="records"),
+                   "skipped": [{"file": f, "reason": r} for f, r in result.skipped]})
+    elif output == "csv":
         typer.echo(runs.to_csv(index=False, float_format="%.6g"), nl=False)
     else:
         columns = ["file", "group"] + [f"iae_paper_{a}" for a in ("x", "y", "z")]
         if not runs.empty:
             shown = runs[columns].rename(columns=lambda c: c.replace("iae_paper_", "IAE "))
-            typer.echo(shown.to_markdown(index=False, floatfmt=".1f") if fmt is OutputFormat.markdown
+            typer.echo(shown.to_markdown(index=False, floatfmt=".1f") if output == "markdown"
                        else shown.to_string(index=False, float_format=lambda v: f"{v:.1f}"))
             typer.echo("")
             typer.echo(table2_text(result))
-        else:
-            typer.echo("no log could be analysed")
         for name, reason in result.skipped:
             typer.echo(f"skipped {name}: {reason}")
+    require_runs(result, folder)
     failures = check_thresholds(result.table2, fail_if or [])
     for line in failures:
         typer.echo(f"threshold broken: {line}", err=True)
     if failures:
-        raise typer.Exit(1)
+        raise typer.Exit(EXIT_THRESHOLD)

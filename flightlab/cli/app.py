@@ -1,23 +1,91 @@
-"""The typer app, its global options and the one-line error convention shared by every command."""
+"""The typer app and the conventions every command shares.
+
+- Errors: a :class:`~flightlab.errors.FlightlabError` or a usage error prints one line on stderr
+  and exits 2 (:func:`user_errors`, :class:`OneLineErrors`); ``--debug`` shows the traceback.
+- Options are validated before any work starts: number ranges with :func:`number`, values with a
+  parser such as ``Window.parse`` through :func:`parsed_by`, outputs with :func:`check_output`.
+- Output: ``--format text|json`` (and ``--json`` as its alias, :func:`chosen_format`); JSON is
+  strict (:func:`echo_json`: ``null`` for NaN and infinity); progress goes to stderr only
+  (:func:`progress_bar`), so stdout carries nothing but the requested output.
+
+The exit codes are listed in docs/cli.md.
+"""
 from __future__ import annotations
 
 import functools
-from typing import Annotated
+import math
+import os
+import sys
+import tempfile
+from collections.abc import Callable, Iterable
+from enum import Enum
+from pathlib import Path
+from typing import Annotated, Any
 
 import typer
+from typer.core import TyperCommand, TyperGroup
 
-from flightlab.errors import FlightlabError
+from flightlab.errors import ConfigError, FlightlabError
 
-app = typer.Typer(no_args_is_help=True, add_completion=False, rich_markup_mode=None,
-                  help="Flight-log analysis for comparing quadrotor controllers (BS+SMC vs PD).")
+EXIT_OK, EXIT_THRESHOLD, EXIT_USER_ERROR = 0, 1, 2
+"""Exit codes: success, a ``--fail-if`` threshold broken, a user error (see docs/cli.md)."""
 
 DEBUG = {"on": False}
 
 
+def _error_line(message: str) -> str:
+    return f"flightlab: error: {message}"
+
+
+class OneLineErrors(TyperGroup):
+    """The command group: usage errors become one line on stderr and exit code 2."""
+
+    def main(self, *args: Any, standalone_mode: bool = True, **kwargs: Any) -> Any:
+        if not standalone_mode:
+            return super().main(*args, standalone_mode=False, **kwargs)
+        try:
+            code = super().main(*args, standalone_mode=False, **kwargs)
+        except typer.TyperException as exc:
+            context = getattr(exc, "ctx", None)
+            hint = f" (see '{context.command_path} --help')" if context is not None else ""
+            typer.echo(_error_line(exc.format_message() + hint), err=True)
+            sys.exit(EXIT_USER_ERROR)
+        except typer.Abort:
+            typer.echo(_error_line("aborted"), err=True)
+            sys.exit(EXIT_USER_ERROR)
+        sys.exit(code if isinstance(code, int) else EXIT_OK)
+
+
+class PlainUsage(TyperCommand):
+    """A command whose usage line names arguments in capitals: ``LOG``, ``[FOLDER]``, ``LOGS...``."""
+
+    def collect_usage_pieces(self, ctx: typer.Context) -> list[str]:
+        pieces = [self.options_metavar] if self.options_metavar else []
+        for param in self.get_params(ctx):
+            if param.param_type_name != "argument":
+                continue
+            name = (param.metavar or param.name).upper()
+            name = name if param.required else f"[{name}]"
+            pieces.append(name + ("..." if param.nargs != 1 else ""))
+        return pieces
+
+
+class FlightlabApp(typer.Typer):
+    """A Typer app whose commands use :class:`PlainUsage` by default."""
+
+    def command(self, *args: Any, cls: type[TyperCommand] = PlainUsage, **kwargs: Any):
+        return super().command(*args, cls=cls, **kwargs)
+
+
+app = FlightlabApp(cls=OneLineErrors, no_args_is_help=True, add_completion=False, rich_markup_mode=None,
+                   pretty_exceptions_enable=False,
+                   help="Flight-log analysis for comparing quadrotor controllers (BS+SMC vs PD).")
+
+
 def fail(message: str) -> None:
     """Print one error line and stop with exit code 2."""
-    typer.echo(f"flightlab: error: {message}", err=True)
-    raise typer.Exit(2)
+    typer.echo(_error_line(message), err=True)
+    raise typer.Exit(EXIT_USER_ERROR)
 
 
 def user_errors(command):
@@ -33,6 +101,148 @@ def user_errors(command):
             fail(str(exc))
 
     return wrapper
+
+
+# ----- option validation (runs while the command line is parsed, before any work) -----
+
+def parsed_by(parse: Callable[[str], Any]) -> Callable[[str], Any]:
+    """A typer ``parser=`` from a function that raises ConfigError: the problem becomes a usage error."""
+
+    @functools.wraps(parse)
+    def parser(text: str) -> Any:
+        if not isinstance(text, str):  # a default that is already parsed
+            return text
+        try:
+            return parse(text)
+        except ConfigError as exc:
+            raise typer.BadParameter(exc.problem) from None
+
+    return parser
+
+
+def number(low: float | None = None, high: float | None = None, *, low_open: bool = False,
+           ) -> Callable[[Any], Any]:
+    """A typer ``callback=`` that accepts only finite numbers in [low, high] (``(low, high]`` if ``low_open``).
+
+    ``None`` (an option left out) passes; so does each item of a repeated option.
+    """
+
+    def callback(value: Any) -> Any:
+        for item in value if isinstance(value, (list, tuple)) else [value]:
+            if item is None:
+                continue
+            if not math.isfinite(item):
+                raise typer.BadParameter(f"{item} is not a finite number")
+            if low is not None and (item <= low if low_open else item < low):
+                raise typer.BadParameter(f"{item:g} must be {'above' if low_open else 'at least'} {low:g}")
+            if high is not None and item > high:
+                raise typer.BadParameter(f"{item:g} must be at most {high:g}")
+        return value
+
+    return callback
+
+
+def check_output(target: str | Path, *, inputs: Iterable[str | Path] = (), suffixes: Iterable[str] = (),
+                 folder: bool = False) -> Path:
+    """Check that ``target`` can be written, before the work that produces it starts.
+
+    Parameters
+    ----------
+    target : str or Path
+        The output file (or folder with ``folder=True``).
+    inputs : iterable of path
+        Files the command reads; the output must not be one of them.
+    suffixes : iterable of str
+        Accepted suffixes (e.g. ``.png``), empty for any.
+    folder : bool
+        ``target`` is a folder that will receive files.
+
+    Returns
+    -------
+    Path
+        ``target``.
+
+    Raises
+    ------
+    ConfigError
+        The output is an input, an existing folder (or file, for ``folder``), has an unsupported
+        suffix, or its folder cannot be created or written to.
+    """
+    target = Path(target)
+    suffixes = tuple(suffixes)
+    if suffixes and target.suffix.lower() not in suffixes:
+        raise ConfigError(target, f"unsupported output type (use {', '.join(suffixes)})")
+    for source in inputs:
+        if target.exists() and Path(source).exists() and os.path.samefile(target, source):
+            raise ConfigError(target, "the output would overwrite an input file")
+    if folder and target.exists() and not target.is_dir():
+        raise ConfigError(target, "exists and is not a folder")
+    if not folder and target.is_dir():
+        raise ConfigError(target, "is a folder; name an output file")
+    if not folder and target.exists() and not target.is_file():
+        raise ConfigError(target, "exists and is not a regular file")
+    existing = target if folder and target.is_dir() else target.parent
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ConfigError(target, f"cannot create the output folder ({existing} is not a folder)")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".flightlab-probe.", dir=existing)
+    except OSError as exc:
+        raise ConfigError(target, f"cannot write to {existing} ({exc.strerror})") from None
+    os.close(fd)
+    os.unlink(probe)
+    return target
+
+
+# ----- output -----
+
+class TextOrJson(str, Enum):
+    """``--format`` of commands with a readable and a machine output."""
+
+    text = "text"
+    json = "json"
+
+
+JsonAlias = Annotated[bool, typer.Option("--json", help="Same as --format json.")]
+
+
+def chosen_format(fmt: Enum, as_json: bool) -> str:
+    """The output format from ``--format`` and its alias ``--json`` (usage error if they disagree)."""
+    if as_json and fmt.value not in ("text", "json"):
+        raise typer.BadParameter(f"--json contradicts --format {fmt.value}")
+    return "json" if as_json else fmt.value
+
+
+def strict_json(value: Any) -> Any:
+    """``value`` with NaN and infinities as None and numpy scalars and arrays as Python values."""
+    if isinstance(value, dict):
+        return {str(k): strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json(v) for v in value]
+    if hasattr(value, "tolist"):  # numpy scalar or array
+        return strict_json(value.tolist())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, (str, int, float, bool)) or value is None:
+        return value
+    return str(value)
+
+
+def echo_json(value: Any) -> None:
+    """Print ``value`` as standard JSON (RFC 8259: no NaN or Infinity tokens) on stdout."""
+    import json
+
+    typer.echo(json.dumps(strict_json(value), indent=2, allow_nan=False))
+
+
+def progress_bar():
+    """A transient rich progress display on stderr (shown only when stderr is a terminal)."""
+    from rich.console import Console
+    from rich.progress import Progress
+
+    console = Console(stderr=True)
+    return Progress(console=console, transient=True, disable=not console.is_terminal)
 
 
 @app.callback()
