@@ -77,7 +77,7 @@ class FlightlabApp(typer.Typer):
         return super().command(*args, cls=cls, **kwargs)
 
 
-app = FlightlabApp(cls=OneLineErrors, no_args_is_help=True, add_completion=False, rich_markup_mode=None,
+app = FlightlabApp(cls=OneLineErrors, add_completion=False, rich_markup_mode=None,
                    pretty_exceptions_enable=False,
                    help="Flight-log analysis for comparing quadrotor controllers (BS+SMC vs PD).")
 

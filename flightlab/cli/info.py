@@ -1,26 +1,31 @@
 """`flightlab info`: summarise logs."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from flightlab.cli.app import app
+from flightlab.cli.app import EXIT_USER_ERROR, JsonAlias, TextOrJson, app, chosen_format, echo_json
 from flightlab.errors import FlightlabError
 
 
 @app.command()
 def info(
     logs: Annotated[list[Path], typer.Argument(help="ULog (.ulg, .ulg.gz) or MCAP files.")],
-    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+    fmt: Annotated[TextOrJson, typer.Option("--format", help="Output format.")] = TextOrJson.text,
+    as_json: JsonAlias = False,
     mapping: Annotated[Optional[Path], typer.Option(help="MCAP channel mapping (TOML).")] = None,
 ) -> None:
-    """Summarise logs: vehicle, firmware, duration, streams, modes, setpoints, warnings."""
+    """Summarise logs: vehicle, firmware, duration, streams, modes, setpoints, warnings.
+
+    JSON output is a list with one entry per log, in the order given; a log that could not be
+    read appears as {"source": ..., "error": ...}.
+    """
     from flightlab.io import load
     from flightlab.summary import summary_dict, summary_text
 
+    output = chosen_format(fmt, as_json)
     results, failed = [], False
     for path in logs:
         try:
@@ -28,13 +33,13 @@ def info(
         except FlightlabError as exc:
             failed = True
             typer.echo(f"flightlab: error: {exc}", err=True)
+            results.append({"source": str(path), "error": str(exc)})
             continue
-        if as_json:
+        if output == "json":
             results.append(summary_dict(flight))
         else:
             typer.echo(summary_text(flight))
-    if as_json:
-        typer.echo(json.dumps(results if len(logs) > 1 else (results[0] if results else None),
-                              indent=2, default=str))
+    if output == "json":
+        echo_json(results)
     if failed:
-        raise typer.Exit(2)
+        raise typer.Exit(EXIT_USER_ERROR)

@@ -1,13 +1,15 @@
 """`flightlab replay`: re-run a controller on a log's states."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from flightlab.cli.app import app, user_errors
+from flightlab.cli.app import JsonAlias, TextOrJson, app, check_output, chosen_format, echo_json, user_errors
+
+TABLE_SUFFIXES = (".csv", ".parquet")
+PLOT_SUFFIXES = (".png", ".svg", ".pdf")
 
 
 @app.command()
@@ -17,14 +19,22 @@ def replay(
     controller: Annotated[str, typer.Option("--controller", "-c", help="bs-smc or pd.")] = "bs-smc",
     gains: Annotated[Optional[str], typer.Option(help="Gain set name or TOML file.")] = None,
     output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Table (.csv or .parquet).")] = None,
-    plot: Annotated[Optional[Path], typer.Option(help="PNG or SVG: reconstructed vs logged PWM.")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary.")] = False,
+    plot: Annotated[Optional[Path], typer.Option(help="PNG, SVG or PDF: reconstructed vs logged PWM.")] = None,
+    fmt: Annotated[TextOrJson, typer.Option("--format", help="Output format of the summary.")] = TextOrJson.text,
+    as_json: JsonAlias = False,
 ) -> None:
     """Re-run a controller on the logged states: thrust, torques, motors, PWM, control percent."""
     from flightlab.analysis.replay import replay as run_replay
     from flightlab.atomic import write_atomic, write_table
+    from flightlab.control.controllers import Controller
     from flightlab.io import load
 
+    summary_format = chosen_format(fmt, as_json)
+    Controller.for_name(controller, gains)
+    inputs = [log] + ([Path(gains)] if gains and Path(gains).exists() else [])
+    for target, suffixes in ((output, TABLE_SUFFIXES), (plot, PLOT_SUFFIXES)):
+        if target:
+            check_output(target, inputs=inputs, suffixes=suffixes)
     result = run_replay(load(log), controller, gains)
     if output:
         write_table(result.table, output)
@@ -32,9 +42,9 @@ def replay(
         from flightlab.report.figures import replay_pwm_figure
 
         fig = replay_pwm_figure(result, title=log.name)
-        write_atomic(plot, lambda p: fig.savefig(p, format=plot.suffix.lstrip(".") or "png"))
-    if as_json:
-        typer.echo(json.dumps(result.summary(), indent=2, default=float))
+        write_atomic(plot, lambda p: fig.savefig(p, format=plot.suffix.lower().lstrip(".")))
+    if summary_format == "json":
+        echo_json(result.summary())
         return
     typer.echo(result.note)
     if result.comparison is not None:

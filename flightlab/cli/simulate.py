@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from flightlab.cli.app import app, user_errors
+from flightlab.cli.app import app, check_output, number, progress_bar, user_errors
 
 
 class LogFormat(str, Enum):
@@ -21,10 +21,10 @@ def simulate(
     controller: Annotated[Optional[list[str]], typer.Option(
         "--controller", "-c", help="bs-smc or pd; repeat for both (default: both).")] = None,
     runs: Annotated[int, typer.Option(min=1, help="Runs per controller.")] = 10,
-    seed: Annotated[int, typer.Option(help="Seed of run 0; run i uses seed + i.")] = 0,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of run 0; run i uses seed + i.")] = 0,
     mission: Annotated[str, typer.Option(help="paper (as printed) or paper-smooth.")] = "paper-smooth",
     wind: Annotated[str, typer.Option(help="none, light, moderate or severe (Dryden).")] = "light",
-    mean_wind: Annotated[float, typer.Option(help="Mean wind speed [m/s], from the North-East.")] = 0.0,
+    mean_wind: Annotated[float, typer.Option(callback=number(), help="Mean wind speed [m/s], from the North-East.")] = 0.0,
     noise: Annotated[str, typer.Option(help="Sensor errors: none or paper.")] = "paper",
     gains: Annotated[Optional[str], typer.Option(help="Gain set name or TOML file.")] = None,
     model: Annotated[str, typer.Option(help="full (6-DOF) or paper (simplified eq. 15).")] = "full",
@@ -32,17 +32,26 @@ def simulate(
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("sample_logs"),
 ) -> None:
     """Simulate the paper's mission and write PX4-style ULogs (defaults: the sample_logs/ conditions)."""
-    from rich.progress import Progress
-
+    from flightlab.control.controllers import Controller
     from flightlab.mission import get_mission
     from flightlab.sim.batch import plan_runs, simulate_runs
+    from flightlab.sim.runner import check_model
+    from flightlab.sim.sensors import noise_preset
+    from flightlab.sim.wind import wind_preset
 
+    controllers = controller or ["bs-smc", "pd"]
     get_mission(mission)
+    wind_preset(wind, mean_wind)
+    noise_preset(noise)
+    check_model(model)
+    for name in controllers:
+        Controller.for_name(name, gains)
+    check_output(out, folder=True)
     suffix = ".mcap" if LogFormat(fmt) is LogFormat.mcap else ".ulg.gz"
-    specs = plan_runs(controller or ["bs-smc", "pd"], runs, seed, mission, out, suffix)
+    specs = plan_runs(controllers, runs, seed, mission, out, suffix)
     conditions = dict(mission=mission, wind=wind, mean_wind=mean_wind, noise=noise, gains=gains, model=model)
     crashes = []
-    with Progress(transient=True) as progress:
+    with progress_bar() as progress:
         task = progress.add_task("simulating", total=len(specs))
 
         def done(spec, crashed_at):

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 import flightlab
-from flightlab.analysis.compare import Analysis, analyse
+from flightlab.analysis.compare import Analysis, analyse, require_runs
 from flightlab.analysis.metrics import Window
 from flightlab.atomic import write_atomic
 from flightlab.io.cache import load_cached
@@ -153,6 +153,11 @@ def replay_groups(groups: list[F.Group], flights: dict) -> dict[str, dict]:
     return out
 
 
+def default_report_path(folder: str | Path) -> Path:
+    """``reports/<folder name>-report.html``, relative to the current folder."""
+    return Path("reports") / f"{Path(folder).resolve().name}-report.html"
+
+
 def build_report(folder: str | Path = "sample_logs", output: str | Path | None = None,
                  manifest: str | Path | None = None, window: Window = Window(),
                  cache_dir: Path | None = None, jobs: int | None = None,
@@ -165,7 +170,7 @@ def build_report(folder: str | Path = "sample_logs", output: str | Path | None =
     folder : str or Path
         Logs to compare (searched recursively).
     output : str or Path, optional
-        HTML file (default ``reports/<folder name>-report.html``).
+        HTML file (default :func:`default_report_path`).
     manifest, window, cache_dir, jobs
         As for :func:`flightlab.analysis.compare.analyse`.
     progress : callable, optional
@@ -177,13 +182,18 @@ def build_report(folder: str | Path = "sample_logs", output: str | Path | None =
     -------
     Path
         The report written.
+
+    Raises
+    ------
+    MissingDataError
+        No log in the folder could be analysed.
     """
     from flightlab.report.html import render_html
 
     root = Path(folder)
-    output = Path(output) if output else Path("reports") / f"{root.resolve().name}-report.html"
+    output = Path(output) if output else default_report_path(root)
     step = progress or (lambda *_: None)
-    analysis = analyse(root, manifest, window, cache_dir=cache_dir, jobs=jobs)
+    analysis = require_runs(analyse(root, manifest, window, cache_dir=cache_dir, jobs=jobs), root)
     step("analysed", 1, 3)
     groups, flights, settings = collect_groups(analysis, root, cache_dir) if not analysis.runs.empty else ([], {}, {})
     replays = replay_groups(groups, flights)

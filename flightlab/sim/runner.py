@@ -62,6 +62,13 @@ class SimResult:
     signal_names: tuple[str, ...] = field(default=())
 
 
+def check_model(model: str) -> str:
+    """``model`` if it is one of :data:`~flightlab.sim.dynamics.MODELS`, else ConfigError."""
+    if model not in MODELS:
+        raise ConfigError(None, f"unknown model {model!r} (full or paper)")
+    return model
+
+
 def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str | Mission = "paper-smooth",
              wind: str | WindSpec = "light", noise: str | NoiseSpec = "paper", seed: int = 0,
              model: str = "full", vehicle: Vehicle | None = None, mean_wind: float = 0.0,
@@ -90,8 +97,7 @@ def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str 
     wind_direction_deg : float
         Direction the mean wind blows from [deg] (0 = North).
     """
-    if model not in MODELS:
-        raise ConfigError(None, f"unknown model {model!r} (full or paper)")
+    check_model(model)
     vehicle = vehicle or Vehicle()
     ctrl = Controller.for_name(controller, gains, vehicle, dt=1.0 / CONTROL_HZ)
     spec = wind if isinstance(wind, WindSpec) else wind_preset(wind, mean_wind, wind_direction_deg)
