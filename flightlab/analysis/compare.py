@@ -161,7 +161,7 @@ def require_runs(analysis: Analysis, folder: str | Path) -> Analysis:
     if not analysis.skipped:
         raise MissingDataError(folder, "no log could be analysed (no .ulg, .ulg.gz or .mcap files found)")
     name, reason = analysis.skipped[0]
-    more = f" and {len(analysis.skipped) - 1} more skipped" if len(analysis.skipped) > 1 else ""
+    more = f"; {len(analysis.skipped) - 1} more skipped" if len(analysis.skipped) > 1 else ""
     raise MissingDataError(folder, f"no log could be analysed ({name}: {reason}{more})")
 
 

@@ -115,12 +115,15 @@ def flight_metrics(flight: Flight, window: Window = Window(), rate_hz: float = 1
     Errors against the true state (simulated logs) appear as ``true_iae_x`` and so on. Control
     effort per channel: integral of the squared percent signal [%^2 s], its mean absolute value
     [%], and the chattering index (total variation per second [%/s]); ``mean_pwm_pct`` is the mean
-    motor PWM in percent of the 1000-2000 us range.
+    motor PWM in percent of the 1000-2000 us range. A window without samples gives only
+    ``window_s`` = 0.
     """
     table = flight.table(rate_hz)
     mask = window.mask(table)
     t = table["t"].to_numpy()[mask]
     out: dict[str, float] = {"window_s": float(mask.sum() / rate_hz)}
+    if not mask.any():
+        return out
     for prefix, truth in (("", False), ("true_", True)):
         for axis, e in tracking_errors(table, truth).items():
             for name, value in error_metrics(t, e[mask], rate_hz).items():

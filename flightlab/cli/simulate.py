@@ -20,7 +20,7 @@ class LogFormat(str, Enum):
 def simulate(
     controller: Annotated[Optional[list[str]], typer.Option(
         "--controller", "-c", help="bs-smc or pd; repeat for both (default: both).")] = None,
-    runs: Annotated[int, typer.Option(min=1, help="Runs per controller.")] = 10,
+    runs: Annotated[int, typer.Option(min=1, max=1000, help="Runs per controller.")] = 10,
     seed: Annotated[int, typer.Option(min=0, help="Seed of run 0; run i uses seed + i.")] = 0,
     mission: Annotated[str, typer.Option(help="paper (as printed) or paper-smooth.")] = "paper-smooth",
     wind: Annotated[str, typer.Option(help="none, light, moderate or severe (Dryden).")] = "light",
