@@ -54,9 +54,10 @@ def analyse(
                    "table2": result.table2.reset_index().to_dict(orient="records"),
                    "tests": result.tests.reset_index().to_dict(orient="records"),
                    "skipped": [{"file": f, "reason": r} for f, r in result.skipped]})
-    elif output == "csv" and not runs.empty:
-        typer.echo(runs.to_csv(index=False, float_format="%.6g"), nl=False)
-    elif output != "csv":
+    elif output == "csv":
+        if not runs.empty:
+            typer.echo(runs.to_csv(index=False, float_format="%.6g"), nl=False)
+    else:
         columns = ["file", "group"] + [f"iae_paper_{a}" for a in ("x", "y", "z")]
         if not runs.empty:
             shown = runs[columns].rename(columns=lambda c: c.replace("iae_paper_", "IAE "))
