@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from flightlab.analysis.metrics import Window, flight_metrics
 from flightlab.config import Field, Schema, TableOf, read_text, read_toml
@@ -167,6 +166,8 @@ def require_runs(analysis: Analysis, folder: str | Path) -> Analysis:
 
 def table2(runs: pd.DataFrame) -> pd.DataFrame:
     """Table 2 per group: mean IAE (paper convention), spread across runs, 95 % CI, sigma."""
+    from scipy import stats  # imported here: the command line starts without scipy
+
     records = []
     if runs.empty:
         return pd.DataFrame()
@@ -185,6 +186,8 @@ def table2(runs: pd.DataFrame) -> pd.DataFrame:
 
 def group_tests(runs: pd.DataFrame) -> pd.DataFrame:
     """Welch t-test and Mann-Whitney U p-values per axis between exactly two groups."""
+    from scipy import stats
+
     if runs.empty or runs["group"].nunique() != 2:
         return pd.DataFrame()
     (ga, a), (gb, b) = list(runs.groupby("group", sort=True))
