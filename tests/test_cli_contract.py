@@ -10,7 +10,6 @@ import csv
 import hashlib
 import io
 import json
-import math
 import os
 import shutil
 import subprocess
@@ -436,16 +435,15 @@ def test_info_json_is_always_a_list_with_failures(tmp_path):
     bad.write_bytes(b"x")
     only_bad = invoke("info", "--format", "json", str(bad))
     assert only_bad.exit_code == 2
-    assert strict_loads(only_bad.stdout) == [
-        {"source": str(bad), "error": f"{bad}: not a ULog file (the header does not start with the ULog magic bytes)"}]
+    message = assert_one_line_error(only_bad.stderr, f"{bad}: not a ULog file")[len(ERROR_PREFIX):]
+    assert strict_loads(only_bad.stdout) == [{"source": str(bad), "error": message}]
     mixed = invoke("info", "--json", str(SAMPLE), str(bad))
     assert mixed.exit_code == 2
     entries = strict_loads(mixed.stdout)
     assert [e["source"] for e in entries] == [str(SAMPLE), str(bad)]
     assert entries[0]["controller"] == "bs-smc" and entries[0]["streams"]["position"]["samples"] > 0
-    assert "error" not in entries[0] and entries[1]["error"].endswith("not a ULog file "
-                                                                      "(the header does not start with the ULog magic bytes)")
-    assert_one_line_error(mixed.stderr, "bad.ulg: not a ULog file")
+    assert "error" not in entries[0] and entries[1] == {"source": str(bad), "error": message}
+    assert mixed.stderr == only_bad.stderr
 
 
 def test_json_alias_matches_format_json():

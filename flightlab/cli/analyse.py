@@ -9,8 +9,8 @@ import typer
 
 from flightlab.analysis.metrics import Window
 from flightlab.analysis.thresholds import Threshold, parse_rule
-from flightlab.cli.app import EXIT_THRESHOLD, JsonAlias, app, chosen_format, echo_json, parsed_by, progress_bar, \
-    user_errors
+from flightlab.cli.app import (EXIT_THRESHOLD, JsonAlias, app, chosen_format, echo_json, parsed_by,
+                               progress_bar, user_errors)
 
 
 class AnalysisFormat(str, Enum):

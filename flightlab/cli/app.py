@@ -120,8 +120,7 @@ def parsed_by(parse: Callable[[str], Any]) -> Callable[[str], Any]:
     return parser
 
 
-def number(low: float | None = None, high: float | None = None, *, low_open: bool = False,
-           ) -> Callable[[Any], Any]:
+def number(low: float | None = None, high: float | None = None, *, low_open: bool = False) -> Callable[[Any], Any]:
     """A typer ``callback=`` that accepts only finite numbers in [low, high] (``(low, high]`` if ``low_open``).
 
     ``None`` (an option left out) passes; so does each item of a repeated option.

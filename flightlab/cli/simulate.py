@@ -24,7 +24,8 @@ def simulate(
     seed: Annotated[int, typer.Option(min=0, help="Seed of run 0; run i uses seed + i.")] = 0,
     mission: Annotated[str, typer.Option(help="paper (as printed) or paper-smooth.")] = "paper-smooth",
     wind: Annotated[str, typer.Option(help="none, light, moderate or severe (Dryden).")] = "light",
-    mean_wind: Annotated[float, typer.Option(callback=number(), help="Mean wind speed [m/s], from the North-East.")] = 0.0,
+    mean_wind: Annotated[float, typer.Option(
+        callback=number(), help="Mean wind speed [m/s], from the North-East.")] = 0.0,
     noise: Annotated[str, typer.Option(help="Sensor errors: none or paper.")] = "paper",
     gains: Annotated[Optional[str], typer.Option(help="Gain set name or TOML file.")] = None,
     model: Annotated[str, typer.Option(help="full (6-DOF) or paper (simplified eq. 15).")] = "full",
