@@ -137,7 +137,8 @@ GAIN_SCHEMAS: dict[str, Schema] = {
 def parse_gains(text: str, source: str) -> GainSet:
     """Parse and check a gain-set TOML document (see control/presets/*.toml for the format)."""
     doc = parse_toml(text, source)
-    check({k: v for k, v in doc.items() if k == "controller"}, {"controller": _COMMON["controller"]}, source)
+    named = {"controller": doc["controller"]} if "controller" in doc else {}
+    check(named, {"controller": _COMMON["controller"]}, source)   # it picks the schema of the rest
     controller = doc["controller"]
     check(doc, GAIN_SCHEMAS[controller], source)
     common = dict(name=doc.get("name", Path(source).stem), controller=controller,
