@@ -30,7 +30,7 @@ def test_info_golden(real_logs, log):
 def test_info_json(real_logs):
     result = CliRunner().invoke(app, ["info", "--json", str(real_logs / "ulog" / "battery_brownout.ulg")])
     assert result.exit_code == 0
-    [data] = json.loads(result.output)  # always a list, one entry per log
+    [data] = json.loads(result.stdout, parse_constant=lambda c: pytest.fail(f"non-standard JSON token {c}"))
     assert data["duration_s"] == pytest.approx(76.0, abs=0.01)
     assert data["firmware"] == "v1.15.1"
     assert data["streams"]["position"]["rate_hz"] == pytest.approx(10.0, abs=0.1)

@@ -53,7 +53,7 @@ def test_replay_cli(tmp_path):
     result = CliRunner().invoke(app, ["replay", str(SAMPLES / "bs-smc_paper-smooth_run01.ulg.gz"),
                                       "-o", str(out), "--plot", str(plot), "--json"])
     assert result.exit_code == 0, result.output
-    summary = json.loads(result.output)
+    summary = json.loads(result.stdout, parse_constant=lambda c: pytest.fail(f"non-standard JSON token {c}"))
     assert summary["within_0p1pct_all"] == 1.0 and out.stat().st_size > 0 and plot.stat().st_size > 10_000
 
 
