@@ -78,6 +78,39 @@ class SimResult:
     signal_names: tuple[str, ...] = field(default=())
 
 
+def check_conditions(model: str = "full", campaign: str | None = None, estimator: str | None = None,
+                     wind: str | WindSpec | None = None, mean_wind: float | None = None,
+                     noise: str | NoiseSpec | None = None, control_delay: float = 0.0) -> str:
+    """Check simulation conditions before any flight; returns the estimator they resolve to.
+
+    Raises ConfigError naming the first problem: an unknown model, estimator, wind or noise
+    preset, a campaign file that does not validate, conditions that contradict each other.
+    """
+    if model not in MODELS:
+        raise ConfigError(None, f"unknown model {model!r} (full or paper)")
+    estimator = estimator or ("ekf" if campaign else "raw")
+    if estimator not in ESTIMATORS:
+        raise ConfigError(None, f"unknown estimator {estimator!r} ({', '.join(ESTIMATORS)})")
+    if estimator == "ekf" and MODELS[model] != MODEL_FULL:
+        raise ConfigError(None, "the onboard estimator needs the full 6-DOF model (--model full)")
+    if not (control_delay >= 0.0):
+        raise ConfigError(None, f"control delay must be zero or positive, got {control_delay}")
+    if campaign:
+        from flightlab.campaign.spec import load_campaign
+
+        if wind is not None or noise is not None or mean_wind is not None:
+            raise ConfigError(None, "a campaign sets wind and sensor noise: leave wind, mean_wind and noise unset")
+        if estimator == "raw":
+            raise ConfigError(None, "a campaign's sensors need an estimator: use ekf or ideal")
+        load_campaign(campaign)
+    else:
+        if not isinstance(wind, WindSpec):
+            wind_preset(wind or "light", mean_wind or 0.0)
+        if not isinstance(noise, NoiseSpec):
+            noise_preset(noise or "paper")
+    return estimator
+
+
 def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str | Mission = "paper-smooth",
              wind: str | WindSpec | None = None, noise: str | NoiseSpec | None = None, seed: int = 0,
              model: str = "full", vehicle: Vehicle | None = None, mean_wind: float | None = None,
@@ -120,17 +153,7 @@ def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str 
     control_delay : float
         Added loop delay between the controller and the motors [s].
     """
-    if model not in MODELS:
-        raise ConfigError(None, f"unknown model {model!r} (full or paper)")
-    estimator = estimator or ("ekf" if campaign else "raw")
-    if estimator not in ESTIMATORS:
-        raise ConfigError(None, f"unknown estimator {estimator!r} ({', '.join(ESTIMATORS)})")
-    if estimator == "ekf" and MODELS[model] != MODEL_FULL:
-        raise ConfigError(None, "the onboard estimator needs the full 6-DOF model (--model full)")
-    if campaign and (wind is not None or noise is not None or mean_wind is not None):
-        raise ConfigError(None, "a campaign sets wind and sensor noise: leave wind, mean_wind and noise unset")
-    if not (control_delay >= 0.0):
-        raise ConfigError(None, f"control delay must be zero or positive, got {control_delay}")
+    estimator = check_conditions(model, campaign, estimator, wind, mean_wind, noise, control_delay)
     nominal = vehicle or Vehicle()
     ctrl = Controller.for_name(controller, gains, nominal, dt=1.0 / CONTROL_HZ)
     plan = mission if isinstance(mission, Mission) else get_mission(mission)
@@ -202,8 +225,6 @@ def _campaign_inputs(conditions: dict, nominal: Vehicle, t: np.ndarray, estimato
     from flightlab.campaign.build import plant_schedule_arrays, run_setup
     from flightlab.campaign.draw import component_streams
 
-    if estimator == "raw":
-        raise ConfigError(None, "a campaign's sensors need an estimator: use ekf or ideal")
     setup = run_setup(conditions, nominal)
     streams = component_streams(seed)
     dt = float(t[1] - t[0])
