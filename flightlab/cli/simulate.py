@@ -28,7 +28,8 @@ def simulate(
     noise: Annotated[str, typer.Option(help="Sensor errors: none or paper.")] = "paper",
     gains: Annotated[Optional[str], typer.Option(help="Gain set name or TOML file.")] = None,
     model: Annotated[str, typer.Option(help="full (6-DOF) or paper (simplified eq. 15).")] = "full",
-    fmt: Annotated[LogFormat, typer.Option("--format", help="ulog (.ulg.gz) or mcap (ROS 2, px4_msgs).")] = "ulog",
+    fmt: Annotated[LogFormat, typer.Option("--format", help="ulog (.ulg) or mcap (ROS 2, px4_msgs).")] = "ulog",
+    compress: Annotated[bool, typer.Option(help="Gzip the ULogs (.ulg.gz).")] = False,
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("sample_logs"),
 ) -> None:
     """Simulate the paper's mission and write PX4-style ULogs (defaults: the sample_logs/ conditions)."""
@@ -38,7 +39,7 @@ def simulate(
     from flightlab.sim.batch import plan_runs, simulate_runs
 
     get_mission(mission)
-    suffix = ".mcap" if LogFormat(fmt) is LogFormat.mcap else ".ulg.gz"
+    suffix = ".mcap" if LogFormat(fmt) is LogFormat.mcap else (".ulg.gz" if compress else ".ulg")
     specs = plan_runs(controller or ["bs-smc", "pd"], runs, seed, mission, out, suffix)
     conditions = dict(mission=mission, wind=wind, mean_wind=mean_wind, noise=noise, gains=gains, model=model)
     crashes = []
