@@ -52,6 +52,34 @@ def euler_to_quaternion(roll, pitch, yaw):
     )
 
 
+def quaternion_multiply(a, b):
+    """Hamilton product of quaternions [w, x, y, z] (arrays of shape (..., 4))."""
+    w1, x1, y1, z1 = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
+    w2, x2, y2, z2 = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
+    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=-1)
+
+
+_ENU_NED_Q = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0])   # 180 deg about (1, 1, 0): ENU <-> NED
+_FLU_FRD_Q = np.array([0.0, 1.0, 0.0, 0.0])                     # 180 deg about x: FLU <-> FRD
+
+
+def swap_enu_ned_quaternion(q):
+    """Body attitude ENU/FLU (ROS REP 103) <-> NED/FRD (PX4); the map is its own inverse.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 4)
+        Quaternion [w, x, y, z] of one convention.
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        The same attitude in the other convention.
+    """
+    return quaternion_multiply(quaternion_multiply(_ENU_NED_Q, q), _FLU_FRD_Q)
+
+
 def wrap_angle(angle):
     """Wrap angles [rad] into [-pi, pi)."""
     return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi

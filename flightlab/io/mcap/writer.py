@@ -59,13 +59,19 @@ def _flat_columns(data: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
+def start_writer(stream) -> Writer:
+    """An MCAP writer on ``stream``, started with the ROS 2 profile and zstd chunks of :data:`CHUNK_SIZE`."""
+    writer = Writer(stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+    writer.start(profile="ros2", library=f"flightlab {flightlab.__version__}")
+    return writer
+
+
 def encode_mcap(topics: list[Topic], info: dict[str, Any], parameters: dict[str, Any]) -> bytes:
     """The bytes of an MCAP file with ``topics`` as time-ordered CDR messages."""
     import io
 
     buffer = io.BytesIO()
-    writer = Writer(buffer, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
-    writer.start(profile="ros2", library=f"flightlab {flightlab.__version__}")
+    writer = start_writer(buffer)
     stamps, channel_ids, payloads = [], [], []
     for topic in topics:
         datatype = MESSAGE_TYPES[topic.name]

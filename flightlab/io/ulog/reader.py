@@ -54,18 +54,7 @@ def read_ulog(path: str | Path) -> Flight:
         No position or attitude data.
     """
     path = Path(path)
-    data = read_bytes(path)
-    if len(data) == 0:
-        raise LogFormatError(path, "empty file")
-    if not data.startswith(ULOG_MAGIC):
-        raise LogFormatError(path, "not a ULog file (the header does not start with the ULog magic bytes)")
-    if len(data) < HEADER_SIZE:
-        raise LogFormatError(path, f"truncated inside the ULog header ({len(data)} bytes)")
-    try:
-        ulog = ULog(io.BytesIO(data), all_topics(), disable_str_exceptions=True)
-    except Exception as exc:  # pyulog raises assorted types on corrupt definitions
-        raise LogFormatError(path, f"corrupt ULog definitions section ({type(exc).__name__}: {exc})") from None
-
+    ulog, data = parse_ulog(path, all_topics())
     warnings = []
     cut = incomplete_tail(data)
     if cut:
@@ -82,6 +71,27 @@ def read_ulog(path: str | Path) -> Flight:
         info=_info(ulog), parameters=dict(ulog.initial_parameters), warnings=warnings,
         dropouts=[(int(d.timestamp), float(d.duration)) for d in ulog.dropouts],
     )
+
+
+def parse_ulog(path: Path, topics: list[str] | None = None) -> tuple[ULog, bytes]:
+    """pyulog's parse of a ULog file (only ``topics`` if given) and the file's (gunzipped) bytes.
+
+    Raises
+    ------
+    LogFormatError
+        Empty file, not a ULog, or unparseable header.
+    """
+    data = read_bytes(path)
+    if len(data) == 0:
+        raise LogFormatError(path, "empty file")
+    if not data.startswith(ULOG_MAGIC):
+        raise LogFormatError(path, "not a ULog file (the header does not start with the ULog magic bytes)")
+    if len(data) < HEADER_SIZE:
+        raise LogFormatError(path, f"truncated inside the ULog header ({len(data)} bytes)")
+    try:
+        return ULog(io.BytesIO(data), topics, disable_str_exceptions=True), data
+    except Exception as exc:  # pyulog raises assorted types on corrupt definitions
+        raise LogFormatError(path, f"corrupt ULog definitions section ({type(exc).__name__}: {exc})") from None
 
 
 def incomplete_tail(data: bytes) -> int:

@@ -59,21 +59,43 @@ def _format_string(name: str, dtype: np.dtype) -> str:
     return f"{name}:" + ";".join(parts) + ";"
 
 
-def _message(msg_type: bytes, payload: bytes) -> bytes:
+def ulog_message(msg_type: bytes, payload: bytes) -> bytes:
+    """One ULog message: uint16 payload size, uint8 type, payload."""
     return struct.pack("<HB", len(payload), msg_type[0]) + payload
+
+
+VALUE_FORMATS = {"int8_t": "<b", "uint8_t": "<B", "int16_t": "<h", "uint16_t": "<H", "int32_t": "<i",
+                 "uint32_t": "<I", "int64_t": "<q", "uint64_t": "<Q", "float": "<f", "double": "<d",
+                 "bool": "<?"}
+"""ULog primitive -> struct format of one value."""
+
+
+def typed_key_value(type_: str, name: str, value: Any) -> bytes:
+    """Key and value of an info or parameter message with an explicit ULog type.
+
+    Text goes as ``char[n]`` (n from the encoded text); arrays of other primitives are given as bytes.
+    """
+    if type_.startswith("char"):
+        raw = str(value).encode()
+        type_ = f"char[{len(raw)}]"
+    elif isinstance(value, bytes):  # an array of another primitive, e.g. uint8_t[n], given as its bytes
+        raw = value
+        base = type_.split("[", 1)[0]
+        type_ = f"{base}[{len(raw) // struct.calcsize(VALUE_FORMATS[base])}]"
+    else:
+        raw = struct.pack(VALUE_FORMATS[type_], value)
+    key = f"{type_} {name}".encode()
+    return struct.pack("<B", len(key)) + key + raw
 
 
 def _key_value(name: str, value: Any) -> bytes:
     if isinstance(value, bool):
         value = int(value)
     if isinstance(value, int):
-        key, raw = f"int32_t {name}", struct.pack("<i", value)
-    elif isinstance(value, float):
-        key, raw = f"float {name}", struct.pack("<f", value)
-    else:
-        raw = str(value).encode()
-        key = f"char[{len(raw)}] {name}"
-    return struct.pack("<B", len(key)) + key.encode() + raw
+        return typed_key_value("int32_t", name, value)
+    if isinstance(value, float):
+        return typed_key_value("float", name, value)
+    return typed_key_value("char", name, value)
 
 
 def encode_ulog(topics: list[Topic], info: dict[str, Any], parameters: dict[str, Any],
@@ -92,27 +114,27 @@ def encode_ulog(topics: list[Topic], info: dict[str, Any], parameters: dict[str,
         File header timestamp [us].
     """
     out = [ULOG_MAGIC + b"\x01" + struct.pack("<Q", start_us)]
-    out.append(_message(b"B", bytes(16) + bytes(24)))
+    out.append(ulog_message(b"B", bytes(16) + bytes(24)))
     formats: dict[str, np.dtype] = {}
     for topic in topics:
         dtype = topic.data.dtype
         if formats.setdefault(topic.name, dtype) != dtype:
             raise ValueError(f"topic {topic.name}: instances with different layouts")
     for name, dtype in formats.items():
-        out.append(_message(b"F", _format_string(name, dtype).encode()))
+        out.append(ulog_message(b"F", _format_string(name, dtype).encode()))
     for key, value in info.items():
-        out.append(_message(b"I", _key_value(key, value)))
+        out.append(ulog_message(b"I", _key_value(key, value)))
     for key, value in parameters.items():
-        out.append(_message(b"P", _key_value(key, value)))
+        out.append(ulog_message(b"P", _key_value(key, value)))
     for msg_id, topic in enumerate(topics):
-        out.append(_message(b"A", struct.pack("<BH", topic.multi_id, msg_id) + topic.name.encode()))
-    out.append(_data_section(topics))
+        out.append(ulog_message(b"A", struct.pack("<BH", topic.multi_id, msg_id) + topic.name.encode()))
+    out.append(interleave(data_records(topics)))
     return b"".join(out)
 
 
-def _data_section(topics: list[Topic]) -> bytes:
-    """All data messages as one buffer, sorted by timestamp (stable across topics)."""
-    records, stamps, sizes = [], [], []
+def data_records(topics: list[Topic]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Each topic's data messages as (timestamps, one row of bytes per message); msg id = list index."""
+    groups = []
     for msg_id, topic in enumerate(topics):
         n, width = len(topic.data), topic.data.dtype.itemsize
         rec = np.empty((n, 5 + width), dtype=np.uint8)
@@ -120,18 +142,29 @@ def _data_section(topics: list[Topic]) -> bytes:
         rec[:, 2] = ord("D")
         rec[:, 3:5] = np.frombuffer(struct.pack("<H", msg_id), dtype=np.uint8)
         rec[:, 5:] = np.ascontiguousarray(topic.data).view(np.uint8).reshape(n, width)
-        records.append(rec)
-        stamps.append(topic.data["timestamp"])
-        sizes.append(np.full(n, 5 + width, dtype=np.int64))
-    if not records:
+        groups.append((np.asarray(topic.data["timestamp"]), rec))
+    return groups
+
+
+def interleave(groups: list[tuple[np.ndarray, np.ndarray]]) -> bytes:
+    """Messages of all groups as one buffer, sorted by timestamp (stable: earlier groups first on ties).
+
+    Parameters
+    ----------
+    groups : list of (ndarray, ndarray)
+        Timestamps [us] and a 2-D uint8 array of equally long encoded messages, one row each.
+    """
+    groups = [(stamps, rec) for stamps, rec in groups if len(rec)]
+    if not groups:
         return b""
-    all_stamps, all_sizes = np.concatenate(stamps), np.concatenate(sizes)
+    all_stamps = np.concatenate([stamps for stamps, _ in groups])
+    all_sizes = np.concatenate([np.full(len(rec), rec.shape[1], dtype=np.int64) for _, rec in groups])
     order = np.argsort(all_stamps, kind="stable")
     offsets = np.empty(len(order), dtype=np.int64)
     offsets[order] = np.concatenate([[0], np.cumsum(all_sizes[order])[:-1]])
     buf = np.empty(int(all_sizes.sum()), dtype=np.uint8)
     start = 0
-    for rec in records:
+    for _, rec in groups:
         n, width = rec.shape
         where = offsets[start:start + n, None] + np.arange(width)
         buf[where] = rec
