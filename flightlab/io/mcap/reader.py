@@ -140,7 +140,7 @@ def px4_topics(content: McapContent, warnings: list[str], fast: bool = True):
     topics: dict[str, list[dict[str, np.ndarray]]] = {}
     for cid in sorted(content.channels):
         data = content.channels[cid]
-        name = canonical_topic(data.channel.topic)
+        name = data.channel.metadata.get("ulog_topic") or canonical_topic(data.channel.topic)
         if name not in wanted:
             continue
         if data.schema is None or data.schema.encoding != "ros2msg" or data.channel.message_encoding != "cdr":
