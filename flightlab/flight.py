@@ -27,7 +27,8 @@ HELD_STREAMS = ("reference", "thrust_setpoint", "torque_setpoint", "controls", "
 ANGLE_COLUMNS = frozenset({"roll", "pitch", "yaw", "roll_true", "pitch_true", "yaw_true"})
 
 HOLD_LIMIT_S = 1.0
-"""A held value older than this [s] is treated as absent (NaN) on the grid."""
+"""A held value older than this [s] is treated as absent (NaN) on the grid (the reference's
+limit is :attr:`FlightMeta.reference_hold_s`, by default the same)."""
 
 
 @dataclass(frozen=True)
@@ -96,6 +97,10 @@ class FlightMeta:
         Initial parameter values.
     warnings : list of str
         Problems a user should know before trusting the data.
+    mapping : str or None
+        The MCAP channel mapping file the flight was read with.
+    reference_hold_s : float
+        How long [s] a reference sample is held on the grid and bridges gaps between segments.
     """
 
     source: str
@@ -118,6 +123,8 @@ class FlightMeta:
     info: dict[str, Any] = field(default_factory=dict)
     parameters: dict[str, Any] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    mapping: str | None = None
+    reference_hold_s: float = HOLD_LIMIT_S
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dictionary (without the parameter table)."""
@@ -159,7 +166,8 @@ class Flight:
         """The flight on a uniform time grid.
 
         States are interpolated linearly (angles unwrapped first); setpoints, commands
-        and modes are held from their last sample for at most :data:`HOLD_LIMIT_S`.
+        and modes are held from their last sample for at most :data:`HOLD_LIMIT_S`
+        (the reference for ``meta.reference_hold_s``).
 
         Parameters
         ----------
@@ -187,7 +195,8 @@ def _align(flight: Flight, rate_hz: float) -> pd.DataFrame:
             for col in df.columns.drop("t"):
                 columns[col] = _interpolate(t, df[col].to_numpy(), grid, col in ANGLE_COLUMNS)
         elif name in HELD_STREAMS:
-            idx, fresh = _hold_index(t, grid)
+            limit = flight.meta.reference_hold_s if name == "reference" else HOLD_LIMIT_S
+            idx, fresh = _hold_index(t, grid, limit)
             for col in df.columns.drop("t"):
                 values = df[col].to_numpy()
                 if values.dtype.kind == "f":
@@ -217,14 +226,14 @@ def _interpolate(t: np.ndarray, values: np.ndarray, grid: np.ndarray, is_angle: 
     return out
 
 
-def _hold_index(t: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Index of the last sample at or before each grid time, and whether it is fresh."""
+def _hold_index(t: np.ndarray, grid: np.ndarray, limit_s: float = HOLD_LIMIT_S) -> tuple[np.ndarray, np.ndarray]:
+    """Index of the last sample at or before each grid time, and whether it is at most ``limit_s`` old."""
     idx = np.searchsorted(t, grid + 1e-9, side="right") - 1
     valid = idx >= 0
     idx = np.clip(idx, 0, max(len(t) - 1, 0))
     if len(t) == 0:
         return idx, np.zeros(len(grid), dtype=bool)
-    fresh = valid & (grid - t[idx] <= HOLD_LIMIT_S)
+    fresh = valid & (grid - t[idx] <= limit_s)
     return idx, fresh
 
 

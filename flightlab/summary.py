@@ -30,6 +30,8 @@ def summary_text(flight: Flight) -> str:
     ]
     if m.controller:
         rows.append(("controller", m.controller))
+    if m.mapping:
+        rows.append(("mapping", m.mapping))
     sim = {k[len("flightlab_"):]: v for k, v in m.info.items()
            if k.startswith("flightlab_") and k != "flightlab_controller"}
     if sim:

@@ -79,9 +79,9 @@ def group_of(path: Path, root: Path, controller: str | None, manifest: dict[str,
 
 
 def analyse_file(path: Path, root: Path, manifest: dict[str, str], window: Window,
-                 cache_dir: Path | None = None) -> dict:
+                 cache_dir: Path | None = None, mapping: Path | None = None) -> dict:
     """Metrics of one log, or raise FlightlabError saying why it cannot be analysed."""
-    flight = load_cached(path, cache_dir)
+    flight = load_cached(path, cache_dir, mapping)
     meta = flight.meta
     if not meta.is_quadrotor:
         raise FlightlabError(path, f"not a quadrotor ({meta.vehicle_type})")
@@ -92,14 +92,14 @@ def analyse_file(path: Path, root: Path, manifest: dict[str, str], window: Windo
         raise FlightlabError(path, "the evaluation window holds no samples")
     group, source = group_of(path, root, meta.controller, manifest)
     return {"file": str(path.relative_to(root)), "group": group, "label_source": source,
-            "sha256": meta.sha256, **metrics}
+            "sha256": meta.sha256, "mapping": meta.mapping, **metrics}
 
 
 def _analyse_one(path: Path, root: Path, manifest: dict[str, str], window: Window,
-                 cache_dir: Path | None) -> tuple[str, object]:
+                 cache_dir: Path | None, mapping: Path | None = None) -> tuple[str, object]:
     """("ok", row) or ("skip", reason): a batch never stops at one file."""
     try:
-        return "ok", analyse_file(path, root, manifest, window, cache_dir)
+        return "ok", analyse_file(path, root, manifest, window, cache_dir, mapping)
     except FlightlabError as exc:
         return "skip", exc.problem
     except Exception as exc:  # a bug in a reader must not lose the other files' results
@@ -108,7 +108,7 @@ def _analyse_one(path: Path, root: Path, manifest: dict[str, str], window: Windo
 
 def analyse(folder: str | Path, manifest: str | Path | None = None, window: Window = Window(),
             progress: Callable[[Path], None] | None = None, cache_dir: Path | None = None,
-            jobs: int | None = None) -> Analysis:
+            jobs: int | None = None, mapping: str | Path | None = None) -> Analysis:
     """Analyse every log below ``folder``; bad files are skipped with the reason.
 
     Parameters
@@ -123,24 +123,27 @@ def analyse(folder: str | Path, manifest: str | Path | None = None, window: Wind
         Parse cache folder (None: parse every file).
     jobs : int, optional
         Worker processes (default: the number of CPUs; 1 runs in this process).
+    mapping : str or Path, optional
+        MCAP channel mapping for every MCAP file (default: each folder's ``flightlab-mapping.toml``).
     """
     root = Path(folder)
     if not root.is_dir():
         raise ConfigError(root, "not a folder")
     labels = read_manifest(manifest) if manifest else {}
+    mapping = Path(mapping) if mapping is not None else None
     files = find_logs(root)
     jobs = jobs or os.cpu_count() or 1
     outcomes: dict[Path, tuple[str, object]] = {}
     if jobs > 1 and len(files) > 2:
         with ProcessPoolExecutor(max_workers=min(jobs, len(files))) as pool:
-            futures = {pool.submit(_analyse_one, p, root, labels, window, cache_dir): p for p in files}
+            futures = {pool.submit(_analyse_one, p, root, labels, window, cache_dir, mapping): p for p in files}
             for future in as_completed(futures):
                 outcomes[futures[future]] = future.result()
                 if progress:
                     progress(futures[future])
     else:
         for path in files:
-            outcomes[path] = _analyse_one(path, root, labels, window, cache_dir)
+            outcomes[path] = _analyse_one(path, root, labels, window, cache_dir, mapping)
             if progress:
                 progress(path)
     rows = [outcomes[p][1] for p in files if outcomes[p][0] == "ok"]

@@ -29,6 +29,8 @@ def analyse(
         "--fail-if", help='Exit 1 if any group breaks a threshold, e.g. "iae_x > 1500".')] = None,
     cache: Annotated[bool, typer.Option(help="Use the parse cache ($FLIGHTLAB_CACHE or ~/.cache/flightlab).")] = True,
     jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
+    mapping: Annotated[Optional[Path], typer.Option(
+        help="MCAP channel mapping (TOML); default: flightlab-mapping.toml beside each log.")] = None,
 ) -> None:
     """Metrics per run, Table 2 per controller (with the published values) and the statistical tests."""
     from rich.progress import Progress
@@ -44,7 +46,7 @@ def analyse(
     with Progress(transient=True) as progress:
         task = progress.add_task("analysing", total=total)
         result = run_analyse(folder, manifest, Window.parse(window), lambda _: progress.advance(task),
-                             cache_dir=default_cache_dir() if cache else None, jobs=jobs)
+                             cache_dir=default_cache_dir() if cache else None, jobs=jobs, mapping=mapping)
     runs = result.runs
     if fmt is OutputFormat.json:
         typer.echo(json.dumps({"window": result.window.describe(), "runs": runs.to_dict(orient="records"),
@@ -62,6 +64,8 @@ def analyse(
                        else shown.to_string(index=False, float_format=lambda v: f"{v:.1f}"))
             typer.echo("")
             typer.echo(table2_text(result))
+            for name, count in runs["mapping"].value_counts().sort_index().items():
+                typer.echo(f"mapping: {name} ({count} runs)")
         else:
             typer.echo("no log could be analysed")
         for name, reason in result.skipped:

@@ -22,7 +22,8 @@ def export(
     to: Annotated[TableFormat, typer.Option("--to", help="Output format.")] = TableFormat.csv,
     output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Output file.")] = None,
     rate: Annotated[float, typer.Option(help="Grid rate [Hz].")] = 100.0,
-    mapping: Annotated[Optional[Path], typer.Option(help="MCAP channel mapping (TOML).")] = None,
+    mapping: Annotated[Optional[Path], typer.Option(
+        help="MCAP channel mapping (TOML); default: flightlab-mapping.toml beside each log.")] = None,
 ) -> None:
     """Write the aligned table (uniform time grid, paper frame, SI units)."""
     from flightlab.atomic import write_table

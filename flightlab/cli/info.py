@@ -15,7 +15,8 @@ from flightlab.errors import FlightlabError
 def info(
     logs: Annotated[list[Path], typer.Argument(help="ULog (.ulg, .ulg.gz) or MCAP files.")],
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
-    mapping: Annotated[Optional[Path], typer.Option(help="MCAP channel mapping (TOML).")] = None,
+    mapping: Annotated[Optional[Path], typer.Option(
+        help="MCAP channel mapping (TOML); default: flightlab-mapping.toml beside each log.")] = None,
 ) -> None:
     """Summarise logs: vehicle, firmware, duration, streams, modes, setpoints, warnings."""
     from flightlab.io import load

@@ -19,13 +19,16 @@ def replay(
     output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Table (.csv or .parquet).")] = None,
     plot: Annotated[Optional[Path], typer.Option(help="PNG or SVG: reconstructed vs logged PWM.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary.")] = False,
+    mapping: Annotated[Optional[Path], typer.Option(
+        help="MCAP channel mapping (TOML); default: flightlab-mapping.toml beside each log.")] = None,
 ) -> None:
     """Re-run a controller on the logged states: thrust, torques, motors, PWM, control percent."""
     from flightlab.analysis.replay import replay as run_replay
     from flightlab.atomic import write_atomic, write_table
     from flightlab.io import load
 
-    result = run_replay(load(log), controller, gains)
+    flight = load(log, mapping)
+    result = run_replay(flight, controller, gains)
     if output:
         write_table(result.table, output)
     if plot:
@@ -36,6 +39,8 @@ def replay(
     if as_json:
         typer.echo(json.dumps(result.summary(), indent=2, default=float))
         return
+    if flight.meta.mapping:
+        typer.echo(f"mapping: {flight.meta.mapping}")
     typer.echo(result.note)
     if result.comparison is not None:
         typer.echo(result.comparison.to_string(float_format=lambda v: f"{v:.4g}"))

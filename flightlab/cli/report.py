@@ -19,6 +19,8 @@ def report(
     window: Annotated[str, typer.Option(help="whole, reference or START:END [s].")] = "reference",
     cache: Annotated[bool, typer.Option(help="Use the parse cache.")] = True,
     jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
+    mapping: Annotated[Optional[Path], typer.Option(
+        help="MCAP channel mapping (TOML); default: flightlab-mapping.toml beside each log.")] = None,
 ) -> None:
     """The comparison report: the paper's figures 2-13 and Table 2, and more, as one HTML file."""
     from rich.progress import Progress
@@ -35,5 +37,5 @@ def report(
 
         path = build_report(folder, output, manifest, Window.parse(window),
                             default_cache_dir() if cache else None, jobs, advance,
-                            command_line="flightlab " + " ".join(sys.argv[1:]))
+                            command_line="flightlab " + " ".join(sys.argv[1:]), mapping=mapping)
     typer.echo(f"wrote {path}")

@@ -19,7 +19,8 @@ def load(path: str | Path, mapping: str | Path | None = None) -> Flight:
         The log file. ``.mcap`` files go to the MCAP reader, everything else to the
         ULog reader (which rejects non-ULog content with a clear error).
     mapping : str or Path, optional
-        For MCAP: a TOML file saying which channels hold the flight (docs/mcap-mapping.md).
+        For MCAP: a TOML file saying which channels hold the flight (docs/mcap-mapping.md);
+        by default the ``flightlab-mapping.toml`` beside the file, if there is one.
 
     Raises
     ------
@@ -34,10 +35,22 @@ def load(path: str | Path, mapping: str | Path | None = None) -> Flight:
     if path.suffix == ".mcap":
         from flightlab.io.mcap.reader import read_mcap
 
-        return read_mcap(path, mapping)
+        return read_mcap(path, mapping_for(path, mapping))
     from flightlab.io.ulog.reader import read_ulog
 
     return read_ulog(path)
+
+
+def mapping_for(path: str | Path, mapping: str | Path | None = None) -> Path | None:
+    """The mapping that applies to a log: ``mapping`` if given, else the folder's
+    ``flightlab-mapping.toml``; None for ULog files, which need none."""
+    if Path(path).suffix != ".mcap":
+        return None
+    if mapping is not None:
+        return Path(mapping)
+    from flightlab.io.mcap.mapping import folder_mapping
+
+    return folder_mapping(path)
 
 
 def find_logs(folder: str | Path) -> list[Path]:

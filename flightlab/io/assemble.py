@@ -39,6 +39,8 @@ def assemble(
     parameters: dict[str, Any],
     warnings: list[str],
     dropouts: list[tuple[int, float]] = (),
+    mapping: str | None = None,
+    reference_hold_s: float = HOLD_LIMIT_S,
 ) -> Flight:
     """Build a Flight from raw topic tables.
 
@@ -54,6 +56,10 @@ def assemble(
         Warnings the reader already has (for example truncation).
     dropouts : list of (int, float)
         Logging dropouts as (timestamp [us], duration [ms]).
+    mapping : str, optional
+        The channel mapping the reader applied (recorded in the metadata).
+    reference_hold_s : float
+        Reference samples further apart than this [s] split setpoint segments.
 
     Raises
     ------
@@ -97,11 +103,12 @@ def assemble(
         output_instance=instance, output_choice=choice,
         dropouts=len(dropouts), dropout_ms=float(sum(d for _, d in dropouts)),
         info=info, parameters=parameters, warnings=list(warnings),
+        mapping=mapping, reference_hold_s=reference_hold_s,
     )
     if "status" in streams:
         meta.modes = _mode_segments(streams["status"], meta.duration_s)
     if "reference" in streams:
-        meta.reference_segments = _reference_segments(streams["reference"])
+        meta.reference_segments = _reference_segments(streams["reference"], reference_hold_s)
     if type_warning:
         meta.warnings.append(type_warning)
     meta.warnings.extend(_validity_warnings(streams["position"]))
@@ -239,13 +246,13 @@ def _mode_segments(status: pd.DataFrame, duration: float) -> list[ModeSegment]:
     return segments
 
 
-def _reference_segments(reference: pd.DataFrame) -> list[tuple[float, float]]:
+def _reference_segments(reference: pd.DataFrame, hold_s: float) -> list[tuple[float, float]]:
     t = reference["t"].to_numpy()
     full = np.isfinite(reference[["x_ref", "y_ref", "z_ref"]].to_numpy()).all(axis=1)
     segments: list[tuple[float, float]] = []
     start = None
     for k in range(len(t)):
-        gap = k > 0 and t[k] - t[k - 1] > HOLD_LIMIT_S
+        gap = k > 0 and t[k] - t[k - 1] > hold_s
         if start is not None and (not full[k] or gap):
             segments.append((start, float(t[k - 1])))
             start = None

@@ -21,7 +21,7 @@ import flightlab
 from flightlab.atomic import write_atomic
 from flightlab.flight import Flight, FlightMeta, ModeSegment
 
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2
 """Bumped whenever the stored layout or the readers' output changes."""
 
 
@@ -33,9 +33,11 @@ def default_cache_dir() -> Path:
     return Path(base) / "flightlab"
 
 
-def cache_key(path: Path) -> str:
-    """Hash of the file's bytes, the flightlab version and the cache format."""
+def cache_key(path: Path, mapping: Path | None = None) -> str:
+    """Hash of the file's bytes, the mapping's bytes, the flightlab version and the cache format."""
     digest = hashlib.sha256(path.read_bytes())
+    if mapping is not None:
+        digest.update(b"mapping:" + str(mapping.resolve()).encode() + b"\0" + mapping.read_bytes())
     digest.update(f"{flightlab.__version__}/{CACHE_FORMAT}".encode())
     return digest.hexdigest()
 
@@ -86,21 +88,20 @@ def read_flight(source: Path) -> Flight:
     return Flight(FlightMeta(**meta), streams)
 
 
-def load_cached(path: str | Path, cache_dir: Path | None) -> Flight:
+def load_cached(path: str | Path, cache_dir: Path | None, mapping: str | Path | None = None) -> Flight:
     """:func:`flightlab.io.load` through the cache (``cache_dir=None`` disables it)."""
-    from flightlab.io import load
+    from flightlab.io import load, mapping_for
 
     path = Path(path)
-    if cache_dir is None:
-        return load(path)
-    if not path.is_file():
-        return load(path)  # raises the reader's clear error
-    entry = Path(cache_dir) / f"{cache_key(path)}.parquet"
+    mapping = mapping_for(path, mapping)
+    if cache_dir is None or not path.is_file() or (mapping is not None and not mapping.is_file()):
+        return load(path, mapping)  # the reader raises its clear errors
+    entry = Path(cache_dir) / f"{cache_key(path, mapping)}.parquet"
     if entry.is_file():
         try:
             return read_flight(entry)
         except (OSError, KeyError, ValueError, pa.ArrowException):
             entry.unlink(missing_ok=True)  # a damaged entry is re-parsed, never trusted
-    flight = load(path)
+    flight = load(path, mapping)
     save_flight(flight, entry)
     return flight

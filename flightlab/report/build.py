@@ -71,6 +71,11 @@ def median_run(frame: pd.DataFrame) -> str:
     return str(frame["file"].iloc[order[(len(order) - 1) // 2]])
 
 
+def mappings_used(runs: pd.DataFrame) -> list[str]:
+    """The channel mapping files the analysed runs were read with."""
+    return sorted({m for m in runs.get("mapping", pd.Series(dtype=object)).dropna()})
+
+
 @dataclass
 class ReportData:
     """Everything the HTML page shows."""
@@ -83,7 +88,7 @@ class ReportData:
     provenance: dict[str, Any]
 
 
-def collect_groups(analysis: Analysis, root: Path, cache_dir: Path | None):
+def collect_groups(analysis: Analysis, root: Path, cache_dir: Path | None, mapping: Path | None = None):
     """Plot tables per group, the representative runs, and the settings the logs carry."""
     groups, settings = [], {}
     flights = {}
@@ -91,7 +96,7 @@ def collect_groups(analysis: Analysis, root: Path, cache_dir: Path | None):
         frame = analysis.runs[analysis.runs.group == label]
         runs = []
         for name in frame["file"]:
-            flight = load_cached(root / name, cache_dir)
+            flight = load_cached(root / name, cache_dir, mapping)
             flights[name] = flight
             runs.append(F.Run(name, F.plot_table(flight.table())))
             sim = {k[len("flightlab_"):]: v for k, v in flight.meta.info.items() if k.startswith("flightlab_")}
@@ -157,7 +162,7 @@ def build_report(folder: str | Path = "sample_logs", output: str | Path | None =
                  manifest: str | Path | None = None, window: Window = Window(),
                  cache_dir: Path | None = None, jobs: int | None = None,
                  progress: Callable[[str, int, int], None] | None = None,
-                 command_line: str | None = None) -> Path:
+                 command_line: str | None = None, mapping: str | Path | None = None) -> Path:
     """Analyse a folder and write the HTML report.
 
     Parameters
@@ -172,6 +177,8 @@ def build_report(folder: str | Path = "sample_logs", output: str | Path | None =
         ``progress(stage, done, total)`` as the work advances.
     command_line : str, optional
         Shown under provenance (default: this process's arguments).
+    mapping : str or Path, optional
+        MCAP channel mapping (default: each folder's ``flightlab-mapping.toml``); named under provenance.
 
     Returns
     -------
@@ -183,9 +190,10 @@ def build_report(folder: str | Path = "sample_logs", output: str | Path | None =
     root = Path(folder)
     output = Path(output) if output else Path("reports") / f"{root.resolve().name}-report.html"
     step = progress or (lambda *_: None)
-    analysis = analyse(root, manifest, window, cache_dir=cache_dir, jobs=jobs)
+    mapping = Path(mapping) if mapping is not None else None
+    analysis = analyse(root, manifest, window, cache_dir=cache_dir, jobs=jobs, mapping=mapping)
     step("analysed", 1, 3)
-    groups, flights, settings = collect_groups(analysis, root, cache_dir) if not analysis.runs.empty else ([], {}, {})
+    groups, flights, settings = collect_groups(analysis, root, cache_dir, mapping) if not analysis.runs.empty else ([], {}, {})
     replays = replay_groups(groups, flights)
     step("replayed", 2, 3)
     specs = figure_specs(groups, analysis.runs, replays)
@@ -207,6 +215,7 @@ def build_report(folder: str | Path = "sample_logs", output: str | Path | None =
         "command_line": command_line if command_line is not None else " ".join(sys.argv),
         "folder": str(root),
         "settings": settings,
+        "mappings": mappings_used(analysis.runs),
     }
     data = ReportData(analysis, groups, specs, svgs, replays, provenance)
     html = render_html(data)

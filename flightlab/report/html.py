@@ -127,6 +127,7 @@ def render_html(data) -> str:
         f"<li>command: <code>{escape(p['command_line'])}</code></li>"
         f"<li>folder: <code>{escape(p['folder'])}</code></li>"
         f"<li>simulation settings and gain sets found in the logs: <ul>{settings or '<li>none</li>'}</ul></li>"
+        f"<li>MCAP channel mappings: {escape(', '.join(p['mappings'])) or 'none'}</li>"
         f"</ul><table><tr><th>file</th><th>sha256</th></tr>{files}</table>")
     title = f"flightlab report: {escape(p['folder'])}"
     return (

@@ -3,19 +3,25 @@
 The mapping is a small TOML file (format in docs/mcap-mapping.md). Messages are decoded
 with the decoder their encoding needs (JSON, protobuf with the schema in the file, ROS 2
 CDR), fields are found by dotted paths, and the values are converted from the mapping's
-frame (``ned``, ``enu`` or ``paper``) into PX4 topic tables for :func:`assemble`.
+frame (``ned``, ``enu`` or ``paper``) and angle unit into PX4 topic tables for :func:`assemble`.
+A mapping file named :data:`FOLDER_MAPPING` beside a log applies to it unless another is given.
+Every key is checked: an unknown one is an error naming the closest valid key.
 """
 from __future__ import annotations
 
+import difflib
 import json
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from flightlab.errors import ConfigError
-from flightlab.frames import euler_to_quaternion
+from flightlab.flight import HOLD_LIMIT_S
+from flightlab.frames import euler_to_quaternion, swap_enu_ned_quaternion
+from flightlab.io.px4 import MAV_TYPES
 
 SECTIONS = {
     "position": ("vehicle_local_position", ("x", "y", "z"), ("vx", "vy", "vz")),
@@ -24,38 +30,102 @@ SECTIONS = {
 }
 """Mapping section -> (PX4 topic it becomes, required fields, optional fields)."""
 
+TOP_KEYS = ("frame", "controller", "vehicle", "angle_unit", *SECTIONS)
+SECTION_KEYS = ("topic", "time", "time_unit")
+EXTRA_KEYS = {"attitude": ("angle_unit",), "reference": ("angle_unit", "hold_s")}
+"""Keys a section takes besides its fields and :data:`SECTION_KEYS`."""
+
+FOLDER_MAPPING = "flightlab-mapping.toml"
+"""A mapping with this name applies to the logs in its folder."""
+
 TIME_UNITS = {"s": 1e6, "ms": 1e3, "us": 1.0, "ns": 1e-3}
 FRAMES = ("ned", "enu", "paper")
-_ENU_TO_NED_Q = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0])   # 180 deg about (1, 1, 0)
-_FLU_TO_FRD_Q = np.array([0.0, 1.0, 0.0, 0.0])                     # 180 deg about x
+ANGLE_UNITS = {"rad": 1.0, "deg": np.pi / 180.0}
+VEHICLES = {name: number for number, name in MAV_TYPES.items()}
+
+
+@dataclass(frozen=True)
+class Mapped:
+    """What a mapping gives a reader.
+
+    Attributes
+    ----------
+    topics : dict
+        PX4 topic -> [table] built from the mapped channels.
+    controller : str or None
+        Group label for analyse and report.
+    mav_type : int or None
+        MAVLink vehicle type the mapping states (2 = quadrotor).
+    reference_hold_s : float
+        How long [s] a reference sample stays valid (published-on-change setpoints need more).
+    """
+
+    topics: dict[str, list[dict[str, np.ndarray]]]
+    controller: str | None
+    mav_type: int | None
+    reference_hold_s: float
+
+
+def folder_mapping(log: str | Path) -> Path | None:
+    """The :data:`FOLDER_MAPPING` file beside ``log``, if there is one."""
+    candidate = Path(log).parent / FOLDER_MAPPING
+    return candidate if candidate.is_file() else None
+
+
+def _reject_unknown(path: Path, keys, valid, where: str) -> None:
+    for key in keys:
+        if key not in valid:
+            close = difflib.get_close_matches(key, valid, n=1, cutoff=0.5)
+            hint = f" (did you mean {close[0]!r}?)" if close else f" (valid: {', '.join(valid)})"
+            raise ConfigError(path, f"unknown key {key!r} in {where}{hint}")
+
+
+def _choice(path: Path, where: str, key: str, value, choices) -> None:
+    if value not in choices:
+        raise ConfigError(path, f"{where} {key} = {value!r}: must be one of {', '.join(choices)}")
 
 
 def load_mapping(path: str | Path) -> dict[str, Any]:
-    """Read and check a mapping file."""
+    """Read and check a mapping file.
+
+    Raises
+    ------
+    ConfigError
+        Unreadable TOML, an unknown key (naming the closest valid one), a missing section or
+        field, or a value outside its choices.
+    """
     path = Path(path)
     try:
         doc = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError(path, f"cannot read mapping ({exc})") from None
-    if doc.get("frame", "ned") not in FRAMES:
-        raise ConfigError(path, f"frame must be one of {', '.join(FRAMES)}")
+    _reject_unknown(path, doc, TOP_KEYS, "the mapping")
+    _choice(path, "the mapping's", "frame", doc.get("frame", "ned"), FRAMES)
+    _choice(path, "the mapping's", "angle_unit", doc.get("angle_unit", "rad"), tuple(ANGLE_UNITS))
+    _choice(path, "the mapping's", "vehicle", doc.get("vehicle", "quadrotor"), tuple(VEHICLES))
     if "position" not in doc:
         raise ConfigError(path, "a mapping needs a [position] section")
-    for name, section in doc.items():
-        if name in ("frame", "controller"):
+    for name in SECTIONS:
+        section = doc.get(name)
+        if section is None:
             continue
-        if name not in SECTIONS:
-            raise ConfigError(path, f"unknown section [{name}] (position, attitude, reference)")
+        if not isinstance(section, dict):
+            raise ConfigError(path, f"{name} must be a [{name}] section")
+        _, required, optional = SECTIONS[name]
+        _reject_unknown(path, section, SECTION_KEYS + EXTRA_KEYS.get(name, ()) + required + optional, f"[{name}]")
         if "topic" not in section:
             raise ConfigError(path, f"[{name}] needs a topic")
-        missing = [f for f in SECTIONS[name][1] if f not in section]
+        missing = [f for f in required if f not in section]
         if name == "attitude" and not ({"qw", "qx", "qy", "qz"} <= set(section)
                                        or {"roll", "pitch", "yaw"} <= set(section)):
             missing = ["qw, qx, qy, qz or roll, pitch, yaw"]
         if missing:
             raise ConfigError(path, f"[{name}] lacks {', '.join(missing)}")
-        if section.get("time_unit", "s") not in TIME_UNITS:
-            raise ConfigError(path, f"[{name}] time_unit must be one of {', '.join(TIME_UNITS)}")
+        _choice(path, f"[{name}]", "time_unit", section.get("time_unit", "s"), tuple(TIME_UNITS))
+        _choice(path, f"[{name}]", "angle_unit", section.get("angle_unit", "rad"), tuple(ANGLE_UNITS))
+        hold = section.get("hold_s", HOLD_LIMIT_S)
+        if isinstance(hold, bool) or not isinstance(hold, (int, float)) or not hold > 0:
+            raise ConfigError(path, f"[{name}] hold_s = {hold!r}: must be a positive number of seconds")
     return doc
 
 
@@ -96,13 +166,6 @@ def _seconds(value) -> float | None:
     return None if value is None else float(value)
 
 
-def _quat_multiply(a, b):
-    w1, x1, y1, z1 = np.moveaxis(a, -1, 0)
-    w2, x2, y2, z2 = np.moveaxis(b, -1, 0)
-    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=-1)
-
-
 def _to_ned(frame: str, x, y, z):
     if frame == "enu":
         return y, x, -z
@@ -111,14 +174,17 @@ def _to_ned(frame: str, x, y, z):
     return x, y, z
 
 
-def _quat_to_ned(frame: str, q):
-    if frame == "enu":  # ENU/FLU (ROS REP 103) -> NED/FRD
-        return _quat_multiply(_quat_multiply(_ENU_TO_NED_Q, q), _FLU_TO_FRD_Q)
-    return q
+def _attitude_quaternion(frame: str, cols: dict[str, np.ndarray], scale: float) -> np.ndarray:
+    """FRD-to-NED quaternions from mapped quaternion or Euler columns (Euler scaled to radians)."""
+    if "qw" in cols:
+        q = np.stack([cols["qw"], cols["qx"], cols["qy"], cols["qz"]], axis=-1)
+    else:  # ZYX Euler angles of the mapping's body frame relative to its world frame
+        q = euler_to_quaternion(cols["roll"] * scale, cols["pitch"] * scale, cols["yaw"] * scale)
+    return swap_enu_ned_quaternion(q) if frame == "enu" else q
 
 
-def apply_mapping(content, mapping: str | Path, warnings: list[str]):
-    """PX4 topic tables built from the mapped channels, and the controller label if given."""
+def apply_mapping(content, mapping: str | Path, warnings: list[str]) -> Mapped:
+    """PX4 topic tables built from the mapped channels, and the mapping's other settings."""
     doc = load_mapping(mapping)
     frame = doc.get("frame", "ned")
     by_topic = {c.channel.topic: c for c in content.channels.values()}
@@ -150,24 +216,23 @@ def apply_mapping(content, mapping: str | Path, warnings: list[str]):
             warnings.append(f"{section['topic']}: {int((~keep).sum())} messages without a time, dropped")
         table: dict[str, np.ndarray] = {"timestamp": np.round(stamps[keep]).astype(np.uint64)}
         cols = {k: v[keep] for k, v in columns.items()}
+        angle_scale = ANGLE_UNITS[section.get("angle_unit", doc.get("angle_unit", "rad"))]
         if name in ("position", "reference"):
             table["x"], table["y"], table["z"] = _to_ned(frame, cols["x"], cols["y"], cols["z"])
             if name == "position" and {"vx", "vy", "vz"} <= set(cols):
                 table["vx"], table["vy"], table["vz"] = _to_ned(frame, cols["vx"], cols["vy"], cols["vz"])
             if name == "reference":
+                yaw = cols.get("yaw", np.full(len(table["x"]), np.nan)) * angle_scale
+                if frame == "enu":  # heading counter-clockwise from East -> clockwise from North
+                    yaw = (np.pi / 2 - yaw + np.pi) % (2 * np.pi) - np.pi
                 table = {"timestamp": table["timestamp"], "position[0]": table["x"],
-                         "position[1]": table["y"], "position[2]": table["z"],
-                         "yaw": cols.get("yaw", np.full(len(table["x"]), np.nan))}
+                         "position[1]": table["y"], "position[2]": table["z"], "yaw": yaw}
         else:
-            if "qw" in cols:
-                q = np.stack([cols["qw"], cols["qx"], cols["qy"], cols["qz"]], axis=-1)
-                q = _quat_to_ned(frame, q)
-            else:
-                if frame == "enu":
-                    raise ConfigError(mapping, "[attitude] in the enu frame needs a quaternion")
-                q = euler_to_quaternion(cols["roll"], cols["pitch"], cols["yaw"])
+            q = _attitude_quaternion(frame, cols, angle_scale)
             for i in range(4):
                 table[f"q[{i}]"] = q[:, i]
         order = np.argsort(table["timestamp"], kind="stable")
         topics[px4_topic] = [{k: np.asarray(v)[order] for k, v in table.items()}]
-    return topics, doc.get("controller")
+    vehicle = doc.get("vehicle")
+    return Mapped(topics, doc.get("controller"), VEHICLES[vehicle] if vehicle else None,
+                  float(doc.get("reference", {}).get("hold_s", HOLD_LIMIT_S)))

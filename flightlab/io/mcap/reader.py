@@ -20,7 +20,7 @@ from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from flightlab.errors import LogFormatError, MissingDataError
-from flightlab.flight import Flight
+from flightlab.flight import HOLD_LIMIT_S, Flight
 from flightlab.io.assemble import assemble
 from flightlab.io.mcap.cdr import decode_fixed, flatten_message, layout, parse_msgdef
 from flightlab.io.px4 import all_topics, canonical_topic
@@ -183,13 +183,17 @@ def read_mcap(path: str | Path, mapping: str | Path | None = None) -> Flight:
     info: dict[str, object] = {f"flightlab_{k}": _number(v) for k, v in content.metadata.get("flightlab", {}).items()}
     info.update(content.metadata.get("info", {}))
     parameters = {k: _number(v) for k, v in content.metadata.get("parameters", {}).items()}
+    hold_s = HOLD_LIMIT_S
     if mapping is not None:
         from flightlab.io.mcap.mapping import apply_mapping
 
-        mapped, label = apply_mapping(content, mapping, warnings)
-        topics.update(mapped)
-        if label:
-            info["flightlab_controller"] = label
+        mapped = apply_mapping(content, mapping, warnings)
+        topics.update(mapped.topics)
+        if mapped.controller:
+            info["flightlab_controller"] = mapped.controller
+        if mapped.mav_type is not None:
+            parameters.setdefault("MAV_TYPE", mapped.mav_type)
+        hold_s = mapped.reference_hold_s
     listing = [c.describe() for _, c in sorted(content.channels.items())]
     info["mcap_channels"] = listing
     if "vehicle_local_position" not in topics or not len(topics["vehicle_local_position"][0]["timestamp"]):
@@ -197,7 +201,8 @@ def read_mcap(path: str | Path, mapping: str | Path | None = None) -> Flight:
         raise MissingDataError(path, "holds no flight data flightlab can use: no PX4 vehicle_local_position "
                                      f"or mapped position channel{hint}; channels: {'; '.join(listing) or 'none'}")
     return assemble(topics, source=str(path), fmt="mcap", sha256=content.sha256, info=info,
-                    parameters=parameters, warnings=warnings)
+                    parameters=parameters, warnings=warnings,
+                    mapping=None if mapping is None else str(mapping), reference_hold_s=hold_s)
 
 
 def _number(text: str):
