@@ -154,6 +154,23 @@ class Flight:
         return (f"Flight({self.meta.source!r}, {self.meta.duration_s:.1f} s, "
                 f"streams={sorted(self.streams)})")
 
+    def _repr_html_(self) -> str:
+        from flightlab.notebook import flight_html
+
+        return flight_html(self)
+
+    def to_pandas(self, rate_hz: float = 100.0, stream: str | None = None) -> pd.DataFrame:
+        """The aligned table (a copy) or one stream; see :func:`flightlab.notebook.flight_to_pandas`."""
+        from flightlab.notebook import flight_to_pandas
+
+        return flight_to_pandas(self, rate_hz, stream)
+
+    def plot(self, kind: str | list[str] = "positions", rate_hz: float = 100.0):
+        """A matplotlib figure of the flight; see :func:`flightlab.notebook.flight_plot`."""
+        from flightlab.notebook import flight_plot
+
+        return flight_plot(self, kind, rate_hz)
+
     def stream_rates(self) -> dict[str, float]:
         """Median sample rate [Hz] of each stream (0 for a single sample)."""
         rates = {}

@@ -260,5 +260,6 @@ def test_replay_and_export_take_a_mapping(tmp_path):
     assert result.exit_code == 0, result.output
     assert "x_ref" in out.read_text().splitlines()[0]
     result = CliRunner().invoke(app, ["replay", str(log), "--mapping", str(EXAMPLES / "mocap-euler-deg.toml")])
-    assert result.exit_code in (0, 2) and "Traceback" not in result.output
-    assert "mocap-euler-deg.toml" in result.output
+    assert result.exit_code == 0, result.output
+    assert result.output.startswith(f"mapping: {EXAMPLES / 'mocap-euler-deg.toml'}\nlog flown by mocap")
+    assert "no motor PWM in the log to compare with" in result.output

@@ -51,6 +51,21 @@ class Analysis:
     skipped: list[tuple[str, str]] = field(default_factory=list)
     window: Window = field(default_factory=Window)
 
+    def _repr_html_(self) -> str:
+        from flightlab.notebook import analysis_html
+
+        return analysis_html(self)
+
+    def to_pandas(self) -> pd.DataFrame:
+        """The per-run table (a copy)."""
+        return self.runs.copy()
+
+    def plot(self, metric: str = "iae_paper"):
+        """A matplotlib figure of a metric across runs; see :func:`flightlab.notebook.analysis_plot`."""
+        from flightlab.notebook import analysis_plot
+
+        return analysis_plot(self, metric)
+
 
 def read_manifest(path: str | Path) -> dict[str, str]:
     """File name -> group label from a CSV (``file,label``) or TOML (``[labels]`` table) manifest."""
