@@ -15,7 +15,7 @@ import flightlab
 from flightlab.cli import app
 from flightlab.convert.ros_messages import SEPARATOR, _BASE
 from flightlab.errors import ConfigError
-from flightlab.frames import euler_to_quaternion, quaternion_to_euler
+from flightlab.frames import euler_to_quaternion
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "docs" / "examples"
 T = np.arange(0, 20, 0.02)

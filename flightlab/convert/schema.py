@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flightlab.io.mcap.cdr import _FIELD, PRIMITIVES
+from flightlab.io.mcap.cdr import PRIMITIVES
 
 ULOG_TO_ROS = {
     "int8_t": "int8", "uint8_t": "uint8", "int16_t": "int16", "uint16_t": "uint16", "int32_t": "int32",
@@ -36,6 +36,8 @@ SEPARATOR = "=" * 80
 _FORMAT_COMMENT = re.compile(r"^#\s*ulog format:\s*(\S+)")
 _NAME_COMMENT = re.compile(r"#\s*ulog:\s*(\S+)")
 _ROS_NAME = re.compile(r"^(?!.*__)(?!.*_$)[a-z][a-z0-9_]*$")
+_FIELD = re.compile(r"^([A-Za-z0-9_/]+)(\[(\d*)\])?\s+([A-Za-z0-9_]+)(\s+.*)?$")
+"""A field line: type, optional [size] (empty = sequence), name, optional default value."""
 _CONSTANT = re.compile(r"^\S+\s+[A-Za-z0-9_]+\s*=")
 
 
