@@ -100,8 +100,8 @@ def load_cached(path: str | Path, cache_dir: Path | None, mapping: str | Path | 
     if entry.is_file():
         try:
             return read_flight(entry)
-        except (OSError, KeyError, ValueError, pa.ArrowException):
-            entry.unlink(missing_ok=True)  # a damaged entry is re-parsed, never trusted
+        except (OSError, KeyError, TypeError, ValueError, pa.ArrowException):
+            entry.unlink(missing_ok=True)  # a damaged or foreign entry is re-parsed, never trusted
     flight = load(path, mapping)
     save_flight(flight, entry)
     return flight
