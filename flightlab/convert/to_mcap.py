@@ -121,9 +121,10 @@ def ulog_to_mcap(source: Path, target: Path, profile: str | None = None) -> Conv
             result.extra.append(f"{topic} ({schema_name}, {len(messages)} messages)")
     if stamps:
         all_stamps, all_channels = np.concatenate(stamps), np.concatenate(channel_ids)
-        for k in np.argsort(all_stamps, kind="stable"):
-            ns = int(all_stamps[k]) * 1000
-            writer.add_message(int(all_channels[k]), log_time=ns, publish_time=ns, data=payloads[k])
+        order = np.argsort(all_stamps, kind="stable")
+        add = writer.add_message
+        for k, ns, channel in zip(order.tolist(), (all_stamps[order] * 1000).tolist(), all_channels[order].tolist()):
+            add(channel, log_time=ns, publish_time=ns, data=payloads[k])
     writer.add_metadata("info", {k: metadata_text(v) for k, v in ulog.msg_info_dict.items()})
     writer.add_metadata("parameters", {k: str(v) for k, v in ulog.initial_parameters.items()})
     writer.add_metadata("ulog", _ulog_metadata(ulog))
