@@ -9,7 +9,7 @@ import typer
 
 from flightlab.analysis.metrics import Window
 from flightlab.analysis.thresholds import Threshold, parse_rule
-from flightlab.cli.app import (EXIT_THRESHOLD, JsonAlias, app, chosen_format, echo_json, parsed_by,
+from flightlab.cli.app import (EXIT_THRESHOLD, JsonAlias, MappingOption, app, chosen_format, echo_json, parsed_by,
                                progress_bar, user_errors)
 
 
@@ -34,6 +34,7 @@ def analyse(
         help='Exit 1 if any group breaks a threshold, e.g. "iae_x > 1500" (repeatable).')] = None,
     cache: Annotated[bool, typer.Option(help="Use the parse cache ($FLIGHTLAB_CACHE or ~/.cache/flightlab).")] = True,
     jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
+    mapping: MappingOption = None,
 ) -> None:
     """Metrics per run, Table 2 per controller (with the published values) and the statistical tests."""
     from flightlab.analysis.compare import analyse as run_analyse
@@ -47,7 +48,7 @@ def analyse(
     with progress_bar() as progress:
         task = progress.add_task("analysing", total=total)
         result = run_analyse(folder, manifest, window, lambda _: progress.advance(task),
-                             cache_dir=default_cache_dir() if cache else None, jobs=jobs)
+                             cache_dir=default_cache_dir() if cache else None, jobs=jobs, mapping=mapping)
     runs = result.runs
     if output == "json":
         echo_json({"window": result.window.describe(), "runs": runs.to_dict(orient="records"),
@@ -65,6 +66,8 @@ def analyse(
                        else shown.to_string(index=False, float_format=lambda v: f"{v:.1f}"))
             typer.echo("")
             typer.echo(table2_text(result))
+            for name, count in runs["mapping"].value_counts().sort_index().items():
+                typer.echo(f"mapping: {name} ({count} runs)")
         for name, reason in result.skipped:
             typer.echo(f"skipped {name}: {reason}")
     require_runs(result, folder)

@@ -20,7 +20,7 @@ import tempfile
 from collections.abc import Callable, Iterable
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Optional
 
 import typer
 from typer.core import TyperCommand, TyperGroup
@@ -204,6 +204,10 @@ class TextOrJson(str, Enum):
 
 
 JsonAlias = Annotated[bool, typer.Option("--json", help="Same as --format json.")]
+
+MappingOption = Annotated[Optional[Path], typer.Option(
+    help="MCAP channel mapping (TOML); default: flightlab-mapping.toml beside each log.")]
+"""The ``--mapping`` option of every command that reads logs."""
 
 
 def chosen_format(fmt: Enum, as_json: bool) -> str:

@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from flightlab.cli.app import app, check_output, number, user_errors
+from flightlab.cli.app import MappingOption, app, check_output, number, user_errors
 
 MAX_RATE_HZ = 1000.0
 """Highest grid rate [Hz]: above the fastest stream PX4 logs (the 1 kHz IMU)."""
@@ -27,7 +27,7 @@ def export(
         "-o", "--output", help="Output file (default: the log's name in the current folder).")] = None,
     rate: Annotated[float, typer.Option(callback=number(0.0, MAX_RATE_HZ, low_open=True),
                                         help=f"Grid rate [Hz], above 0 and at most {MAX_RATE_HZ:g}.")] = 100.0,
-    mapping: Annotated[Optional[Path], typer.Option(help="MCAP channel mapping (TOML).")] = None,
+    mapping: MappingOption = None,
 ) -> None:
     """Write the aligned table (uniform time grid, paper frame, SI units)."""
     from flightlab.atomic import write_table

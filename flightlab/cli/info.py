@@ -2,11 +2,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
-from flightlab.cli.app import EXIT_USER_ERROR, JsonAlias, TextOrJson, app, chosen_format, echo_json
+from flightlab.cli.app import EXIT_USER_ERROR, JsonAlias, MappingOption, TextOrJson, app, chosen_format, echo_json
 from flightlab.errors import FlightlabError
 
 
@@ -15,7 +15,7 @@ def info(
     logs: Annotated[list[Path], typer.Argument(help="ULog (.ulg, .ulg.gz) or MCAP files.")],
     fmt: Annotated[TextOrJson, typer.Option("--format", help="Output format.")] = TextOrJson.text,
     as_json: JsonAlias = False,
-    mapping: Annotated[Optional[Path], typer.Option(help="MCAP channel mapping (TOML).")] = None,
+    mapping: MappingOption = None,
 ) -> None:
     """Summarise logs: vehicle, firmware, duration, streams, modes, setpoints, warnings.
 

@@ -6,7 +6,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from flightlab.cli.app import JsonAlias, TextOrJson, app, check_output, chosen_format, echo_json, user_errors
+from flightlab.cli.app import (JsonAlias, MappingOption, TextOrJson, app, check_output, chosen_format, echo_json,
+                               user_errors)
 
 TABLE_SUFFIXES = (".csv", ".parquet")
 PLOT_SUFFIXES = (".png", ".svg", ".pdf")
@@ -22,6 +23,7 @@ def replay(
     plot: Annotated[Optional[Path], typer.Option(help="PNG, SVG or PDF: reconstructed vs logged PWM.")] = None,
     fmt: Annotated[TextOrJson, typer.Option("--format", help="Output format of the summary.")] = TextOrJson.text,
     as_json: JsonAlias = False,
+    mapping: MappingOption = None,
 ) -> None:
     """Re-run a controller on the logged states: thrust, torques, motors, PWM, control percent."""
     from flightlab.analysis.replay import replay as run_replay
@@ -35,7 +37,8 @@ def replay(
     for target, suffixes in ((output, TABLE_SUFFIXES), (plot, PLOT_SUFFIXES)):
         if target:
             check_output(target, inputs=inputs, suffixes=suffixes)
-    result = run_replay(load(log), controller, gains)
+    flight = load(log, mapping)
+    result = run_replay(flight, controller, gains)
     if output:
         write_table(result.table, output)
     if plot:
@@ -46,6 +49,8 @@ def replay(
     if summary_format == "json":
         echo_json(result.summary())
         return
+    if flight.meta.mapping:
+        typer.echo(f"mapping: {flight.meta.mapping}")
     typer.echo(result.note)
     if result.comparison is not None:
         typer.echo(result.comparison.to_string(float_format=lambda v: f"{v:.4g}"))

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from flightlab.analysis.metrics import Window
-from flightlab.cli.app import app, check_output, parsed_by, progress_bar, user_errors
+from flightlab.cli.app import MappingOption, app, check_output, parsed_by, progress_bar, user_errors
 
 REPORT_SUFFIXES = (".html", ".htm")
 
@@ -24,6 +24,7 @@ def report(
                                            help="whole, reference or START:END [s].")] = "reference",
     cache: Annotated[bool, typer.Option(help="Use the parse cache.")] = True,
     jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
+    mapping: MappingOption = None,
 ) -> None:
     """The comparison report: the paper's figures 2-13 and Table 2, and more, as one HTML file."""
     from flightlab.io.cache import default_cache_dir
@@ -37,5 +38,5 @@ def report(
             progress.update(task, description=stage, completed=done, total=total)
 
         path = build_report(folder, target, manifest, window, default_cache_dir() if cache else None, jobs, advance,
-                            command_line="flightlab " + " ".join(sys.argv[1:]))
+                            command_line="flightlab " + " ".join(sys.argv[1:]), mapping=mapping)
     typer.echo(f"wrote {path}")

@@ -38,7 +38,8 @@ def simulate(
         help="With --campaign none: sensor errors, none or paper (default).")] = None,
     gains: Annotated[Optional[str], typer.Option(help="Gain set name or TOML file.")] = None,
     model: Annotated[str, typer.Option(help="full (6-DOF) or paper (simplified eq. 15).")] = "full",
-    fmt: Annotated[LogFormat, typer.Option("--format", help="ulog (.ulg.gz) or mcap (ROS 2, px4_msgs).")] = "ulog",
+    fmt: Annotated[LogFormat, typer.Option("--format", help="ulog (.ulg) or mcap (ROS 2, px4_msgs).")] = "ulog",
+    compress: Annotated[bool, typer.Option(help="Gzip the ULogs (.ulg.gz).")] = False,
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("sample_logs"),
 ) -> None:
     """Simulate the paper's mission and write PX4-style logs (defaults: the sample_logs/ conditions)."""
@@ -61,7 +62,7 @@ def simulate(
     for name in controllers:
         Controller.for_name(name, gains)
     check_output(out, folder=True)
-    suffix = ".mcap" if LogFormat(fmt) is LogFormat.mcap else ".ulg.gz"
+    suffix = ".mcap" if LogFormat(fmt) is LogFormat.mcap else (".ulg.gz" if compress else ".ulg")
     specs = plan_runs(controllers, runs, seed, conditions_label(conditions), out, suffix)
     crashes = []
     with progress_bar() as progress:
