@@ -72,17 +72,16 @@ def layout(fields: list[Field]) -> np.dtype | None:
     return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": offset})
 
 
-def decode_fixed(payloads: list[bytes], dtype: np.dtype) -> dict[str, np.ndarray] | None:
-    """Decode equal-length CDR payloads with one dtype; None if they do not fit it."""
-    if not payloads:
+def decode_fixed(rows: np.ndarray, dtype: np.dtype) -> dict[str, np.ndarray] | None:
+    """Decode equal-length CDR payloads, one per row of a uint8 array, with one dtype.
+
+    None if they do not fit it (shorter than the layout, or not little-endian CDR).
+    """
+    if not len(rows):
         return {name: np.zeros(0, dtype[name]) for name in dtype.names}
-    size = len(payloads[0])
-    if size < dtype.itemsize + 4 or any(len(p) != size for p in payloads):
+    if rows.shape[1] < dtype.itemsize + 4 or (rows[:, :4] != np.frombuffer(CDR_LE_HEADER, np.uint8)).any():
         return None
-    if any(p[:4] != CDR_LE_HEADER for p in payloads[:1]):
-        return None
-    raw = np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(len(payloads), size)[:, 4:]
-    body = np.ascontiguousarray(raw[:, : dtype.itemsize])
+    body = np.ascontiguousarray(rows[:, 4: 4 + dtype.itemsize])
     records = body.view(dtype).reshape(-1)
     return {name: records[name].copy() for name in dtype.names}
 

@@ -1,104 +1,23 @@
 """Read MCAP files (ROS 2 px4_msgs in CDR; JSON, protobuf or any channel through a mapping).
 
-Records are read in order with the streaming reader, so a truncated file (no footer)
-yields every complete chunk before the cut, with a warning saying how much was lost.
-PX4 topics are decoded with the schema embedded in the file: fixed-size messages through
+Records are read by :mod:`flightlab.io.mcap.scan` (a numpy walk over the decompressed
+chunks), so a truncated or damaged file yields every readable chunk, with a warning saying
+where the damage is and how much was lost. PX4 topics are decoded with the schema embedded in the file: fixed-size messages through
 one numpy dtype per channel (:mod:`flightlab.io.mcap.cdr`), others with mcap-ros2-support's
 generic decoder. Channels that cannot be decoded are skipped with a warning.
 """
 from __future__ import annotations
 
-import hashlib
-import io
-import struct
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from mcap.exceptions import McapError
-from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
 
-from flightlab.errors import LogFormatError, MissingDataError
+from flightlab.errors import MissingDataError
 from flightlab.flight import Flight
 from flightlab.io.assemble import assemble
 from flightlab.io.mcap.cdr import decode_fixed, flatten_message, layout, parse_msgdef
+from flightlab.io.mcap.scan import ChannelData, McapContent, scan_mcap
 from flightlab.io.px4 import all_topics, canonical_topic
-
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-
-
-@dataclass
-class ChannelData:
-    """The raw messages of one channel."""
-
-    channel: Channel
-    schema: Schema | None
-    payloads: list[bytes] = field(default_factory=list)
-    log_times: list[int] = field(default_factory=list)
-
-    def describe(self) -> str:
-        name = self.schema.name if self.schema else "no schema"
-        return f"{self.channel.topic} ({name}, {self.channel.message_encoding}, {len(self.payloads)} messages)"
-
-
-@dataclass
-class McapContent:
-    """Everything read from an MCAP file, before interpretation."""
-
-    channels: dict[int, ChannelData]
-    metadata: dict[str, dict[str, str]]
-    warnings: list[str]
-    sha256: str
-
-
-def scan_mcap(path: Path) -> McapContent:
-    """Read all records of an MCAP file; a cut file keeps the complete records before the cut."""
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise LogFormatError(path, f"cannot read file ({exc.strerror})") from None
-    if not data:
-        raise LogFormatError(path, "empty file")
-    if not data.startswith(MCAP_MAGIC):
-        raise LogFormatError(path, "not an MCAP file (the header does not start with the MCAP magic bytes)")
-    stream = io.BytesIO(data)
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, ChannelData] = {}
-    metadata: dict[str, dict[str, str]] = {}
-    warnings: list[str] = []
-    complete, finished = len(MCAP_MAGIC), False
-
-    def take(record) -> None:
-        if isinstance(record, Schema):
-            schemas.setdefault(record.id, record)
-        elif isinstance(record, Channel):  # the summary section repeats channels: keep the first
-            if record.id not in channels:
-                channels[record.id] = ChannelData(record, schemas.get(record.schema_id))
-        elif isinstance(record, Message) and record.channel_id in channels:
-            channels[record.channel_id].payloads.append(record.data)
-            channels[record.channel_id].log_times.append(record.log_time)
-        elif isinstance(record, Metadata):
-            metadata[record.name] = dict(record.metadata)
-
-    try:
-        for record in StreamReader(stream, emit_chunks=True).records:
-            if isinstance(record, Chunk):
-                for inner in breakup_chunk(record):
-                    take(inner)
-            else:
-                take(record)
-            complete = stream.tell()
-            if isinstance(record, Footer):
-                finished = True
-    except (McapError, EOFError, struct.error, ValueError, IndexError) as exc:
-        if not finished:
-            messages = sum(len(c.payloads) for c in channels.values())
-            warnings.append(
-                f"file is truncated or damaged at byte {complete} of {len(data)} ({type(exc).__name__}): "
-                f"{len(data) - complete} bytes after the last complete record are lost; "
-                f"{messages} messages kept")
-    return McapContent(channels, metadata, warnings, hashlib.sha256(data).hexdigest())
 
 
 def decode_px4_channel(data: ChannelData, fast: bool = True) -> dict[str, np.ndarray]:
@@ -111,8 +30,9 @@ def decode_px4_channel(data: ChannelData, fast: bool = True) -> dict[str, np.nda
     """
     fields = parse_msgdef(data.schema.data.decode())
     dtype = layout(fields) if fast else None
-    if dtype is not None:
-        columns = decode_fixed(data.payloads, dtype)
+    rows = data.rows() if dtype is not None else None
+    if rows is not None:
+        columns = decode_fixed(rows, dtype)
         if columns is not None:
             return columns
     return decode_generic(data, fields)
@@ -177,7 +97,13 @@ def read_mcap(path: str | Path, mapping: str | Path | None = None) -> Flight:
         No flight data flightlab can use; the message lists the channels found.
     """
     path = Path(path)
-    content = scan_mcap(path)
+    wanted = set(all_topics())
+    mapped_topics = set()
+    if mapping is not None:
+        from flightlab.io.mcap.mapping import load_mapping
+
+        mapped_topics = {section["topic"] for section in load_mapping(mapping).values() if isinstance(section, dict)}
+    content = scan_mcap(path, lambda topic: canonical_topic(topic) in wanted or topic in mapped_topics)
     warnings = list(content.warnings)
     topics = px4_topics(content, warnings)
     info: dict[str, object] = {f"flightlab_{k}": _number(v) for k, v in content.metadata.get("flightlab", {}).items()}
