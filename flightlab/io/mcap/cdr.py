@@ -5,6 +5,11 @@ flightlab reads) has the same CDR layout for every sample: little-endian, each p
 aligned to its size from the start of the payload (after the 4-byte encapsulation header).
 One structured dtype then decodes a whole channel in one pass and encodes it the same way.
 Messages with strings, sequences or nested types have no fixed layout (``layout`` is None).
+
+Schemas come from the file, so they are bounded before anything is built from them
+(:func:`check_schema`): a fixed array may not exceed ``MAX_ARRAY`` elements, nesting may
+not exceed ``MAX_DEPTH`` levels, and a message may not flatten to more than ``MAX_FIELDS``
+values.
 """
 from __future__ import annotations
 
@@ -20,6 +25,68 @@ PRIMITIVES = {
 }
 CDR_LE_HEADER = b"\x00\x01\x00\x00"
 _FIELD = re.compile(r"^([A-Za-z0-9_/]+)(\[(\d*)\])?\s+([A-Za-z0-9_]+)(\s+.*)?$")
+_ANY_FIELD = re.compile(r"^([A-Za-z0-9_/]+)(?:<=\d+)?(?:\[(<=)?(\d*)\])?\s+[A-Za-z0-9_]+(\s+.*)?$")
+_SEPARATOR = "=" * 80
+MAX_ARRAY = 65536
+"""Largest fixed or bounded array a schema may declare [elements]."""
+MAX_DEPTH = 32
+"""Deepest nesting of message types a schema may declare [levels]."""
+MAX_FIELDS = 100_000
+"""Most values one message may flatten to (fixed arrays expanded) [values]."""
+SCALARS = set(PRIMITIVES) | {"string", "wstring", "time", "duration"}
+
+
+class SchemaError(ValueError):
+    """A message definition beyond the bounds a decoder will build."""
+
+
+def check_schema(text: str) -> None:
+    """Refuse a ROS 2 message definition (with its bundled sub-definitions) beyond the bounds.
+
+    Raises
+    ------
+    SchemaError
+        A fixed array above ``MAX_ARRAY``, nesting deeper than ``MAX_DEPTH``, or more than
+        ``MAX_FIELDS`` flattened values.
+    """
+    sections = text.split("\n" + _SEPARATOR)
+    definitions = {"": sections[0]}
+    for section in sections[1:]:
+        body = section.lstrip("=").lstrip("\n")
+        header, _, rest = body.partition("\n")
+        if header.startswith("MSG:"):
+            name = header[4:].strip()
+            definitions[name] = rest
+            definitions.setdefault(name.rsplit("/", 1)[-1], rest)
+    sizes: dict[str, int] = {}
+
+    def size(name: str, depth: int) -> int:
+        if depth > MAX_DEPTH:
+            raise SchemaError(f"message types nest deeper than {MAX_DEPTH} levels")
+        if name in sizes:
+            return sizes[name]
+        total = 0
+        for raw in definitions.get(name, "").splitlines():
+            match = _ANY_FIELD.match(raw.split("#", 1)[0].strip())
+            if not match or (match.group(4) or "").strip().startswith("="):
+                continue
+            type_, _, length = match.group(1), match.group(2), match.group(3)
+            count = int(length) if length else 1
+            if count > MAX_ARRAY:
+                raise SchemaError(f"an array of {count} elements exceeds the limit of {MAX_ARRAY}")
+            base = type_.split("<=")[0]
+            if base in SCALARS:
+                inner = 1
+            else:
+                key = base if base in definitions else base.replace("/msg/", "/").rsplit("/", 1)[-1]
+                inner = size(key, depth + 1) if key in definitions else 1
+            total += count * inner
+            if total > MAX_FIELDS:
+                raise SchemaError(f"the message flattens to more than {MAX_FIELDS} values")
+        sizes[name] = total
+        return total
+
+    size("", 0)
 
 
 @dataclass(frozen=True)

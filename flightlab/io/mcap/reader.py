@@ -15,7 +15,7 @@ import numpy as np
 from flightlab.errors import MissingDataError
 from flightlab.flight import Flight
 from flightlab.io.assemble import assemble
-from flightlab.io.mcap.cdr import decode_fixed, flatten_message, layout, parse_msgdef
+from flightlab.io.mcap.cdr import check_schema, decode_fixed, flatten_message, layout, parse_msgdef
 from flightlab.io.mcap.scan import ChannelData, McapContent, scan_mcap
 from flightlab.io.px4 import all_topics, canonical_topic
 
@@ -26,9 +26,12 @@ def decode_px4_channel(data: ChannelData, fast: bool = True) -> dict[str, np.nda
     Raises
     ------
     ValueError
-        If the schema cannot be parsed or a message cannot be decoded.
+        If the schema cannot be parsed, is beyond the bounds of :func:`check_schema`, or a
+        message cannot be decoded.
     """
-    fields = parse_msgdef(data.schema.data.decode())
+    text = data.schema.data.decode("utf-8", "replace")
+    check_schema(text)
+    fields = parse_msgdef(text)
     dtype = layout(fields) if fast else None
     rows = data.rows() if dtype is not None else None
     if rows is not None:

@@ -483,8 +483,10 @@ def _index_entries(view: np.ndarray, table: RecordTable) -> _IndexEntries:
 
 
 def _u64(view: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """Little-endian uint64 values at byte ``offsets`` of ``view``."""
-    return _gather(view, offsets, np.full(len(offsets), 8, np.int64)).view("<u8")
+    """Little-endian uint64 values at byte ``offsets`` of ``view`` (any alignment)."""
+    if not len(offsets):
+        return np.zeros(0, np.uint64)
+    return np.ndarray((len(view) - 7,), "<u8", view, 0, (1,))[offsets]
 
 
 def _gather(view: np.ndarray, starts: np.ndarray, sizes: np.ndarray) -> np.ndarray:
@@ -495,8 +497,9 @@ def _gather(view: np.ndarray, starts: np.ndarray, sizes: np.ndarray) -> np.ndarr
     if (sizes == size).all():
         if size == 0:
             return np.zeros(0, np.uint8)
-        windows = np.lib.stride_tricks.as_strided(view, shape=(len(view) - size + 1, size), strides=(1, 1))
-        return windows[starts].reshape(-1)
+        # every window of ``size`` bytes as one opaque item: a row gather is one memcpy per row
+        windows = np.ndarray((len(view) - size + 1,), f"V{size}", view, 0, (1,))
+        return windows[starts].view(np.uint8)
     ends = np.cumsum(sizes)
     index = np.repeat(starts - (ends - sizes), sizes) + np.arange(int(ends[-1]))
     return view[index]
