@@ -174,33 +174,51 @@ class _Scan:
     # -- top level ---------------------------------------------------------------------------
 
     def run(self) -> None:
-        table, damage = self.top_level()
-        opcodes = table.opcodes
+        table, cut = self.top_level()
         self.index = _index_entries(self.view, table)
-        starts = np.flatnonzero(opcodes != MESSAGE)
-        bounds = np.concatenate([[-1], starts, [len(opcodes)]])
-        for k in range(len(bounds) - 1):
-            first, last = bounds[k] + 1, bounds[k + 1]
-            if last > first:  # a run of top-level message records
+        opcodes, offsets, lengths = (a.tolist() for a in (table.opcodes, table.offsets, table.lengths))
+        previous = -1
+        for row in [*np.flatnonzero(table.opcodes != MESSAGE).tolist(), len(opcodes)]:
+            if row > previous + 1:  # a run of top-level message records
                 self.flush()
-                rows = np.arange(first, last)
+                rows = np.arange(previous + 1, row)
                 self.take_messages(self.view, table.offsets[rows], table.lengths[rows], rows, np.zeros(len(rows), np.int64))
-            if last < len(opcodes):
-                if opcodes[last] not in (CHUNK, MESSAGE_INDEX):
-                    self.flush()
-                self.top_record(table, int(last))
+            previous = row
+            if row == len(opcodes):
+                break
+            opcode, offset, length = opcodes[row], offsets[row], lengths[row]
+            if opcode == CHUNK:
+                last = row + 1
+                while last < len(opcodes) and opcodes[last] == MESSAGE_INDEX:
+                    last += 1
+                try:
+                    self.chunk(offset, length, self.index.between(row + 1, last) if last > row + 1 else None, row)
+                except RecordDamage as exc:
+                    self.warnings.append(f"chunk at byte {offset - HEADER_SIZE}: {exc}; its messages are skipped")
+            elif opcode != MESSAGE_INDEX:
+                self.flush()  # the records of earlier chunks come first
+                if opcode == FOOTER:
+                    self.check_footer(table, offset, length)
+                else:
+                    self.record(self.data, opcode, offset, length, row, 0, offset - HEADER_SIZE)
         self.flush()
         if self.unknown:
             self.warnings.append(f"{len(self.unknown)} records with unknown opcodes skipped "
                                  f"(the first at byte {self.unknown[0]})")
-        if damage:
-            self.warnings.append(damage.replace("{kept}", str(int(self.counts.sum()))))
+        if cut is not None:
+            size = len(self.data)
+            self.warnings.append(f"file is truncated or damaged at byte {cut[0]} of {size} ({cut[1]}): "
+                                 f"{size - cut[0]} bytes after the last complete record are lost; "
+                                 f"{int(self.counts.sum())} messages kept")
 
-    def top_level(self) -> tuple[RecordTable, str]:
-        """The top-level records up to the footer; after a framing loss, resumed from the chunk index."""
+    def top_level(self) -> tuple[RecordTable, tuple[int, str] | None]:
+        """The top-level records up to the footer, and where and why the walk was cut, if it was.
+
+        After a record that does not fit, the walk resumes at the next chunk that the summary's
+        chunk index names, if the file has a readable summary.
+        """
         size = len(self.data)
-        tables, pos, damage = [], len(MCAP_MAGIC), ""
-        chunk_starts = None
+        tables, pos, cut, chunk_starts = [], len(MCAP_MAGIC), None, None
         while True:
             table = self.walker.walk(self.data, pos, size, FOOTER)
             tables.append(table)
@@ -212,19 +230,19 @@ class _Scan:
                 chunk_starts = self.indexed_chunks()
             later = chunk_starts[chunk_starts > table.stop]
             if not len(later):
-                damage += (f"file is truncated or damaged at byte {table.stop} of {size} ({reason}): "
-                           f"{size - table.stop} bytes after the last complete record are lost; {{kept}} messages kept")
+                cut = (table.stop, reason)
                 break
             pos = int(later[0])
             self.warnings.append(f"file is damaged at byte {table.stop} of {size} ({reason}): "
                                  f"{pos - table.stop} bytes skipped, the records resume at byte {pos} "
                                  "(the next chunk in the summary's chunk index)")
-        joined = RecordTable(*(np.concatenate([getattr(t, a) for t in tables]) for a in ("opcodes", "offsets", "lengths")),
-                             stop=tables[-1].stop)
-        return joined, damage
+        joined = RecordTable(*(np.concatenate([getattr(t, name) for t in tables])
+                               for name in ("opcodes", "offsets", "lengths")), stop=tables[-1].stop)
+        return joined, cut
 
     def indexed_chunks(self) -> np.ndarray:
-        """Chunk start positions [bytes] from the summary's chunk index (empty without a readable summary)."""
+        """Chunk record positions [bytes] from the summary's chunk index that hold a chunk record
+        of the indexed length (empty without a readable summary)."""
         data, size = self.data, len(self.data)
         footer = size - len(MCAP_MAGIC) - FOOTER_SIZE
         if footer < len(MCAP_MAGIC) or not data.endswith(MCAP_MAGIC) or data[footer] != FOOTER:
@@ -233,25 +251,13 @@ class _Scan:
         if not len(MCAP_MAGIC) <= summary < footer:
             return np.zeros(0, np.int64)
         table = Walker().walk(data, summary, footer)
-        index = table.offsets[(table.opcodes == CHUNK_INDEX) & (table.lengths >= 24)]
-        starts = [struct.unpack_from("<Q", data, int(o) + 16)[0] for o in index]
-        return np.sort(np.array([s for s in starts if s < size], np.int64))
-
-    def top_record(self, table: RecordTable, row: int) -> None:
-        opcode, offset, length = int(table.opcodes[row]), int(table.offsets[row]), int(table.lengths[row])
-        if opcode == CHUNK:
-            last = row + 1
-            while last < len(table.opcodes) and table.opcodes[last] == MESSAGE_INDEX:
-                last += 1
-            index = self.index.between(row + 1, last) if last > row + 1 else None
-            try:
-                self.chunk(offset, length, index, row)
-            except RecordDamage as exc:
-                self.warnings.append(f"chunk at byte {offset - HEADER_SIZE}: {exc}; its messages are skipped")
-        elif opcode == FOOTER:
-            self.check_footer(table, offset, length)
-        else:
-            self.record(self.data, opcode, offset, length, row, 0, offset - HEADER_SIZE)
+        starts = []
+        for offset in table.offsets[(table.opcodes == CHUNK_INDEX) & (table.lengths >= 32)].tolist():
+            start, length = struct.unpack_from("<QQ", data, offset + 16)
+            if start + HEADER_SIZE <= size and data[start] == CHUNK and \
+                    struct.unpack_from("<Q", data, start + 1)[0] + HEADER_SIZE == length:
+                starts.append(start)
+        return np.sort(np.array(starts, np.int64))
 
     def check_footer(self, table: RecordTable, offset: int, length: int) -> None:
         if length < 20:
@@ -379,8 +385,7 @@ class _Scan:
         same = owner[:-1] == owner[1:]
         good &= (ends <= chunk_end) & (lengths >= MESSAGE_HEADER)
         good[:-1] &= ~same | (ends[:-1] <= start[1:])
-        channel_ids = view[safe + 9].astype(np.int64) | view[safe + 10].astype(np.int64) << 8
-        good &= channel_ids == channels
+        good &= _u16(view, safe + 9) == channels
         walked[owner[~good]] = True
         keep = ~walked[owner]
         start, owner, lengths, ends = start[keep], owner[keep], lengths[keep], ends[keep]
@@ -417,17 +422,12 @@ class _Scan:
             offsets, lengths, top, inner = offsets[whole], lengths[whole], top[whole], inner[whole]
         if not len(offsets):
             return
-        channel = view[offsets].astype(np.int64) | view[offsets + 1].astype(np.int64) << 8
+        channel = _u16(view, offsets).astype(np.int64)
         defined_top = self.defined_top[channel]
         known = (defined_top < top) | ((defined_top == top) & (self.defined_inner[channel] < inner))
-        order = np.argsort(channel, kind="stable")
-        order = order[known[order]]
-        by_channel = channel[order]
-        splits = np.flatnonzero(np.diff(by_channel)) + 1
-        for first, rows in zip([0, *splits.tolist()], np.split(order, splits)):
-            if not len(rows):
-                continue
-            cid = int(by_channel[first])
+        channel = np.where(known, channel, -1)
+        for cid in np.flatnonzero(np.bincount(channel[known], minlength=1)).tolist():
+            rows = np.flatnonzero(channel == cid)
             self.counts[cid] += len(rows)
             if self.keep[cid]:
                 sizes = lengths[rows] - MESSAGE_HEADER
@@ -476,10 +476,19 @@ def _index_entries(view: np.ndarray, table: RecordTable) -> _IndexEntries:
     counts[rows[fits]] = entry_bytes // 16
     broken = is_index.copy()
     broken[rows[fits]] = False
-    channels = view[offsets].astype(np.int64) | view[offsets + 1].astype(np.int64) << 8
-    pairs = _gather(view, offsets + 6, entry_bytes).view("<u8").reshape(-1, 2)
-    return _IndexEntries(np.repeat(channels, entry_bytes // 16), pairs[:, 0], pairs[:, 1],
+    entries = entry_bytes // 16
+    first = np.cumsum(entries) - entries
+    pair_at = np.repeat(offsets + 6 - 16 * first, entries) + 16 * np.arange(int(entries.sum()))
+    pairs = _gather(view, pair_at, np.full(len(pair_at), 16, np.int64)).view("<u8").reshape(-1, 2)
+    return _IndexEntries(np.repeat(_u16(view, offsets).astype(np.int64), entries), pairs[:, 0], pairs[:, 1],
                          np.concatenate([[0], np.cumsum(counts)]), broken)
+
+
+def _u16(view: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Little-endian uint16 values at byte ``offsets`` of ``view`` (any alignment)."""
+    if not len(offsets):
+        return np.zeros(0, np.uint16)
+    return np.ndarray((len(view) - 1,), "<u2", view, 0, (1,))[offsets]
 
 
 def _u64(view: np.ndarray, offsets: np.ndarray) -> np.ndarray:

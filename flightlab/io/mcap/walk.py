@@ -36,9 +36,8 @@ def _walk(buf, start, end, stop_opcode, opcodes, offsets, lengths):
     while count < capacity and pos + 9 <= end:
         if buf[pos + 8] != 0:  # a length of 2**56 or more never fits a file
             break
-        length = 0
-        for k in range(7):
-            length = length | (int(buf[pos + 1 + k]) << (8 * k))
+        length = (int(buf[pos + 1]) | int(buf[pos + 2]) << 8 | int(buf[pos + 3]) << 16 | int(buf[pos + 4]) << 24
+                  | int(buf[pos + 5]) << 32 | int(buf[pos + 6]) << 40 | int(buf[pos + 7]) << 48)
         if length > end - pos - 9:
             break
         opcode = int(buf[pos])
