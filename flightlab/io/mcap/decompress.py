@@ -29,8 +29,8 @@ def decompress(compression: str, data: bytes, size: int) -> bytes:
         Unknown compression, corrupt data, or an output of another size than declared.
     """
     if compression == "":
-        return data
-    if compression == "zstd":
+        out = data
+    elif compression == "zstd":
         import zstandard
 
         try:

@@ -260,6 +260,10 @@ class _Scan:
         return np.sort(np.array(starts, np.int64))
 
     def check_footer(self, table: RecordTable, offset: int, length: int) -> None:
+        after = len(self.data) - len(MCAP_MAGIC) - (offset + length)
+        if after > 0:
+            self.warnings.append(f"footer at byte {offset - HEADER_SIZE} is not at the end of the file: "
+                                 f"the {after} bytes after it are not read")
         if length < 20:
             self.warnings.append(f"footer at byte {offset - HEADER_SIZE} is damaged ({length} bytes, not 20)")
             return
@@ -373,19 +377,19 @@ class _Scan:
         limit = sizes - HEADER_SIZE - MESSAGE_HEADER
         fits = (limit[owner] >= 0) & (starts <= np.maximum(limit, 0).astype(np.uint64)[owner])
         walked[owner[~fits]] = True
-        start = starts.astype(np.int64) + base[owner]
+        keep = ~walked[owner]  # from here on, every entry lies inside its chunk
+        start = starts[keep].astype(np.int64) + base[owner[keep]]
         order = np.argsort(start, kind="stable")
-        start, owner, channels, fits = start[order], owner[order], channels[order], fits[order]
-        safe = np.where(fits, start, 0)
-        lengths = _u64(view, safe + 1)
-        good = fits & (view[safe] == MESSAGE) & (lengths <= sizes[owner].astype(np.uint64))
+        start, owner, channels = start[order], owner[keep][order], channels[keep][order]
+        lengths = _u64(view, start + 1)
+        good = (view[start] == MESSAGE) & (lengths <= sizes[owner].astype(np.uint64))
         lengths = np.where(good, lengths, 0).astype(np.int64)
         ends = start + HEADER_SIZE + lengths
         chunk_end = base[owner] + sizes[owner]
         same = owner[:-1] == owner[1:]
         good &= (ends <= chunk_end) & (lengths >= MESSAGE_HEADER)
         good[:-1] &= ~same | (ends[:-1] <= start[1:])
-        good &= _u16(view, safe + 9) == channels
+        good &= _u16(view, start + 9) == channels
         walked[owner[~good]] = True
         keep = ~walked[owner]
         start, owner, lengths, ends = start[keep], owner[keep], lengths[keep], ends[keep]
