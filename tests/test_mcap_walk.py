@@ -12,6 +12,7 @@ from mcap.writer import CompressionType, IndexType, Writer
 
 import flightlab
 from flightlab.io.mcap import walk
+from flightlab.io.mcap.reader import decode_px4_channel
 from flightlab.io.mcap.scan import scan_mcap
 from flightlab.sim.log import write_sim_mcap
 from flightlab.sim.runner import simulate
@@ -97,3 +98,27 @@ def test_compiled_walk_equals_the_python_walk(simulated, tmp_path):
     for name in ("opcodes", "offsets", "lengths"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     assert a.stop == b.stop == len(data) - 8 and a.opcodes[-1] == 2
+
+
+def test_payloads_with_trailing_bytes_decode_through_the_fixed_layout(simulated, tmp_path):
+    """Serializers may pad a payload; the fixed layout reads the first bytes of each one."""
+    content = scan_mcap(simulated)
+    path = tmp_path / "padded.mcap"
+    with path.open("wb") as out:
+        writer = Writer(out)
+        writer.start(profile="ros2")
+        for cid, c in content.channels.items():
+            channel = writer.register_channel(c.channel.topic, "cdr",
+                                              writer.register_schema(c.schema.name, "ros2msg", c.schema.data))
+            for k, (t, payload) in enumerate(zip(c.log_times.tolist(), c.payloads)):
+                writer.add_message(channel, log_time=t, publish_time=t, data=payload + bytes(4 * (k % 3)))
+        for name, values in content.metadata.items():
+            writer.add_metadata(name, values)
+        writer.finish()
+    padded = scan_mcap(path)
+    position = next(c for c in padded.channels.values() if c.channel.topic.endswith("local_position"))
+    assert len(set(position.sizes.tolist())) == 3
+    fast, generic = decode_px4_channel(position, fast=True), decode_px4_channel(position, fast=False)
+    for key in fast:
+        np.testing.assert_array_equal(fast[key], generic[key].astype(fast[key].dtype), err_msg=key)
+    pd.testing.assert_frame_equal(flightlab.load(path).table(), flightlab.load(simulated).table())

@@ -140,7 +140,8 @@ def layout(fields: list[Field]) -> np.dtype | None:
 
 
 def decode_fixed(rows: np.ndarray, dtype: np.dtype) -> dict[str, np.ndarray] | None:
-    """Decode equal-length CDR payloads, one per row of a uint8 array, with one dtype.
+    """Decode CDR payloads, one per row of a uint8 array (at least their first
+    ``dtype.itemsize + 4`` bytes), with one dtype.
 
     None if they do not fit it (shorter than the layout, or not little-endian CDR).
     """

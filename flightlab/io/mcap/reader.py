@@ -2,9 +2,10 @@
 
 Records are read by :mod:`flightlab.io.mcap.scan` (a numpy walk over the decompressed
 chunks), so a truncated or damaged file yields every readable chunk, with a warning saying
-where the damage is and how much was lost. PX4 topics are decoded with the schema embedded in the file: fixed-size messages through
-one numpy dtype per channel (:mod:`flightlab.io.mcap.cdr`), others with mcap-ros2-support's
-generic decoder. Channels that cannot be decoded are skipped with a warning.
+where the damage is and how much was lost. PX4 topics are decoded with the schema embedded
+in the file: fixed-size messages through one numpy dtype per channel
+(:mod:`flightlab.io.mcap.cdr`), others with mcap-ros2-support's generic decoder. Channels
+that cannot be decoded or whose schema is beyond the bounds are skipped with a warning.
 """
 from __future__ import annotations
 
@@ -29,11 +30,11 @@ def decode_px4_channel(data: ChannelData, fast: bool = True) -> dict[str, np.nda
         If the schema cannot be parsed, is beyond the bounds of :func:`check_schema`, or a
         message cannot be decoded.
     """
-    text = data.schema.data.decode("utf-8", "replace")
+    text = data.schema.data.decode()
     check_schema(text)
     fields = parse_msgdef(text)
     dtype = layout(fields) if fast else None
-    rows = data.rows() if dtype is not None else None
+    rows = data.rows(dtype.itemsize + 4) if dtype is not None else None  # 4: the CDR header
     if rows is not None:
         columns = decode_fixed(rows, dtype)
         if columns is not None:

@@ -79,13 +79,14 @@ class ChannelData:
         raw = self.data.tobytes()
         return [raw[end - size:end] for end, size in zip(ends, self.sizes.tolist())]
 
-    def rows(self) -> np.ndarray | None:
-        """The payloads as an (n, size) array if all have the same size, else None."""
-        if not len(self.sizes):
-            return np.zeros((0, 0), np.uint8)
-        if (self.sizes != self.sizes[0]).any():
+    def rows(self, width: int) -> np.ndarray | None:
+        """The first ``width`` bytes of every payload as an (n, width) array; None if one is shorter."""
+        if (self.sizes < width).any():
             return None
-        return self.data.reshape(len(self.sizes), int(self.sizes[0]))
+        if (self.sizes == width).all():
+            return self.data.reshape(len(self.sizes), width)
+        starts = np.cumsum(self.sizes) - self.sizes
+        return _gather(self.data, starts, np.full(len(starts), width, np.int64)).reshape(len(starts), width)
 
     def describe(self) -> str:
         name = self.schema.name if self.schema else "no schema"
@@ -182,7 +183,8 @@ class _Scan:
             if row > previous + 1:  # a run of top-level message records
                 self.flush()
                 rows = np.arange(previous + 1, row)
-                self.take_messages(self.view, table.offsets[rows], table.lengths[rows], rows, np.zeros(len(rows), np.int64))
+                self.take_messages(self.view, table.offsets[rows], table.lengths[rows], rows,
+                                   np.zeros(len(rows), np.int64))
             previous = row
             if row == len(opcodes):
                 break
