@@ -106,12 +106,14 @@ def mcap_to_ulog(source: Path, target: Path) -> Conversion:
         if "timestamp" not in dict(fields):
             result.skipped.append((topic, "no timestamp field"))
             continue
-        columns = decode_fixed(data.payloads, cdr_dtype(fields))
+        dtype = cdr_dtype(fields)
+        rows = data.rows(dtype.itemsize + 4)  # 4: the CDR header
+        columns = decode_fixed(rows, dtype) if rows is not None else None
         if columns is None:
             result.skipped.append((topic, "messages do not have the schema's fixed size"))
             continue
         formats.update(defs)
-        table = np.zeros(len(data.payloads), dtype=packed_dtype(fields))
+        table = np.zeros(len(data.sizes), dtype=packed_dtype(fields))
         for column, _ in fields:
             table[column] = columns[column]
         multi_id = int(data.channel.metadata.get("multi_id", instances.get(name, 0)))
