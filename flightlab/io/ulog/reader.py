@@ -1,7 +1,6 @@
 """Read PX4 ULog files (``.ulg``, ``.ulg.gz``) with pyulog into a Flight."""
 from __future__ import annotations
 
-import gzip
 import hashlib
 import io
 from pathlib import Path
@@ -14,23 +13,8 @@ from flightlab.errors import LogFormatError
 from flightlab.flight import Flight
 from flightlab.io.assemble import assemble
 from flightlab.io.px4 import all_topics
-
-ULOG_MAGIC = b"ULog\x01\x12\x35"
-HEADER_SIZE = 16
-
-
-def read_bytes(path: Path) -> bytes:
-    """The file's bytes, gunzipped for ``.gz``; clear errors for unreadable files."""
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise LogFormatError(path, f"cannot read file ({exc.strerror})") from None
-    if path.suffix == ".gz":
-        try:
-            data = gzip.decompress(data)
-        except (OSError, EOFError) as exc:
-            raise LogFormatError(path, f"not a readable gzip file ({exc})") from None
-    return data
+from flightlab.io.ulog.metadata import info_fields, truncation_warning
+from flightlab.io.ulog.source import HEADER_SIZE, ULOG_MAGIC, read_bytes
 
 
 def read_ulog(path: str | Path) -> Flight:
@@ -69,8 +53,7 @@ def read_ulog(path: str | Path) -> Flight:
     warnings = []
     cut = incomplete_tail(data)
     if cut:
-        warnings.append(f"file is truncated: the last message is cut off ({cut} bytes incomplete); "
-                        "everything recorded after that point is lost")
+        warnings.append(truncation_warning(cut))
     if ulog.file_corruption:
         warnings.append("file has corrupt messages; pyulog skipped them")
 
@@ -101,18 +84,4 @@ def incomplete_tail(data: bytes) -> int:
 
 
 def _info(ulog: ULog) -> dict[str, Any]:
-    info: dict[str, Any] = {}
-    for key, value in ulog.msg_info_dict.items():
-        if isinstance(value, (bytes, bytearray)):
-            continue
-        if key.startswith("perf_") or key.startswith("boot_console"):
-            continue
-        info[key] = value.item() if hasattr(value, "item") else value
-    release = ulog.get_version_info_str()
-    if release:
-        info["firmware"] = release
-    elif "ver_sw" in info:
-        version = str(info["ver_sw"])
-        is_hash = all(c in "0123456789abcdef" for c in version.lower())
-        info["firmware"] = f"git {version[:8]}" if is_hash else version
-    return info
+    return info_fields(ulog.msg_info_dict)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from flightlab.atomic import write_atomic
-from flightlab.io.ulog.reader import ULOG_MAGIC
+from flightlab.io.ulog.source import ULOG_MAGIC
 
 _ULOG_TYPES = {
     np.dtype("int8"): "int8_t", np.dtype("uint8"): "uint8_t", np.dtype("int16"): "int16_t",

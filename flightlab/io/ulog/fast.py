@@ -1,0 +1,296 @@
+"""The vectorised ULog reader: one compiled header walk, one row gather per read topic.
+
+:func:`parse_ulog` reduces a file's bytes to the same raw topic tables, info fields,
+parameters and dropouts that pyulog gives for the topics flightlab reads (multi-instance
+topics, nested types, arrays, padding, appended data sections, dropouts, logging
+messages, multi-info, default parameters, incompat flags, a cut last message). Where
+pyulog would report corruption or recover by searching for sync bytes, it raises
+:class:`~flightlab.io.ulog.definitions.ReaderRefused` instead and the caller reads the
+file with pyulog.
+"""
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Collection
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flightlab.flight import Flight
+from flightlab.io.assemble import assemble
+from flightlab.io.px4 import all_topics
+from flightlab.io.ulog import definitions as defs
+from flightlab.io.ulog.definitions import ReaderRefused, Subscription
+from flightlab.io.ulog.metadata import info_fields, truncation_warning
+from flightlab.io.ulog.source import check_header, read_bytes
+from flightlab.io.ulog.walk import FILTERED, walk, collect
+
+FILE_HEADER_BYTES = 16
+SYNC_BYTES = b"\x2F\x73\x13\x20\x25\x0C\xBB\x12"
+SECTION_START = frozenset(b"ALC")
+"""Message types that end the definitions section (as in pyulog)."""
+
+CORRUPT_SIZE = 10000
+"""pyulog treats an unknown message type with a larger (or zero) size as corruption."""
+
+
+@dataclass
+class ULogContents:
+    """What the fast reader extracts from a ULog file.
+
+    Attributes
+    ----------
+    topics : dict
+        Topic name -> list of instance tables (field -> samples), ordered by instance as
+        pyulog orders its data list; only topics with data.
+    info : dict
+        Info messages (the last value of each key), as pyulog's ``msg_info_dict``.
+    info_multiple : dict
+        Multi-part info messages: key -> list of lists of values.
+    parameters : dict
+        Initial parameters.
+    default_parameters : dict
+        Default-type bit -> {parameter: default}.
+    changed_parameters : list
+        (timestamp [us], name, value) of parameter changes in the data section.
+    log_lines : list
+        (level, tag (-1 if untagged), timestamp [us], text) of logged strings.
+    dropouts : list
+        (timestamp [us], duration [ms]) of logging dropouts.
+    incomplete_bytes : int
+        Bytes missing from a cut last message (0 if the file ends on a boundary).
+    appended_offsets : list of int
+        Byte offsets of appended data sections.
+    """
+
+    topics: dict[str, list[dict[str, np.ndarray]]] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
+    info_multiple: dict[str, list[list[Any]]] = field(default_factory=dict)
+    parameters: dict[str, Any] = field(default_factory=dict)
+    default_parameters: dict[int, dict[str, Any]] = field(default_factory=dict)
+    changed_parameters: list[tuple[int, str, Any]] = field(default_factory=list)
+    log_lines: list[tuple[int, int, int, str]] = field(default_factory=list)
+    dropouts: list[tuple[int, int]] = field(default_factory=list)
+    incomplete_bytes: int = 0
+    appended_offsets: list[int] = field(default_factory=list)
+
+
+class _Parser:
+    """State of one parse: formats and subscriptions across the file's data sections."""
+
+    def __init__(self, path: Path, buf: np.ndarray, data: bytes, wanted: Collection[str]) -> None:
+        self.path, self.buf, self.data = path, buf, data
+        self.wanted = frozenset(wanted)
+        self.out = ULogContents()
+        self.formats: dict[str, list[defs.Field]] = {}
+        self.row_memo: dict[str, int] = {}
+        self.filtered = np.zeros(65536, dtype=np.bool_)
+        self.last_timestamp = int.from_bytes(data[8:16], "little")
+        self.finished: list[tuple[Subscription, np.ndarray]] = []
+
+    def payload(self, pos: int) -> bytes:
+        size = self.data[pos] | (self.data[pos + 1] << 8)
+        return self.data[pos + 3:pos + 3 + size]
+
+    def refuse(self, what: str) -> ReaderRefused:
+        return ReaderRefused(self.path, f"fast ULog reader: {what}")
+
+    def key_value(self, payload: bytes, multiple: bool) -> None:
+        if multiple:
+            if not payload:
+                raise self.refuse("empty multi-info message")
+            continued, payload = payload[0], payload[1:]
+        value_type, key, value = defs.parse_key_value(self.path, payload)
+        if not multiple:
+            self.out.info[key] = value
+        elif key in self.out.info_multiple and continued:
+            self.out.info_multiple[key][-1].append(value)
+        else:
+            self.out.info_multiple.setdefault(key, []).append([value])
+
+    def default_parameter(self, payload: bytes) -> None:
+        if not payload:
+            raise self.refuse("empty default-parameter message")
+        bits = payload[0]
+        _, key, value = defs.parse_key_value(self.path, payload[1:])
+        for bit in range(8):
+            if bits & (1 << bit):
+                self.out.default_parameters.setdefault(bit, {})[key] = value
+
+    def unknown(self, pos: int, msg_type: int, in_data: bool) -> None:
+        size = self.data[pos] | (self.data[pos + 1] << 8)
+        if msg_type == 0 or size == 0 or size > CORRUPT_SIZE:
+            raise self.refuse(f"corrupt message header at byte {pos}")
+        if in_data and SYNC_BYTES in self.payload(pos):
+            raise self.refuse(f"sync bytes inside a message at byte {pos}")
+
+    def definitions(self, offsets: np.ndarray, types: np.ndarray) -> int:
+        """Read the definitions section; index of the first data-section message."""
+        starts = np.flatnonzero(np.isin(types, np.frombuffer(bytes(SECTION_START), np.uint8)))
+        first_data = int(starts[0]) if len(starts) else len(offsets)
+        for pos, msg_type in zip(offsets[:first_data].tolist(), types[:first_data].tolist()):
+            payload = self.payload(pos)
+            if msg_type == ord("I"):
+                self.key_value(payload, multiple=False)
+            elif msg_type == ord("M"):
+                self.key_value(payload, multiple=True)
+            elif msg_type == ord("F"):
+                name, fields = defs.parse_format(self.path, payload)
+                self.formats[name] = fields
+            elif msg_type == ord("P"):
+                _, key, value = defs.parse_key_value(self.path, payload)
+                self.out.parameters[key] = value
+            elif msg_type == ord("Q"):
+                self.default_parameter(payload)
+            elif msg_type == ord("B"):
+                _, incompat, offsets_ = defs.parse_flag_bits(self.path, payload)
+                if incompat[0] & 1:
+                    self.out.appended_offsets = offsets_
+            else:
+                self.unknown(pos, msg_type, in_data=False)
+        return first_data
+
+    def section(self, offsets: np.ndarray, types: np.ndarray) -> None:
+        """Read one data section (up to an appended offset, or to the end)."""
+        events_index, events_id, events_sub = [], [], []
+        subs: list[Subscription] = []
+        changed: list[tuple[int, tuple[str, Any]]] = []
+        dropouts: list[tuple[int, int]] = []
+        rare = np.flatnonzero(types != ord("D"))
+        for index, pos, msg_type in zip(rare.tolist(), offsets[rare].tolist(), types[rare].tolist()):
+            payload = self.payload(pos)
+            if msg_type == ord("A"):
+                sub = defs.parse_subscription(self.path, payload)
+                defs.row_bytes(self.path, sub.name, self.formats, self.row_memo)
+                events_index.append(index)
+                events_id.append(sub.msg_id)
+                if sub.name in self.wanted:
+                    defs.layout(self.path, sub, self.formats, self.row_memo)
+                    events_sub.append(len(subs))
+                    subs.append(sub)
+                else:
+                    events_sub.append(FILTERED)
+            elif msg_type == ord("I"):
+                self.key_value(payload, multiple=False)
+            elif msg_type == ord("M"):
+                self.key_value(payload, multiple=True)
+            elif msg_type == ord("P"):
+                _, key, value = defs.parse_key_value(self.path, payload)
+                changed.append((index, (key, value)))
+            elif msg_type == ord("Q"):
+                self.default_parameter(payload)
+            elif msg_type in (ord("L"), ord("C")):
+                self.out.log_lines.append(defs.parse_log_line(self.path, payload, msg_type == ord("C")))
+            elif msg_type == ord("O"):
+                if len(payload) != 2:
+                    raise self.refuse(f"dropout message of {len(payload)} bytes at byte {pos}")
+                dropouts.append((index, pos))
+            elif msg_type != ord("S"):
+                self.unknown(pos, msg_type, in_data=True)
+        item = np.array([s.dtype.itemsize for s in subs], dtype=np.int64)
+        stamp_at = np.array([s.timestamp_offset for s in subs], dtype=np.int64)
+        rows, row_start, counts, corrupt, short, rare_stamps, last = collect(
+            self.buf, offsets, types, np.array(events_index, np.int64), np.array(events_id, np.int64),
+            np.array(events_sub, np.int64), item, item, stamp_at, self.filtered,
+            np.uint64(self.last_timestamp))
+        if corrupt or short:
+            raise self.refuse(f"{corrupt + short} corrupt data messages")
+        stamp_of = dict(zip(rare.tolist(), rare_stamps.tolist()))
+        for index, item in changed:
+            self.out.changed_parameters.append((stamp_of[index], *item))
+        for index, pos in dropouts:
+            self.out.dropouts.append((stamp_of[index], int.from_bytes(self.payload(pos), "little")))
+        self.last_timestamp = int(last)
+        alive: dict[int, int] = {}
+        for msg_id, k in zip(events_id, events_sub):
+            if k != FILTERED:
+                alive[msg_id] = k
+        # pyulog keeps the latest subscription of each id and hands them over newest id first.
+        for msg_id in reversed(list(alive)):
+            k = alive[msg_id]
+            if counts[k]:
+                table = np.frombuffer(rows, dtype=subs[k].dtype, count=int(counts[k]),
+                                      offset=int(row_start[k]))
+                self.finished.append((subs[k], table))
+
+    def parse(self) -> ULogContents:
+        n = len(self.data)
+        offsets, types, end = walk(self.buf, FILE_HEADER_BYTES, n)
+        self.out.incomplete_bytes = _incomplete(self.buf, end)
+        first_data = self.definitions(offsets, types)
+        if first_data == len(offsets) and end != n:
+            raise self.refuse("the file ends inside the definitions section")
+        section_start = int(offsets[first_data]) if first_data < len(offsets) else n
+        bounds = self.out.appended_offsets
+        if any(b < section_start or b > n for b in bounds) or bounds != sorted(bounds):
+            raise self.refuse("appended-data offsets outside the data section")
+        if not bounds:
+            self.section(offsets[first_data:], types[first_data:])
+        else:
+            starts, stops = [section_start, *bounds], [*bounds, n]
+            for start, stop in zip(starts, stops):
+                seg_offsets, seg_types, _ = walk(self.buf, start, stop)
+                self.section(seg_offsets, seg_types)
+        ordered = sorted(self.finished, key=lambda item: (item[0].name, item[0].multi_id))
+        for sub, table in ordered:
+            self.out.topics.setdefault(sub.name, []).append({f: table[f] for f in table.dtype.names})
+        return self.out
+
+
+def _incomplete(buf: np.ndarray, end: int) -> int:
+    """Bytes missing from the message at ``end``, where the walk over the whole file stopped."""
+    n = len(buf)
+    if end == n:
+        return 0
+    if end + 3 > n:
+        return 3 - (n - end)
+    return end + 3 + (int(buf[end]) | (int(buf[end + 1]) << 8)) - n
+
+
+def parse_ulog(path: Path, data: bytes, topics: Collection[str] | None = None) -> ULogContents:
+    """Parse a ULog file's bytes.
+
+    Parameters
+    ----------
+    path : Path
+        The file (for messages).
+    data : bytes
+        Its (decompressed) bytes, starting with the ULog header.
+    topics : collection of str, optional
+        Topics to read; default every topic flightlab maps.
+
+    Raises
+    ------
+    ReaderRefused
+        The file needs pyulog's corruption handling.
+    LogFormatError
+        A format bomb (a layout larger than any ULog message).
+    """
+    buf = np.frombuffer(data, dtype=np.uint8)
+    return _Parser(path, buf, data, all_topics() if topics is None else topics).parse()
+
+
+def read_ulog_fast(path: str | Path) -> Flight:
+    """Read a PX4 ULog file (``.ulg`` or ``.ulg.gz``) with the vectorised reader.
+
+    Raises
+    ------
+    ReaderRefused
+        The file needs pyulog (the caller falls back).
+    LogFormatError, MissingDataError
+        As :func:`flightlab.io.ulog.reader.read_ulog`.
+    """
+    path = Path(path)
+    data = read_bytes(path)
+    check_header(path, data)
+    contents = parse_ulog(path, data)
+    warnings = []
+    if contents.incomplete_bytes:
+        warnings.append(truncation_warning(contents.incomplete_bytes))
+    return assemble(
+        contents.topics, source=str(path), fmt="ulog", sha256=hashlib.sha256(data).hexdigest(),
+        info=info_fields(contents.info), parameters=dict(contents.parameters), warnings=warnings,
+        dropouts=[(int(t), float(d)) for t, d in contents.dropouts],
+    )
