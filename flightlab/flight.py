@@ -60,6 +60,8 @@ class FlightMeta:
         Path of the log file.
     format : str
         ``ulog`` or ``mcap``.
+    reader : str
+        The parser that read the file: ``fast`` or ``pyulog`` for ULog, ``mcap`` for MCAP.
     sha256 : str
         Hex digest of the file's bytes (of the decompressed bytes for ``.gz``).
     duration_s : float
@@ -103,6 +105,7 @@ class FlightMeta:
     sha256: str
     duration_s: float
     t0_us: int
+    reader: str = ""
     vehicle_type: str = "unknown"
     is_quadrotor: bool = False
     firmware: str | None = None

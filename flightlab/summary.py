@@ -22,7 +22,7 @@ def summary_text(flight: Flight) -> str:
     m = flight.meta
     rates = flight.stream_rates()
     rows: list[tuple[str, str]] = [
-        ("format", f"{m.format}, sha256 {m.sha256[:16]}"),
+        ("format", f"{m.format} (read by {m.reader}), sha256 {m.sha256[:16]}"),
         ("vehicle", f"{m.vehicle_type}" + (f" ({m.hardware})" if m.hardware else "")),
         ("firmware", m.firmware or "unknown"),
         ("start", f"{m.start_time_utc} UTC" if m.start_time_utc else "unknown (no GPS time)"),

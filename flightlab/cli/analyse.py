@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from flightlab.cli.app import app, user_errors
+from flightlab.cli.app import ReaderOption, UlogReader, app, use_reader, user_errors
 
 
 class OutputFormat(str, Enum):
@@ -29,8 +29,10 @@ def analyse(
         "--fail-if", help='Exit 1 if any group breaks a threshold, e.g. "iae_x > 1500".')] = None,
     cache: Annotated[bool, typer.Option(help="Use the parse cache ($FLIGHTLAB_CACHE or ~/.cache/flightlab).")] = True,
     jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
+    reader: ReaderOption = UlogReader.fast,
 ) -> None:
     """Metrics per run, Table 2 per controller (with the published values) and the statistical tests."""
+    use_reader(reader)
     from rich.progress import Progress
 
     from flightlab.analysis.compare import analyse as run_analyse

@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import functools
+import os
+from enum import Enum
 from typing import Annotated
 
 import typer
@@ -12,6 +14,24 @@ app = typer.Typer(no_args_is_help=True, add_completion=False,
                   help="Flight-log analysis for comparing quadrotor controllers (BS+SMC vs PD).")
 
 DEBUG = {"on": False}
+
+
+class UlogReader(str, Enum):
+    """ULog parser choice of the commands that read logs."""
+
+    fast = "fast"
+    pyulog = "pyulog"
+
+
+ReaderOption = Annotated[UlogReader, typer.Option(
+    "--reader", help="ULog parser: fast (falls back to pyulog on corrupt files) or pyulog.")]
+
+
+def use_reader(reader: UlogReader) -> None:
+    """Make ``reader`` the ULog parser of this process and of its worker processes."""
+    from flightlab.io import READER_ENV
+
+    os.environ[READER_ENV] = reader.value
 
 
 def fail(message: str) -> None:

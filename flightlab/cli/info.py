@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from flightlab.cli.app import app
+from flightlab.cli.app import ReaderOption, UlogReader, app
 from flightlab.errors import FlightlabError
 
 
@@ -16,6 +16,7 @@ def info(
     logs: Annotated[list[Path], typer.Argument(help="ULog (.ulg, .ulg.gz) or MCAP files.")],
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
     mapping: Annotated[Optional[Path], typer.Option(help="MCAP channel mapping (TOML).")] = None,
+    reader: ReaderOption = UlogReader.fast,
 ) -> None:
     """Summarise logs: vehicle, firmware, duration, streams, modes, setpoints, warnings."""
     from flightlab.io import load
@@ -24,7 +25,7 @@ def info(
     results, failed = [], False
     for path in logs:
         try:
-            flight = load(path, mapping)
+            flight = load(path, mapping, reader.value)
         except FlightlabError as exc:
             failed = True
             typer.echo(f"flightlab: error: {exc}", err=True)

@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from flightlab.cli.app import app, user_errors
+from flightlab.cli.app import ReaderOption, UlogReader, app, user_errors
 
 
 @app.command()
@@ -19,13 +19,14 @@ def replay(
     output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Table (.csv or .parquet).")] = None,
     plot: Annotated[Optional[Path], typer.Option(help="PNG or SVG: reconstructed vs logged PWM.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary.")] = False,
+    reader: ReaderOption = UlogReader.fast,
 ) -> None:
     """Re-run a controller on the logged states: thrust, torques, motors, PWM, control percent."""
     from flightlab.analysis.replay import replay as run_replay
     from flightlab.atomic import write_atomic, write_table
     from flightlab.io import load
 
-    result = run_replay(load(log), controller, gains)
+    result = run_replay(load(log, reader=reader.value), controller, gains)
     if output:
         write_table(result.table, output)
     if plot:

@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from flightlab.cli.app import app, user_errors
+from flightlab.cli.app import ReaderOption, UlogReader, app, use_reader, user_errors
 
 
 @app.command()
@@ -19,8 +19,10 @@ def report(
     window: Annotated[str, typer.Option(help="whole, reference or START:END [s].")] = "reference",
     cache: Annotated[bool, typer.Option(help="Use the parse cache.")] = True,
     jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
+    reader: ReaderOption = UlogReader.fast,
 ) -> None:
     """The comparison report: the paper's figures 2-13 and Table 2, and more, as one HTML file."""
+    use_reader(reader)
     from rich.progress import Progress
 
     from flightlab.analysis.metrics import Window

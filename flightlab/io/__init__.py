@@ -1,6 +1,7 @@
 """Log readers and writers. :func:`load` picks the reader from the file's content."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from flightlab.errors import LogFormatError
@@ -9,8 +10,15 @@ from flightlab.flight import Flight
 LOG_SUFFIXES = (".ulg", ".ulg.gz", ".mcap")
 """File endings that batch commands pick up in a folder."""
 
+ULOG_READERS = ("fast", "pyulog")
+"""ULog parsers: the vectorised reader (default) and pyulog."""
 
-def load(path: str | Path, mapping: str | Path | None = None) -> Flight:
+READER_ENV = "FLIGHTLAB_ULOG_READER"
+"""Environment variable naming the ULog parser when ``load`` is not told (worker processes
+inherit it)."""
+
+
+def load(path: str | Path, mapping: str | Path | None = None, reader: str | None = None) -> Flight:
     """Read a ULog or MCAP file into a Flight.
 
     Parameters
@@ -20,6 +28,10 @@ def load(path: str | Path, mapping: str | Path | None = None) -> Flight:
         ULog reader (which rejects non-ULog content with a clear error).
     mapping : str or Path, optional
         For MCAP: a TOML file saying which channels hold the flight (docs/mcap-mapping.md).
+    reader : {"fast", "pyulog"}, optional
+        ULog parser; default ``$FLIGHTLAB_ULOG_READER``, else ``fast``. The fast reader
+        hands a file it cannot read exactly as pyulog would (corrupt messages) to pyulog,
+        with a warning. The parser used is ``flight.meta.reader``.
 
     Raises
     ------
@@ -34,10 +46,12 @@ def load(path: str | Path, mapping: str | Path | None = None) -> Flight:
     if path.suffix == ".mcap":
         from flightlab.io.mcap.reader import read_mcap
 
-        return read_mcap(path, mapping)
-    from flightlab.io.ulog.reader import read_ulog
+        flight = read_mcap(path, mapping)
+        flight.meta.reader = "mcap"
+        return flight
+    from flightlab.io.ulog.select import read_ulog_with
 
-    return read_ulog(path)
+    return read_ulog_with(path, reader or os.environ.get(READER_ENV) or "fast")
 
 
 def find_logs(folder: str | Path) -> list[Path]:

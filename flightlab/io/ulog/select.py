@@ -1,0 +1,41 @@
+"""Choose the ULog parser: the vectorised reader, with pyulog as reference and fallback."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from flightlab.errors import ConfigError
+from flightlab.flight import Flight
+from flightlab.io.ulog.definitions import ReaderRefused
+
+
+def read_ulog_with(path: Path, reader: str) -> Flight:
+    """Read a ULog file with ``reader`` (``fast`` or ``pyulog``).
+
+    The fast reader refuses files that need pyulog's corruption handling; those are read
+    with pyulog and the Flight carries a warning saying why.
+
+    Raises
+    ------
+    ConfigError
+        Unknown reader name.
+    """
+    if reader not in ("fast", "pyulog"):
+        raise ConfigError(None, f"unknown ULog reader {reader!r} (expected fast or pyulog)")
+    refusal = None
+    if reader == "fast":
+        from flightlab.io.ulog.fast import read_ulog_fast
+
+        try:
+            flight = read_ulog_fast(path)
+        except ReaderRefused as exc:
+            refusal = exc.problem
+        else:
+            flight.meta.reader = "fast"
+            return flight
+    from flightlab.io.ulog.reader import read_ulog
+
+    flight = read_ulog(path)
+    flight.meta.reader = "pyulog"
+    if refusal:
+        flight.meta.warnings.append(f"{refusal}; read with pyulog instead")
+    return flight

@@ -1,0 +1,262 @@
+"""The vectorised ULog reader against pyulog: same tables bit for bit, same Flight."""
+from __future__ import annotations
+
+import gzip
+import io
+import struct
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from pyulog import ULog
+
+import flightlab
+from flightlab.errors import LogFormatError
+from flightlab.io.px4 import all_topics
+from flightlab.io.ulog import source
+from flightlab.io.ulog.fast import parse_ulog, read_ulog_fast
+from flightlab.io.ulog.reader import read_ulog
+from flightlab.io.ulog.source import read_bytes
+from flightlab.io.ulog.writer import Topic, encode_ulog
+
+SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
+
+
+def _pyulog_topics(data: bytes, topics) -> tuple[ULog, dict[str, list[dict[str, np.ndarray]]]]:
+    ulog = ULog(io.BytesIO(data), topics, disable_str_exceptions=True)
+    tables: dict[str, list[dict[str, np.ndarray]]] = {}
+    for d in sorted(ulog.data_list, key=lambda d: (d.name, d.multi_id)):
+        tables.setdefault(d.name, []).append(d.data)
+    return ulog, tables
+
+
+def assert_same_contents(path: Path, data: bytes, topics=None) -> None:
+    """Every field of every topic bit for bit, and the metadata pyulog reports."""
+    fast = parse_ulog(path, data, topics)
+    ulog, reference = _pyulog_topics(data, all_topics() if topics is None else list(topics))
+    assert not ulog.file_corruption
+    assert list(fast.topics) == list(reference)
+    for name, instances in reference.items():
+        assert len(fast.topics[name]) == len(instances), name
+        for ref, got in zip(instances, fast.topics[name]):
+            assert list(got) == list(ref), name
+            for field, values in ref.items():
+                assert got[field].dtype == values.dtype, (name, field)
+                assert got[field].tobytes() == values.tobytes(), (name, field)
+    assert fast.info == ulog.msg_info_dict
+    assert fast.info_multiple == ulog.msg_info_multiple_dict
+    assert fast.parameters == ulog.initial_parameters
+    assert fast.default_parameters == ulog._default_parameters
+    assert fast.changed_parameters == ulog.changed_parameters
+    assert fast.dropouts == [(d.timestamp, d.duration) for d in ulog.dropouts]
+    assert [(lv, t, m) for lv, tag, t, m in fast.log_lines if tag < 0] == \
+        [(m.log_level, m.timestamp, m.message) for m in ulog.logged_messages]
+    tagged = {}
+    for lv, tag, t, m in fast.log_lines:
+        if tag >= 0:
+            tagged.setdefault(tag, []).append((lv, t, m))
+    assert tagged == {tag: [(m.log_level, m.timestamp, m.message) for m in msgs]
+                      for tag, msgs in ulog.logged_messages_tagged.items()}
+
+
+def assert_same_flight(a: flightlab.Flight, b: flightlab.Flight) -> None:
+    """Metadata (but the reader's name), every stream and the aligned table identical."""
+    assert replace(a.meta, reader="") == replace(b.meta, reader="")
+    assert list(a.streams) == list(b.streams)
+    for name in a.streams:
+        pd.testing.assert_frame_equal(a.streams[name], b.streams[name], check_exact=True)
+    pd.testing.assert_frame_equal(a.table(), b.table(), check_exact=True)
+
+
+def real_ulogs(real_logs: Path) -> list[Path]:
+    return sorted((real_logs / "ulog").glob("*.ulg"))
+
+
+def test_real_logs_match_pyulog_for_the_topics_flightlab_reads(real_logs):
+    for path in real_ulogs(real_logs):
+        assert_same_contents(path, read_bytes(path))
+
+
+def test_real_logs_match_pyulog_for_every_topic(real_logs):
+    """All topics: nested types, arrays of nested types, padding, multi-instance."""
+    for path in real_ulogs(real_logs):
+        data = read_bytes(path)
+        every = {d.name for d in ULog(io.BytesIO(data), None, parse_header_only=True).message_formats.values()}
+        assert_same_contents(path, data, every)
+
+
+def test_flights_identical_with_no_fallback(real_logs):
+    paths = real_ulogs(real_logs) + sorted(SAMPLES.glob("*.ulg.gz"))
+    assert len(paths) >= 27
+    for path in paths:
+        fast = flightlab.load(path)
+        assert fast.meta.reader == "fast", fast.meta.warnings
+        reference = flightlab.load(path, reader="pyulog")
+        assert reference.meta.reader == "pyulog"
+        assert_same_flight(fast, reference)
+
+
+def test_sample_logs_match_pyulog_field_by_field():
+    for path in sorted(SAMPLES.glob("*.ulg.gz"))[:3]:
+        assert_same_contents(path, read_bytes(path))
+
+
+# ---- crafted logs -------------------------------------------------------------------------
+
+def _position(n: int, t0: int = 1_000_000) -> np.ndarray:
+    data = np.zeros(n, dtype=[("timestamp", "u8"), ("x", "f4"), ("y", "f4"), ("z", "f4"),
+                              ("vx", "f4"), ("vy", "f4"), ("vz", "f4")])
+    data["timestamp"] = t0 + 10_000 * np.arange(n)
+    data["x"] = np.sin(np.arange(n) / 10)
+    data["z"] = -1.0
+    return data
+
+
+def _attitude(n: int, t0: int = 1_000_000) -> np.ndarray:
+    data = np.zeros(n, dtype=[("timestamp", "u8"), ("q", "f4", (4,))])
+    data["timestamp"] = t0 + 10_000 * np.arange(n)
+    data["q"][:, 0] = 1.0
+    return data
+
+
+def _outputs(n: int, level: float) -> np.ndarray:
+    data = np.zeros(n, dtype=[("timestamp", "u8"), ("noutputs", "u4"), ("output", "f4", (16,))])
+    data["timestamp"] = 1_000_000 + 10_000 * np.arange(n)
+    data["output"][:, :4] = level + 10 * np.sin(np.arange(n) / 7)[:, None]
+    return data
+
+
+def _log(tmp_path: Path, name: str, data: bytes) -> Path:
+    path = tmp_path / name
+    path.write_bytes(data)
+    return path
+
+
+def _message(kind: bytes, payload: bytes) -> bytes:
+    return struct.pack("<HB", len(payload), kind[0]) + payload
+
+
+def _basic() -> bytes:
+    return encode_ulog([Topic("vehicle_local_position", _position(300)),
+                        Topic("vehicle_attitude", _attitude(300))],
+                       {"sys_name": "PX4", "ver_sw": "abc123"}, {"MAV_TYPE": 2}, 0)
+
+
+def test_multi_instance_topics(tmp_path):
+    data = encode_ulog([Topic("vehicle_local_position", _position(200)),
+                        Topic("actuator_outputs", _outputs(200, 0.0), multi_id=0),
+                        Topic("actuator_outputs", _outputs(200, 1500.0), multi_id=1),
+                        Topic("actuator_outputs", _outputs(150, 1200.0), multi_id=2)],
+                       {"sys_name": "PX4"}, {"MAV_TYPE": 2}, 0)
+    path = _log(tmp_path, "multi.ulg", data)
+    assert_same_contents(path, data)
+    flight = read_ulog_fast(path)
+    assert flight.meta.output_instance == 1
+    assert_same_flight(flight, read_ulog(path))
+
+
+def test_cut_last_message_is_reported_from_the_walk(tmp_path):
+    whole = _basic()
+    for cut in (1, 2, 3, 10):
+        path = _log(tmp_path, f"cut{cut}.ulg", whole[:-cut])
+        flight = flightlab.load(path)
+        assert flight.meta.reader == "fast"
+        assert any("truncated" in w for w in flight.meta.warnings)
+        assert_same_flight(flight, flightlab.load(path, reader="pyulog"))
+        assert_same_contents(path, whole[:-cut])
+
+
+def _appended(extra_sections: int) -> bytes:
+    """A log whose flag bits announce appended data sections, each re-subscribing topics."""
+    base = bytearray(_basic())
+    offsets = []
+    for k in range(extra_sections):
+        offsets.append(len(base))
+        position = _position(50, t0=5_000_000 + 1_000_000 * k)
+        base += _message(b"A", struct.pack("<BH", 0, 20 + k) + b"vehicle_local_position")
+        rows = position.tobytes()
+        width = position.dtype.itemsize
+        for i in range(len(position)):
+            base += _message(b"D", struct.pack("<H", 20 + k) + rows[i * width:(i + 1) * width])
+        base += _message(b"O", struct.pack("<H", 35))
+    flags = bytes(8) + bytes([1]) + bytes(7) + struct.pack("<3Q", *(offsets + [0] * (3 - len(offsets))))
+    assert base[16:19] == struct.pack("<HB", 40, ord("B"))
+    base[19:59] = flags
+    return bytes(base)
+
+
+@pytest.mark.parametrize("sections", [1, 2])
+def test_appended_data_sections(tmp_path, sections):
+    data = _appended(sections)
+    path = _log(tmp_path, "appended.ulg", data)
+    assert_same_contents(path, data)
+    fast = parse_ulog(path, data)
+    assert len(fast.topics["vehicle_local_position"]) == 1 + sections
+    assert len(fast.dropouts) == sections
+    flight = flightlab.load(path)
+    assert flight.meta.reader == "fast" and flight.meta.dropouts == sections
+    assert_same_flight(flight, flightlab.load(path, reader="pyulog"))
+
+
+def test_corrupt_messages_fall_back_to_pyulog_with_a_warning(tmp_path):
+    data = _basic() + _message(b"D", struct.pack("<H", 99) + bytes(30))  # no such subscription
+    path = _log(tmp_path, "corrupt.ulg", data)
+    flight = flightlab.load(path)
+    assert flight.meta.reader == "pyulog"
+    assert any("fast ULog reader" in w and "read with pyulog" in w for w in flight.meta.warnings)
+    assert flight.meta.duration_s == pytest.approx(2.99)
+
+
+def _first_subscription(data: bytes) -> int:
+    pos = 16
+    while data[pos + 2] != ord("A"):
+        pos += 3 + (data[pos] | (data[pos + 1] << 8))
+    return pos
+
+
+def _bomb(topic: str) -> bytes:
+    """``topic`` holds 65535 nested structs of 65535 floats each: 17 GB per message."""
+    head = _basic()
+    flags_end = 16 + 3 + 40
+    first_a = _first_subscription(head)
+    formats = (_message(b"F", b"bomb_t:float[65535] a;")
+               + _message(b"F", f"{topic}:uint64_t timestamp;bomb_t[65535] b;".encode()))
+    subscribe = _message(b"A", struct.pack("<BH", 0, 50) + topic.encode())
+    return head[:flags_end] + formats + head[flags_end:first_a] + subscribe + head[first_a:]
+
+
+def test_format_bomb_is_one_line_error_at_once(tmp_path):
+    path = _log(tmp_path, "bomb.ulg", _bomb("trajectory_setpoint"))
+    start = time.perf_counter()
+    with pytest.raises(LogFormatError, match="flattens to 17179344908 bytes") as info:
+        flightlab.load(path)
+    assert time.perf_counter() - start < 1.0
+    assert "\n" not in str(info.value) and str(path) in str(info.value)
+
+
+def test_format_bomb_in_a_topic_not_read_is_ignored(tmp_path):
+    path = _log(tmp_path, "bomb.ulg", _bomb("bomb_topic"))
+    start = time.perf_counter()
+    flight = flightlab.load(path)
+    assert time.perf_counter() - start < 1.0
+    assert flight.meta.reader == "fast" and len(flight.streams["position"]) == 300
+
+
+def test_gzip_bomb_is_bounded(tmp_path, monkeypatch):
+    monkeypatch.setattr(source, "MAX_DECOMPRESSED_BYTES", 8 << 20)
+    path = tmp_path / "bomb.ulg.gz"
+    path.write_bytes(gzip.compress(_basic() + bytes(64 << 20), compresslevel=1))
+    with pytest.raises(LogFormatError, match="decompression bomb"):
+        flightlab.load(path)
+    small = tmp_path / "ok.ulg.gz"
+    small.write_bytes(gzip.compress(_basic()))
+    assert flightlab.load(small).meta.reader == "fast"
+
+
+def test_unknown_reader_is_a_config_error(tmp_path):
+    path = _log(tmp_path, "ok.ulg", _basic())
+    with pytest.raises(flightlab.ConfigError, match="unknown ULog reader"):
+        flightlab.load(path, reader="fastest")
