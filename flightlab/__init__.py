@@ -9,19 +9,21 @@ The public API::
     flightlab.analyse("sample_logs")            # per-run metrics, Table 2, tests
     flightlab.report("sample_logs")             # the HTML comparison report
 
-The heavier entry points are imported on first use, so ``import flightlab`` stays light.
+Everything but the error classes is imported on first use, so ``import flightlab`` (and
+the command line's ``--help``) loads neither numpy nor pandas.
 """
 from __future__ import annotations
 
 from importlib import import_module
 
 from flightlab.errors import ConfigError, FlightlabError, LogFormatError, MissingDataError
-from flightlab.flight import Flight, FlightMeta
-from flightlab.io import load
 
 __version__ = "0.1.0"
 
 _LAZY = {
+    "Flight": ("flightlab.flight", "Flight"),
+    "FlightMeta": ("flightlab.flight", "FlightMeta"),
+    "load": ("flightlab.io", "load"),
     "simulate": ("flightlab.sim.runner", "simulate"),
     "replay": ("flightlab.analysis.replay", "replay"),
     "analyse": ("flightlab.analysis.compare", "analyse"),

@@ -2,16 +2,23 @@
 
 Every reader (ULog, MCAP) produces a :class:`Flight`; everything downstream
 (metrics, replay, report) reads only this. Columns are documented in
-docs/flight-format.md.
+docs/flight-format.md. Streams are held as numpy columns; pandas is imported only when
+a DataFrame is asked for (:attr:`Flight.streams`, :meth:`Flight.table`).
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+Columns = dict[str, np.ndarray]
+"""One stream as numpy columns: name -> samples, ``t`` [s] first."""
 
 CORE_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r",
                 "x_ref", "y_ref", "z_ref", "yaw_ref")
@@ -137,24 +144,43 @@ class Flight:
     ----------
     meta : FlightMeta
         Metadata.
-    streams : dict of str to DataFrame
+    streams : dict of str to DataFrame or to dict of ndarray
         Canonical streams at native rate, each with a ``t`` column [s].
     """
 
-    def __init__(self, meta: FlightMeta, streams: dict[str, pd.DataFrame]) -> None:
+    def __init__(self, meta: FlightMeta, streams: Mapping[str, pd.DataFrame | Mapping[str, np.ndarray]]) -> None:
         self.meta = meta
-        self.streams = streams
+        self._columns = {name: _as_columns(s) for name, s in streams.items()}
+        self._frames: dict[str, pd.DataFrame] | None = None
         self._tables: dict[float, pd.DataFrame] = {}
 
     def __repr__(self) -> str:
         return (f"Flight({self.meta.source!r}, {self.meta.duration_s:.1f} s, "
-                f"streams={sorted(self.streams)})")
+                f"streams={sorted(self._columns)})")
+
+    @property
+    def streams(self) -> dict[str, pd.DataFrame]:
+        """Canonical streams at native rate as DataFrames, each with a ``t`` column [s]."""
+        if self._frames is None:
+            import pandas as pd
+
+            self._frames = {name: pd.DataFrame(cols) for name, cols in self._columns.items()}
+        return self._frames
+
+    @property
+    def stream_names(self) -> list[str]:
+        """Names of the streams, in reader order."""
+        return list(self._columns)
+
+    def columns(self, stream: str) -> Columns:
+        """One stream as numpy columns (no pandas needed); do not modify the arrays."""
+        return self._columns[stream]
 
     def stream_rates(self) -> dict[str, float]:
         """Median sample rate [Hz] of each stream (0 for a single sample)."""
         rates = {}
-        for name, df in self.streams.items():
-            dt = np.diff(df["t"].to_numpy())
+        for name, cols in self._columns.items():
+            dt = np.diff(cols["t"])
             rates[name] = float(1.0 / np.median(dt)) if len(dt) and np.median(dt) > 0 else 0.0
         return rates
 
@@ -180,19 +206,29 @@ class Flight:
         return self._tables[rate_hz]
 
 
+def _as_columns(stream: pd.DataFrame | Mapping[str, np.ndarray]) -> Columns:
+    if isinstance(stream, Mapping):
+        return {name: np.asarray(values) for name, values in stream.items()}
+    return {name: stream[name].to_numpy() for name in stream.columns}
+
+
 def _align(flight: Flight, rate_hz: float) -> pd.DataFrame:
+    import pandas as pd
+
     n = int(np.floor(flight.meta.duration_s * rate_hz + 1e-9)) + 1
     grid = np.arange(n) / rate_hz
     columns: dict[str, np.ndarray] = {"t": grid}
-    for name, df in flight.streams.items():
-        t = df["t"].to_numpy()
+    for name in flight.stream_names:
+        stream = flight.columns(name)
+        t = stream["t"]
+        names = [c for c in stream if c != "t"]
         if name in STATE_STREAMS:
-            for col in df.columns.drop("t"):
-                columns[col] = _interpolate(t, df[col].to_numpy(), grid, col in ANGLE_COLUMNS)
+            for col in names:
+                columns[col] = _interpolate(t, stream[col], grid, col in ANGLE_COLUMNS)
         elif name in HELD_STREAMS:
             idx, fresh = _hold_index(t, grid)
-            for col in df.columns.drop("t"):
-                values = df[col].to_numpy()
+            for col in names:
+                values = stream[col]
                 if values.dtype.kind == "f":
                     held = np.where(fresh, values[idx], np.nan)
                 else:

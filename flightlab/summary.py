@@ -11,9 +11,9 @@ def summary_dict(flight: Flight) -> dict[str, Any]:
     """Metadata plus streams with their sample counts and rates, JSON-ready."""
     out = flight.meta.to_dict()
     rates = flight.stream_rates()
-    out["streams"] = {name: {"samples": len(df), "rate_hz": round(rates[name], 2),
-                             "columns": [c for c in df.columns if c != "t"]}
-                      for name, df in sorted(flight.streams.items())}
+    out["streams"] = {name: {"samples": len(flight.columns(name)["t"]), "rate_hz": round(rates[name], 2),
+                             "columns": [c for c in flight.columns(name) if c != "t"]}
+                      for name in sorted(flight.stream_names)}
     return out
 
 
@@ -34,8 +34,8 @@ def summary_text(flight: Flight) -> str:
            if k.startswith("flightlab_") and k != "flightlab_controller"}
     if sim:
         rows.append(("simulation", ", ".join(f"{k}={v}" for k, v in sorted(sim.items()))))
-    rows.append(("streams", ", ".join(f"{n} {len(df)} @ {rates[n]:.1f} Hz"
-                                      for n, df in sorted(flight.streams.items()))))
+    rows.append(("streams", ", ".join(f"{n} {len(flight.columns(n)['t'])} @ {rates[n]:.1f} Hz"
+                                      for n in sorted(flight.stream_names))))
     rows.append(("modes", ", ".join(f"{s.name} {s.start:.1f}-{s.end:.1f} s" for s in m.modes) or "none logged"))
     rows.append(("setpoints", ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in m.reference_segments)
                  or "no position-setpoint segments"))

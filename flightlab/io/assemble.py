@@ -12,10 +12,9 @@ from datetime import datetime, timezone
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from flightlab.errors import MissingDataError
-from flightlab.flight import HOLD_LIMIT_S, Flight, FlightMeta, ModeSegment
+from flightlab.flight import HOLD_LIMIT_S, Columns, Flight, FlightMeta, ModeSegment
 from flightlab.io.px4 import (MAV_TYPES, MULTICOPTER_TYPES, NAV_STATES, OUTPUTS_TOPIC,
                               STREAM_MAPS, to_paper_frame)
 
@@ -68,12 +67,12 @@ def assemble(
     t0_us = int(min(s[0] for s in states))
     t_end_us = int(max(s[-1] for s in states))
 
-    streams: dict[str, pd.DataFrame] = {}
+    streams: dict[str, Columns] = {}
     for name, table in raw.items():
         if table is None:
             continue
-        frame = pd.DataFrame({k: v for k, v in table.items() if k != "timestamp"})
-        frame.insert(0, "t", (table["timestamp"].astype(np.int64) - t0_us) / 1e6)
+        frame = {"t": (table["timestamp"].astype(np.int64) - t0_us) / 1e6}
+        frame.update((k, v) for k, v in table.items() if k != "timestamp")
         streams[name] = to_paper_frame(name, frame)
     if "controls" in streams and "thrust_setpoint" in streams:
         del streams["controls"]
@@ -84,7 +83,7 @@ def assemble(
         pwm = {"t": (table["timestamp"].astype(np.int64) - t0_us) / 1e6}
         for motor, channel in enumerate(channels, start=1):
             pwm[f"pwm_{motor}"] = table[f"output[{channel}]"].astype(np.float64)
-        streams["pwm"] = pd.DataFrame(pwm)
+        streams["pwm"] = pwm
 
     vehicle_type, is_quadrotor, type_warning = _vehicle_type(parameters, topics)
     meta = FlightMeta(
@@ -224,9 +223,9 @@ def _start_time(topics, t0_us: int) -> str | None:
     return None
 
 
-def _mode_segments(status: pd.DataFrame, duration: float) -> list[ModeSegment]:
-    t = status["t"].to_numpy()
-    nav = status["nav_state"].to_numpy()
+def _mode_segments(status: Columns, duration: float) -> list[ModeSegment]:
+    t = status["t"]
+    nav = status["nav_state"]
     starts = np.concatenate([[0], np.nonzero(np.diff(nav))[0] + 1])
     segments = []
     for j, s in enumerate(starts):
@@ -239,9 +238,9 @@ def _mode_segments(status: pd.DataFrame, duration: float) -> list[ModeSegment]:
     return segments
 
 
-def _reference_segments(reference: pd.DataFrame) -> list[tuple[float, float]]:
-    t = reference["t"].to_numpy()
-    full = np.isfinite(reference[["x_ref", "y_ref", "z_ref"]].to_numpy()).all(axis=1)
+def _reference_segments(reference: Columns) -> list[tuple[float, float]]:
+    t = reference["t"]
+    full = np.isfinite(np.column_stack([reference[c] for c in ("x_ref", "y_ref", "z_ref")])).all(axis=1)
     segments: list[tuple[float, float]] = []
     start = None
     for k in range(len(t)):
@@ -256,11 +255,11 @@ def _reference_segments(reference: pd.DataFrame) -> list[tuple[float, float]]:
     return [(max(a, 0.0), b) for a, b in segments if b - a >= 1.0 and b > 0]
 
 
-def _validity_warnings(position: pd.DataFrame) -> list[str]:
+def _validity_warnings(position: Columns) -> list[str]:
     out = []
     for flag, what in (("xy_valid", "horizontal position"), ("z_valid", "vertical position")):
         if flag in position:
-            invalid = 1.0 - float(np.mean(position[flag].to_numpy()))
+            invalid = 1.0 - float(np.mean(position[flag]))
             if invalid > 0.0:
                 extra = " (dead-reckoned; x, y drift and are not trustworthy)" if flag == "xy_valid" else ""
                 out.append(f"{what} invalid ({flag} = 0) for {100 * invalid:.0f}% of samples{extra}")

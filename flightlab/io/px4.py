@@ -8,10 +8,10 @@ The maps give NED/FRD raw columns; :func:`to_paper_frame` converts them once.
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
-import pandas as pd
 
 from flightlab.frames import quaternion_to_euler
 
@@ -163,25 +163,26 @@ MAV_TYPES = {
 MULTICOPTER_TYPES = frozenset({2, 3, 4, 13, 14, 15})
 
 
-def to_paper_frame(stream: str, raw: pd.DataFrame) -> pd.DataFrame:
+def to_paper_frame(stream: str, raw: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Convert a stream's raw NED/FRD columns to canonical paper-frame columns.
 
     Parameters
     ----------
     stream : str
         Canonical stream name (a key of :data:`STREAM_MAPS`).
-    raw : DataFrame
+    raw : mapping of str to ndarray
         Column ``t`` [s] plus the raw columns of that stream's map.
 
     Returns
     -------
-    DataFrame
+    dict of str to ndarray
         Canonical columns (see docs/flight-format.md).
     """
-    out = pd.DataFrame({"t": raw["t"].to_numpy()})
+    out = {"t": np.asarray(raw["t"])}
+    n = len(out["t"])
 
     def col(name: str) -> np.ndarray:
-        return raw[name].to_numpy(dtype=np.float64) if name in raw else np.full(len(raw), np.nan)
+        return np.asarray(raw[name], dtype=np.float64) if name in raw else np.full(n, np.nan)
 
     if stream in ("position", "truth"):
         sfx = "_true" if stream == "truth" else ""
@@ -194,7 +195,7 @@ def to_paper_frame(stream: str, raw: pd.DataFrame) -> pd.DataFrame:
                 out[axis + "_true"] = col(axis)
         for flag in ("xy_valid", "z_valid", "v_xy_valid", "v_z_valid"):
             if flag in raw:
-                out[flag] = raw[flag].to_numpy().astype(bool)
+                out[flag] = np.asarray(raw[flag]).astype(bool)
     elif stream == "attitude":
         out["roll"], out["pitch"], out["yaw"] = quaternion_to_euler(
             col("q0"), col("q1"), col("q2"), col("q3"))
@@ -216,12 +217,13 @@ def to_paper_frame(stream: str, raw: pd.DataFrame) -> pd.DataFrame:
         for axis in "xyz":
             out[f"torque_sp_{axis}"] = col(f"torque_{axis}")
     elif stream == "motors":
-        for name in raw.columns.drop("t"):
-            out[name] = col(name)
+        for name in raw:
+            if name != "t":
+                out[name] = col(name)
     elif stream == "status":
-        out["nav_state"] = raw["nav_state"].to_numpy().astype(np.int64)
+        out["nav_state"] = np.asarray(raw["nav_state"]).astype(np.int64)
         if "arming_state" in raw:
-            out["arming_state"] = raw["arming_state"].to_numpy().astype(np.int64)
+            out["arming_state"] = np.asarray(raw["arming_state"]).astype(np.int64)
     else:
         raise KeyError(stream)
     return out
