@@ -11,6 +11,7 @@ file with pyulog.
 from __future__ import annotations
 
 import hashlib
+import threading
 from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -91,8 +92,7 @@ class _Parser:
         self.finished: list[tuple[Subscription, np.ndarray]] = []
 
     def payload(self, pos: int) -> bytes:
-        size = self.data[pos] | (self.data[pos + 1] << 8)
-        return self.data[pos + 3:pos + 3 + size]
+        return self.data[pos + 3:pos + 3 + (self.data[pos] | (self.data[pos + 1] << 8))]
 
     def refuse(self, what: str) -> ReaderRefused:
         return ReaderRefused(self.path, f"fast ULog reader: {what}")
@@ -126,12 +126,14 @@ class _Parser:
         if in_data and SYNC_BYTES in self.payload(pos):
             raise self.refuse(f"sync bytes inside a message at byte {pos}")
 
-    def definitions(self, offsets: np.ndarray, types: np.ndarray) -> int:
+    def definitions(self, offsets: np.ndarray, types: np.ndarray, sizes: np.ndarray) -> int:
         """Read the definitions section; index of the first data-section message."""
         starts = np.flatnonzero(np.isin(types, np.frombuffer(bytes(SECTION_START), np.uint8)))
         first_data = int(starts[0]) if len(starts) else len(offsets)
-        for pos, msg_type in zip(offsets[:first_data].tolist(), types[:first_data].tolist()):
-            payload = self.payload(pos)
+        data = self.data
+        for pos, msg_type, size in zip(offsets[:first_data].tolist(), types[:first_data].tolist(),
+                                       sizes[:first_data].tolist()):
+            payload = data[pos + 3:pos + 3 + size]
             if msg_type == ord("I"):
                 self.key_value(payload, multiple=False)
             elif msg_type == ord("M"):
@@ -152,15 +154,17 @@ class _Parser:
                 self.unknown(pos, msg_type, in_data=False)
         return first_data
 
-    def section(self, offsets: np.ndarray, types: np.ndarray) -> None:
+    def section(self, offsets: np.ndarray, types: np.ndarray, sizes: np.ndarray) -> None:
         """Read one data section (up to an appended offset, or to the end)."""
         events_index, events_id, events_sub = [], [], []
         subs: list[Subscription] = []
         changed: list[tuple[int, tuple[str, Any]]] = []
         dropouts: list[tuple[int, int]] = []
         rare = np.flatnonzero(types != ord("D"))
-        for index, pos, msg_type in zip(rare.tolist(), offsets[rare].tolist(), types[rare].tolist()):
-            payload = self.payload(pos)
+        data = self.data
+        for index, pos, msg_type, size in zip(rare.tolist(), offsets[rare].tolist(), types[rare].tolist(),
+                                              sizes[rare].tolist()):
+            payload = data[pos + 3:pos + 3 + size]
             if msg_type == ord("A"):
                 sub = defs.parse_subscription(self.path, payload)
                 defs.row_bytes(self.path, sub.name, self.formats, self.row_memo)
@@ -217,9 +221,9 @@ class _Parser:
 
     def parse(self) -> ULogContents:
         n = len(self.data)
-        offsets, types, end = walk(self.buf, FILE_HEADER_BYTES, n)
+        offsets, types, sizes, end = walk(self.buf, FILE_HEADER_BYTES, n)
         self.out.incomplete_bytes = _incomplete(self.buf, end)
-        first_data = self.definitions(offsets, types)
+        first_data = self.definitions(offsets, types, sizes)
         if first_data == len(offsets) and end != n:
             raise self.refuse("the file ends inside the definitions section")
         section_start = int(offsets[first_data]) if first_data < len(offsets) else n
@@ -227,12 +231,11 @@ class _Parser:
         if any(b < section_start or b > n for b in bounds) or bounds != sorted(bounds):
             raise self.refuse("appended-data offsets outside the data section")
         if not bounds:
-            self.section(offsets[first_data:], types[first_data:])
+            self.section(offsets[first_data:], types[first_data:], sizes[first_data:])
         else:
             starts, stops = [section_start, *bounds], [*bounds, n]
             for start, stop in zip(starts, stops):
-                seg_offsets, seg_types, _ = walk(self.buf, start, stop)
-                self.section(seg_offsets, seg_types)
+                self.section(*walk(self.buf, start, stop)[:3])
         ordered = sorted(self.finished, key=lambda item: (item[0].name, item[0].multi_id))
         for sub, table in ordered:
             self.out.topics.setdefault(sub.name, []).append({f: table[f] for f in table.dtype.names})
@@ -285,12 +288,18 @@ def read_ulog_fast(path: str | Path) -> Flight:
     path = Path(path)
     data = read_bytes(path)
     check_header(path, data)
-    contents = parse_ulog(path, data)
+    digest = hashlib.sha256()
+    hashing = threading.Thread(target=digest.update, args=(data,))  # hashlib releases the GIL
+    hashing.start()
+    try:
+        contents = parse_ulog(path, data)
+    finally:
+        hashing.join()
     warnings = []
     if contents.incomplete_bytes:
         warnings.append(truncation_warning(contents.incomplete_bytes))
     return assemble(
-        contents.topics, source=str(path), fmt="ulog", sha256=hashlib.sha256(data).hexdigest(),
+        contents.topics, source=str(path), fmt="ulog", sha256=digest.hexdigest(),
         info=info_fields(contents.info), parameters=dict(contents.parameters), warnings=warnings,
         dropouts=[(int(t), float(d)) for t, d in contents.dropouts],
     )

@@ -36,6 +36,8 @@ def walk(buf, start, stop):  # pragma: no cover - compiled
         Byte offset of each message header.
     types : ndarray of uint8
         Message type of each message.
+    sizes : ndarray of int64
+        Payload size of each message [bytes].
     end : int
         Offset of the first message that does not fit (``stop`` if all do).
     """
@@ -50,12 +52,15 @@ def walk(buf, start, stop):  # pragma: no cover - compiled
         count += 1
     offsets = np.empty(count, np.int64)
     types = np.empty(count, np.uint8)
+    sizes = np.empty(count, np.int64)
     pos = start
     for i in range(count):
+        size = buf[pos] | (np.int64(buf[pos + 1]) << 8)
         offsets[i] = pos
         types[i] = buf[pos + 2]
-        pos += HEADER_BYTES + (buf[pos] | (np.int64(buf[pos + 1]) << 8))
-    return offsets, types, pos
+        sizes[i] = size
+        pos += HEADER_BYTES + size
+    return offsets, types, sizes, pos
 
 
 @njit(cache=True, nogil=True)
