@@ -27,6 +27,8 @@ SCALAR_TYPES: dict[str, tuple[str, int, type]] = {
 }
 """ULog scalar type -> (struct code, bytes, numpy type), as pyulog maps them."""
 
+_UNPACKERS = {name: struct.Struct("<" + code).unpack for name, (code, _, _) in SCALAR_TYPES.items()}
+
 MAX_ARRAY_SIZE = 0xFFFF
 """Largest array length in a format field (pyulog's bound)."""
 
@@ -53,22 +55,26 @@ def _refuse(path: Path, what: str) -> ReaderRefused:
 def parse_format(path: Path, payload: bytes) -> tuple[str, list[Field]]:
     """A format message ``name:type field;type[n] field;...``."""
     try:
-        parts = text(payload).split(":")
+        parts = payload.decode("utf-8", "ignore").split(":")
         name, body = parts[0], parts[1]
         fields = []
+        append = fields.append
         for item in body.split(";"):
             if not item:
                 continue
-            words = item.split(" ")
-            type_str, field_name = words[0], words[1]
-            bracket = type_str.find("[")
-            if bracket == -1:
-                fields.append((type_str, 0, field_name))
+            type_str, space, field_name = item.partition(" ")
+            if not space:
+                raise IndexError(item)
+            if " " in field_name:
+                field_name = field_name.split(" ")[0]
+            if "[" not in type_str:
+                append((type_str, 0, field_name))
                 continue
+            bracket = type_str.find("[")
             size = int(type_str[bracket + 1:type_str.find("]")])
             if size < 0 or size > MAX_ARRAY_SIZE:
                 raise ValueError(size)
-            fields.append((type_str[:bracket], size, field_name))
+            append((type_str[:bracket], size, field_name))
     except (IndexError, ValueError):
         raise _refuse(path, "malformed format message") from None
     return name, fields
@@ -84,13 +90,14 @@ def parse_key_value(path: Path, payload: bytes) -> tuple[str, str, Any]:
     """
     try:
         key_len = payload[0]
-        words = text(payload[1:1 + key_len]).split(" ")
+        words = payload[1:1 + key_len].decode("utf-8", "ignore").split(" ")
         value_type, key = words[0], words[1]
         raw = payload[1 + key_len:]
-        if value_type.startswith("char["):
-            value: Any = text(raw)
-        elif value_type in SCALAR_TYPES:
-            value, = struct.unpack("<" + SCALAR_TYPES[value_type][0], raw)
+        unpack = _UNPACKERS.get(value_type)
+        if unpack is not None:
+            value, = unpack(raw)
+        elif value_type.startswith("char["):
+            value: Any = raw.decode("utf-8", "ignore")
         else:
             value = raw
     except (IndexError, struct.error):

@@ -30,8 +30,23 @@ from flightlab.io.ulog.walk import FILTERED, walk, collect
 
 FILE_HEADER_BYTES = 16
 SYNC_BYTES = b"\x2F\x73\x13\x20\x25\x0C\xBB\x12"
-SECTION_START = frozenset(b"ALC")
-"""Message types that end the definitions section (as in pyulog)."""
+
+THREADED_HASH_BYTES = 16 << 20
+"""Files at least this large [bytes] are hashed in a thread while they are parsed (smaller
+ones hash faster than a thread starts)."""
+
+SUBSCRIBE = ord("A")
+FLAG_BITS = ord("B")
+LOGGING_TAGGED = ord("C")
+DATA = ord("D")
+FORMAT = ord("F")
+INFO = ord("I")
+LOGGING = ord("L")
+INFO_MULTIPLE = ord("M")
+DROPOUT = ord("O")
+PARAMETER = ord("P")
+PARAMETER_DEFAULT = ord("Q")
+SYNC = ord("S")
 
 CORRUPT_SIZE = 10000
 """pyulog treats an unknown message type with a larger (or zero) size as corruption."""
@@ -128,25 +143,26 @@ class _Parser:
 
     def definitions(self, offsets: np.ndarray, types: np.ndarray, sizes: np.ndarray) -> int:
         """Read the definitions section; index of the first data-section message."""
-        starts = np.flatnonzero(np.isin(types, np.frombuffer(bytes(SECTION_START), np.uint8)))
-        first_data = int(starts[0]) if len(starts) else len(offsets)
+        # the definitions end at the first subscription or logged string, as in pyulog
+        starts = (types == SUBSCRIBE) | (types == LOGGING) | (types == LOGGING_TAGGED)
+        first_data = int(starts.argmax()) if starts.any() else len(offsets)
         data = self.data
         for pos, msg_type, size in zip(offsets[:first_data].tolist(), types[:first_data].tolist(),
                                        sizes[:first_data].tolist()):
             payload = data[pos + 3:pos + 3 + size]
-            if msg_type == ord("I"):
+            if msg_type == INFO:
                 self.key_value(payload, multiple=False)
-            elif msg_type == ord("M"):
+            elif msg_type == INFO_MULTIPLE:
                 self.key_value(payload, multiple=True)
-            elif msg_type == ord("F"):
+            elif msg_type == FORMAT:
                 name, fields = defs.parse_format(self.path, payload)
                 self.formats[name] = fields
-            elif msg_type == ord("P"):
+            elif msg_type == PARAMETER:
                 _, key, value = defs.parse_key_value(self.path, payload)
                 self.out.parameters[key] = value
-            elif msg_type == ord("Q"):
+            elif msg_type == PARAMETER_DEFAULT:
                 self.default_parameter(payload)
-            elif msg_type == ord("B"):
+            elif msg_type == FLAG_BITS:
                 _, incompat, offsets_ = defs.parse_flag_bits(self.path, payload)
                 if incompat[0] & 1:
                     self.out.appended_offsets = offsets_
@@ -160,12 +176,12 @@ class _Parser:
         subs: list[Subscription] = []
         changed: list[tuple[int, tuple[str, Any]]] = []
         dropouts: list[tuple[int, int]] = []
-        rare = np.flatnonzero(types != ord("D"))
+        rare = np.flatnonzero(types != DATA)
         data = self.data
         for index, pos, msg_type, size in zip(rare.tolist(), offsets[rare].tolist(), types[rare].tolist(),
                                               sizes[rare].tolist()):
             payload = data[pos + 3:pos + 3 + size]
-            if msg_type == ord("A"):
+            if msg_type == SUBSCRIBE:
                 sub = defs.parse_subscription(self.path, payload)
                 defs.row_bytes(self.path, sub.name, self.formats, self.row_memo)
                 events_index.append(index)
@@ -176,22 +192,22 @@ class _Parser:
                     subs.append(sub)
                 else:
                     events_sub.append(FILTERED)
-            elif msg_type == ord("I"):
+            elif msg_type == INFO:
                 self.key_value(payload, multiple=False)
-            elif msg_type == ord("M"):
+            elif msg_type == INFO_MULTIPLE:
                 self.key_value(payload, multiple=True)
-            elif msg_type == ord("P"):
+            elif msg_type == PARAMETER:
                 _, key, value = defs.parse_key_value(self.path, payload)
                 changed.append((index, (key, value)))
-            elif msg_type == ord("Q"):
+            elif msg_type == PARAMETER_DEFAULT:
                 self.default_parameter(payload)
-            elif msg_type in (ord("L"), ord("C")):
-                self.out.log_lines.append(defs.parse_log_line(self.path, payload, msg_type == ord("C")))
-            elif msg_type == ord("O"):
+            elif msg_type in (LOGGING, LOGGING_TAGGED):
+                self.out.log_lines.append(defs.parse_log_line(self.path, payload, msg_type == LOGGING_TAGGED))
+            elif msg_type == DROPOUT:
                 if len(payload) != 2:
                     raise self.refuse(f"dropout message of {len(payload)} bytes at byte {pos}")
                 dropouts.append((index, pos))
-            elif msg_type != ord("S"):
+            elif msg_type != SYNC:
                 self.unknown(pos, msg_type, in_data=True)
         item = np.array([s.dtype.itemsize for s in subs], dtype=np.int64)
         stamp_at = np.array([s.timestamp_offset for s in subs], dtype=np.int64)
@@ -289,12 +305,16 @@ def read_ulog_fast(path: str | Path) -> Flight:
     data = read_bytes(path)
     check_header(path, data)
     digest = hashlib.sha256()
-    hashing = threading.Thread(target=digest.update, args=(data,))  # hashlib releases the GIL
-    hashing.start()
-    try:
+    if len(data) < THREADED_HASH_BYTES:
+        digest.update(data)
         contents = parse_ulog(path, data)
-    finally:
-        hashing.join()
+    else:
+        hashing = threading.Thread(target=digest.update, args=(data,))  # hashlib releases the GIL
+        hashing.start()
+        try:
+            contents = parse_ulog(path, data)
+        finally:
+            hashing.join()
     warnings = []
     if contents.incomplete_bytes:
         warnings.append(truncation_warning(contents.incomplete_bytes))
