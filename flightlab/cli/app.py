@@ -10,7 +10,7 @@ import typer
 
 from flightlab.errors import FlightlabError
 
-app = typer.Typer(no_args_is_help=True, add_completion=False,
+app = typer.Typer(no_args_is_help=True, add_completion=False, rich_markup_mode=None,
                   help="Flight-log analysis for comparing quadrotor controllers (BS+SMC vs PD).")
 
 DEBUG = {"on": False}

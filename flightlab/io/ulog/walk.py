@@ -7,6 +7,9 @@ else is per topic or per definition message. Both are cached on disk by numba.
 """
 from __future__ import annotations
 
+import sys
+from contextlib import contextmanager
+
 import numpy as np
 from numba import njit
 
@@ -170,3 +173,28 @@ def collect(buf, offsets, types, event_index, event_msg_id, event_sub, item_size
         rows[dst:dst + width] = buf[src:src + width]
         cursor[s] = dst + width
     return rows, row_start, counts, corrupt, short, rare_timestamps, last
+
+
+@contextmanager
+def _without_blas_probe():
+    """Keep numba's start-up from importing scipy.linalg.
+
+    When numba's CPU target first loads, it imports ``scipy.linalg`` only to see whether
+    BLAS is there for ``np.correlate`` / ``np.convolve`` in compiled code (flightlab uses
+    neither); that import costs as much as importing numba. Inside this block it fails, so
+    numba records "no BLAS" for those two functions; ``np.dot`` and ``np.linalg`` in
+    compiled code still import scipy when they compile. No effect once scipy.linalg or
+    numba's target is loaded.
+    """
+    blocked = "scipy.linalg" not in sys.modules
+    if blocked:
+        sys.modules["scipy.linalg"] = None
+    try:
+        yield
+    finally:
+        if blocked and sys.modules.get("scipy.linalg", 0) is None:
+            del sys.modules["scipy.linalg"]
+
+
+with _without_blas_probe():
+    walk(np.frombuffer(b"", np.uint8), 0, 0)  # numba's target and this kernel, from the cache
