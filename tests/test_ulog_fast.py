@@ -260,3 +260,36 @@ def test_unknown_reader_is_a_config_error(tmp_path):
     path = _log(tmp_path, "ok.ulg", _basic())
     with pytest.raises(flightlab.ConfigError, match="unknown ULog reader"):
         flightlab.load(path, reader="fastest")
+
+
+def test_nested_padding_resubscription_and_rare_messages(tmp_path):
+    """Nested arrays of structs with padding, a re-used id, tagged lines, multi-info, defaults."""
+    head = _basic()
+    flags_end = 16 + 3 + 40
+    first_a = _first_subscription(head)
+    formats = (_message(b"F", b"inner_t:float a;uint8_t[3] b;uint8_t[1] _padding0;")
+               + _message(b"F", b"nested_t:uint64_t timestamp;inner_t[2] c;uint8_t[4] _padding0;"))
+    data = bytearray(head[:flags_end] + formats + head[flags_end:first_a] + head[first_a:])
+    rows = np.zeros(30, dtype=[("timestamp", "u8"), ("c", [("a", "f4"), ("b", "u1", (3,)), ("p", "u1")], (2,))])
+    rows["timestamp"] = 1_000_000 + 100_000 * np.arange(30)
+    rows["c"]["a"] = np.arange(60, dtype=np.float32).reshape(30, 2) / 7
+    rows["c"]["b"] = np.arange(180).reshape(30, 2, 3) % 251
+    for first, last, msg_id in ((0, 10, 40), (10, 30, 40)):  # the second subscription replaces the first
+        data += _message(b"A", struct.pack("<BH", 0, msg_id) + b"nested_t")
+        for row in rows[first:last]:
+            data += _message(b"D", struct.pack("<H", msg_id) + row.tobytes())
+    data += _message(b"C", struct.pack("<BHQ", ord("6"), 3, 2_000_000) + b"tagged line")
+    data += _message(b"L", struct.pack("<BQ", ord("4"), 2_100_000) + b"plain line")
+    data += _message(b"M", b"\x00" + bytes([len(b"char[3] crash")]) + b"char[3] crashabc")
+    data += _message(b"M", b"\x01" + bytes([len(b"char[3] crash")]) + b"char[3] crashdef")
+    data += _message(b"Q", b"\x05" + bytes([len(b"float MPC_XY_P")]) + b"float MPC_XY_P" + struct.pack("<f", 0.95))
+    data += _message(b"P", bytes([len(b"int32_t COM_ARM")]) + b"int32_t COM_ARM" + struct.pack("<i", 1))
+    data += _message(b"O", struct.pack("<H", 12))
+    path = _log(tmp_path, "nested.ulg", bytes(data))
+    assert_same_contents(path, bytes(data), {"nested_t", "vehicle_local_position", "vehicle_attitude"})
+    fast = parse_ulog(path, bytes(data), {"nested_t"})
+    table = fast.topics["nested_t"][0]
+    assert list(table)[:6] == ["timestamp", "c[0].a", "c[0].b[0]", "c[0].b[1]", "c[0].b[2]", "c[0]._padding0[0]"]
+    assert len(table["timestamp"]) == 20  # rows before the re-subscription are dropped, as in pyulog
+    assert fast.default_parameters == {0: {"MPC_XY_P": pytest.approx(0.95)}, 3: {"MPC_XY_P": pytest.approx(0.95)}}
+    assert fast.info_multiple == {"crash": [["abc", "def"]]}

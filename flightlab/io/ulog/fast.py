@@ -68,7 +68,7 @@ class ULogContents:
     parameters : dict
         Initial parameters.
     default_parameters : dict
-        Default-type bit -> {parameter: default}.
+        Default type (0 system, 1 current setup, as pyulog numbers them) -> {parameter: default}.
     changed_parameters : list
         (timestamp [us], name, value) of parameter changes in the data section.
     log_lines : list
@@ -131,8 +131,8 @@ class _Parser:
         bits = payload[0]
         _, key, value = defs.parse_key_value(self.path, payload[1:])
         for bit in range(8):
-            if bits & (1 << bit):
-                self.out.default_parameters.setdefault(bit, {})[key] = value
+            if bits & (1 << bit):  # pyulog keys a default by its bit's value minus one
+                self.out.default_parameters.setdefault((1 << bit) - 1, {})[key] = value
 
     def unknown(self, pos: int, msg_type: int, in_data: bool) -> None:
         size = self.data[pos] | (self.data[pos + 1] << 8)
@@ -209,17 +209,17 @@ class _Parser:
                 dropouts.append((index, pos))
             elif msg_type != SYNC:
                 self.unknown(pos, msg_type, in_data=True)
-        item = np.array([s.dtype.itemsize for s in subs], dtype=np.int64)
+        row_bytes = np.array([s.dtype.itemsize for s in subs], dtype=np.int64)
         stamp_at = np.array([s.timestamp_offset for s in subs], dtype=np.int64)
         rows, row_start, counts, corrupt, short, rare_stamps, last = collect(
             self.buf, offsets, types, np.array(events_index, np.int64), np.array(events_id, np.int64),
-            np.array(events_sub, np.int64), item, item, stamp_at, self.filtered,
+            np.array(events_sub, np.int64), row_bytes, stamp_at, self.filtered,
             np.uint64(self.last_timestamp))
         if corrupt or short:
             raise self.refuse(f"{corrupt + short} corrupt data messages")
         stamp_of = dict(zip(rare.tolist(), rare_stamps.tolist()))
-        for index, item in changed:
-            self.out.changed_parameters.append((stamp_of[index], *item))
+        for index, (key, value) in changed:
+            self.out.changed_parameters.append((stamp_of[index], key, value))
         for index, pos in dropouts:
             self.out.dropouts.append((stamp_of[index], int.from_bytes(self.payload(pos), "little")))
         self.last_timestamp = int(last)

@@ -67,7 +67,7 @@ def walk(buf, start, stop):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def collect(buf, offsets, types, event_index, event_msg_id, event_sub, item_size, max_size,
+def collect(buf, offsets, types, event_index, event_msg_id, event_sub, item_size,
             timestamp_offset, filtered, last_timestamp):  # pragma: no cover - compiled
     """Route data messages to their subscriptions and copy each topic's rows into one buffer.
 
@@ -83,9 +83,10 @@ def collect(buf, offsets, types, event_index, event_msg_id, event_sub, item_size
         Messages of one data section, from :func:`walk`.
     event_index, event_msg_id, event_sub : ndarray of int64
         Subscription events in file order.
-    item_size, max_size, timestamp_offset : ndarray of int64
-        Per subscription: row bytes, largest accepted payload after the id, and the byte
-        offset of the uint64 timestamp in a row.
+    item_size, timestamp_offset : ndarray of int64
+        Per subscription: row bytes (a data message's payload after the id must have exactly
+        this size, as in pyulog, whose trailing padding is dropped), and the byte offset of
+        the uint64 timestamp in a row.
     filtered : ndarray of bool, 65536 entries
         Ids of topics not read; updated in place (the set outlives a data section).
     last_timestamp : int
@@ -145,7 +146,7 @@ def collect(buf, offsets, types, event_index, event_msg_id, event_sub, item_size
                 corrupt += 1
             continue
         size -= 2
-        if size < item_size[s] or size > max_size[s]:
+        if size != item_size[s]:
             corrupt += 1
             continue
         route[i] = s
