@@ -214,7 +214,7 @@ class _Parser:
         rows, row_start, counts, corrupt, short, rare_stamps, last = collect(
             self.buf, offsets, types, np.array(events_index, np.int64), np.array(events_id, np.int64),
             np.array(events_sub, np.int64), row_bytes, stamp_at, self.filtered,
-            np.uint64(self.last_timestamp))
+            np.uint64(self.last_timestamp), bool(changed or dropouts or self.out.appended_offsets))
         if corrupt or short:
             raise self.refuse(f"{corrupt + short} corrupt data messages")
         stamp_of = dict(zip(rare.tolist(), rare_stamps.tolist()))

@@ -68,7 +68,7 @@ def walk(buf, start, stop):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def collect(buf, offsets, types, event_index, event_msg_id, event_sub, item_size,
-            timestamp_offset, filtered, last_timestamp):  # pragma: no cover - compiled
+            timestamp_offset, filtered, last_timestamp, need_stamps):  # pragma: no cover - compiled
     """Route data messages to their subscriptions and copy each topic's rows into one buffer.
 
     Subscriptions change only at ``A`` messages, given as events in file order: at message
@@ -91,6 +91,8 @@ def collect(buf, offsets, types, event_index, event_msg_id, event_sub, item_size
         Ids of topics not read; updated in place (the set outlives a data section).
     last_timestamp : int
         Largest data timestamp before this section [us] (dropouts are stamped with it).
+    need_stamps : bool
+        Whether to track timestamps (only dropouts and parameter changes need them).
 
     Returns
     -------
@@ -151,6 +153,8 @@ def collect(buf, offsets, types, event_index, event_msg_id, event_sub, item_size
             continue
         route[i] = s
         counts[s] += 1
+        if not need_stamps:
+            continue
         p = pos + 5 + timestamp_offset[s]
         stamp = np.uint64(0)
         for b in range(8):
