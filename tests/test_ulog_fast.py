@@ -293,3 +293,19 @@ def test_nested_padding_resubscription_and_rare_messages(tmp_path):
     assert len(table["timestamp"]) == 20  # rows before the re-subscription are dropped, as in pyulog
     assert fast.default_parameters == {0: {"MPC_XY_P": pytest.approx(0.95)}, 3: {"MPC_XY_P": pytest.approx(0.95)}}
     assert fast.info_multiple == {"crash": [["abc", "def"]]}
+
+
+def test_reader_option_on_the_command_line(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from flightlab.cli import app
+
+    path = _log(tmp_path, "ok.ulg", _basic())
+    for reader in ("fast", "pyulog"):
+        result = CliRunner().invoke(app, ["info", "--json", "--reader", reader, str(path)])
+        assert result.exit_code == 0, result.output
+        assert json.loads(result.output)["reader"] == reader
+    result = CliRunner().invoke(app, ["info", "--reader", "fastest", str(path)])
+    assert result.exit_code == 2
