@@ -12,9 +12,9 @@ def summary_dict(flight: Flight) -> dict[str, Any]:
     """Metadata plus streams with their sample counts and rates, JSON-ready."""
     out = flight.meta.to_dict()
     rates = flight.stream_rates()
-    out["streams"] = {name: {"samples": len(df), "rate_hz": round(rates[name], 2),
-                             "columns": [c for c in df.columns if c != "t"]}
-                      for name, df in sorted(flight.streams.items())}
+    out["streams"] = {name: {"samples": len(flight.columns(name)["t"]), "rate_hz": round(rates[name], 2),
+                             "columns": [c for c in flight.columns(name) if c != "t"]}
+                      for name in sorted(flight.stream_names)}
     return out
 
 
@@ -23,7 +23,7 @@ def summary_text(flight: Flight) -> str:
     m = flight.meta
     rates = flight.stream_rates()
     rows: list[tuple[str, str]] = [
-        ("format", f"{m.format}, sha256 {m.sha256[:16]}"),
+        ("format", f"{m.format} (read by {m.reader}), sha256 {m.sha256[:16]}"),
         ("vehicle", f"{m.vehicle_type}" + (f" ({m.hardware})" if m.hardware else "")),
         ("firmware", m.firmware or "unknown"),
         ("start", f"{m.start_time_utc} UTC" if m.start_time_utc else "unknown (no GPS time)"),
@@ -40,8 +40,8 @@ def summary_text(flight: Flight) -> str:
         rows.append(("simulation", ", ".join(f"{k}={v}" for k, v in sorted(sim.items()))))
     if conditions:
         rows.append(("conditions", _conditions_line(conditions)))
-    rows.append(("streams", ", ".join(f"{n} {len(df)} @ {rates[n]:.1f} Hz"
-                                      for n, df in sorted(flight.streams.items()))))
+    rows.append(("streams", ", ".join(f"{n} {len(flight.columns(n)['t'])} @ {rates[n]:.1f} Hz"
+                                      for n in sorted(flight.stream_names))))
     rows.append(("modes", ", ".join(f"{s.name} {s.start:.1f}-{s.end:.1f} s" for s in m.modes) or "none logged"))
     rows.append(("setpoints", ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in m.reference_segments)
                  or "no position-setpoint segments"))

@@ -9,8 +9,8 @@ import typer
 
 from flightlab.analysis.metrics import Window
 from flightlab.analysis.thresholds import Threshold, parse_rule
-from flightlab.cli.app import (EXIT_THRESHOLD, JsonAlias, MappingOption, app, chosen_format, echo_json, parsed_by,
-                               progress_bar, user_errors)
+from flightlab.cli.app import (EXIT_THRESHOLD, JsonAlias, MappingOption, ReaderOption, UlogReader, app, chosen_format, echo_json, parsed_by,
+                               progress_bar, use_reader, user_errors)
 
 
 class AnalysisFormat(str, Enum):
@@ -35,8 +35,10 @@ def analyse(
     cache: Annotated[bool, typer.Option(help="Use the parse cache ($FLIGHTLAB_CACHE or ~/.cache/flightlab).")] = True,
     jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
     mapping: MappingOption = None,
+    reader: ReaderOption = UlogReader.fast,
 ) -> None:
     """Metrics per run, Table 2 per controller (with the published values) and the statistical tests."""
+    use_reader(reader)
     from flightlab.analysis.compare import analyse as run_analyse
     from flightlab.analysis.compare import require_runs, table2_text
     from flightlab.analysis.thresholds import check_thresholds

@@ -82,6 +82,24 @@ app = FlightlabApp(cls=OneLineErrors, add_completion=False, rich_markup_mode=Non
                    help="Flight-log analysis for comparing quadrotor controllers (BS+SMC vs PD).")
 
 
+class UlogReader(str, Enum):
+    """ULog parser choice of the commands that read logs."""
+
+    fast = "fast"
+    pyulog = "pyulog"
+
+
+ReaderOption = Annotated[UlogReader, typer.Option(
+    "--reader", help="ULog parser: fast (falls back to pyulog on corrupt files) or pyulog.")]
+
+
+def use_reader(reader: UlogReader) -> None:
+    """Make ``reader`` the ULog parser of this process and of its worker processes."""
+    from flightlab.io import READER_ENV
+
+    os.environ[READER_ENV] = reader.value
+
+
 def fail(message: str) -> None:
     """Print one error line and stop with exit code 2."""
     typer.echo(_error_line(message), err=True)

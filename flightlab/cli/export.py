@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from flightlab.cli.app import MappingOption, app, check_output, number, user_errors
+from flightlab.cli.app import MappingOption, ReaderOption, UlogReader, app, check_output, number, user_errors
 
 MAX_RATE_HZ = 1000.0
 """Highest grid rate [Hz]: above the fastest stream PX4 logs (the 1 kHz IMU)."""
@@ -28,6 +28,7 @@ def export(
     rate: Annotated[float, typer.Option(callback=number(0.0, MAX_RATE_HZ, low_open=True),
                                         help=f"Grid rate [Hz], above 0 and at most {MAX_RATE_HZ:g}.")] = 100.0,
     mapping: MappingOption = None,
+    reader: ReaderOption = UlogReader.fast,
 ) -> None:
     """Write the aligned table (uniform time grid, paper frame, SI units)."""
     from flightlab.atomic import write_table
@@ -35,6 +36,6 @@ def export(
 
     target = output or Path(log.name.split(".")[0] + f".{to.value}")
     check_output(target, inputs=[log] + ([mapping] if mapping else []))
-    table = load(log, mapping).table(rate)
+    table = load(log, mapping, reader.value).table(rate)
     write_table(table, target, to.value)
     typer.echo(f"wrote {target} ({len(table)} rows, {len(table.columns)} columns)")

@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from flightlab.cli.app import EXIT_USER_ERROR, JsonAlias, MappingOption, TextOrJson, app, chosen_format, echo_json
+from flightlab.cli.app import EXIT_USER_ERROR, JsonAlias, MappingOption, ReaderOption, TextOrJson, UlogReader, app, chosen_format, echo_json
 from flightlab.errors import FlightlabError
 
 
@@ -16,6 +16,7 @@ def info(
     fmt: Annotated[TextOrJson, typer.Option("--format", help="Output format.")] = TextOrJson.text,
     as_json: JsonAlias = False,
     mapping: MappingOption = None,
+    reader: ReaderOption = UlogReader.fast,
 ) -> None:
     """Summarise logs: vehicle, firmware, duration, streams, modes, setpoints, warnings.
 
@@ -29,7 +30,7 @@ def info(
     results, failed = [], False
     for path in logs:
         try:
-            flight = load(path, mapping)
+            flight = load(path, mapping, reader.value)
         except FlightlabError as exc:
             failed = True
             typer.echo(f"flightlab: error: {exc}", err=True)

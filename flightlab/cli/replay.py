@@ -6,7 +6,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from flightlab.cli.app import (JsonAlias, MappingOption, TextOrJson, app, check_output, chosen_format, echo_json,
+from flightlab.cli.app import (JsonAlias, MappingOption, ReaderOption, TextOrJson, UlogReader, app, check_output, chosen_format, echo_json,
                                user_errors)
 
 TABLE_SUFFIXES = (".csv", ".parquet")
@@ -24,6 +24,7 @@ def replay(
     fmt: Annotated[TextOrJson, typer.Option("--format", help="Output format of the summary.")] = TextOrJson.text,
     as_json: JsonAlias = False,
     mapping: MappingOption = None,
+    reader: ReaderOption = UlogReader.fast,
 ) -> None:
     """Re-run a controller on the logged states: thrust, torques, motors, PWM, control percent."""
     from flightlab.analysis.replay import replay as run_replay
@@ -37,7 +38,7 @@ def replay(
     for target, suffixes in ((output, TABLE_SUFFIXES), (plot, PLOT_SUFFIXES)):
         if target:
             check_output(target, inputs=inputs, suffixes=suffixes)
-    flight = load(log, mapping)
+    flight = load(log, mapping, reader.value)
     result = run_replay(flight, controller, gains)
     if output:
         write_table(result.table, output)

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from flightlab.analysis.metrics import Window
-from flightlab.cli.app import MappingOption, app, check_output, parsed_by, progress_bar, user_errors
+from flightlab.cli.app import MappingOption, ReaderOption, UlogReader, app, check_output, parsed_by, progress_bar, use_reader, user_errors
 
 REPORT_SUFFIXES = (".html", ".htm")
 
@@ -25,8 +25,10 @@ def report(
     cache: Annotated[bool, typer.Option(help="Use the parse cache.")] = True,
     jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
     mapping: MappingOption = None,
+    reader: ReaderOption = UlogReader.fast,
 ) -> None:
     """The comparison report: the paper's figures 2-13 and Table 2, and more, as one HTML file."""
+    use_reader(reader)
     from flightlab.io.cache import default_cache_dir
     from flightlab.report.build import build_report, default_report_path
 
