@@ -89,3 +89,35 @@ def test_gain_sets_and_errors(tmp_path):
     paper = Controller("paper").gains
     assert (paper.sliding_mode.rho, paper.sliding_mode.R, paper.sliding_mode.p, paper.sliding_mode.q) == (18, 34, 1, 3)
     assert paper.backstepping.x.k3 == 57.7 and paper.backstepping.y.alpha1 == 6.31
+
+
+@pytest.mark.parametrize("model", ["full", "paper"])
+@pytest.mark.parametrize("axis, rates", [(0, (0.0, 0.875, -1.75)), (1, (1.125, 0.0, 1.625)), (2, (-0.75, 1.25, 0.0))])
+def test_closed_loop_cancels_gyroscopic_coupling(model, axis, rates):
+    """Hovering at the reference with the other two body rates non-zero, the law commands zero
+    angular acceleration on ``axis``; plant + controller must give exactly that, with three
+    unequal inertias (the uncancelled term would be the coupling, e.g. (Iz - Ix)/Iy p r).
+    The rates are exact in float32, the precision the controller sees."""
+    from flightlab.sim.dynamics import (MODELS, STATE_SIZE, derivative_full, derivative_paper,
+                                        initial_state, physics_parameters)
+    from flightlab.vehicle import allocate
+
+    vehicle = Vehicle(ixx=0.0020, iyy=0.0031, izz=0.0054, motor_tau=0.0)
+    ctrl = Controller("tuned", vehicle)
+    state = np.array([0, 0, 5, 0, 0, 0, 0, 0, 0, *rates])
+    ref = np.array([0, 0, 5, 0, 0, 0, 0, 0, 0, 0, rates[2], 0.0])
+    out = ctrl.step(0.0, state, ref)
+    s = initial_state(MODELS[model], vehicle.hover_thrust, (0.0, 0.0, 5.0))
+    s[10 if model == "full" else 9:][:3] = rates
+    allocate(out.thrust, out.tau_roll, out.tau_pitch, out.tau_yaw, vehicle.lever, vehicle.yaw_per_newton,
+             vehicle.thrust_max, s[13:17])
+    ds = np.zeros(STATE_SIZE)
+    (derivative_full if model == "full" else derivative_paper)(s, s[13:17].copy(), np.zeros(3),
+                                                                physics_parameters(vehicle), ds)
+    p, q, r = rates
+    inertia = (vehicle.ixx, vehicle.iyy, vehicle.izz)
+    coupling = ((vehicle.iyy - vehicle.izz) * q * r, (vehicle.izz - vehicle.ixx) * p * r,
+                (vehicle.ixx - vehicle.iyy) * p * q)[axis] / inertia[axis]
+    assert abs(coupling) > 0.1  # the term to cancel is not small
+    angular_acc = ds[(10 if model == "full" else 9) + axis]
+    assert abs(angular_acc) < 1e-9 * abs(coupling) + 1e-9

@@ -29,7 +29,11 @@ def test_replay_reproduces_logged_pwm(log):
     assert list(comparison.index) == ["motor_1", "motor_2", "motor_3", "motor_4", "altitude", "pitch", "yaw", "roll"]
     assert comparison["within_0p1pct"].min() == 1.0
     motors = comparison[comparison.unit == "us"]
-    assert motors["max_error"].max() < 1e-3 and comparison["max_error"].max() < 1e-4 * 100
+    # 1e-3 us is float32 logging alone; the committed bs-smc logs were flown before the pitch
+    # gyroscopic pre-compensation got the rigid-body sign, which moves their PWM by up to 0.03 us
+    bound = 1e-3 if flight.meta.controller == "pd" else 0.05
+    channels = comparison[comparison.unit != "us"]
+    assert motors["max_error"].max() < bound and channels["max_error"].max() < 1e-4 * 100
     assert "reconstruction vs logged PWM" in result.note
 
 

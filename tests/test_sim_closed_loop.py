@@ -48,7 +48,7 @@ def test_paper_gains_fly_the_smooth_mission_without_disturbances():
 
 
 def test_pd_step_response():
-    """No overshoot on a 1 m step in x and z; 2 % settling 4.1 s (x), 2.9 s (z), as in pd.toml."""
+    """Overshoot 0.02 % (x), 0.006 % (z) on a 1 m step; 2 % settling 4.1 s (x), 2.9 s (z): pd.toml's claims."""
     def hold(t):
         zero = np.zeros_like(t)
         return np.stack([zero, zero, zero + 5], -1), np.zeros((len(t), 3)), np.zeros((len(t), 3))
@@ -60,9 +60,9 @@ def test_pd_step_response():
     mission = Mission("step", (hold, step), (1.0,), 12.0)
     result = simulate("pd", mission=mission, wind="none", noise="none")
     t = result.t - 1.0
-    for axis, settle in ((0, 4.08), (2, 2.91)):
+    for axis, settle, overshoot_pct in ((0, 4.08, 0.020), (2, 2.91, 0.006)):
         x = result.true[:, axis] - result.true[0, axis]
-        assert x.max() < 1.0 + 0.01   # no overshoot beyond 1 %
+        assert 100 * (x.max() - 1.0) == pytest.approx(overshoot_pct, abs=0.0006)
         outside = np.nonzero(np.abs(x - 1.0) > 0.02)[0]
         assert t[outside[-1]] == pytest.approx(settle, abs=0.05)
 

@@ -19,7 +19,7 @@ import numpy as np
 from flightlab.control._jit import jit
 from flightlab.control.backstepping import chain_law, lyapunov_weights, yaw_law
 from flightlab.control.gains import DEFAULT_GAINS, GainSet, load_gains
-from flightlab.control.sliding_mode import smc_thrust, surface
+from flightlab.control.sliding_mode import SURFACES, sliding_variable, smc_thrust
 from flightlab.errors import ConfigError
 from flightlab.vehicle import GRAVITY, Vehicle
 
@@ -43,7 +43,7 @@ BS_SMC_PARAMETERS = (
     ("mass", "gravity", "ixx", "iyy", "izz", "dt", "thrust_filter_s", "thrust_floor")
     + tuple(f"x_{f}" for f in CHAIN_FIELDS) + tuple(f"y_{f}" for f in CHAIN_FIELDS)
     + ("yaw_alpha", "yaw_k", "tilt_saturation", "angle_limit", "heading_frame",
-       "rho", "big_r", "gamma", "eps", "boundary_layer", "cos_floor", "feedforward",
+       "rho", "big_r", "gamma", "eps", "boundary_layer", "cos_floor", "feedforward", "surface",
        "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max"))
 """Layout of :func:`bs_smc_step`'s parameter vector (units as in the gain set and Vehicle)."""
 
@@ -62,8 +62,8 @@ B_MASS, B_G, B_IXX, B_IYY, B_IZZ, B_DT = (_B[k] for k in ("mass", "gravity", "ix
 B_FILTER, B_FLOOR, B_X, B_Y = _B["thrust_filter_s"], _B["thrust_floor"], _B["x_alpha1"], _B["y_alpha1"]
 B_YAW_ALPHA, B_YAW_K, B_TILT, B_LIMIT, B_HEADING = (
     _B[k] for k in ("yaw_alpha", "yaw_k", "tilt_saturation", "angle_limit", "heading_frame"))
-B_RHO, B_R, B_GAMMA, B_EPS, B_PHI, B_CC, B_FF = (
-    _B[k] for k in ("rho", "big_r", "gamma", "eps", "boundary_layer", "cos_floor", "feedforward"))
+B_RHO, B_R, B_GAMMA, B_EPS, B_PHI, B_CC, B_FF, B_SURFACE = (
+    _B[k] for k in ("rho", "big_r", "gamma", "eps", "boundary_layer", "cos_floor", "feedforward", "surface"))
 B_UMIN, B_UMAX, B_TRP, B_TYAW = (_B[k] for k in ("thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max"))
 P_MASS, P_G, P_IXX, P_IYY, P_IZZ = (_P[k] for k in ("mass", "gravity", "ixx", "iyy", "izz"))
 P_KP_XY, P_KD_XY, P_KP_Z, P_KD_Z, P_KP_ATT, P_KD_ATT, P_KP_YAW, P_KD_YAW = (
@@ -110,7 +110,7 @@ def _reference_missing(rf):
 
 @jit
 def bs_smc_step(st, rf, prm, mem, out):
-    """One step of backstepping (x-theta, y-phi, yaw) + terminal SMC (altitude).
+    """One step of backstepping (x-theta, y-phi, yaw) + sliding-mode altitude control.
 
     ``prm`` is laid out by :func:`bs_smc_parameters`; ``mem[0]`` holds the low-passed
     thrust [N]. A missing position or yaw reference gives NaN outputs.
@@ -123,8 +123,9 @@ def bs_smc_step(st, rf, prm, mem, out):
     roll, pitch = st[6], st[7]
     roll_dot, pitch_dot, yaw_dot = euler_rates(roll, pitch, st[9], st[10], st[11])
     xi1, xi2 = st[2] - rf[2], st[5] - rf[5]
+    kind = int(prm[B_SURFACE])
     u = smc_thrust(xi1, xi2, rf[8], roll, pitch, m, g, prm[B_R], prm[B_GAMMA], prm[B_RHO], prm[B_EPS],
-                   prm[B_PHI], prm[B_CC], prm[B_FF] > 0.5, prm[B_UMIN], prm[B_UMAX])
+                   prm[B_PHI], prm[B_CC], prm[B_FF] > 0.5, prm[B_UMIN], prm[B_UMAX], kind)
     mem[0] += dt / (prm[B_FILTER] + dt) * (u - mem[0])
     u_used = max(mem[0], prm[B_FLOOR] * m * g)
     ex, ey, evx, evy, axr, ayr = _heading_errors(st, rf, prm[B_HEADING] > 0.5)
@@ -136,12 +137,15 @@ def bs_smc_step(st, rf, prm, mem, out):
     acc_roll, k1y, _, _ = chain_law(ey, evy, phi, roll_dot, u_used * math.cos(theta) / m, -ayr, prm[y],
                                     prm[y + 1], prm[y + 2], prm[y + 3], prm[y + 4], prm[y + 5], prm[y + 6], sat)
     acc_yaw = yaw_law(_wrap(st[8] - rf[9]), yaw_dot - rf[10], rf[11], prm[B_YAW_ALPHA], prm[B_YAW_K])
-    k1c, k2c, k3c = (iyy - ixx) / izz, (ixx - izz) / iyy, (iyy - izz) / ixx
+    # Euler's equations I w' = (I w) x w + tau: p' = k3c q r, q' = k2c p r, r' = k1c p q
+    # (plus tau / I); the torques cancel these terms. Eq. (15) prints k2c and k1c with the
+    # opposite sign, which doubles the pitch coupling instead of cancelling it.
+    k1c, k2c, k3c = (ixx - iyy) / izz, (izz - ixx) / iyy, (iyy - izz) / ixx
     out[0] = u
     out[1] = _clip(ixx * (acc_roll - k3c * pitch_dot * yaw_dot), prm[B_TRP])
     out[2] = _clip(iyy * (acc_pitch - k2c * roll_dot * yaw_dot), prm[B_TRP])
     out[3] = _clip(izz * (acc_yaw - k1c * roll_dot * pitch_dot), prm[B_TYAW])
-    out[4] = surface(xi1, xi2, prm[B_R], prm[B_GAMMA], prm[B_EPS])[0]
+    out[4] = sliding_variable(kind, xi1, xi2, prm[B_R], prm[B_GAMMA], prm[B_EPS])
     out[5] = u_used
     out[6] = k1x
     out[7] = k1y
@@ -225,7 +229,7 @@ def bs_smc_parameters(gains: GainSet, vehicle: Vehicle, dt: float) -> np.ndarray
         "angle_limit": math.radians(bs.angle_limit_deg), "heading_frame": bs.heading_frame,
         "rho": smc.rho, "big_r": smc.R, "gamma": smc.p / smc.q, "eps": smc.eps,
         "boundary_layer": smc.boundary_layer, "cos_floor": smc.cos_floor,
-        "feedforward": smc.form == "feedforward"}
+        "feedforward": smc.form == "feedforward", "surface": SURFACES[smc.surface]}
     for axis, chain in (("x", bs.x), ("y", bs.y)):
         beta1, beta2, beta3 = lyapunov_weights(chain.alpha2, chain.alpha3, bs.lyapunov_weights)
         gains_in_order = (chain.alpha1, chain.k1, beta1, chain.k2, beta2, chain.k3, beta3)

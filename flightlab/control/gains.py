@@ -63,7 +63,7 @@ class BacksteppingGains:
 
 @dataclass(frozen=True)
 class SlidingModeGains:
-    """Terminal SMC gains (see :mod:`flightlab.control.sliding_mode`).
+    """Sliding-mode altitude gains (see :mod:`flightlab.control.sliding_mode`).
 
     Attributes
     ----------
@@ -76,11 +76,15 @@ class SlidingModeGains:
     p, q : int
         Exponent p/q of the surface (paper: 1/3).
     eps : float
-        Regularisation of |xi1| [m].
+        Regularisation of |xi1| [m] (terminal surface only).
     boundary_layer : float
-        Phi [m/s]; 0 for sign(S).
+        Phi in the units of S ([m/s] terminal, [m] nonsingular); 0 for sign(S). Phi > 0 is
+        practical sliding mode (bounded error, not finite-time).
     cos_floor : float
         Floor of cos(theta) cos(phi).
+    surface : str
+        ``terminal`` (the paper's eq. 9) or ``nonsingular`` (Feng, Yu and Man 2002; needs
+        p/q < 1/2).
     """
 
     form: str
@@ -91,6 +95,7 @@ class SlidingModeGains:
     eps: float
     boundary_layer: float
     cos_floor: float
+    surface: str = "terminal"
 
 
 @dataclass(frozen=True)
@@ -153,8 +158,14 @@ def parse_gains(text: str, source: str) -> GainSet:
         raise ConfigError(source, "backstepping.lyapunov_weights must be 'paper' or 'consistent'")
     if gains.sliding_mode.form not in ("paper", "feedforward"):
         raise ConfigError(source, "sliding_mode.form must be 'paper' or 'feedforward'")
-    if not 0 < gains.sliding_mode.p < gains.sliding_mode.q:
+    smc = gains.sliding_mode
+    if smc.surface not in ("terminal", "nonsingular"):
+        raise ConfigError(source, "sliding_mode.surface must be 'terminal' or 'nonsingular'")
+    if not 0 < smc.p < smc.q:
         raise ConfigError(source, "sliding_mode needs 0 < p < q")
+    if smc.surface == "nonsingular" and not 2 * smc.p < smc.q:
+        raise ConfigError(source, "sliding_mode.surface = 'nonsingular' needs p/q < 1/2 "
+                                  "(surface exponent q/(q-p) between 1 and 2)")
     return gains
 
 

@@ -86,7 +86,9 @@ def derivative_full(s, cmd, wind, veh, ds):
 
 @jit_inline
 def derivative_paper(s, cmd, wind, veh, ds):
-    """Time derivative of the paper's simplified model (eqs. 15 and 17), with wind drag."""
+    """Time derivative of the paper's simplified model (eqs. 15 and 17), with wind drag.
+
+    The gyroscopic terms carry the rigid body's signs, not eq. (15)'s (see the errata)."""
     inv_m, drag = veh[V_INV_M], veh[V_DRAG]
     ixx, iyy, izz = veh[V_IXX], veh[V_IYY], veh[V_IZZ]
     u, tau_phi, tau_theta, tau_psi = motor_wrench(s, veh)
@@ -100,9 +102,11 @@ def derivative_paper(s, cmd, wind, veh, ds):
     ds[4] = (u * math.cos(theta) * math.sin(phi) - dv * ay) * inv_m
     ds[5] = (u * math.cos(theta) * math.cos(phi) - dv * az) * inv_m - GRAVITY
     ds[6], ds[7], ds[8] = dphi, dtheta, dpsi
+    # gyroscopic terms with the rigid body's signs (Euler's equations); eq. (15) prints the
+    # pitch and yaw terms with the opposite sign (docs/paper-errata.md)
     ds[9] = (dtheta * dpsi * (iyy - izz) + tau_phi) * veh[V_INV_IXX]
-    ds[10] = (dphi * dpsi * (ixx - izz) + tau_theta) * veh[V_INV_IYY]
-    ds[11] = (dphi * dtheta * (iyy - ixx) + tau_psi) * veh[V_INV_IZZ]
+    ds[10] = (dphi * dpsi * (izz - ixx) + tau_theta) * veh[V_INV_IYY]
+    ds[11] = (dphi * dtheta * (ixx - iyy) + tau_psi) * veh[V_INV_IZZ]
     ds[12] = 0.0
     _motor_lag(s, cmd, veh, ds)
 
