@@ -75,7 +75,15 @@ def test_analyse_table2_numbers():
     a = analyse(SAMPLES)
     assert list(a.table2.index) == ["bs-smc", "pd"] and (a.table2["runs"] == 10).all()
     assert a.table2.loc["bs-smc", "iae_z"] < a.table2.loc["pd", "iae_z"]
-    assert a.tests.loc["z", "welch_p"] < 1e-3
+    estimated = a.tests[a.tests.state == "estimated"]
+    assert estimated.loc["z", "welch_p"] < 1e-3
+    # run i of both controllers shares seed i: paired tests apply (x: 0.08 paired, 0.97 unpaired)
+    assert (a.tests["test"] == "paired t-test").all() and a.tests["paired"].all()
+    assert estimated.loc["x", "p"] == pytest.approx(0.0817, abs=1e-4)
+    assert estimated.loc["x", "welch_p"] == pytest.approx(0.975, abs=1e-3)
+    assert estimated.loc["y", "p"] == pytest.approx(0.00304, abs=1e-5)
+    assert set(a.tests["state"]) == {"estimated", "true"} and len(a.findings) == 12
+    assert a.table2.loc["bs-smc", "true_iae_x"] > 3 * a.table2.loc["bs-smc", "iae_x"]
     assert set(a.runs["label_source"]) == {"log metadata"}
     assert (a.runs["true_iae_paper_x"] > a.runs["iae_paper_x"]).all()  # GPS bias: the true error is larger
 
@@ -104,3 +112,18 @@ def test_analyse_fail_if_exit_code():
     result = CliRunner().invoke(app, ["analyse", str(SAMPLES), "--fail-if", "iae_z > 500", "--format", "csv"])
     assert result.exit_code == 1
     assert "pd: iae_z = 604.5 > 500" in result.output
+
+
+def test_analyse_json_carries_tests_effects_and_findings():
+    result = CliRunner().invoke(app, ["analyse", str(SAMPLES), "--format", "json"])
+    assert result.exit_code == 0, result.output
+    doc = json.loads(result.output)
+    tests = {(t["axis"], t["state"]): t for t in doc["tests"]}
+    assert set(tests) == {(a, s) for a in "xyz" for s in ("estimated", "true")}
+    z = tests[("z", "estimated")]
+    assert z["test"] == "paired t-test" and z["pairing"].startswith("paired: run i of both groups has the same")
+    assert z["p"] <= z["p_holm"] < 1e-6 and z["pct_low"] < z["pct"] < z["pct_high"] < 0
+    assert z["hl_low"] < z["hl"] < z["hl_high"] and z["verdict"] == "lower"
+    assert z["finding"].startswith("IAE z, estimated state: bs-smc is lower than pd by 27.9 %")
+    assert [f["text"] for f in doc["findings"] if f["kind"] == "iae"] == [t["finding"] for t in doc["tests"]]
+    assert len(doc["repeatability"]) == 6

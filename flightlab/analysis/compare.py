@@ -13,16 +13,11 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from flightlab.analysis.findings import PUBLISHED, STATES, compare_groups, pair_columns
 from flightlab.analysis.metrics import Window, flight_metrics
 from flightlab.errors import ConfigError, FlightlabError
 from flightlab.io import find_logs
 from flightlab.io.cache import load_cached
-
-PUBLISHED = {
-    "bs-smc": {"iae_x": 1351.63, "iae_y": 1128.32, "iae_z": 493.70, "sigma_x": 0.077, "sigma_y": 0.07, "sigma_z": 0.06},
-    "pd": {"iae_x": 1471.82, "iae_y": 1289.06, "iae_z": 662.48, "sigma_x": 0.12, "sigma_y": 0.12, "sigma_z": 0.21},
-}
-"""The paper's Table 2 (IAE in its convention: sum of abs(e_k) at 100 Hz; sigma in m)."""
 
 TABLE_AXES = ("x", "y", "z")
 
@@ -37,12 +32,20 @@ class Analysis:
         One row per analysed log: file, group, label source, and every metric.
     table2 : DataFrame
         Per group and axis: runs, mean IAE (paper convention), std of IAE across runs, 95 % CI of
-        the mean, sigma (std across runs of each run's mean absolute error [m]).
+        the mean, sigma (std across runs of each run's mean absolute error [m]), on the estimated
+        state (``iae_x`` ...) and, for simulated logs, on the true state (``true_iae_x`` ...).
     tests : DataFrame
-        Between two groups per axis: Welch t-test and Mann-Whitney U p-values.
+        Between two groups, per axis and state: which tests applied and why (paired t and
+        Wilcoxon signed-rank for paired runs, else Welch and Mann-Whitney U), p-values with
+        Holm's correction, effect sizes with 95 % CIs, TOST, verdict and finding
+        (:func:`flightlab.analysis.findings.compare_groups`).
     skipped : list of (str, str)
         Files not analysed and why.
     window : Window
+    repeatability : DataFrame
+        Per axis and state: sigma of each group, their ratio and its bootstrap CI.
+    findings : list of dict
+        Statements generated from ``tests`` and ``repeatability`` only, each with a ``text``.
     """
 
     runs: pd.DataFrame
@@ -50,6 +53,8 @@ class Analysis:
     tests: pd.DataFrame
     skipped: list[tuple[str, str]] = field(default_factory=list)
     window: Window = field(default_factory=Window)
+    repeatability: pd.DataFrame = field(default_factory=pd.DataFrame)
+    findings: list[dict] = field(default_factory=list)
 
 
 def read_manifest(path: str | Path) -> dict[str, str]:
@@ -92,7 +97,7 @@ def analyse_file(path: Path, root: Path, manifest: dict[str, str], window: Windo
         raise FlightlabError(path, "the evaluation window holds no samples")
     group, source = group_of(path, root, meta.controller, manifest)
     return {"file": str(path.relative_to(root)), "group": group, "label_source": source,
-            "sha256": meta.sha256, **metrics}
+            "sha256": meta.sha256, **pair_columns(meta.info), **metrics}
 
 
 def _analyse_one(path: Path, root: Path, manifest: dict[str, str], window: Window,
@@ -146,63 +151,77 @@ def analyse(folder: str | Path, manifest: str | Path | None = None, window: Wind
     rows = [outcomes[p][1] for p in files if outcomes[p][0] == "ok"]
     skipped = [(str(p.relative_to(root)), outcomes[p][1]) for p in files if outcomes[p][0] == "skip"]
     runs = pd.DataFrame(rows)
-    return Analysis(runs, table2(runs), group_tests(runs), skipped, window)
+    comparison = compare_groups(runs)
+    return Analysis(runs, table2(runs), comparison.tests, skipped, window, comparison.repeatability,
+                    comparison.findings)
 
 
 def table2(runs: pd.DataFrame) -> pd.DataFrame:
-    """Table 2 per group: mean IAE (paper convention), spread across runs, 95 % CI, sigma."""
+    """Table 2 per group: mean IAE (paper convention), spread across runs, 95 % CI, sigma.
+
+    Columns ``iae_x``, ``iae_sd_x``, ``ci95_x``, ``sigma_x`` ... are on the estimated state; the
+    same with a ``true_`` prefix on the true state, for groups whose logs all carry it.
+    """
     records = []
     if runs.empty:
         return pd.DataFrame()
     for group, frame in runs.groupby("group", sort=True):
         rec = {"group": group, "runs": len(frame)}
-        for axis in TABLE_AXES:
-            iae = frame[f"iae_paper_{axis}"].to_numpy()
-            mean = float(np.mean(iae))
-            sd = float(np.std(iae, ddof=1)) if len(iae) > 1 else np.nan
-            half = float(stats.t.ppf(0.975, len(iae) - 1) * sd / np.sqrt(len(iae))) if len(iae) > 1 else np.nan
-            rec.update({f"iae_{axis}": mean, f"iae_sd_{axis}": sd, f"ci95_{axis}": half,
-                        f"sigma_{axis}": float(np.std(frame[f"mean_abs_{axis}"], ddof=1)) if len(iae) > 1 else np.nan})
+        for prefix in STATES.values():
+            for axis in TABLE_AXES:
+                column = f"{prefix}iae_paper_{axis}"
+                if column not in frame or not np.isfinite(frame[column].to_numpy(float)).all():
+                    continue
+                iae = frame[column].to_numpy(float)
+                n = len(iae)
+                sd = float(np.std(iae, ddof=1)) if n > 1 else np.nan
+                half = float(stats.t.ppf(0.975, n - 1) * sd / np.sqrt(n)) if n > 1 else np.nan
+                sigma = float(np.std(frame[f"{prefix}mean_abs_{axis}"], ddof=1)) if n > 1 else np.nan
+                rec.update({f"{prefix}iae_{axis}": float(np.mean(iae)), f"{prefix}iae_sd_{axis}": sd,
+                            f"{prefix}ci95_{axis}": half, f"{prefix}sigma_{axis}": sigma})
         records.append(rec)
     return pd.DataFrame(records).set_index("group")
 
 
-def group_tests(runs: pd.DataFrame) -> pd.DataFrame:
-    """Welch t-test and Mann-Whitney U p-values per axis between exactly two groups."""
-    if runs.empty or runs["group"].nunique() != 2:
-        return pd.DataFrame()
-    (ga, a), (gb, b) = list(runs.groupby("group", sort=True))
-    rows = []
-    for axis in TABLE_AXES:
-        xa, xb = a[f"iae_paper_{axis}"].to_numpy(), b[f"iae_paper_{axis}"].to_numpy()
-        if len(xa) < 2 or len(xb) < 2:
-            continue
-        rows.append({"axis": axis, "groups": f"{ga} vs {gb}",
-                     "welch_p": float(stats.ttest_ind(xa, xb, equal_var=False).pvalue),
-                     "mannwhitney_p": float(stats.mannwhitneyu(xa, xb, alternative="two-sided").pvalue)})
-    return pd.DataFrame(rows).set_index("axis") if rows else pd.DataFrame()
+STATE_LABELS = {"": "estimated state (what the controller saw, as in the paper)",
+                "true_": "true state (simulated logs only)"}
 
 
 def table2_text(analysis: Analysis) -> str:
-    """Table 2 with the published values beside it, as aligned text."""
+    """Table 2 per state with the published values beside it, the tests and the findings, as text."""
     t2 = analysis.table2
     lines = [f"Table 2: IAE = sum of |e_k| at 100 Hz (cm s) over {analysis.window.describe()}; "
              "sigma = std across runs of each run's mean |e| [m]"]
-    header = f"{'indicator':<10}" + "".join(f"{g:>22}" for g in t2.index) + \
-        "".join(f"{'sigma ' + g:>14}" for g in t2.index)
-    lines.append(header)
-    for axis in TABLE_AXES:
-        cells = []
-        for g in t2.index:
-            pub = PUBLISHED.get(g, {}).get(f"iae_{axis}")
-            cells.append(f"{t2.loc[g, f'iae_{axis}']:9.1f} ±{t2.loc[g, f'ci95_{axis}']:5.1f}"
-                         + (f" ({pub:7.1f})" if pub else " " * 10))
-        sig = [f"{t2.loc[g, f'sigma_{axis}']:7.3f}" + (f" ({PUBLISHED[g][f'sigma_{axis}']:.3f})"
-                                                        if g in PUBLISHED else "") for g in t2.index]
-        lines.append(f"{'IAE ' + axis:<10}" + "".join(f"{c:>22}" for c in cells) + "".join(f"{s:>14}" for s in sig))
-    lines.append("(published values in parentheses; ± is the 95 % confidence half-width of the mean)")
+    for prefix, label in STATE_LABELS.items():
+        if f"{prefix}iae_x" not in t2:
+            continue
+        lines.append(f"-- {label}")
+        lines.append(f"{'indicator':<10}" + "".join(f"{g:>22}" for g in t2.index) +
+                     "".join(f"{'sigma ' + g:>14}" for g in t2.index))
+        for axis in TABLE_AXES:
+            cells = []
+            for g in t2.index:
+                pub = PUBLISHED.get(g, {}).get(f"iae_{axis}")
+                cells.append(f"{t2.loc[g, f'{prefix}iae_{axis}']:9.1f} ±{t2.loc[g, f'{prefix}ci95_{axis}']:5.1f}"
+                             + (f" ({pub:7.1f})" if pub else " " * 10))
+            sig = [f"{t2.loc[g, f'{prefix}sigma_{axis}']:7.3f}" + (f" ({PUBLISHED[g][f'sigma_{axis}']:.3f})"
+                                                                   if g in PUBLISHED else "") for g in t2.index]
+            lines.append(f"{'IAE ' + axis:<10}" + "".join(f"{c:>22}" for c in cells) + "".join(f"{s:>14}" for s in sig))
+    lines.append("(published values in parentheses, measured by the paper on its estimated state; "
+                 "± is the 95 % confidence half-width of the mean)")
     if not analysis.tests.empty:
+        lines.append("")
+        lines.append(f"Tests: {analysis.tests['pairing'].iloc[0]}")
+        lines.append(f"{'indicator':<10}{'state':>10}{'test':>16}{'p':>10}{'Holm p':>10}{'rank test':>22}"
+                     f"{'p':>10}{'Holm p':>10}{'diff %':>9}{'95 % CI':>18}")
         for axis, row in analysis.tests.iterrows():
-            lines.append(f"IAE {axis}: {row['groups']}: Welch t-test p = {row['welch_p']:.3g}, "
-                         f"Mann-Whitney U p = {row['mannwhitney_p']:.3g}")
+            ci = f"{row['pct_low']:.1f} to {row['pct_high']:.1f}"
+            lines.append(f"{'IAE ' + axis:<10}{row['state']:>10}{row['test']:>16}{row['p']:>10.3g}"
+                         f"{row['p_holm']:>10.3g}{row['rank_test']:>22}{row['rank_p']:>10.3g}"
+                         f"{row['rank_p_holm']:>10.3g}{row['pct']:>+9.1f}{ci:>18}")
+        lines.append(f"(diff % = {analysis.tests['groups'].iloc[0].replace(' vs ', ' / ')} - 1 of the geometric means)")
+    if analysis.findings:
+        lines.append("")
+        lines.append("Findings (generated from the tests above):")
+        lines.extend(f"- {f['text']}" for f in analysis.findings)
     return "\n".join(lines)

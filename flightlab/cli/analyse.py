@@ -50,6 +50,8 @@ def analyse(
         typer.echo(json.dumps({"window": result.window.describe(), "runs": runs.to_dict(orient="records"),
                                "table2": result.table2.reset_index().to_dict(orient="records"),
                                "tests": result.tests.reset_index().to_dict(orient="records"),
+                               "repeatability": result.repeatability.reset_index().to_dict(orient="records"),
+                               "findings": result.findings,
                                "skipped": [{"file": f, "reason": r} for f, r in result.skipped]},
                               indent=2, default=float))
     elif fmt is OutputFormat.csv:

@@ -1,0 +1,243 @@
+"""Two-group statistics on per-run metrics: paired and unpaired tests, effect sizes with
+confidence intervals, equivalence (TOST), Holm's correction and bootstrap CIs of a sigma ratio.
+
+Pure functions on arrays; :mod:`flightlab.analysis.findings` applies them to an analysis.
+Effects are stated for group ``a`` against group ``b``; swapping the groups mirrors every
+number exactly (differences change sign, ratios invert), including the bootstrap, whose
+random stream is seeded from the data rather than from the order of the groups.
+"""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+ALPHA = 0.05
+"""Significance level of every test, and 1 - confidence of every interval."""
+
+EQUIVALENCE_MARGIN = 0.05
+"""TOST margin, fixed before any data is seen: two groups are equivalent when the ratio of
+their (geometric) mean metric lies within [1/1.05, 1.05] with 1 - ALPHA confidence."""
+
+BOOTSTRAP_RESAMPLES = 10_000
+"""Resamples of every bootstrap interval."""
+
+
+@dataclass(frozen=True)
+class Interval:
+    """An estimate with its confidence interval."""
+
+    estimate: float
+    low: float
+    high: float
+
+
+@dataclass(frozen=True)
+class GroupComparison:
+    """Group ``a`` against group ``b`` on one metric.
+
+    Attributes
+    ----------
+    paired : bool
+    test, rank_test : str
+        Names of the mean test (paired t or Welch) and the rank test (Wilcoxon signed-rank or
+        Mann-Whitney U) that applied.
+    p, rank_p : float
+        Their two-sided p-values.
+    welch_p, mannwhitney_p : float
+        The unpaired tests, for reference (they ignore the pairing when there is one).
+    difference : Interval
+        Hodges-Lehmann estimate of a - b (median of the paired differences' Walsh averages, or
+        of all pairwise differences), with its distribution-free 95 % CI.
+    percent : Interval
+        100 (ratio - 1) for the ratio a/b of geometric means, with its 95 % CI (t interval of
+        the mean (paired) log-ratio; a bootstrap over pairs or runs if a value is not positive).
+    tost_p : float
+        p-value of the two one-sided tests of equivalence within :data:`EQUIVALENCE_MARGIN`.
+    """
+
+    paired: bool
+    test: str
+    p: float
+    rank_test: str
+    rank_p: float
+    welch_p: float
+    mannwhitney_p: float
+    difference: Interval
+    percent: Interval
+    tost_p: float
+
+
+def holm(pvalues) -> np.ndarray:
+    """Holm step-down adjusted p-values; NaN entries stay NaN and do not count."""
+    p = np.asarray(pvalues, dtype=float)
+    out = np.full(p.shape, np.nan)
+    ok = np.flatnonzero(np.isfinite(p))
+    order = ok[np.argsort(p[ok], kind="stable")]
+    m = len(order)
+    running = 0.0
+    for rank, i in enumerate(order):
+        running = max(running, min(1.0, (m - rank) * p[i]))
+        out[i] = running
+    return out
+
+
+def _signed_rank_cdf(n: int) -> np.ndarray:
+    """P(T <= t) for t = 0 .. n(n+1)/2 of the Wilcoxon signed-rank statistic (no ties)."""
+    counts = np.zeros(n * (n + 1) // 2 + 1)
+    counts[0] = 1.0
+    for k in range(1, n + 1):
+        counts[k:] = counts[k:] + counts[:-k].copy()
+    return np.cumsum(counts) / 2.0**n
+
+
+def _walsh_interval(d: np.ndarray, confidence: float) -> Interval:
+    """Hodges-Lehmann estimate of the centre of ``d`` with the CI from the signed-rank law."""
+    i, j = np.triu_indices(len(d))
+    walsh = np.sort((d[i] + d[j]) / 2.0)
+    cdf = _signed_rank_cdf(len(d))
+    k = int(np.searchsorted(cdf, (1.0 - confidence) / 2.0, side="right"))  # P(T <= k-1) <= alpha/2
+    if k == 0:  # too few pairs for this confidence: the interval is unbounded
+        return Interval(float(np.median(walsh)), -np.inf, np.inf)
+    return Interval(float(np.median(walsh)), float(walsh[k - 1]), float(walsh[len(walsh) - k]))
+
+
+def _shift_interval(a: np.ndarray, b: np.ndarray, confidence: float) -> Interval:
+    """Two-sample Hodges-Lehmann shift a - b with the Mann-Whitney (normal approximation) CI."""
+    diffs = np.sort(np.subtract.outer(a, b).ravel())
+    m, n = len(a), len(b)
+    z = stats.norm.ppf(0.5 + confidence / 2.0)
+    k = int(np.floor(m * n / 2.0 - z * np.sqrt(m * n * (m + n + 1) / 12.0)))
+    centre = float(np.median(diffs))
+    if k < 1:
+        return Interval(centre, -np.inf, np.inf)
+    return Interval(centre, float(diffs[k - 1]), float(diffs[len(diffs) - k]))
+
+
+def _rng_for(*arrays: np.ndarray) -> np.random.Generator:
+    """A generator seeded from the data, independent of the order of ``arrays``."""
+    digests = sorted(hashlib.sha256(np.ascontiguousarray(x, dtype=float).tobytes()).digest() for x in arrays)
+    return np.random.default_rng(int.from_bytes(hashlib.sha256(b"".join(digests)).digest()[:8], "little"))
+
+
+def _percentile_interval(estimate: float, samples: np.ndarray, confidence: float) -> Interval:
+    """Percentile interval from the k-th smallest and k-th largest sample (symmetric order
+    statistics, so that the interval of 1/x is exactly the inverted interval of x)."""
+    s = np.sort(samples)
+    k = int(np.floor(len(s) * (1.0 - confidence) / 2.0))
+    return Interval(float(estimate), float(s[k]), float(s[len(s) - 1 - k]))
+
+
+def _t_interval(mean: float, se: float, dof: float, confidence: float) -> tuple[float, float]:
+    if se == 0.0:
+        return mean, mean
+    half = float(stats.t.ppf(0.5 + confidence / 2.0, dof)) * se
+    return mean - half, mean + half
+
+
+def _percent(log_ratio: float, lo: float, hi: float) -> Interval:
+    return Interval(*(100.0 * float(np.expm1(v)) for v in (log_ratio, lo, hi)))
+
+
+def _tost_p(mean: float, se: float, dof: float) -> float:
+    """Two one-sided t tests of abs(mean) < log(1 + margin) on the log scale."""
+    bound = np.log1p(EQUIVALENCE_MARGIN)
+    if se == 0.0:
+        return 0.0 if abs(mean) < bound else 1.0
+    p_low = stats.t.sf((mean + bound) / se, dof)
+    p_high = stats.t.cdf((mean - bound) / se, dof)
+    return float(max(p_low, p_high))
+
+
+def _t_test_p(mean: float, se: float, dof: float) -> float:
+    if se == 0.0:
+        return 1.0 if mean == 0.0 else 0.0
+    return float(2.0 * stats.t.sf(abs(mean) / se, dof))
+
+
+def _welch(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float]:
+    """Mean difference, its standard error and the Welch-Satterthwaite degrees of freedom."""
+    va, vb = np.var(a, ddof=1) / len(a), np.var(b, ddof=1) / len(b)
+    se = float(np.sqrt(va + vb))
+    dof = float((va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1))) if se > 0 else 1.0
+    return float(np.mean(a) - np.mean(b)), se, dof
+
+
+def _unpaired_reference(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    mean, se, dof = _welch(a, b)
+    mw = float(stats.mannwhitneyu(a, b, alternative="two-sided").pvalue)
+    return _t_test_p(mean, se, dof), mw
+
+
+def compare_paired(a, b, confidence: float = 1.0 - ALPHA) -> GroupComparison:
+    """Paired t-test and Wilcoxon signed-rank test of a against b (a[i] pairs with b[i]).
+
+    Parameters
+    ----------
+    a, b : array_like, shape (n,), n >= 2
+        The metric of run i of each group.
+    confidence : float
+        Of the intervals.
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    d = a - b
+    n = len(d)
+    se = float(np.std(d, ddof=1) / np.sqrt(n))
+    p = _t_test_p(float(np.mean(d)), se, n - 1)
+    rank_p = 1.0 if not np.any(d) else float(stats.wilcoxon(a, b, alternative="two-sided").pvalue)
+    if np.all(a > 0) and np.all(b > 0):
+        r = np.log(a / b)
+        r_mean, r_se = float(np.mean(r)), float(np.std(r, ddof=1) / np.sqrt(n))
+        percent = _percent(r_mean, *_t_interval(r_mean, r_se, n - 1, confidence))
+        tost = _tost_p(r_mean, r_se, n - 1)
+    else:
+        idx = _rng_for(np.sort(np.concatenate([a, b]))).integers(0, n, (BOOTSTRAP_RESAMPLES, n))
+        ratios = a[idx].mean(axis=1) / b[idx].mean(axis=1)
+        percent = _percent_from_ratio(a.mean() / b.mean(), ratios, confidence)
+        tost = np.nan
+    welch_p, mw_p = _unpaired_reference(a, b)
+    return GroupComparison(True, "paired t-test", p, "Wilcoxon signed-rank", rank_p, welch_p, mw_p,
+                           _walsh_interval(d, confidence), percent, tost)
+
+
+def _percent_from_ratio(ratio: float, samples: np.ndarray, confidence: float) -> Interval:
+    iv = _percentile_interval(ratio, samples, confidence)
+    return Interval(100.0 * (iv.estimate - 1.0), 100.0 * (iv.low - 1.0), 100.0 * (iv.high - 1.0))
+
+
+def compare_unpaired(a, b, confidence: float = 1.0 - ALPHA) -> GroupComparison:
+    """Welch t-test and Mann-Whitney U test of a against b (independent runs, n >= 2 each)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    welch_p, mw_p = _unpaired_reference(a, b)
+    if np.all(a > 0) and np.all(b > 0):
+        mean, se, dof = _welch(np.log(a), np.log(b))
+        percent = _percent(mean, *_t_interval(mean, se, dof, confidence))
+        tost = _tost_p(mean, se, dof)
+    else:
+        ia = _rng_for(a).integers(0, len(a), (BOOTSTRAP_RESAMPLES, len(a)))
+        ib = _rng_for(b).integers(0, len(b), (BOOTSTRAP_RESAMPLES, len(b)))
+        percent = _percent_from_ratio(a.mean() / b.mean(), a[ia].mean(axis=1) / b[ib].mean(axis=1), confidence)
+        tost = np.nan
+    return GroupComparison(False, "Welch t-test", welch_p, "Mann-Whitney U", mw_p, welch_p, mw_p,
+                           _shift_interval(a, b, confidence), percent, tost)
+
+
+def sigma_ratio(a, b, paired: bool, confidence: float = 1.0 - ALPHA) -> Interval:
+    """Ratio of the standard deviations across runs, std(a) / std(b), with a percentile
+    bootstrap CI (resampling pairs when paired, else each group's runs)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    estimate = float(np.std(a, ddof=1) / np.std(b, ddof=1))
+    if paired:
+        idx = _rng_for(np.sort(np.concatenate([a, b]))).integers(0, len(a), (BOOTSTRAP_RESAMPLES, len(a)))
+        ia = ib = idx
+    else:
+        ia = _rng_for(a).integers(0, len(a), (BOOTSTRAP_RESAMPLES, len(a)))
+        ib = _rng_for(b).integers(0, len(b), (BOOTSTRAP_RESAMPLES, len(b)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        samples = np.std(a[ia], axis=1, ddof=1) / np.std(b[ib], axis=1, ddof=1)
+    samples = samples[np.isfinite(samples)]
+    if len(samples) == 0:
+        return Interval(estimate, np.nan, np.nan)
+    return _percentile_interval(estimate, samples, confidence)
