@@ -89,6 +89,11 @@ def error_metrics(t: np.ndarray, e: np.ndarray, rate_hz: float = 100.0) -> dict[
     }
 
 
+def chattering_index(u_pct: np.ndarray, duration_s: float) -> float:
+    """Chattering of a control channel: total variation per second [%/s] of its percent signal."""
+    return float(np.abs(np.diff(u_pct)).sum() / duration_s)
+
+
 def tracking_errors(table: pd.DataFrame, truth: bool = False) -> dict[str, np.ndarray]:
     """Error (state - reference) per axis; yaw wrapped to [-pi, pi). ``truth`` uses the true state."""
     sfx = "_true" if truth else ""
@@ -131,7 +136,7 @@ def flight_metrics(flight: Flight, window: Window = Window(), rate_hz: float = 1
             continue
         out[f"effort_{channel}"] = float((u**2).sum() / rate_hz)
         out[f"mean_pct_{channel}"] = float(np.mean(np.abs(u)))
-        out[f"chattering_{channel}"] = float(np.abs(np.diff(u)).sum() / duration)
+        out[f"chattering_{channel}"] = chattering_index(u, duration)
     pwm = [c for c in ("pwm_1", "pwm_2", "pwm_3", "pwm_4") if c in table]
     if pwm:
         values = table[pwm].to_numpy()[mask]

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-from flightlab.cli import analyse, export, info, replay, report, simulate  # noqa: F401  (register commands)
+from flightlab.cli import analyse, export, info, replay, report, simulate, tune  # noqa: F401  (register commands)
 from flightlab.cli.app import app
 
 __all__ = ["app", "run"]

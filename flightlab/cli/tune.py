@@ -1,0 +1,60 @@
+"""`flightlab tune`: tune a controller's gains on the simulator and write a gain TOML."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from flightlab.cli.app import app, user_errors
+
+
+@app.command()
+@user_errors
+def tune(
+    controller: Annotated[str, typer.Argument(help="bs-smc or pd.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Gain TOML to write.")],
+    gains: Annotated[Optional[str], typer.Option(help="Starting gain set (default: the controller's).")] = None,
+    campaign: Annotated[str, typer.Option(help="Campaign name or TOML file; 'none' for explicit conditions.")] = "paper-outdoor",
+    estimator: Annotated[Optional[str], typer.Option(help="ekf, ideal or raw (default: simulate's).")] = None,
+    mission: Annotated[str, typer.Option(help="paper or paper-smooth.")] = "paper-smooth",
+    runs: Annotated[int, typer.Option(min=1, help="Runs per evaluation (seeds first-seed, first-seed + 1, ...).")] = 5,
+    first_seed: Annotated[int, typer.Option(help="Seed of run 0 (keep clear of the reported seeds 0-9).")] = 1000,
+    weight: Annotated[float, typer.Option(min=0.0, help="Weight on chattering [IAE per %/s].")] = 3.0,
+    max_saturation: Annotated[float, typer.Option(min=0.0, max=1.0, help="Bound of the motor saturation share.")] = 0.05,
+    delay: Annotated[float, typer.Option(min=0.0, help="Added loop delay the gains must tolerate [s] (0: no check).")] = 0.04,
+    evals_per_parameter: Annotated[int, typer.Option(min=1, help="Evaluations per free parameter and restart.")] = 20,
+    restarts: Annotated[int, typer.Option(min=1, help="Independent CMA-ES restarts.")] = 3,
+    seed: Annotated[int, typer.Option(min=1, help="CMA-ES seed of the first restart.")] = 1,
+    jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
+) -> None:
+    """Tune gains by CMA-ES on the true-state IAE over a campaign's runs plus weighted chattering."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from flightlab.control.controllers import Controller
+    from flightlab.tune.objective import Objective
+    from flightlab.tune.output import write_tuned
+    from flightlab.tune.search import tune as run_tune
+    from flightlab.tune.space import FREE_PARAMETERS
+
+    start = Controller.for_name(controller, gains).gains
+    objective = Objective(runs=runs, first_seed=first_seed, weight=weight, max_saturation=max_saturation,
+                          delay=delay, campaign=None if campaign == "none" else campaign, estimator=estimator,
+                          mission=mission)
+    total = evals_per_parameter * len(FREE_PARAMETERS[controller]) * restarts
+    columns = (TextColumn("tuning {task.description}"), BarColumn(), MofNCompleteColumn(),
+               TextColumn("best {task.fields[best]}"), TimeElapsedColumn())
+    with Progress(*columns, console=Console(stderr=True), transient=True) as progress:
+        task = progress.add_task(controller, total=total, best="-")
+        result = run_tune(start, objective, evals_per_parameter, restarts, seed, jobs,
+                          progress=lambda done, best: progress.update(task, completed=done, best=f"{best:.1f}"))
+    path = write_tuned(out, result, objective, start, seed)
+    ev = result.evaluation
+    typer.echo(f"wrote {path}: objective {ev.value:.2f} (IAE x {ev.iae[0]:.1f}, y {ev.iae[1]:.1f}, "
+               f"z {ev.iae[2]:.1f}; chattering {ev.chattering:.1f} %/s; saturation {ev.saturation:.4f})")
+    typer.echo("restarts: " + ", ".join(f"{v:.2f}" for v in result.restart_values)
+               + f"; spread {100 * result.spread:.2f} % ({'agree' if result.restarts_agree else 'DO NOT agree'}"
+               " within 2 %)")
+    if not ev.feasible:
+        typer.echo(f"no feasible gain set found: {ev.reason}")

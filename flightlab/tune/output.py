@@ -1,0 +1,81 @@
+"""Write a tuned gain set as a gain TOML file, with its provenance as comments."""
+from __future__ import annotations
+
+from dataclasses import replace
+from datetime import datetime, timezone
+from pathlib import Path
+
+import flightlab
+from flightlab.atomic import write_atomic
+from flightlab.control.gains import GainSet
+from flightlab.tune.objective import Objective
+from flightlab.tune.search import RESTART_AGREEMENT, TuneResult
+from flightlab.tune.space import FREE_PARAMETERS, SEARCH_FACTOR
+
+
+def _value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, int):
+        return str(v)
+    return repr(float(v))
+
+
+def _inline(obj, names) -> str:
+    return "{ " + ", ".join(f"{n} = {_value(getattr(obj, n))}" for n in names) + " }"
+
+
+def gains_toml(gains: GainSet, header: list[str]) -> str:
+    """A gain-set TOML document (the format of control/presets/*.toml) with comment lines first."""
+    lines = [f"# {h}" if h else "#" for h in header]
+    lines += [f"name = {_value(gains.name)}", f"controller = {_value(gains.controller)}",
+              f"description = {_value(gains.description)}", ""]
+    if gains.controller == "pd":
+        lines.append("[pd]")
+        lines += [f"{k} = {_value(v)}" for k, v in vars(gains.pd).items()]
+        return "\n".join(lines) + "\n"
+    bs, smc = gains.backstepping, gains.sliding_mode
+    chain = ("alpha1", "k1", "alpha2", "k2", "alpha3", "k3")
+    lines += ["[backstepping]", f"lyapunov_weights = {_value(bs.lyapunov_weights)}",
+              f"x = {_inline(bs.x, chain)}", f"y = {_inline(bs.y, chain)}",
+              f"yaw = {{ alpha = {_value(bs.yaw_alpha)}, k = {_value(bs.yaw_k)} }}"]
+    lines += [f"{k} = {_value(getattr(bs, k))}" for k in
+              ("tilt_saturation_deg", "thrust_filter_s", "thrust_floor", "angle_limit_deg", "heading_frame")]
+    lines += ["", "[sliding_mode]"] + [f"{k} = {_value(v)}" for k, v in vars(smc).items()]
+    return "\n".join(lines) + "\n"
+
+
+def provenance(result: TuneResult, objective: Objective, start: GainSet, seed: int) -> list[str]:
+    """Comment lines saying how the gain set was made and what it achieved."""
+    ev = result.evaluation
+    rec = objective.record()
+    free = ", ".join(p.name for p in FREE_PARAMETERS[start.controller])
+    return [
+        f"Tuned by flightlab tune {flightlab.__version__} on {datetime.now(timezone.utc).date().isoformat()} "
+        f"from the gain set {start.name!r}.",
+        "Objective: mean over the runs of the true-state IAE x + y + z (sum of |e_k| at 100 Hz) "
+        f"+ {objective.weight:g} x summed chattering of the four Fig. 7 channels [%/s].",
+        f"Constraints: no crash; motor saturation share <= {objective.max_saturation:g}; stable with "
+        f"{1000 * objective.delay:.0f} ms of added loop delay (run 0 completes, its true-state IAE at most "
+        f"{objective.delay_iae_ratio:g} x the IAE without the delay).",
+        f"Conditions: campaign {rec['campaign']}, estimator {rec['estimator'] or 'default'}, mission "
+        f"{rec['mission']}; seeds {rec['seeds'][0]}-{rec['seeds'][-1]} (common random numbers).",
+        f"Search: CMA-ES on log gains (within x{SEARCH_FACTOR:g} of the start), free: {free}; {result.budget_per_restart} "
+        f"evaluations per restart x {len(result.restart_values)} restarts = {result.evaluations}, seed {seed}.",
+        f"Result: objective {ev.value:.2f} (IAE x {ev.iae[0]:.1f}, y {ev.iae[1]:.1f}, z {ev.iae[2]:.1f}; "
+        f"chattering {ev.chattering:.1f} %/s; saturation share {ev.saturation:.4f}; feasible {ev.feasible}).",
+        "Restarts' best objectives: " + ", ".join(f"{v:.2f}" for v in result.restart_values)
+        + f" (spread {100 * result.spread:.2f} %; agree within {100 * RESTART_AGREEMENT:.0f} %: "
+        f"{'yes' if result.restarts_agree else 'no'}).",
+    ]
+
+
+def write_tuned(path: str | Path, result: TuneResult, objective: Objective, start: GainSet, seed: int,
+                name: str | None = None) -> Path:
+    """Write the tuned gain set of ``result`` to ``path`` (atomically)."""
+    gains = replace(result.gains, name=name or Path(path).name.split(".")[0],
+                    description=f"{start.description} (tuned: objective {result.evaluation.value:.2f})")
+    text = gains_toml(gains, provenance(result, objective, start, seed))
+    return write_atomic(Path(path), lambda p: p.write_text(text, encoding="utf-8"))

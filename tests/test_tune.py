@@ -1,0 +1,87 @@
+"""flightlab tune: the objective's pieces, the delay check, determinism of a short tune, the TOML."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from flightlab.analysis.metrics import flight_metrics
+from flightlab.cli import app
+from flightlab.control.controllers import Controller
+from flightlab.control.gains import load_gains
+from flightlab.mission import Mission
+from flightlab.sim.log import write_sim_ulog
+from flightlab.sim.runner import simulate
+from flightlab.tune.objective import INFEASIBLE, Objective, fly_once
+from flightlab.tune.search import tune
+from flightlab.tune.space import FREE_PARAMETERS, from_search, start_values, with_values
+
+
+def _hold(t):
+    zero = np.zeros_like(t)
+    return np.stack([zero, zero, zero + 5], -1), np.zeros((len(t), 3)), np.zeros((len(t), 3))
+
+
+def _step(t):
+    zero = np.zeros_like(t)
+    return np.stack([zero + 1, zero - 1, zero + 6], -1), np.zeros((len(t), 3)), np.zeros((len(t), 3))
+
+
+SHORT = Mission("short-step", (_hold, _step), (2.0,), 8.0)
+
+
+def test_free_parameters_round_trip():
+    for name in ("tuned", "pd"):
+        start = load_gains(name)
+        values = start_values(start)
+        assert len(values) == len(FREE_PARAMETERS[start.controller]) == (9 if name == "tuned" else 6)
+        assert from_search(start, np.zeros(len(values)), "same") == with_values(start, values, "same")
+        doubled = start_values(from_search(start, np.full(len(values), np.log(2.0)), "x2"))
+        np.testing.assert_allclose(doubled, 2 * values)
+    tied = from_search(load_gains("tuned"), [0.1] + [0.0] * 8, "t").backstepping
+    assert tied.x.alpha1 == tied.y.alpha1 == pytest.approx(0.537 * np.exp(0.1))
+
+
+def test_objective_terms_match_the_log_metrics(tmp_path):
+    """IAE of the true state and chattering as analysis computes them from the written log."""
+    gains = load_gains("tuned")
+    flight = fly_once("bs-smc", gains, 3, {"mission": "paper-smooth"})
+    result = simulate("bs-smc", gains, seed=3, mission="paper-smooth")
+    metrics = flight_metrics(__import__("flightlab").load(write_sim_ulog(result, tmp_path / "r.ulg")))
+    chattering = sum(metrics[f"chattering_{c}"] for c in ("altitude", "pitch", "yaw", "roll"))
+    assert flight.flown == 1.0 and flight.chattering == pytest.approx(chattering, rel=2e-3)
+    for k, axis in enumerate("xyz"):   # the log holds the true state at 50 Hz, interpolated
+        assert flight.iae[k] == pytest.approx(metrics[f"true_iae_paper_{axis}"], rel=0.01)
+
+
+def test_delay_check_by_simulation():
+    """Both shipped sets lose the 40 ms check on the campaign; the PD passes with 20 ms."""
+    from flightlab.tune.search import Evaluator
+
+    for controller, delay, stable in (("bs-smc", 0.04, False), ("pd", 0.04, False), ("pd", 0.02, True)):
+        evaluator = Evaluator(controller, Objective(runs=1, delay=delay, mission=SHORT), jobs=1)
+        (ev,) = evaluator([Controller.for_name(controller).gains])
+        assert ev.delay_stable is stable and ev.feasible is stable
+        assert (ev.value >= 2 * INFEASIBLE) is (not stable)
+
+
+def test_short_tune_is_deterministic_and_writes_a_gain_file(tmp_path):
+    objective = Objective(runs=2, delay=0.02, mission=SHORT)
+    start = load_gains("pd")
+    one = tune(start, objective, evals_per_parameter=1, restarts=2, seed=7, jobs=2, popsize=3)
+    two = tune(start, objective, evals_per_parameter=1, restarts=2, seed=7, jobs=1, popsize=3)
+    assert one.gains == two.gains and one.restart_values == two.restart_values
+    assert one.evaluations == 2 * 6 and one.budget_per_restart == 6
+    assert one.evaluation.value == min(one.restart_values)
+    out = tmp_path / "pd-test.toml"
+    result = CliRunner().invoke(app, ["tune", "pd", "--out", str(out), "--runs", "1", "--delay", "0.02",
+                                      "--evals-per-parameter", "1", "--restarts", "1", "--seed", "7",
+                                      "--jobs", "1", "--mission", "paper-smooth"])
+    assert result.exit_code == 0, result.output
+    written = load_gains(str(out))
+    assert written.name == "pd-test" and written.controller == "pd"
+    text = out.read_text()
+    for word in ("Objective: mean over the runs of the true-state IAE", "seeds 1000-1000", "campaign paper-outdoor",
+                 "6 evaluations per restart x 1 restarts = 6", "Result: objective"):
+        assert word in text
+    assert "wrote" in result.output and "restarts:" in result.output
