@@ -53,8 +53,8 @@ def tune(
     ev = result.evaluation
     typer.echo(f"wrote {path}: objective {ev.value:.2f} (IAE x {ev.iae[0]:.1f}, y {ev.iae[1]:.1f}, "
                f"z {ev.iae[2]:.1f}; chattering {ev.chattering:.1f} %/s; saturation {ev.saturation:.4f})")
+    verdict = "agree" if result.restarts_agree else "do not agree"
     typer.echo("restarts: " + ", ".join(f"{v:.2f}" for v in result.restart_values)
-               + f"; spread {100 * result.spread:.2f} % ({'agree' if result.restarts_agree else 'DO NOT agree'}"
-               " within 2 %)")
+               + f"; spread {100 * result.spread:.2f} % ({verdict} within 2 %)")
     if not ev.feasible:
         typer.echo(f"no feasible gain set found: {ev.reason}")

@@ -76,6 +76,7 @@ def write_tuned(path: str | Path, result: TuneResult, objective: Objective, star
                 name: str | None = None) -> Path:
     """Write the tuned gain set of ``result`` to ``path`` (atomically)."""
     gains = replace(result.gains, name=name or Path(path).name.split(".")[0],
-                    description=f"{start.description} (tuned: objective {result.evaluation.value:.2f})")
+                    description=f"{start.controller} gains tuned by CMA-ES from {start.name!r} "
+                                f"(objective {result.evaluation.value:.2f}; see the header)")
     text = gains_toml(gains, provenance(result, objective, start, seed))
     return write_atomic(Path(path), lambda p: p.write_text(text, encoding="utf-8"))

@@ -14,8 +14,8 @@ from flightlab.errors import ConfigError
 from flightlab.tune.objective import Evaluation, Objective, delay_violation, fly_once, judge
 from flightlab.tune.space import FREE_PARAMETERS, from_search, search_bounds
 
-SIGMA0 = 0.3
-"""Initial CMA-ES step size on the log-gain scale (a factor of about 1.35)."""
+SIGMA0 = 0.5
+"""Initial CMA-ES step size on the log-gain scale (a factor of about 1.65)."""
 
 RESTART_AGREEMENT = 0.02
 """Restarts agree when their best objectives lie within 2 % of the best."""
@@ -52,8 +52,9 @@ class TuneResult:
 
     @property
     def restarts_agree(self) -> bool:
-        """Whether every restart's best lies within :data:`RESTART_AGREEMENT` of the best."""
-        return bool(self.evaluation.feasible and self.spread <= RESTART_AGREEMENT)
+        """Whether there were at least two restarts, the best is feasible and every restart's
+        best lies within :data:`RESTART_AGREEMENT` of it."""
+        return bool(len(self.restart_values) > 1 and self.evaluation.feasible and self.spread <= RESTART_AGREEMENT)
 
 
 def _fly(task):
