@@ -121,3 +121,26 @@ def test_closed_loop_cancels_gyroscopic_coupling(model, axis, rates):
     assert abs(coupling) > 0.1  # the term to cancel is not small
     angular_acc = ds[(10 if model == "full" else 9) + axis]
     assert abs(angular_acc) < 1e-9 * abs(coupling) + 1e-9
+
+
+def test_hover_poles_of_the_shipped_sets():
+    """Linearised through the whole kernel: BS x loop at its designed poles, PD against its
+    state matrix; z loops: PD s^2 + 3.2 s + 3, the tuned SMC inside its boundary layer
+    a = -(rho/Phi) R eps^-gamma xi1 - (R eps^-gamma + rho/Phi) xi2 (about -54 xi1 - 15 xi2)."""
+    from flightlab.control.linear import describe_poles, hover_poles
+
+    tuned, pd = hover_poles(Controller("tuned").gains), hover_poles(Controller("pd").gains)
+    np.testing.assert_allclose(np.sort(tuned["x"].real), [-25.04, -6.00, -1.58, -1.21], atol=0.01)
+    g = Controller("pd").gains.pd
+    a = np.array([[0, 1, 0, 0], [0, 0, -GRAVITY, 0], [0, 0, 0, 1],
+                  [g.kp_att * g.kp_xy / GRAVITY, g.kp_att * g.kd_xy / GRAVITY, -g.kp_att, -g.kd_att]])
+    np.testing.assert_allclose(pd["x"], np.sort_complex(np.linalg.eigvals(a)), rtol=1e-5)
+    np.testing.assert_allclose(pd["z"], np.sort_complex(np.roots([1, 3.2, 3.0])), rtol=1e-6)
+    smc = Controller("tuned").gains.sliding_mode
+    slope = smc.R * smc.eps ** (-smc.p / smc.q)
+    k1, k2 = smc.rho / smc.boundary_layer * slope, slope + smc.rho / smc.boundary_layer
+    assert (k1, k2) == pytest.approx((54.3, 15.4), abs=0.05)
+    np.testing.assert_allclose(tuned["z"], np.sort_complex(np.roots([1, k2, k1])), rtol=1e-4)
+    assert describe_poles(pd["z"]) == "-1.60 +- 0.66j"
+    paper = hover_poles(Controller("paper").gains)   # sign(S): no linearisation of z
+    assert np.isnan(paper["z"]).all() and np.isfinite(paper["x"]).all()

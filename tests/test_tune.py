@@ -82,6 +82,7 @@ def test_short_tune_is_deterministic_and_writes_a_gain_file(tmp_path):
     assert written.name == "pd-test" and written.controller == "pd"
     text = out.read_text()
     for word in ("Objective: mean over the runs of the true-state IAE", "seeds 1000-1000", "campaign paper-outdoor",
+                 "Linearised hover poles [1/s] (rigid body, no motor lag or delay): x loop -",
                  "6 evaluations per restart x 1 restarts = 6", "Result: objective"):
         assert word in text
-    assert "wrote" in result.output and "restarts:" in result.output
+    assert "wrote" in result.output and "restarts:" in result.output and "hover poles: x -" in result.output

@@ -33,6 +33,7 @@ def tune(
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from flightlab.control.controllers import Controller
+    from flightlab.control.linear import describe_poles, hover_poles
     from flightlab.tune.objective import Objective
     from flightlab.tune.output import write_tuned
     from flightlab.tune.search import tune as run_tune
@@ -56,5 +57,7 @@ def tune(
     verdict = "agree" if result.restarts_agree else "do not agree"
     typer.echo("restarts: " + ", ".join(f"{v:.2f}" for v in result.restart_values)
                + f"; spread {100 * result.spread:.2f} % ({verdict} within 2 %)")
+    poles = hover_poles(result.gains)
+    typer.echo(f"hover poles: x {describe_poles(poles['x'])}; z {describe_poles(poles['z'])}")
     if not ev.feasible:
         typer.echo(f"no feasible gain set found: {ev.reason}")

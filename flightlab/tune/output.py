@@ -8,6 +8,7 @@ from pathlib import Path
 import flightlab
 from flightlab.atomic import write_atomic
 from flightlab.control.gains import GainSet
+from flightlab.control.linear import describe_poles, hover_poles
 from flightlab.tune.objective import Objective
 from flightlab.tune.search import RESTART_AGREEMENT, TuneResult
 from flightlab.tune.space import FREE_PARAMETERS, SEARCH_FACTOR
@@ -66,6 +67,8 @@ def provenance(result: TuneResult, objective: Objective, start: GainSet, seed: i
         f"evaluations per restart x {len(result.restart_values)} restarts = {result.evaluations}, seed {seed}.",
         f"Result: objective {ev.value:.2f} (IAE x {ev.iae[0]:.1f}, y {ev.iae[1]:.1f}, z {ev.iae[2]:.1f}; "
         f"chattering {ev.chattering:.1f} %/s; saturation share {ev.saturation:.4f}; feasible {ev.feasible}).",
+        "Linearised hover poles [1/s] (rigid body, no motor lag or delay): x loop "
+        f"{describe_poles(hover_poles(result.gains)['x'])}; z loop {describe_poles(hover_poles(result.gains)['z'])}.",
         "Restarts' best objectives: " + ", ".join(f"{v:.2f}" for v in result.restart_values)
         + f" (spread {100 * result.spread:.2f} %; agree within {100 * RESTART_AGREEMENT:.0f} %: "
         f"{'yes' if result.restarts_agree else 'no'}).",
