@@ -155,5 +155,5 @@ def test_nonsingular_option_in_a_gain_file(tmp_path):
     with pytest.raises(ConfigError, match="needs p/q < 1/2"):
         Controller(str(bad))
     bad.write_text(good.read_text().replace('"nonsingular"', '"super"'))
-    with pytest.raises(ConfigError, match="surface must be"):
+    with pytest.raises(ConfigError, match="sliding_mode.surface"):
         Controller(str(bad))

@@ -2,8 +2,8 @@
 from __future__ import annotations
 
 import csv
+import io
 import os
-import tomllib
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -11,15 +11,30 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
-from flightlab.analysis.findings import PUBLISHED, STATES, compare_groups, pair_columns
 from flightlab.analysis.metrics import Window, flight_metrics
-from flightlab.errors import ConfigError, FlightlabError
+from flightlab.config import Field, Schema, TableOf, read_text, read_toml
+from flightlab.errors import ConfigError, FlightlabError, MissingDataError
 from flightlab.io import find_logs
 from flightlab.io.cache import load_cached
 
+PUBLISHED = {
+    "bs-smc": {"iae_x": 1351.63, "iae_y": 1128.32, "iae_z": 493.70, "sigma_x": 0.077, "sigma_y": 0.07, "sigma_z": 0.06},
+    "pd": {"iae_x": 1471.82, "iae_y": 1289.06, "iae_z": 662.48, "sigma_x": 0.12, "sigma_y": 0.12, "sigma_z": 0.21},
+}
+"""The paper's Table 2 (IAE in its convention: sum of abs(e_k) at 100 Hz; sigma in m)."""
+
+STATES = {"estimated": "", "true": "true_"}
+"""State -> metric-column prefix: the estimate the controller saw (all logs), the true state
+(simulated logs only)."""
+
+PAIR_KEYS = ("flightlab_pair_id", "flightlab_seed")
+"""Log info keys that identify run i of a paired campaign, in order of preference."""
+
 TABLE_AXES = ("x", "y", "z")
+TABLE2_METRICS = ("runs",) + tuple(f"{kind}_{axis}" for axis in TABLE_AXES
+                                   for kind in ("iae", "iae_sd", "ci95", "sigma"))
+"""The columns of :func:`table2`: run count, then per axis mean IAE, its spread, 95 % CI, sigma."""
 
 
 @dataclass
@@ -57,17 +72,25 @@ class Analysis:
     findings: list[dict] = field(default_factory=list)
 
 
+MANIFEST_SCHEMA: Schema = {"labels": TableOf(Field(str))}
+"""A TOML manifest: one ``[labels]`` table of file name (or path below the folder) -> group label."""
+
+
 def read_manifest(path: str | Path) -> dict[str, str]:
     """File name -> group label from a CSV (``file,label``) or TOML (``[labels]`` table) manifest."""
     path = Path(path)
-    try:
-        if path.suffix == ".toml":
-            doc = tomllib.loads(path.read_text())
-            return {str(k): str(v) for k, v in doc.get("labels", doc).items()}
-        with path.open(newline="") as fh:
-            return {row[0].strip(): row[1].strip() for row in csv.reader(fh) if len(row) >= 2 and row[0] != "file"}
-    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(path, f"cannot read manifest ({exc})") from None
+    if path.suffix == ".toml":
+        return read_toml(path, MANIFEST_SCHEMA, "manifest")["labels"]
+    text = read_text(path, "manifest")
+    return {row[0].strip(): row[1].strip() for row in csv.reader(io.StringIO(text))
+            if len(row) >= 2 and row[0] != "file"}
+
+
+def pair_columns(info: dict) -> dict[str, object]:
+    """``pair_key``, ``pair_id`` and ``conditions`` of a log from its info fields (None if absent)."""
+    key = next((k for k in PAIR_KEYS if k in info), None)
+    return {"pair_key": key, "pair_id": None if key is None else str(info[key]),
+            "conditions": info.get("flightlab_conditions")}
 
 
 def group_of(path: Path, root: Path, controller: str | None, manifest: dict[str, str]) -> tuple[str, str]:
@@ -151,17 +174,32 @@ def analyse(folder: str | Path, manifest: str | Path | None = None, window: Wind
     rows = [outcomes[p][1] for p in files if outcomes[p][0] == "ok"]
     skipped = [(str(p.relative_to(root)), outcomes[p][1]) for p in files if outcomes[p][0] == "skip"]
     runs = pd.DataFrame(rows)
+    from flightlab.analysis.findings import compare_groups  # scipy: only once there is data
+
     comparison = compare_groups(runs)
     return Analysis(runs, table2(runs), comparison.tests, skipped, window, comparison.repeatability,
                     comparison.findings)
 
 
+def require_runs(analysis: Analysis, folder: str | Path) -> Analysis:
+    """``analysis`` if it holds at least one run; else MissingDataError saying why nothing was analysed."""
+    if not analysis.runs.empty:
+        return analysis
+    if not analysis.skipped:
+        raise MissingDataError(folder, "no log could be analysed (no .ulg, .ulg.gz or .mcap files found)")
+    name, reason = analysis.skipped[0]
+    more = f"; {len(analysis.skipped) - 1} more skipped" if len(analysis.skipped) > 1 else ""
+    raise MissingDataError(folder, f"no log could be analysed ({name}: {reason}{more})")
+
+
 def table2(runs: pd.DataFrame) -> pd.DataFrame:
     """Table 2 per group: mean IAE (paper convention), spread across runs, 95 % CI, sigma.
 
-    Columns ``iae_x``, ``iae_sd_x``, ``ci95_x``, ``sigma_x`` ... are on the estimated state; the
-    same with a ``true_`` prefix on the true state, for groups whose logs all carry it.
+    Columns :data:`TABLE2_METRICS` are on the estimated state; the same with a ``true_`` prefix
+    on the true state follow, for groups whose logs all carry it.
     """
+    from scipy import stats  # imported here: the command line starts without scipy
+
     records = []
     if runs.empty:
         return pd.DataFrame()

@@ -13,25 +13,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from flightlab.analysis.compare import PAIR_KEYS, PUBLISHED, STATES
 from flightlab.analysis.stats import (ALPHA, EQUIVALENCE_MARGIN, GroupComparison, compare_paired,
                                       compare_unpaired, holm, sigma_ratio)
 
 AXES = ("x", "y", "z")
-STATES = {"estimated": "", "true": "true_"}
-"""State -> metric-column prefix: the estimate the controller saw (all logs), the true state
-(simulated logs only)."""
-
-PAIR_KEYS = ("flightlab_pair_id", "flightlab_seed")
-"""Log info keys that identify run i of a paired campaign, in order of preference."""
-
 PAPER_CLAIM = ("bs-smc", "pd")
 """The paper's claim (Table 2): the first controller has the lower IAE and the lower sigma on every axis."""
-
-PUBLISHED = {
-    "bs-smc": {"iae_x": 1351.63, "iae_y": 1128.32, "iae_z": 493.70, "sigma_x": 0.077, "sigma_y": 0.07, "sigma_z": 0.06},
-    "pd": {"iae_x": 1471.82, "iae_y": 1289.06, "iae_z": 662.48, "sigma_x": 0.12, "sigma_y": 0.12, "sigma_z": 0.21},
-}
-"""The paper's Table 2 (IAE in its convention: sum of abs(e_k) at 100 Hz; sigma in m)."""
 
 KNOWN_ORDER = ("bs-smc", "pd")
 
@@ -58,13 +46,6 @@ class Comparison:
 def ordered_groups(labels) -> list[str]:
     """BS+SMC first, PD second (the paper's order), other labels after, alphabetically."""
     return [g for g in KNOWN_ORDER if g in labels] + sorted(g for g in labels if g not in KNOWN_ORDER)
-
-
-def pair_columns(info: dict) -> dict[str, object]:
-    """``pair_key``, ``pair_id`` and ``conditions`` of a log from its info fields (None if absent)."""
-    key = next((k for k in PAIR_KEYS if k in info), None)
-    return {"pair_key": key, "pair_id": None if key is None else str(info[key]),
-            "conditions": info.get("flightlab_conditions")}
 
 
 def pairing(a: pd.DataFrame, b: pd.DataFrame) -> tuple[bool, str]:
