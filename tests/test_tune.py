@@ -86,3 +86,14 @@ def test_short_tune_is_deterministic_and_writes_a_gain_file(tmp_path):
                  "6 evaluations per restart x 1 restarts = 6", "Result: objective"):
         assert word in text
     assert "wrote" in result.output and "restarts:" in result.output and "hover poles: x -" in result.output
+
+
+@pytest.mark.parametrize("args, message", [
+    (["lqr", "-o", "g.toml"], "unknown controller 'lqr'"),
+    (["pd", "-o", "g.txt"], "unsupported output type (use .toml)"),
+    (["pd", "-o", "g.toml", "--gains", "tuned"], "gain set is for bs-smc, not pd"),
+])
+def test_tune_usage_errors_are_one_line(tmp_path, args, message):
+    args = [str(tmp_path / a) if a.startswith("g.") else a for a in args]
+    result = CliRunner().invoke(app, ["tune", *args])
+    assert result.exit_code == 2 and message in result.output and "Traceback" not in result.output

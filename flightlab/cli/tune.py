@@ -6,7 +6,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from flightlab.cli.app import app, user_errors
+from flightlab.cli.app import app, check_output, progress_bar, user_errors
 
 
 @app.command()
@@ -29,9 +29,6 @@ def tune(
     jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
 ) -> None:
     """Tune gains by CMA-ES on the true-state IAE over a campaign's runs plus weighted chattering."""
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
     from flightlab.control.controllers import Controller
     from flightlab.control.linear import describe_poles, hover_poles
     from flightlab.tune.objective import Objective
@@ -40,16 +37,16 @@ def tune(
     from flightlab.tune.space import FREE_PARAMETERS
 
     start = Controller.for_name(controller, gains).gains
+    check_output(out, inputs=[gains] if gains else [], suffixes=(".toml",))
     objective = Objective(runs=runs, first_seed=first_seed, weight=weight, max_saturation=max_saturation,
                           delay=delay, campaign=None if campaign == "none" else campaign, estimator=estimator,
                           mission=mission)
     total = evals_per_parameter * len(FREE_PARAMETERS[controller]) * restarts
-    columns = (TextColumn("tuning {task.description}"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("best {task.fields[best]}"), TimeElapsedColumn())
-    with Progress(*columns, console=Console(stderr=True), transient=True) as progress:
-        task = progress.add_task(controller, total=total, best="-")
+    with progress_bar() as progress:
+        task = progress.add_task(f"tuning {controller}", total=total)
         result = run_tune(start, objective, evals_per_parameter, restarts, seed, jobs,
-                          progress=lambda done, best: progress.update(task, completed=done, best=f"{best:.1f}"))
+                          progress=lambda done, best: progress.update(
+                              task, completed=done, description=f"tuning {controller} (best {best:.1f})"))
     path = write_tuned(out, result, objective, start, seed)
     ev = result.evaluation
     typer.echo(f"wrote {path}: objective {ev.value:.2f} (IAE x {ev.iae[0]:.1f}, y {ev.iae[1]:.1f}, "
