@@ -53,8 +53,8 @@ def tune(
                f"z {ev.iae[2]:.1f}; chattering {ev.chattering:.1f} %/s; saturation {ev.saturation:.4f})")
     verdict = "agree" if result.restarts_agree else "do not agree"
     typer.echo("restarts: " + ", ".join(f"{v:.2f}" for v in result.restart_values)
-               + f"; spread {100 * result.spread:.2f} % ({verdict} within 2 %)")
+               + f"; spread {100 * result.spread:.2f} % ({verdict} within 2 %)", err=True)
     poles = hover_poles(result.gains)
-    typer.echo(f"hover poles: x {describe_poles(poles['x'])}; z {describe_poles(poles['z'])}")
+    typer.echo(f"hover poles: x {describe_poles(poles['x'])}; z {describe_poles(poles['z'])}", err=True)
     if not ev.feasible:
-        typer.echo(f"no feasible gain set found: {ev.reason}")
+        typer.echo(f"no feasible gain set found: {ev.reason}", err=True)
