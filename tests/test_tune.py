@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+import flightlab
 from flightlab.analysis.metrics import flight_metrics
 from flightlab.cli import app
 from flightlab.control.controllers import Controller
@@ -47,7 +48,7 @@ def test_objective_terms_match_the_log_metrics(tmp_path):
     gains = load_gains("tuned")
     flight = fly_once("bs-smc", gains, 3, {"mission": "paper-smooth"})
     result = simulate("bs-smc", gains, seed=3, mission="paper-smooth")
-    metrics = flight_metrics(__import__("flightlab").load(write_sim_ulog(result, tmp_path / "r.ulg")))
+    metrics = flight_metrics(flightlab.load(write_sim_ulog(result, tmp_path / "r.ulg")))
     chattering = sum(metrics[f"chattering_{c}"] for c in ("altitude", "pitch", "yaw", "roll"))
     assert flight.flown == 1.0 and flight.chattering == pytest.approx(chattering, rel=2e-3)
     for k, axis in enumerate("xyz"):   # the log holds the true state at 50 Hz, interpolated
