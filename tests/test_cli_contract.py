@@ -22,7 +22,7 @@ import pytest
 from typer.testing import CliRunner
 
 from flightlab.analysis.compare import TABLE2_METRICS, read_manifest, table2
-from flightlab.analysis.metrics import Window
+from flightlab.analysis.window import Window
 from flightlab.analysis.thresholds import Threshold, check_thresholds, parse_rule
 from flightlab.cli import app
 from flightlab.cli.app import check_output, strict_json
@@ -204,10 +204,11 @@ def test_analyse_json_is_strict(real_logs, tmp_path):
     result = run("analyse", str(tmp_path), "--format", "json")
     assert result.returncode == 0, result.stderr
     doc = strict_loads(result.stdout)
-    assert set(doc) == {"window", "runs", "table2", "tests", "skipped"}
+    assert set(doc) == {"window", "runs", "table2", "tests", "repeatability", "findings", "skipped"}
     [row] = doc["table2"]
-    assert row["runs"] == 1 and row["iae_x"] > 0
-    assert [k for k, v in row.items() if v is None] == [f"{k}_{a}" for a in "xyz" for k in ("iae_sd", "ci95", "sigma")]
+    assert row["runs"] == 1 and row["iae_x"] > 0 and row["true_iae_x"] > 0   # a simulated log: both states
+    assert [k for k, v in row.items() if v is None] == [f"{state}{k}_{a}" for state in ("", "true_") for a in "xyz"
+                                                        for k in ("iae_sd", "ci95", "sigma")]
     assert [s["file"] for s in doc["skipped"]] == ["junk.mcap"]
     real = run("analyse", str(real_logs / "ulog"), "--format", "json", "--jobs", "1")
     assert real.returncode == 0, real.stderr

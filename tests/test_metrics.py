@@ -5,7 +5,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from flightlab.analysis.metrics import Window, error_metrics
+from flightlab.analysis.metrics import error_metrics
+from flightlab.analysis.window import Window
 from flightlab.analysis.thresholds import check_thresholds
 from flightlab.errors import ConfigError
 

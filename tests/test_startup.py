@@ -19,8 +19,11 @@ except SystemExit as exc:
 print(json.dumps(sorted(sys.modules)), file=sys.stderr)
 """
 
-HEAVY = ("pandas", "matplotlib", "pyarrow", "pyulog", "flightlab.sim", "flightlab.analysis",
-         "flightlab.report", "flightlab.control")
+HEAVY = ("pandas", "matplotlib", "pyarrow", "pyulog", "flightlab.sim", "flightlab.analysis.compare",
+         "flightlab.analysis.metrics", "flightlab.analysis.replay", "flightlab.analysis.stats",
+         "flightlab.report", "flightlab.control", "flightlab.estimator", "flightlab.campaign")
+"""What a reading command must not load. The option parsers' own modules (``analysis.window``,
+``analysis.thresholds``) are light and allowed."""
 
 
 def _modules(*args: str) -> set[str]:

@@ -1,61 +1,15 @@
 """Tracking metrics per run and axis, over an explicit evaluation window."""
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import pandas as pd
 
-from flightlab.errors import ConfigError
+from flightlab.analysis.window import Window
 from flightlab.flight import Flight
 
 AXES = ("x", "y", "z", "yaw")
 CHANNELS = {"altitude": "thrust_sp", "pitch": "torque_sp_y", "yaw": "torque_sp_z", "roll": "torque_sp_x"}
 """The paper's Fig. 7 control channels and the normalised setpoint columns behind them."""
-
-
-@dataclass(frozen=True)
-class Window:
-    """Evaluation window: ``whole`` flight, the span with a position ``reference``, or [start, end] [s]."""
-
-    kind: str = "reference"
-    start: float | None = None
-    end: float | None = None
-
-    @classmethod
-    def parse(cls, text: str) -> Window:
-        """``whole``, ``reference`` or ``START:END`` (seconds; either side may be empty)."""
-        if text in ("whole", "reference"):
-            return cls(text)
-        try:
-            a, b = text.split(":")
-            start, end = (float(a) if a else None), (float(b) if b else None)
-        except ValueError:
-            raise ConfigError(None, f"window {text!r}: use whole, reference or START:END in seconds") from None
-        if any(v is not None and not np.isfinite(v) for v in (start, end)):
-            raise ConfigError(None, f"window {text!r}: START and END must be finite")
-        if start is not None and end is not None and end <= start:
-            raise ConfigError(None, f"window {text!r}: END must be after START")
-        return cls("span", start, end)
-
-    def describe(self) -> str:
-        """One-line statement of the window, for reports."""
-        if self.kind == "whole":
-            return "the whole flight"
-        if self.kind == "reference":
-            return "the span where a full position reference exists"
-        return f"t = {self.start if self.start is not None else 'start'} to {self.end if self.end is not None else 'end'} s"
-
-    def mask(self, table: pd.DataFrame) -> np.ndarray:
-        """Boolean mask of the table rows inside the window."""
-        t = table["t"].to_numpy()
-        if self.kind == "whole":
-            return np.ones(len(t), dtype=bool)
-        if self.kind == "reference":
-            return np.isfinite(table[["x_ref", "y_ref", "z_ref"]].to_numpy()).all(axis=1)
-        lo = -np.inf if self.start is None else self.start
-        hi = np.inf if self.end is None else self.end
-        return (t >= lo) & (t <= hi)
 
 
 def error_metrics(t: np.ndarray, e: np.ndarray, rate_hz: float = 100.0) -> dict[str, float]:
@@ -92,6 +46,11 @@ def error_metrics(t: np.ndarray, e: np.ndarray, rate_hz: float = 100.0) -> dict[
         "mean_abs": float(ae.mean()),
         "samples": int(ok.sum()),
     }
+
+
+def chattering_index(u_pct: np.ndarray, duration_s: float) -> float:
+    """Chattering of a control channel: total variation per second [%/s] of its percent signal."""
+    return float(np.abs(np.diff(u_pct)).sum() / duration_s)
 
 
 def tracking_errors(table: pd.DataFrame, truth: bool = False) -> dict[str, np.ndarray]:
@@ -139,7 +98,7 @@ def flight_metrics(flight: Flight, window: Window = Window(), rate_hz: float = 1
             continue
         out[f"effort_{channel}"] = float((u**2).sum() / rate_hz)
         out[f"mean_pct_{channel}"] = float(np.mean(np.abs(u)))
-        out[f"chattering_{channel}"] = float(np.abs(np.diff(u)).sum() / duration)
+        out[f"chattering_{channel}"] = chattering_index(u, duration)
     pwm = [c for c in ("pwm_1", "pwm_2", "pwm_3", "pwm_4") if c in table]
     if pwm:
         values = table[pwm].to_numpy()[mask]

@@ -9,11 +9,12 @@ import math
 import operator
 import re
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import pandas as pd
-
-from flightlab.analysis.compare import TABLE2_METRICS
 from flightlab.errors import ConfigError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 _OPS = {">": operator.gt, ">=": operator.ge, "<": operator.lt, "<=": operator.le}
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
@@ -51,6 +52,8 @@ def parse_rule(rule: str) -> Threshold:
     value = float(text)
     if not math.isfinite(value):
         raise ConfigError(None, f"rule {rule!r}: {text} is not a finite number")
+    from flightlab.analysis.compare import TABLE2_METRICS
+
     if metric not in TABLE2_METRICS:
         raise ConfigError(None, f"rule {rule!r}: unknown metric (one of {', '.join(TABLE2_METRICS)})")
     return Threshold(metric, op, value)

@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from flightlab.analysis.metrics import Window
+from flightlab.analysis.window import Window
 from flightlab.analysis.thresholds import Threshold, parse_rule
 from flightlab.cli.app import (EXIT_THRESHOLD, JsonAlias, MappingOption, ReaderOption, UlogReader, app, chosen_format, echo_json, parsed_by,
                                progress_bar, use_reader, user_errors)
@@ -56,6 +56,8 @@ def analyse(
         echo_json({"window": result.window.describe(), "runs": runs.to_dict(orient="records"),
                    "table2": result.table2.reset_index().to_dict(orient="records"),
                    "tests": result.tests.reset_index().to_dict(orient="records"),
+                   "repeatability": result.repeatability.reset_index().to_dict(orient="records"),
+                   "findings": result.findings,
                    "skipped": [{"file": f, "reason": r} for f, r in result.skipped]})
     elif output == "csv":
         if not runs.empty:

@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from flightlab.analysis.metrics import Window
+from flightlab.analysis.window import Window
 from flightlab.cli.app import MappingOption, ReaderOption, UlogReader, app, check_output, parsed_by, progress_bar, use_reader, user_errors
 
 REPORT_SUFFIXES = (".html", ".htm")

@@ -62,7 +62,7 @@ class BacksteppingGains:
 
 @dataclass(frozen=True)
 class SlidingModeGains:
-    """Terminal SMC gains (see :mod:`flightlab.control.sliding_mode`).
+    """Sliding-mode altitude gains (see :mod:`flightlab.control.sliding_mode`).
 
     Attributes
     ----------
@@ -75,11 +75,15 @@ class SlidingModeGains:
     p, q : int
         Exponent p/q of the surface (paper: 1/3).
     eps : float
-        Regularisation of |xi1| [m].
+        Regularisation of |xi1| [m] (terminal surface only).
     boundary_layer : float
-        Phi [m/s]; 0 for sign(S).
+        Phi in the units of S ([m/s] terminal, [m] nonsingular); 0 for sign(S). Phi > 0 is
+        practical sliding mode (bounded error, not finite-time).
     cos_floor : float
         Floor of cos(theta) cos(phi).
+    surface : str
+        ``terminal`` (the paper's eq. 9) or ``nonsingular`` (Feng, Yu and Man 2002; needs
+        p/q < 1/2).
     """
 
     form: str
@@ -90,6 +94,7 @@ class SlidingModeGains:
     eps: float
     boundary_layer: float
     cos_floor: float
+    surface: str = "terminal"
 
 
 @dataclass(frozen=True)
@@ -128,7 +133,8 @@ GAIN_SCHEMAS: dict[str, Schema] = {
                "backstepping": schema_of(BacksteppingGains, x=_CHAIN, y=_CHAIN, yaw_alpha=None, yaw_k=None,
                                          yaw={"alpha": Field(float), "k": Field(float)},
                                          lyapunov_weights=Field(str, choices=("consistent", "paper"))),
-               "sliding_mode": schema_of(SlidingModeGains, form=Field(str, choices=("paper", "feedforward")))},
+               "sliding_mode": schema_of(SlidingModeGains, form=Field(str, choices=("paper", "feedforward")),
+                                         surface=Field(str, required=False, choices=("terminal", "nonsingular")))},
     "pd": {**_COMMON, "pd": schema_of(PDGains)},
 }
 """The layout of a gain-set TOML file, per controller (see control/presets/*.toml)."""
@@ -152,6 +158,9 @@ def parse_gains(text: str, source: str) -> GainSet:
     sliding_mode = build(SlidingModeGains, doc["sliding_mode"])
     if not 0 < sliding_mode.p < sliding_mode.q:
         raise ConfigError(source, "sliding_mode: needs 0 < p < q")
+    if sliding_mode.surface == "nonsingular" and not 2 * sliding_mode.p < sliding_mode.q:
+        raise ConfigError(source, "sliding_mode.surface = 'nonsingular' needs p/q < 1/2 "
+                                  "(surface exponent q/(q-p) between 1 and 2)")
     return GainSet(**common, backstepping=backstepping, sliding_mode=sliding_mode)
 
 

@@ -14,7 +14,7 @@ import pandas as pd
 
 import flightlab
 from flightlab.analysis.compare import Analysis, analyse, require_runs
-from flightlab.analysis.metrics import Window
+from flightlab.analysis.window import Window
 from flightlab.atomic import write_atomic
 from flightlab.io.cache import load_cached
 from flightlab.report import figures as F

@@ -1,0 +1,62 @@
+"""The evaluation window of every metric: the whole flight, the span with a reference, or [start, end].
+
+Light on purpose (no numpy or pandas at import): the command line parses ``--window`` with it
+before any heavy module is loaded.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from flightlab.errors import ConfigError
+
+if TYPE_CHECKING:
+    import numpy as np
+    import pandas as pd
+
+
+@dataclass(frozen=True)
+class Window:
+    """Evaluation window: ``whole`` flight, the span with a position ``reference``, or [start, end] [s]."""
+
+    kind: str = "reference"
+    start: float | None = None
+    end: float | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> Window:
+        """``whole``, ``reference`` or ``START:END`` (seconds; either side may be empty)."""
+        if text in ("whole", "reference"):
+            return cls(text)
+        try:
+            a, b = text.split(":")
+            start, end = (float(a) if a else None), (float(b) if b else None)
+        except ValueError:
+            raise ConfigError(None, f"window {text!r}: use whole, reference or START:END in seconds") from None
+        if any(v is not None and not math.isfinite(v) for v in (start, end)):
+            raise ConfigError(None, f"window {text!r}: START and END must be finite")
+        if start is not None and end is not None and end <= start:
+            raise ConfigError(None, f"window {text!r}: END must be after START")
+        return cls("span", start, end)
+
+    def describe(self) -> str:
+        """One-line statement of the window, for reports."""
+        if self.kind == "whole":
+            return "the whole flight"
+        if self.kind == "reference":
+            return "the span where a full position reference exists"
+        return f"t = {self.start if self.start is not None else 'start'} to {self.end if self.end is not None else 'end'} s"
+
+    def mask(self, table: pd.DataFrame) -> np.ndarray:
+        """Boolean mask of the table rows inside the window."""
+        import numpy as np
+
+        t = table["t"].to_numpy()
+        if self.kind == "whole":
+            return np.ones(len(t), dtype=bool)
+        if self.kind == "reference":
+            return np.isfinite(table[["x_ref", "y_ref", "z_ref"]].to_numpy()).all(axis=1)
+        lo = -np.inf if self.start is None else self.start
+        hi = np.inf if self.end is None else self.end
+        return (t >= lo) & (t <= hi)
