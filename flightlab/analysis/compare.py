@@ -67,11 +67,11 @@ def read_manifest(path: str | Path) -> dict[str, str]:
 
 def group_of(path: Path, root: Path, controller: str | None, manifest: dict[str, str]) -> tuple[str, str]:
     """Group label and where it came from: the log's metadata, the manifest, or the sub-folder."""
-    if controller:
-        return controller, "log metadata"
+    if controller is not None and str(controller):
+        return str(controller), "log metadata"
     for key in (path.name, str(path.relative_to(root))):
         if key in manifest:
-            return manifest[key], "manifest"
+            return str(manifest[key]), "manifest"
     parts = path.relative_to(root).parts
     if len(parts) > 1:
         return parts[0], "sub-folder"

@@ -3,14 +3,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from flightlab.errors import LogFormatError
 from flightlab.flight import Flight
+from flightlab.io.source import read_regular_file
 
 LOG_SUFFIXES = (".ulg", ".ulg.gz", ".mcap")
 """File endings that batch commands pick up in a folder."""
 
 
-def load(path: str | Path, mapping: str | Path | None = None) -> Flight:
+def load(path: str | Path, mapping: str | Path | None = None, data: bytes | None = None) -> Flight:
     """Read a ULog or MCAP file into a Flight.
 
     Parameters
@@ -20,27 +20,34 @@ def load(path: str | Path, mapping: str | Path | None = None) -> Flight:
         ULog reader (which rejects non-ULog content with a clear error).
     mapping : str or Path, optional
         For MCAP: a TOML file saying which channels hold the flight (docs/mcap-mapping.md).
+    data : bytes, optional
+        The file's bytes if the caller has read them already (the parse cache hashes and
+        parses the same bytes); by default the file is read once here.
 
     Raises
     ------
     FlightlabError
-        A subclass naming the file and the problem.
+        A subclass naming the file and the problem; ``not a regular file`` for FIFOs,
+        devices and sockets, which are never opened for a blocking read.
     """
     path = Path(path)
-    if not path.exists():
-        raise LogFormatError(path, "no such file")
-    if path.is_dir():
-        raise LogFormatError(path, "is a folder, not a log file")
+    if data is None:
+        data = read_regular_file(path)
     if path.suffix == ".mcap":
         from flightlab.io.mcap.reader import read_mcap
 
-        return read_mcap(path, mapping)
+        return read_mcap(path, mapping, data=data)
     from flightlab.io.ulog.reader import read_ulog
 
-    return read_ulog(path)
+    return read_ulog(path, data=data)
 
 
 def find_logs(folder: str | Path) -> list[Path]:
-    """Log files below a folder (recursively), sorted by path."""
+    """Entries below a folder (recursively) named like logs, sorted by path.
+
+    Folders are left out; FIFOs, devices and sockets with a log name are kept so that a
+    batch reports them as ``not a regular file`` instead of hiding them. Only ``stat``
+    is used, so a scan never blocks.
+    """
     folder = Path(folder)
-    return sorted(p for p in folder.rglob("*") if p.is_file() and p.name.endswith(LOG_SUFFIXES))
+    return sorted(p for p in folder.rglob("*") if p.name.endswith(LOG_SUFFIXES) and not p.is_dir())

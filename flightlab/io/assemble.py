@@ -7,7 +7,7 @@ the choice of the PWM outputs, modes, reference segments and warnings.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from datetime import datetime, timezone
 from typing import Any
 
@@ -16,14 +16,19 @@ import pandas as pd
 
 from flightlab.errors import MissingDataError
 from flightlab.flight import HOLD_LIMIT_S, Flight, FlightMeta, ModeSegment
+from flightlab.io.metadata import clean_metadata
 from flightlab.io.px4 import (MAV_TYPES, MULTICOPTER_TYPES, NAV_STATES, OUTPUTS_TOPIC,
                               STREAM_MAPS, to_paper_frame)
+from flightlab.io.timestamps import as_microseconds, clean_timestamps
 
 TopicTable = Mapping[str, np.ndarray]
 """One topic instance: field name -> samples, including ``timestamp`` [us]."""
 
 PWM_RANGE_US = (800.0, 2200.0)
 """Values outside this range [us] mean an output instance is not PWM."""
+
+UTC_PLAUSIBLE_US = (1_000_000_000_000_000, 4_102_444_800_000_000)
+"""GPS UTC times [us] taken as real: 2001-09-09 to 2100-01-01."""
 
 MOTOR_FUNCTION_FIRST = 101
 """PX4 output function number of motor 1 (``PWM_MAIN_FUNCn`` = 101 ... 112)."""
@@ -39,6 +44,7 @@ def assemble(
     parameters: dict[str, Any],
     warnings: list[str],
     dropouts: list[tuple[int, float]] = (),
+    file_topics: Sequence[str] = (),
 ) -> Flight:
     """Build a Flight from raw topic tables.
 
@@ -54,15 +60,22 @@ def assemble(
         Warnings the reader already has (for example truncation).
     dropouts : list of (int, float)
         Logging dropouts as (timestamp [us], duration [ms]).
+    file_topics : sequence of str
+        Every topic the file holds, PX4 or not, for the error message when nothing is usable
+        (default: the keys of ``topics``).
 
     Raises
     ------
     MissingDataError
         If the log has no position data.
     """
+    warnings = list(warnings)
+    topics, time_warnings = clean_timestamps(topics)
+    info, parameters, meta_warnings = clean_metadata(info, parameters)
+    warnings += time_warnings + meta_warnings
     raw = {name: _pick_stream(topics, maps) for name, maps in STREAM_MAPS.items()}
     if raw["position"] is None:
-        found = ", ".join(sorted(topics)) or "none"
+        found = ", ".join(sorted(set(file_topics) | set(topics))) or "none"
         raise MissingDataError(source, f"no position data (vehicle_local_position); topics found: {found}")
     states = [raw[name]["timestamp"] for name in ("position", "attitude") if raw[name] is not None]
     t0_us = int(min(s[0] for s in states))
@@ -73,18 +86,20 @@ def assemble(
         if table is None:
             continue
         frame = pd.DataFrame({k: v for k, v in table.items() if k != "timestamp"})
-        frame.insert(0, "t", (table["timestamp"].astype(np.int64) - t0_us) / 1e6)
+        frame.insert(0, "t", (table["timestamp"] - t0_us) / 1e6)
         streams[name] = to_paper_frame(name, frame)
+    warnings += _flag_infinite(streams)
     if "controls" in streams and "thrust_setpoint" in streams:
         del streams["controls"]
 
     instance, choice, channels = choose_pwm_instance(topics.get(OUTPUTS_TOPIC, []), parameters)
     if instance is not None:
         table = topics[OUTPUTS_TOPIC][instance]
-        pwm = {"t": (table["timestamp"].astype(np.int64) - t0_us) / 1e6}
+        pwm = {"t": (table["timestamp"] - t0_us) / 1e6}
         for motor, channel in enumerate(channels, start=1):
             pwm[f"pwm_{motor}"] = table[f"output[{channel}]"].astype(np.float64)
         streams["pwm"] = pd.DataFrame(pwm)
+        warnings += _flag_infinite({"pwm": streams["pwm"]})
 
     vehicle_type, is_quadrotor, type_warning = _vehicle_type(parameters, topics)
     meta = FlightMeta(
@@ -96,7 +111,7 @@ def assemble(
         controller=info.get("flightlab_controller"),
         output_instance=instance, output_choice=choice,
         dropouts=len(dropouts), dropout_ms=float(sum(d for _, d in dropouts)),
-        info=info, parameters=parameters, warnings=list(warnings),
+        info=info, parameters=parameters, warnings=warnings,
     )
     if "status" in streams:
         meta.modes = _mode_segments(streams["status"], meta.duration_s)
@@ -215,8 +230,8 @@ def _start_time(topics, t0_us: int) -> str | None:
         for table in topics.get(topic, []):
             if "time_utc_usec" not in table:
                 continue
-            utc = np.asarray(table["time_utc_usec"], dtype=np.int64)
-            ok = np.nonzero(utc > 1_000_000_000_000_000)[0]
+            utc = as_microseconds(table["time_utc_usec"])
+            ok = np.nonzero((utc > UTC_PLAUSIBLE_US[0]) & (utc < UTC_PLAUSIBLE_US[1]))[0]
             if len(ok):
                 k = ok[0]
                 start = utc[k] - (int(table["timestamp"][k]) - t0_us)
@@ -254,6 +269,23 @@ def _reference_segments(reference: pd.DataFrame) -> list[tuple[float, float]]:
     if start is not None:
         segments.append((start, float(t[-1])))
     return [(max(a, 0.0), b) for a, b in segments if b - a >= 1.0 and b > 0]
+
+
+def _flag_infinite(streams: Mapping[str, pd.DataFrame]) -> list[str]:
+    """Set infinite values to NaN (the missing-value flag) and say how many, per stream."""
+    out = []
+    for name, frame in streams.items():
+        count = 0
+        for col in frame.columns:
+            values = frame[col].to_numpy()
+            if values.dtype.kind == "f":
+                bad = np.isinf(values)
+                if bad.any():
+                    count += int(bad.sum())
+                    frame[col] = np.where(bad, np.nan, values)
+        if count:
+            out.append(f"{name}: {count} infinite values set to NaN (damaged data)")
+    return out
 
 
 def _validity_warnings(position: pd.DataFrame) -> list[str]:

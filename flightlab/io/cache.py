@@ -3,6 +3,12 @@
 All streams go into one table: column ``stream/column``, each stream padded to the longest
 and its true length kept in the file's key-value metadata with the FlightMeta (JSON). A
 second analysis of a folder reads one small file per log instead of parsing it.
+
+Every entry carries a SHA-256 checksum of each column's bytes and one over the metadata;
+both are verified on read, and an entry that fails any check is a miss: it is removed and
+replaced by a fresh parse. The key and the parse come from the same bytes (the log is read
+once), so a log replaced while it is being read cannot store one file's data under the
+other's key.
 """
 from __future__ import annotations
 
@@ -20,8 +26,9 @@ import pyarrow.parquet as pq
 import flightlab
 from flightlab.atomic import write_atomic
 from flightlab.flight import Flight, FlightMeta, ModeSegment
+from flightlab.io.source import read_regular_file
 
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2
 """Bumped whenever the stored layout or the readers' output changes."""
 
 
@@ -33,11 +40,31 @@ def default_cache_dir() -> Path:
     return Path(base) / "flightlab"
 
 
-def cache_key(path: Path) -> str:
-    """Hash of the file's bytes, the flightlab version and the cache format."""
-    digest = hashlib.sha256(path.read_bytes())
+def content_key(data: bytes) -> str:
+    """Hash of a log's bytes, the flightlab version and the cache format."""
+    digest = hashlib.sha256(data)
     digest.update(f"{flightlab.__version__}/{CACHE_FORMAT}".encode())
     return digest.hexdigest()
+
+
+def cache_key(path: Path) -> str:
+    """:func:`content_key` of a log file."""
+    return content_key(read_regular_file(Path(path)))
+
+
+class DamagedEntry(Exception):
+    """A cache entry whose content does not match its checksums."""
+
+
+def _column_digest(values: np.ndarray) -> str:
+    values = np.ascontiguousarray(values)
+    digest = hashlib.sha256(values.dtype.str.encode())
+    digest.update(values.tobytes())
+    return digest.hexdigest()
+
+
+def _metadata_digest(meta_json: bytes, lengths_json: bytes, columns_json: bytes) -> str:
+    return hashlib.sha256(b"\0".join((meta_json, lengths_json, columns_json))).hexdigest()
 
 
 def _json_default(value):
@@ -59,30 +86,54 @@ def save_flight(flight: Flight, target: Path) -> None:
             padded = np.zeros(longest, dtype=values.dtype) if values.dtype.kind != "f" else np.full(longest, np.nan)
             padded[: len(values)] = values
             columns[f"{name}/{col}"] = padded
-    meta = asdict(flight.meta)
+    meta_json = json.dumps(asdict(flight.meta), default=_json_default).encode()
+    lengths_json = json.dumps(lengths).encode()
+    columns_json = json.dumps({k: _column_digest(v) for k, v in columns.items()}).encode()
     table = pa.table(columns)
     table = table.replace_schema_metadata({
-        "flightlab_meta": json.dumps(meta, default=_json_default),
-        "flightlab_lengths": json.dumps(lengths),
+        "flightlab_meta": meta_json,
+        "flightlab_lengths": lengths_json,
+        "flightlab_columns": columns_json,
+        "flightlab_digest": _metadata_digest(meta_json, lengths_json, columns_json),
     })
     write_atomic(target, lambda p: pq.write_table(table, p, compression="zstd"))
 
 
 def read_flight(source: Path) -> Flight:
-    """Read a Flight written by :func:`save_flight`."""
+    """Read a Flight written by :func:`save_flight`, verifying every checksum.
+
+    Raises
+    ------
+    DamagedEntry
+        The metadata or a column does not match its checksum.
+    """
     table = pq.read_table(source)
-    metadata = table.schema.metadata
-    meta = json.loads(metadata[b"flightlab_meta"])
-    lengths = json.loads(metadata[b"flightlab_lengths"])
+    metadata = table.schema.metadata or {}
+    try:
+        meta_json, lengths_json, columns_json = (metadata[k] for k in (
+            b"flightlab_meta", b"flightlab_lengths", b"flightlab_columns"))
+        stored_digest = metadata[b"flightlab_digest"].decode()
+    except (KeyError, UnicodeDecodeError):
+        raise DamagedEntry(f"{source}: cache metadata missing") from None
+    if _metadata_digest(meta_json, lengths_json, columns_json) != stored_digest:
+        raise DamagedEntry(f"{source}: cache metadata checksum mismatch")
+    digests = json.loads(columns_json)
+    arrays = {}
+    for name in table.column_names:
+        values = table.column(name).to_numpy()
+        if digests.get(name) != _column_digest(values):
+            raise DamagedEntry(f"{source}: column {name} checksum mismatch")
+        arrays[name] = values
+    if set(digests) != set(arrays):
+        raise DamagedEntry(f"{source}: columns missing")
+    meta = json.loads(meta_json)
+    lengths = json.loads(lengths_json)
     meta["modes"] = [ModeSegment(**m) for m in meta["modes"]]
     meta["reference_segments"] = [tuple(s) for s in meta["reference_segments"]]
-    frame = table.to_pandas()
     streams = {}
     for name, n in lengths.items():
-        cols = [c for c in frame.columns if c.split("/", 1)[0] == name]
-        part = frame[cols].iloc[:n].reset_index(drop=True)
-        part.columns = [c.split("/", 1)[1] for c in cols]
-        streams[name] = part
+        cols = [c for c in table.column_names if c.split("/", 1)[0] == name]
+        streams[name] = pd.DataFrame({c.split("/", 1)[1]: arrays[c][:n] for c in cols})
     return Flight(FlightMeta(**meta), streams)
 
 
@@ -93,14 +144,13 @@ def load_cached(path: str | Path, cache_dir: Path | None) -> Flight:
     path = Path(path)
     if cache_dir is None:
         return load(path)
-    if not path.is_file():
-        return load(path)  # raises the reader's clear error
-    entry = Path(cache_dir) / f"{cache_key(path)}.parquet"
+    data = read_regular_file(path)
+    entry = Path(cache_dir) / f"{content_key(data)}.parquet"
     if entry.is_file():
         try:
             return read_flight(entry)
-        except (OSError, KeyError, ValueError, pa.ArrowException):
-            entry.unlink(missing_ok=True)  # a damaged entry is re-parsed, never trusted
-    flight = load(path)
+        except Exception:  # noqa: BLE001 - any damage to an entry (even a TypeError from edited JSON) is a miss
+            entry.unlink(missing_ok=True)  # never trusted: parsed again and replaced
+    flight = load(path, data=data)
     save_flight(flight, entry)
     return flight

@@ -24,6 +24,7 @@ from flightlab.flight import Flight
 from flightlab.io.assemble import assemble
 from flightlab.io.mcap.cdr import decode_fixed, flatten_message, layout, parse_msgdef
 from flightlab.io.px4 import all_topics, canonical_topic
+from flightlab.io.source import read_regular_file
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
@@ -52,12 +53,11 @@ class McapContent:
     sha256: str
 
 
-def scan_mcap(path: Path) -> McapContent:
-    """Read all records of an MCAP file; a cut file keeps the complete records before the cut."""
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise LogFormatError(path, f"cannot read file ({exc.strerror})") from None
+def scan_mcap(path: Path, data: bytes | None = None) -> McapContent:
+    """Read all records of an MCAP file (``data``: its bytes if already read); a cut file
+    keeps the complete records before the cut."""
+    if data is None:
+        data = read_regular_file(path)
     if not data:
         raise LogFormatError(path, "empty file")
     if not data.startswith(MCAP_MAGIC):
@@ -159,7 +159,7 @@ def px4_topics(content: McapContent, warnings: list[str], fast: bool = True):
     return topics
 
 
-def read_mcap(path: str | Path, mapping: str | Path | None = None) -> Flight:
+def read_mcap(path: str | Path, mapping: str | Path | None = None, data: bytes | None = None) -> Flight:
     """Read an MCAP file into a Flight.
 
     Parameters
@@ -168,6 +168,8 @@ def read_mcap(path: str | Path, mapping: str | Path | None = None) -> Flight:
     mapping : str or Path, optional
         A TOML mapping that says which channels and fields hold position, attitude and the
         reference (see docs/mcap-mapping.md); it takes precedence over PX4 topics.
+    data : bytes, optional
+        The file's bytes if already read.
 
     Raises
     ------
@@ -177,7 +179,7 @@ def read_mcap(path: str | Path, mapping: str | Path | None = None) -> Flight:
         No flight data flightlab can use; the message lists the channels found.
     """
     path = Path(path)
-    content = scan_mcap(path)
+    content = scan_mcap(path, data)
     warnings = list(content.warnings)
     topics = px4_topics(content, warnings)
     info: dict[str, object] = {f"flightlab_{k}": _number(v) for k, v in content.metadata.get("flightlab", {}).items()}

@@ -1,9 +1,11 @@
 """Read PX4 ULog files (``.ulg``, ``.ulg.gz``) with pyulog into a Flight."""
 from __future__ import annotations
 
+import contextlib
 import gzip
 import hashlib
 import io
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -14,17 +16,16 @@ from flightlab.errors import LogFormatError
 from flightlab.flight import Flight
 from flightlab.io.assemble import assemble
 from flightlab.io.px4 import all_topics
+from flightlab.io.source import read_regular_file
 
 ULOG_MAGIC = b"ULog\x01\x12\x35"
 HEADER_SIZE = 16
 
 
-def read_bytes(path: Path) -> bytes:
-    """The file's bytes, gunzipped for ``.gz``; clear errors for unreadable files."""
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise LogFormatError(path, f"cannot read file ({exc.strerror})") from None
+def read_bytes(path: Path, data: bytes | None = None) -> bytes:
+    """The file's bytes (``data`` if given), gunzipped for ``.gz``; clear errors for unreadable files."""
+    if data is None:
+        data = read_regular_file(path)
     if path.suffix == ".gz":
         try:
             data = gzip.decompress(data)
@@ -33,13 +34,15 @@ def read_bytes(path: Path) -> bytes:
     return data
 
 
-def read_ulog(path: str | Path) -> Flight:
+def read_ulog(path: str | Path, data: bytes | None = None) -> Flight:
     """Read a PX4 ULog file.
 
     Parameters
     ----------
     path : str or Path
         ``.ulg`` or ``.ulg.gz`` file.
+    data : bytes, optional
+        The file's bytes if already read (compressed for ``.gz``).
 
     Returns
     -------
@@ -54,20 +57,22 @@ def read_ulog(path: str | Path) -> Flight:
         No position or attitude data.
     """
     path = Path(path)
-    data = read_bytes(path)
+    data = read_bytes(path, data)
     if len(data) == 0:
         raise LogFormatError(path, "empty file")
     if not data.startswith(ULOG_MAGIC):
         raise LogFormatError(path, "not a ULog file (the header does not start with the ULog magic bytes)")
     if len(data) < HEADER_SIZE:
         raise LogFormatError(path, f"truncated inside the ULog header ({len(data)} bytes)")
+    printed = io.StringIO()
     try:
-        ulog = ULog(io.BytesIO(data), all_topics(), disable_str_exceptions=True)
+        with contextlib.redirect_stdout(printed):  # pyulog reports damage with print()
+            ulog = ULog(io.BytesIO(data), all_topics(), disable_str_exceptions=True)
     except Exception as exc:  # pyulog raises assorted types on corrupt definitions
         raise LogFormatError(path, f"corrupt ULog definitions section ({type(exc).__name__}: {exc})") from None
 
-    warnings = []
-    cut = incomplete_tail(data)
+    warnings = parser_messages(printed.getvalue())
+    cut, logged = scan_messages(data)
     if cut:
         warnings.append(f"file is truncated: the last message is cut off ({cut} bytes incomplete); "
                         "everything recorded after that point is lost")
@@ -81,23 +86,44 @@ def read_ulog(path: str | Path) -> Flight:
         topics, source=str(path), fmt="ulog", sha256=hashlib.sha256(data).hexdigest(),
         info=_info(ulog), parameters=dict(ulog.initial_parameters), warnings=warnings,
         dropouts=[(int(d.timestamp), float(d.duration)) for d in ulog.dropouts],
+        file_topics=logged,
     )
 
 
-def incomplete_tail(data: bytes) -> int:
-    """Bytes missing from the last message (0 for a file that ends on a message boundary).
+def parser_messages(printed: str) -> list[str]:
+    """pyulog's printed diagnostics as flight warnings, repeated lines counted once."""
+    counts = Counter(line.strip() for line in printed.splitlines() if line.strip())
+    return [f"ULog parser: {line}" + (f" ({n} times)" if n > 1 else "") for line, n in counts.items()]
 
-    Walks the message headers (uint16 size, uint8 type) from the end of the
-    file header; cheap compared with parsing.
+
+ADD_LOGGED_TYPE = ord("A")
+"""ULog message type that subscribes a topic: uint8 multi_id, uint16 msg_id, char[] name."""
+
+
+def scan_messages(data: bytes) -> tuple[int, list[str]]:
+    """Walk the message headers (uint16 size, uint8 type) once after the file header.
+
+    Returns
+    -------
+    incomplete : int
+        Bytes missing from the last message (0 for a file that ends on a message boundary).
+    logged : list of str
+        Names of every topic the file subscribes (sorted, unique), PX4 or not.
     """
     pos, n = HEADER_SIZE, len(data)
+    names = set()
     while pos + 3 <= n:
-        pos += 3 + (data[pos] | (data[pos + 1] << 8))
+        size = data[pos] | (data[pos + 1] << 8)
+        if data[pos + 2] == ADD_LOGGED_TYPE and size > 3 and pos + 3 + size <= n:
+            names.add(data[pos + 6:pos + 3 + size].decode("utf-8", errors="replace"))
+        pos += 3 + size
     if pos == n:
-        return 0
-    if pos > n:
-        return pos - n
-    return 3 - (n - pos)
+        incomplete = 0
+    elif pos > n:
+        incomplete = pos - n
+    else:
+        incomplete = 3 - (n - pos)
+    return incomplete, sorted(names)
 
 
 def _info(ulog: ULog) -> dict[str, Any]:

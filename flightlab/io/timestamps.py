@@ -1,0 +1,132 @@
+"""Drop samples whose timestamps cannot be true, by one stated rule (docs/flight-format.md).
+
+A damaged timestamp (one flipped bit, a stray write) shows up as a sample out of time
+order, or as a sample far away in time from every other sample of the file. Real data
+looks different: a logging gap is followed by more samples, and an appended data section
+carries many samples of its own, so both are kept.
+
+The rule, per topic instance:
+
+1. **Time order.** If the timestamps are not non-decreasing, keep the longest
+   non-decreasing subsequence: the fewest samples are dropped that leave the rest in
+   time order.
+2. **Isolation**, for the topics that define the flight's time span (position and
+   attitude, :data:`SPAN_TOPICS`): a sample with no other sample of the file (of any
+   topic) within :data:`ISOLATION_S` of it is dropped. Other topics keep such samples:
+   sparse topics (a status published on change, an output instance logged once at boot)
+   are real, and outside the flight's span they change nothing.
+"""
+from __future__ import annotations
+
+from bisect import bisect_right
+from collections.abc import Mapping
+
+import numpy as np
+
+ISOLATION_S = 2.0
+"""A sample with no other sample of the file within this span [s] is an outlier."""
+
+SPAN_TOPICS = frozenset({"vehicle_local_position", "vehicle_attitude"})
+"""Topics whose first and last samples set t = 0 and the duration."""
+
+_INT64_MAX = np.iinfo(np.int64).max
+
+
+def as_microseconds(timestamps: np.ndarray) -> np.ndarray:
+    """Timestamps as int64 [us]; unsigned values beyond the int64 range saturate."""
+    values = np.asarray(timestamps)
+    if values.dtype.kind == "u":
+        return np.minimum(values, np.uint64(_INT64_MAX)).astype(np.int64)
+    if values.dtype.kind == "f":
+        values = np.nan_to_num(values, nan=float(_INT64_MAX), posinf=float(_INT64_MAX),
+                               neginf=-float(_INT64_MAX))
+        return np.clip(values, -9.2e18, 9.2e18).astype(np.int64)
+    return values.astype(np.int64)
+
+
+def ordered_mask(t: np.ndarray) -> np.ndarray:
+    """Mask of a longest non-decreasing subsequence of ``t`` (all True if already ordered)."""
+    n = len(t)
+    keep = np.ones(n, dtype=bool)
+    if n < 2 or bool(np.all(t[1:] >= t[:-1])):
+        return keep
+    tails: list[int] = []        # smallest tail value of a subsequence of each length
+    tail_index: list[int] = []   # index of that tail
+    parent = np.full(n, -1, dtype=np.int64)
+    for k, value in enumerate(t.tolist()):
+        length = bisect_right(tails, value)
+        if length:
+            parent[k] = tail_index[length - 1]
+        if length == len(tails):
+            tails.append(value)
+            tail_index.append(k)
+        else:
+            tails[length] = value
+            tail_index[length] = k
+    keep[:] = False
+    k = tail_index[-1]
+    while k >= 0:
+        keep[k] = True
+        k = parent[k]
+    return keep
+
+
+def clean_timestamps(topics: Mapping[str, list[Mapping[str, np.ndarray]]]
+                     ) -> tuple[dict[str, list[dict[str, np.ndarray]]], list[str]]:
+    """Apply the rule of this module to every topic instance.
+
+    Parameters
+    ----------
+    topics : mapping
+        Topic name -> instance tables, each with a ``timestamp`` column [us].
+
+    Returns
+    -------
+    topics : dict
+        The same tables, ``timestamp`` as int64 [us], without the dropped samples.
+    warnings : list of str
+        One line per topic instance that lost samples, with the count.
+    """
+    stamped = [(name, i, table) for name, instances in topics.items()
+               for i, table in enumerate(instances) if "timestamp" in table]
+    times, keeps = [], []
+    for _, _, table in stamped:
+        t = as_microseconds(table["timestamp"])
+        keep = ordered_mask(t)
+        times.append(t)
+        keeps.append(keep)
+    ordered = [t[keep] for t, keep in zip(times, keeps)]
+    limit = int(ISOLATION_S * 1e6)
+    for j, t in enumerate(ordered):
+        if len(t) == 0 or stamped[j][0] not in SPAN_TOPICS:
+            continue
+        gaps = np.diff(t)
+        lonely = np.ones(len(t), dtype=bool)
+        lonely[1:] &= gaps > limit
+        lonely[:-1] &= gaps > limit
+        candidates = np.nonzero(lonely)[0]
+        if len(candidates) == 0:
+            continue
+        supported = np.zeros(len(candidates), dtype=bool)
+        for other, u in enumerate(ordered):
+            if other == j or len(u) == 0:
+                continue
+            at = np.searchsorted(u, t[candidates])
+            before = np.abs(t[candidates] - u[np.clip(at - 1, 0, len(u) - 1)])
+            after = np.abs(u[np.clip(at, 0, len(u) - 1)] - t[candidates])
+            supported |= np.minimum(before, after) <= limit
+        kept_index = np.nonzero(keeps[j])[0]
+        keeps[j][kept_index[candidates[~supported]]] = False
+
+    out: dict[str, list[dict[str, np.ndarray]]] = {name: list(instances) for name, instances in topics.items()}
+    warnings = []
+    for (name, i, table), t, keep in zip(stamped, times, keeps):
+        dropped = int(len(keep) - np.count_nonzero(keep))
+        columns = {k: np.asarray(v) for k, v in table.items()}
+        columns["timestamp"] = t
+        if dropped:
+            columns = {k: v[keep] if len(v) == len(keep) else v for k, v in columns.items()}
+            warnings.append(f"{name} (instance {i}): dropped {dropped} of {len(keep)} samples whose "
+                            "timestamp is out of time order or isolated from all other data")
+        out[name][i] = columns
+    return out, warnings
