@@ -85,10 +85,12 @@ def assemble(
     for name, table in raw.items():
         if table is None:
             continue
+        table, infinite = _flag_infinite(table)
+        if infinite:
+            warnings.append(f"{name}: {infinite} infinite values set to NaN (damaged data)")
         frame = pd.DataFrame({k: v for k, v in table.items() if k != "timestamp"})
         frame.insert(0, "t", (table["timestamp"] - t0_us) / 1e6)
         streams[name] = to_paper_frame(name, frame)
-    warnings += _flag_infinite(streams)
     if "controls" in streams and "thrust_setpoint" in streams:
         del streams["controls"]
 
@@ -99,7 +101,6 @@ def assemble(
         for motor, channel in enumerate(channels, start=1):
             pwm[f"pwm_{motor}"] = table[f"output[{channel}]"].astype(np.float64)
         streams["pwm"] = pd.DataFrame(pwm)
-        warnings += _flag_infinite({"pwm": streams["pwm"]})
 
     vehicle_type, is_quadrotor, type_warning = _vehicle_type(parameters, topics)
     meta = FlightMeta(
@@ -271,21 +272,18 @@ def _reference_segments(reference: pd.DataFrame) -> list[tuple[float, float]]:
     return [(max(a, 0.0), b) for a, b in segments if b - a >= 1.0 and b > 0]
 
 
-def _flag_infinite(streams: Mapping[str, pd.DataFrame]) -> list[str]:
-    """Set infinite values to NaN (the missing-value flag) and say how many, per stream."""
-    out = []
-    for name, frame in streams.items():
-        count = 0
-        for col in frame.columns:
-            values = frame[col].to_numpy()
-            if values.dtype.kind == "f":
-                bad = np.isinf(values)
-                if bad.any():
-                    count += int(bad.sum())
-                    frame[col] = np.where(bad, np.nan, values)
-        if count:
-            out.append(f"{name}: {count} infinite values set to NaN (damaged data)")
-    return out
+def _flag_infinite(table: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], int]:
+    """The table with infinite values set to NaN (the missing-value flag), and how many there were."""
+    count = 0
+    out = {}
+    for key, values in table.items():
+        if values.dtype.kind == "f":
+            bad = np.isinf(values)
+            if bad.any():
+                count += int(bad.sum())
+                values = np.where(bad, np.nan, values)
+        out[key] = values
+    return out, count
 
 
 def _validity_warnings(position: pd.DataFrame) -> list[str]:

@@ -5,6 +5,7 @@ import contextlib
 import gzip
 import hashlib
 import io
+import re
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -64,6 +65,9 @@ def read_ulog(path: str | Path, data: bytes | None = None) -> Flight:
         raise LogFormatError(path, "not a ULog file (the header does not start with the ULog magic bytes)")
     if len(data) < HEADER_SIZE:
         raise LogFormatError(path, f"truncated inside the ULog header ({len(data)} bytes)")
+    if not reaches_data_section(data):
+        raise LogFormatError(path, "corrupt ULog: no data section (the definitions section runs to the "
+                                   "end of the file)")
     printed = io.StringIO()
     try:
         with contextlib.redirect_stdout(printed):  # pyulog reports damage with print()
@@ -99,6 +103,37 @@ def parser_messages(printed: str) -> list[str]:
 ADD_LOGGED_TYPE = ord("A")
 """ULog message type that subscribes a topic: uint8 multi_id, uint16 msg_id, char[] name."""
 
+SECTION_END_TYPES = frozenset(b"ALC")
+"""Message types that end the definitions section (subscription, logged string)."""
+
+DEFINITION_TYPES = frozenset(b"BFIMPQ")
+"""Message types of the definitions section."""
+
+RESYNC_SIZE = 10000
+"""pyulog takes a header with a larger size (or size 0, or type 0) as corrupt and moves one byte on."""
+
+TOPIC_NAME = re.compile(r"[A-Za-z0-9_]{1,64}")
+
+
+def reaches_data_section(data: bytes) -> bool:
+    """Whether pyulog's definitions pass over ``data`` ends at a data-section message.
+
+    Follows the pass as pyulog makes it (known types are skipped by their size, a corrupt
+    header moves one byte on). A pass that reaches the end of the file has no data to
+    read, and pyulog can loop forever there: a corrupt header whose size runs past the
+    end sends it backwards.
+    """
+    pos, n = HEADER_SIZE, len(data)
+    while pos + 3 <= n:
+        size, kind = data[pos] | (data[pos + 1] << 8), data[pos + 2]
+        if kind in SECTION_END_TYPES:
+            return True
+        corrupt = kind not in DEFINITION_TYPES and (kind == 0 or size == 0 or size > RESYNC_SIZE)
+        if corrupt and pos + 3 + size > n:
+            return False
+        pos = pos + 1 if corrupt else pos + 3 + size
+    return False
+
 
 def scan_messages(data: bytes) -> tuple[int, list[str]]:
     """Walk the message headers (uint16 size, uint8 type) once after the file header.
@@ -115,7 +150,9 @@ def scan_messages(data: bytes) -> tuple[int, list[str]]:
     while pos + 3 <= n:
         size = data[pos] | (data[pos + 1] << 8)
         if data[pos + 2] == ADD_LOGGED_TYPE and size > 3 and pos + 3 + size <= n:
-            names.add(data[pos + 6:pos + 3 + size].decode("utf-8", errors="replace"))
+            name = data[pos + 6:pos + 3 + size].decode("ascii", errors="replace")
+            if TOPIC_NAME.fullmatch(name):  # a damaged file must not put garbage into messages
+                names.add(name)
         pos += 3 + size
     if pos == n:
         incomplete = 0
@@ -134,7 +171,7 @@ def _info(ulog: ULog) -> dict[str, Any]:
         if key.startswith("perf_") or key.startswith("boot_console"):
             continue
         info[key] = value.item() if hasattr(value, "item") else value
-    release = ulog.get_version_info_str()
+    release = ulog.get_version_info_str() if isinstance(ulog.msg_info_dict.get("ver_sw_release"), (int, np.integer)) else None
     if release:
         info["firmware"] = release
     elif "ver_sw" in info:

@@ -1,0 +1,55 @@
+"""A bounded mutation campaign over ULog and MCAP seeds (bench/fuzz.py runs the long one).
+
+Every case is a forked process with a 10 s timeout and a 1 GiB memory limit; it must end in
+a clean load, a load with warnings or a one-line FlightlabError, with no silent wrong data.
+The campaign always runs (about 30 s on an idle two-core machine).
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
+import fuzz  # noqa: E402
+
+CASES_PER_READER = 250
+REAL_SEEDS = {"ulog": ("sample_appended_multiple.ulg",),
+              "mcap": ("talker.mcap", "foxglove_log.mcap", "wbag_0.mcap")}
+
+
+@pytest.fixture(scope="module")
+def seeds(tmp_path_factory) -> dict[str, list[fuzz.Seed]]:
+    folder = tmp_path_factory.mktemp("seeds")
+    out = {"ulog": [], "mcap": []}
+    for seed in fuzz.simulated_seeds(folder):
+        out[seed.reader].append(seed)
+    real = fuzz.real_logs_dir()
+    for reader, names in REAL_SEEDS.items():
+        for name in names:
+            path = real / reader / name
+            if path.is_file():
+                out[reader].append(fuzz.make_seed(name, reader, path.read_bytes(), folder))
+    return out
+
+
+def test_seeds_load_and_mutations_are_deterministic(seeds):
+    for reader in ("ulog", "mcap"):
+        sim = seeds[reader][0]
+        assert sim.span_us is not None and sim.warnings == []
+        assert (sim.span_us[1] - sim.span_us[0]) / 1e6 == pytest.approx(fuzz.SIM_SECONDS, abs=0.02)
+        assert 0 < sim.data_start < len(sim.data) // 4
+        for case in range(20):
+            assert fuzz.mutate(sim, case) == fuzz.mutate(sim, case)
+            assert fuzz.mutate(sim, case)[0] != sim.data
+
+
+@pytest.mark.parametrize("reader", ["ulog", "mcap"])
+def test_mutation_campaign(seeds, reader):
+    campaign = fuzz.run_campaign(seeds[reader], CASES_PER_READER, seconds=40.0, workers=2)
+    assert len(campaign.results) == CASES_PER_READER, fuzz.report(campaign)
+    assert campaign.failures() == [], fuzz.report(campaign)
+    assert campaign.data_share() >= 0.5
+    outcomes = campaign.distribution()[reader]
+    assert outcomes["clean"] + outcomes["warnings"] > 0 and outcomes["error"] > 0
