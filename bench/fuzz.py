@@ -117,7 +117,7 @@ class Chunk:
 
     def plain(self) -> bytes:
         if self.compression == "zstd":
-            return zstandard.ZstdDecompressor().decompress(self.records, max_output_size=self.size)
+            return zstandard.ZstdDecompressor().decompress(self.records, max_output_size=min(self.size, 1 << 26))
         return self.records
 
 
@@ -401,7 +401,7 @@ def mutate(seed: Seed, case: int) -> tuple[bytes, list[str], int]:
         op = rng.choice(MUTATIONS[seed.reader])
         try:
             data, at = op(rng, data, seed)
-        except (ValueError, IndexError, struct.error, zstandard.ZstdError, UnicodeDecodeError):
+        except (ValueError, IndexError, OverflowError, struct.error, zstandard.ZstdError, UnicodeDecodeError):
             op = flip_bit  # the structure an edit needs is already damaged by an earlier one
             data, at = op(rng, data, seed)
         names.append(op.__name__)
@@ -662,7 +662,8 @@ def report(campaign: Campaign) -> str:
     failures = campaign.failures()
     lines.append(f"failures: {len(failures)}")
     for r in failures[:50]:
-        lines.append(f"  {r['outcome']}: seed {r['seed']} case {r['case']} {'+'.join(r['mutations'])}: {r['detail']}")
+        lines.append(f"  {r['outcome']}: seed {r['seed']} case {r['case']} {'+'.join(r['mutations'])}: {r['detail']}"
+                     f"  [reproduce: python bench/fuzz.py --write {r['seed']} {r['case']} OUT]")
     return "\n".join(lines)
 
 

@@ -2,10 +2,12 @@
 
 Every case is a forked process with a 10 s timeout and a 1 GiB memory limit; it must end in
 a clean load, a load with warnings or a one-line FlightlabError, with no silent wrong data.
-The campaign always runs (about 30 s on an idle two-core machine).
+The campaign always runs: 500 cases take about 35 s on an idle two-core machine (longer on a
+busy one: the case count is fixed, the time is not).
 """
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -47,7 +49,8 @@ def test_seeds_load_and_mutations_are_deterministic(seeds):
 
 @pytest.mark.parametrize("reader", ["ulog", "mcap"])
 def test_mutation_campaign(seeds, reader):
-    campaign = fuzz.run_campaign(seeds[reader], CASES_PER_READER, seconds=40.0, workers=2)
+    campaign = fuzz.run_campaign(seeds[reader], CASES_PER_READER, seconds=600.0,
+                                 workers=max(2, os.cpu_count() or 2))
     assert len(campaign.results) == CASES_PER_READER, fuzz.report(campaign)
     assert campaign.failures() == [], fuzz.report(campaign)
     assert campaign.data_share() >= 0.5
