@@ -52,7 +52,8 @@ REPO = Path(__file__).resolve().parent.parent
 TIMEOUT_S = 10.0
 """Wall time a case may take [s]."""
 MEMORY_BYTES = 1 << 30
-"""Address space a case may add to what it inherits, and resident memory it may add [bytes]."""
+"""Address space a case may add to what it inherits, and its largest resident set [bytes]
+(a forked case counts only the pages it touches)."""
 MIN_SAMPLE_BYTES = 13
 """Smallest ULog data message (3-byte header, uint16 msg_id, uint64 timestamp) [bytes]."""
 SIM_SECONDS = 3.0
@@ -131,14 +132,20 @@ def parse_chunk(data: bytes, offset: int, length: int) -> Chunk:
     return Chunk(offset, start, end, size, crc, compression, data[pos + 8:pos + 8 + rlen])
 
 
-def encode_chunk(c: Chunk, plain: bytes, fix_size: bool = True, fix_crc: bool = True) -> bytes:
-    records = zstandard.ZstdCompressor().compress(plain) if c.compression == "zstd" else plain
-    size = len(plain) if fix_size else c.size
-    crc = zlib.crc32(plain) if fix_crc else c.crc
+def pack_chunk(c: Chunk) -> bytes:
+    """The chunk record of ``c`` as its fields stand (size, CRC and records taken as they are)."""
     comp = c.compression.encode()
-    body = (struct.pack("<QQQI", c.start, c.end, size, crc) + struct.pack("<I", len(comp)) + comp
-            + struct.pack("<Q", len(records)) + records)
+    body = (struct.pack("<QQQI", c.start, c.end, c.size, c.crc) + struct.pack("<I", len(comp)) + comp
+            + struct.pack("<Q", len(c.records)) + c.records)
     return bytes([OP_CHUNK]) + struct.pack("<Q", len(body)) + body
+
+
+def encode_chunk(c: Chunk, plain: bytes, fix_size: bool = True, fix_crc: bool = True) -> bytes:
+    """The chunk record holding ``plain``, compressed as ``c`` says; size and CRC fixed up on request."""
+    c.records = zstandard.ZstdCompressor().compress(plain) if c.compression == "zstd" else plain
+    c.size = len(plain) if fix_size else c.size
+    c.crc = zlib.crc32(plain) if fix_crc else c.crc
+    return pack_chunk(c)
 
 
 def data_start_of(reader: str, data: bytes) -> int:
@@ -297,30 +304,17 @@ def mcap_chunk_header_edit(rng, data, seed):
     if c is None:
         return flip_bit(rng, data, seed)
     what = rng.choice(("size", "crc", "compression", "records"))
-    plain = c.plain()
     if what == "size":
         c.size = rng.choice((0, 1, 2**40, 2**63, 2**64 - 1, c.size + 1, max(c.size - 1, 0)))
-        new = encode_chunk(c, plain, fix_size=False)
     elif what == "crc":
         c.crc = rng.randrange(2**32)
-        new = encode_chunk(c, plain, fix_crc=False)
-    elif what == "compression":
-        c.compression = rng.choice(("", "lz4", "bogus", "zstd"))
-        new = encode_chunk(c, plain)
-        if c.compression != "zstd":  # keep the compressed bytes, now mislabelled
-            comp = c.compression.encode()
-            body = (struct.pack("<QQQI", c.start, c.end, c.size, c.crc) + struct.pack("<I", len(comp)) + comp
-                    + struct.pack("<Q", len(c.records)) + c.records)
-            new = bytes([OP_CHUNK]) + struct.pack("<Q", len(body)) + body
-    else:
+    elif what == "compression":  # the compressed bytes stay, now mislabelled
+        c.compression = rng.choice(("", "lz4", "bogus", "zstd "))
+    elif c.records:
         out = bytearray(c.records)
-        if out:
-            out[rng.randrange(len(out))] ^= 1 << rng.randrange(8)
+        out[rng.randrange(len(out))] ^= 1 << rng.randrange(8)
         c.records = bytes(out)
-        comp = c.compression.encode()
-        body = (struct.pack("<QQQI", c.start, c.end, c.size, c.crc) + struct.pack("<I", len(comp)) + comp
-                + struct.pack("<Q", len(c.records)) + c.records)
-        new = bytes([OP_CHUNK]) + struct.pack("<Q", len(body)) + body
+    new = pack_chunk(c)
     end = c.offset + 9 + struct.unpack_from("<Q", data, c.offset + 1)[0]
     return data[:c.offset] + new + data[end:], c.offset
 
@@ -464,10 +458,11 @@ def run_case(seed: Seed, case: int, folder: Path) -> dict:
     return result
 
 
-def _vm_size() -> int:
+def _status_bytes(name: str) -> int:
+    """A memory figure of this process from /proc/self/status (``VmSize``, ``VmRSS``) [bytes]."""
     with open("/proc/self/status") as fh:
         for line in fh:
-            if line.startswith("VmSize:"):
+            if line.startswith(name + ":"):
                 return int(line.split()[1]) * 1024
     return 0
 
@@ -475,7 +470,7 @@ def _vm_size() -> int:
 def _child(seed: Seed, case: int, folder: Path, write_fd: int) -> None:
     os.setsid()
     gc.disable()
-    limit = _vm_size() + MEMORY_BYTES
+    limit = _status_bytes("VmSize") + MEMORY_BYTES
     resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     capture = os.open(folder / f"stdout{case}", os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
     os.dup2(capture, 1)
@@ -502,7 +497,8 @@ class Campaign:
     """Outcomes of a campaign."""
 
     results: list[dict] = field(default_factory=list)
-    peak_rss_growth: int = 0
+    peak_rss: int = 0        # largest resident set of a case [bytes]
+    parent_rss: int = 0      # resident set of the process the cases are forked from [bytes]
     seconds: float = 0.0
 
     def failures(self) -> list[dict]:
@@ -518,14 +514,6 @@ class Campaign:
         return sum(r["in_data"] for r in self.results) / max(len(self.results), 1)
 
 
-def _rss() -> int:
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) * 1024
-    return 0
-
-
 def run_campaign(seeds: list[Seed], cases: int, seconds: float, workers: int = 2,
                  first_case: int = 0) -> Campaign:
     """Run up to ``cases`` cases (round robin over the seeds) for at most ``seconds``."""
@@ -533,7 +521,7 @@ def run_campaign(seeds: list[Seed], cases: int, seconds: float, workers: int = 2
     gc.collect()
     gc.freeze()  # children then do not copy the whole heap page by page when the collector runs
     folder = Path(tempfile.mkdtemp(prefix="flightlab-fuzz-"))
-    baseline = _rss()
+    campaign.parent_rss = _status_bytes("VmRSS")
     running: dict[int, tuple[dict, int, float]] = {}
     started = time.monotonic()
     next_case = 0
@@ -547,7 +535,7 @@ def run_campaign(seeds: list[Seed], cases: int, seconds: float, workers: int = 2
                 break
             chunks.append(part)
         os.close(read_fd)
-        campaign.peak_rss_growth = max(campaign.peak_rss_growth, usage.ru_maxrss * 1024 - baseline)
+        campaign.peak_rss = max(campaign.peak_rss, usage.ru_maxrss * 1024)
         if chunks:
             result = json.loads(b"".join(chunks))
         elif os.WIFSIGNALED(status) and info.get("timed_out"):
@@ -555,7 +543,7 @@ def run_campaign(seeds: list[Seed], cases: int, seconds: float, workers: int = 2
         else:
             sig = os.WTERMSIG(status) if os.WIFSIGNALED(status) else None
             result = {**info, "outcome": "crash", "detail": f"exit status {status}, signal {sig}"}
-        if usage.ru_maxrss * 1024 - baseline > MEMORY_BYTES and result["outcome"] not in FAILURES:
+        if usage.ru_maxrss * 1024 > MEMORY_BYTES and result["outcome"] not in FAILURES:
             result.update(outcome="memory", detail=f"peak RSS {usage.ru_maxrss // 1024} MiB")
         result["reader"] = info["reader"]
         campaign.results.append(result)
@@ -654,7 +642,8 @@ def all_seeds(folder: Path, max_bytes: int = 1_500_000, sample_log: bool = True)
 def report(campaign: Campaign) -> str:
     lines = [f"{len(campaign.results)} cases in {campaign.seconds:.0f} s; "
              f"mutation in the data section: {100 * campaign.data_share():.0f} %; "
-             f"peak resident growth {campaign.peak_rss_growth / 2**20:.0f} MiB"]
+             f"largest case resident set {campaign.peak_rss / 2**20:.0f} MiB "
+             f"(forked from {campaign.parent_rss / 2**20:.0f} MiB)"]
     for reader, counts in sorted(campaign.distribution().items()):
         total = sum(counts.values())
         share = ", ".join(f"{k} {v} ({100 * v / total:.1f} %)" for k, v in counts.most_common())
@@ -692,7 +681,8 @@ def main() -> None:
                             args.workers, args.first_case)
         total.results += part.results
         total.seconds += part.seconds
-        total.peak_rss_growth = max(total.peak_rss_growth, part.peak_rss_growth)
+        total.peak_rss = max(total.peak_rss, part.peak_rss)
+        total.parent_rss = max(total.parent_rss, part.parent_rss)
     print(report(total))
     sys.exit(1 if total.failures() else 0)
 
