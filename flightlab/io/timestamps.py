@@ -95,8 +95,8 @@ def clean_timestamps(topics: Mapping[str, list[Mapping[str, np.ndarray]]]
         keep = ordered_mask(t)
         times.append(t)
         keeps.append(keep)
-    ordered = [t[keep] for t, keep in zip(times, keeps)]
-    limit = int(ISOLATION_S * 1e6)
+    ordered = [t[keep].astype(np.float64) for t, keep in zip(times, keeps)]  # distances cannot overflow
+    limit = ISOLATION_S * 1e6
     for j, t in enumerate(ordered):
         if len(t) == 0 or stamped[j][0] not in SPAN_TOPICS:
             continue
