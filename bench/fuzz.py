@@ -2,6 +2,7 @@
 
 Run:  python bench/fuzz.py --cases N --seconds S [--workers W] [--reader ulog|mcap|both]
       python bench/fuzz.py --write SEED CASE OUT      (write one mutated file to reproduce a case)
+      add --failures FILE to save every failure as JSON
 
 Seeds are a short simulated flight written as ULog and as MCAP (into a temporary folder),
 the real logs below ``$FLIGHTLAB_REAL_LOGS`` (or ../shared/real_logs) and a sample log.
@@ -663,6 +664,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--reader", choices=("ulog", "mcap", "both"), default="both")
     parser.add_argument("--first-case", type=int, default=0, help="number of the first case")
+    parser.add_argument("--failures", type=Path, help="write every failure to this JSON file")
     parser.add_argument("--write", nargs=3, metavar=("SEED", "CASE", "OUT"),
                         help="write the mutated file of one case and exit")
     args = parser.parse_args()
@@ -684,6 +686,8 @@ def main() -> None:
         total.peak_rss = max(total.peak_rss, part.peak_rss)
         total.parent_rss = max(total.parent_rss, part.parent_rss)
     print(report(total))
+    if args.failures:
+        args.failures.write_text(json.dumps(total.failures(), indent=1))
     sys.exit(1 if total.failures() else 0)
 
 

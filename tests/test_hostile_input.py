@@ -150,6 +150,19 @@ def test_a_flipped_timestamp_bit_does_not_change_the_duration(tmp_path, suffix, 
     assert abs(len(bad.table()) - len(clean.table())) <= 1
 
 
+def test_other_topics_do_not_hold_a_damaged_state_sample_in_place(tmp_path):
+    topics = with_reference(flight_topics())  # damage gives attitude and setpoint one wrong time
+    for k in (1, 2):
+        data = topics[k].data.copy()
+        data["timestamp"][-1] = 10**12
+        topics[k] = Topic(topics[k].name, data)
+    flight = flightlab.load(write_flight(tmp_path / "shared.ulg", topics))
+    assert flight.meta.t0_us == START_US and flight.meta.duration_s == pytest.approx(SECONDS)
+    assert [w for w in flight.meta.warnings if "dropped" in w] == [
+        "vehicle_attitude (instance 0): dropped 1 of 1201 samples whose timestamp is out of time order "
+        "or isolated from all other data"]
+
+
 def test_a_flipped_bit_in_the_file_drops_the_sample_out_of_order(tmp_path):
     data = bytearray(encode_ulog(flight_topics(), {"sys_name": "PX4"}, {"MAV_TYPE": 2}, 0))
     pos, position_messages = 16, []

@@ -11,10 +11,11 @@ The rule, per topic instance:
    non-decreasing subsequence: the fewest samples are dropped that leave the rest in
    time order.
 2. **Isolation**, for the topics that define the flight's time span (position and
-   attitude, :data:`SPAN_TOPICS`): a sample with no other sample of the file (of any
-   topic) within :data:`ISOLATION_S` of it is dropped. Other topics keep such samples:
-   sparse topics (a status published on change, an output instance logged once at boot)
-   are real, and outside the flight's span they change nothing.
+   attitude, :data:`SPAN_TOPICS`): a sample with no other sample of these topics within
+   :data:`ISOLATION_S` of it is dropped. Other topics keep such samples: sparse topics (a
+   status published on change, an output instance logged once at boot) are real, and
+   outside the flight's span they change nothing; nor can they hold a damaged state sample
+   in place (a damaged compressed block can give several topics the same wrong time).
 """
 from __future__ import annotations
 
@@ -109,7 +110,7 @@ def clean_timestamps(topics: Mapping[str, list[Mapping[str, np.ndarray]]]
             continue
         supported = np.zeros(len(candidates), dtype=bool)
         for other, u in enumerate(ordered):
-            if other == j or len(u) == 0:
+            if other == j or len(u) == 0 or stamped[other][0] not in SPAN_TOPICS:
                 continue
             at = np.searchsorted(u, t[candidates])
             before = np.abs(t[candidates] - u[np.clip(at - 1, 0, len(u) - 1)])
