@@ -306,6 +306,6 @@ def test_reader_option_on_the_command_line(tmp_path):
     for reader in ("fast", "pyulog"):
         result = CliRunner().invoke(app, ["info", "--json", "--reader", reader, str(path)])
         assert result.exit_code == 0, result.output
-        assert json.loads(result.output)["reader"] == reader
+        assert json.loads(result.output)[0]["reader"] == reader
     result = CliRunner().invoke(app, ["info", "--reader", "fastest", str(path)])
     assert result.exit_code == 2

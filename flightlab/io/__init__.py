@@ -4,8 +4,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from flightlab.errors import LogFormatError
 from flightlab.flight import Flight
+from flightlab.io.source import read_regular_file
 
 LOG_SUFFIXES = (".ulg", ".ulg.gz", ".mcap")
 """File endings that batch commands pick up in a folder."""
@@ -18,7 +18,8 @@ READER_ENV = "FLIGHTLAB_ULOG_READER"
 inherit it)."""
 
 
-def load(path: str | Path, mapping: str | Path | None = None, reader: str | None = None) -> Flight:
+def load(path: str | Path, mapping: str | Path | None = None, reader: str | None = None,
+         data: bytes | None = None) -> Flight:
     """Read a ULog or MCAP file into a Flight.
 
     Parameters
@@ -33,26 +34,28 @@ def load(path: str | Path, mapping: str | Path | None = None, reader: str | None
         ULog parser; default ``$FLIGHTLAB_ULOG_READER``, else ``fast``. The fast reader
         hands a file it cannot read exactly as pyulog would (corrupt messages) to pyulog,
         with a warning. The parser used is ``flight.meta.reader``.
+    data : bytes, optional
+        The file's bytes if the caller has read them already (the parse cache hashes and
+        parses the same bytes); by default the file is read once here.
 
     Raises
     ------
     FlightlabError
-        A subclass naming the file and the problem.
+        A subclass naming the file and the problem; ``not a regular file`` for FIFOs,
+        devices and sockets, which are never opened for a blocking read.
     """
     path = Path(path)
-    if not path.exists():
-        raise LogFormatError(path, "no such file")
-    if path.is_dir():
-        raise LogFormatError(path, "is a folder, not a log file")
+    if data is None:
+        data = read_regular_file(path)
     if path.suffix == ".mcap":
         from flightlab.io.mcap.reader import read_mcap
 
-        flight = read_mcap(path, mapping_for(path, mapping))
+        flight = read_mcap(path, mapping_for(path, mapping), data=data)
         flight.meta.reader = "mcap"
         return flight
     from flightlab.io.ulog.select import read_ulog_with
 
-    return read_ulog_with(path, reader or os.environ.get(READER_ENV) or "fast")
+    return read_ulog_with(path, reader or os.environ.get(READER_ENV) or "fast", data=data)
 
 
 def mapping_for(path: str | Path, mapping: str | Path | None = None) -> Path | None:
@@ -68,6 +71,11 @@ def mapping_for(path: str | Path, mapping: str | Path | None = None) -> Path | N
 
 
 def find_logs(folder: str | Path) -> list[Path]:
-    """Log files below a folder (recursively), sorted by path."""
+    """Entries below a folder (recursively) named like logs, sorted by path.
+
+    Folders are left out; FIFOs, devices and sockets with a log name are kept so that a
+    batch reports them as ``not a regular file`` instead of hiding them. Only ``stat``
+    is used, so a scan never blocks.
+    """
     folder = Path(folder)
-    return sorted(p for p in folder.rglob("*") if p.is_file() and p.name.endswith(LOG_SUFFIXES))
+    return sorted(p for p in folder.rglob("*") if p.name.endswith(LOG_SUFFIXES) and not p.is_dir())

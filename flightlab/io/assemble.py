@@ -7,7 +7,7 @@ the choice of the PWM outputs, modes, reference segments and warnings.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from datetime import datetime, timezone
 from typing import Any
 
@@ -15,14 +15,19 @@ import numpy as np
 
 from flightlab.errors import MissingDataError
 from flightlab.flight import HOLD_LIMIT_S, Columns, Flight, FlightMeta, ModeSegment
+from flightlab.io.metadata import clean_metadata
 from flightlab.io.px4 import (MAV_TYPES, MULTICOPTER_TYPES, NAV_STATES, OUTPUTS_TOPIC,
                               STREAM_MAPS, to_paper_frame)
+from flightlab.io.timestamps import as_microseconds, clean_timestamps
 
 TopicTable = Mapping[str, np.ndarray]
 """One topic instance: field name -> samples, including ``timestamp`` [us]."""
 
 PWM_RANGE_US = (800.0, 2200.0)
 """Values outside this range [us] mean an output instance is not PWM."""
+
+UTC_PLAUSIBLE_US = (1_000_000_000_000_000, 4_102_444_800_000_000)
+"""GPS UTC times [us] taken as real: 2001-09-09 to 2100-01-01."""
 
 MOTOR_FUNCTION_FIRST = 101
 """PX4 output function number of motor 1 (``PWM_MAIN_FUNCn`` = 101 ... 112)."""
@@ -40,6 +45,7 @@ def assemble(
     dropouts: list[tuple[int, float]] = (),
     mapping: str | None = None,
     reference_hold_s: float = HOLD_LIMIT_S,
+    file_topics: Sequence[str] = (),
 ) -> Flight:
     """Build a Flight from raw topic tables.
 
@@ -59,15 +65,22 @@ def assemble(
         The channel mapping the reader applied (recorded in the metadata).
     reference_hold_s : float
         Reference samples further apart than this [s] split setpoint segments.
+    file_topics : sequence of str
+        Every topic the file holds, PX4 or not, for the error message when nothing is usable
+        (default: the keys of ``topics``).
 
     Raises
     ------
     MissingDataError
         If the log has no position data.
     """
+    warnings = list(warnings)
+    topics, time_warnings = clean_timestamps(topics)
+    info, parameters, meta_warnings = clean_metadata(info, parameters)
+    warnings += time_warnings + meta_warnings
     raw = {name: _pick_stream(topics, maps) for name, maps in STREAM_MAPS.items()}
     if raw["position"] is None:
-        found = ", ".join(sorted(topics)) or "none"
+        found = ", ".join(sorted(set(file_topics) | set(topics))) or "none"
         raise MissingDataError(source, f"no position data (vehicle_local_position); topics found: {found}")
     states = [raw[name]["timestamp"] for name in ("position", "attitude") if raw[name] is not None]
     t0_us = int(min(s[0] for s in states))
@@ -77,6 +90,9 @@ def assemble(
     for name, table in raw.items():
         if table is None:
             continue
+        table, infinite = _flag_infinite(table)
+        if infinite:
+            warnings.append(f"{name}: {infinite} infinite values set to NaN (damaged data)")
         frame = {"t": (table["timestamp"].astype(np.int64) - t0_us) / 1e6}
         frame.update((k, v) for k, v in table.items() if k != "timestamp")
         streams[name] = to_paper_frame(name, frame)
@@ -86,7 +102,7 @@ def assemble(
     instance, choice, channels = choose_pwm_instance(topics.get(OUTPUTS_TOPIC, []), parameters)
     if instance is not None:
         table = topics[OUTPUTS_TOPIC][instance]
-        pwm = {"t": (table["timestamp"].astype(np.int64) - t0_us) / 1e6}
+        pwm = {"t": (table["timestamp"] - t0_us) / 1e6}
         for motor, channel in enumerate(channels, start=1):
             pwm[f"pwm_{motor}"] = table[f"output[{channel}]"].astype(np.float64)
         streams["pwm"] = pwm
@@ -221,8 +237,8 @@ def _start_time(topics, t0_us: int) -> str | None:
         for table in topics.get(topic, []):
             if "time_utc_usec" not in table:
                 continue
-            utc = np.asarray(table["time_utc_usec"], dtype=np.int64)
-            ok = np.nonzero(utc > 1_000_000_000_000_000)[0]
+            utc = as_microseconds(table["time_utc_usec"])
+            ok = np.nonzero((utc > UTC_PLAUSIBLE_US[0]) & (utc < UTC_PLAUSIBLE_US[1]))[0]
             if len(ok):
                 k = ok[0]
                 start = utc[k] - (int(table["timestamp"][k]) - t0_us)
@@ -260,6 +276,20 @@ def _reference_segments(reference: Columns, hold_s: float) -> list[tuple[float, 
     if start is not None:
         segments.append((start, float(t[-1])))
     return [(max(a, 0.0), b) for a, b in segments if b - a >= 1.0 and b > 0]
+
+
+def _flag_infinite(table: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], int]:
+    """The table with infinite values set to NaN (the missing-value flag), and how many there were."""
+    count = 0
+    out = {}
+    for key, values in table.items():
+        if values.dtype.kind == "f":
+            bad = np.isinf(values)
+            if bad.any():
+                count += int(bad.sum())
+                values = np.where(bad, np.nan, values)
+        out[key] = values
+    return out, count
 
 
 def _validity_warnings(position: Columns) -> list[str]:

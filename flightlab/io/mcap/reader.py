@@ -89,7 +89,7 @@ def px4_topics(content: McapContent, warnings: list[str], fast: bool = True):
     return topics
 
 
-def read_mcap(path: str | Path, mapping: str | Path | None = None) -> Flight:
+def read_mcap(path: str | Path, mapping: str | Path | None = None, data: bytes | None = None) -> Flight:
     """Read an MCAP file into a Flight.
 
     Parameters
@@ -98,6 +98,8 @@ def read_mcap(path: str | Path, mapping: str | Path | None = None) -> Flight:
     mapping : str or Path, optional
         A TOML mapping that says which channels and fields hold position, attitude and the
         reference (see docs/mcap-mapping.md); it takes precedence over PX4 topics.
+    data : bytes, optional
+        The file's bytes if already read.
 
     Raises
     ------
@@ -113,7 +115,8 @@ def read_mcap(path: str | Path, mapping: str | Path | None = None) -> Flight:
         from flightlab.io.mcap.mapping import load_mapping
 
         mapped_topics = {section["topic"] for section in load_mapping(mapping).values() if isinstance(section, dict)}
-    content = scan_mcap(path, lambda channel: px4_topic_of(channel) in wanted or channel.topic in mapped_topics)
+    content = scan_mcap(path, lambda channel: px4_topic_of(channel) in wanted or channel.topic in mapped_topics,
+                         data=data)
     warnings = list(content.warnings)
     topics = px4_topics(content, warnings)
     info: dict[str, object] = {f"flightlab_{k}": _number(v) for k, v in content.metadata.get("flightlab", {}).items()}

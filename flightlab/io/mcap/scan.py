@@ -30,6 +30,7 @@ from mcap.records import Channel, Metadata, Schema
 from flightlab.errors import LogFormatError
 from flightlab.io.mcap.decompress import ChunkDataError, decompress
 from flightlab.io.mcap.walk import HEADER_SIZE, RecordTable, Walker
+from flightlab.io.source import read_regular_file
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 FOOTER, SCHEMA, CHANNEL, MESSAGE, CHUNK, MESSAGE_INDEX, CHUNK_INDEX, METADATA = 2, 3, 4, 5, 6, 7, 8, 12
@@ -120,7 +121,8 @@ class RecordDamage(ValueError):
     """A record whose content cannot be read."""
 
 
-def scan_mcap(path: Path, wanted: Callable[[Channel], bool] | None = None) -> McapContent:
+def scan_mcap(path: Path, wanted: Callable[[Channel], bool] | None = None,
+              data: bytes | None = None) -> McapContent:
     """Read all records of an MCAP file; damaged parts are skipped with warnings.
 
     Parameters
@@ -129,18 +131,16 @@ def scan_mcap(path: Path, wanted: Callable[[Channel], bool] | None = None) -> Mc
     wanted : callable, optional
         Keeps the payloads of the channels (mcap ``Channel`` records) it accepts (all channels
         if None); other channels are counted only.
+    data : bytes, optional
+        The file's bytes if the caller has read them (otherwise read once here).
 
     Raises
     ------
     LogFormatError
         Not a regular file, unreadable, empty, or not MCAP.
     """
-    if not path.is_file():
-        raise LogFormatError(path, "not a regular file")
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise LogFormatError(path, f"cannot read file ({exc.strerror})") from None
+    if data is None:
+        data = read_regular_file(path)
     if not data:
         raise LogFormatError(path, "empty file")
     if not data.startswith(MCAP_MAGIC):

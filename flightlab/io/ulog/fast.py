@@ -79,6 +79,8 @@ class ULogContents:
         Bytes missing from a cut last message (0 if the file ends on a boundary).
     appended_offsets : list of int
         Byte offsets of appended data sections.
+    subscribed : set of str
+        Every topic the file subscribes, read or not (for error messages).
     """
 
     topics: dict[str, list[dict[str, np.ndarray]]] = field(default_factory=dict)
@@ -91,6 +93,7 @@ class ULogContents:
     dropouts: list[tuple[int, int]] = field(default_factory=list)
     incomplete_bytes: int = 0
     appended_offsets: list[int] = field(default_factory=list)
+    subscribed: set[str] = field(default_factory=set)
 
 
 class _Parser:
@@ -184,6 +187,7 @@ class _Parser:
             if msg_type == SUBSCRIBE:
                 sub = defs.parse_subscription(self.path, payload)
                 defs.row_bytes(self.path, sub.name, self.formats, self.row_memo)
+                self.out.subscribed.add(sub.name)
                 events_index.append(index)
                 events_id.append(sub.msg_id)
                 if sub.name in self.wanted:
@@ -291,8 +295,9 @@ def parse_ulog(path: Path, data: bytes, topics: Collection[str] | None = None) -
     return _Parser(path, buf, data, all_topics() if topics is None else topics).parse()
 
 
-def read_ulog_fast(path: str | Path) -> Flight:
-    """Read a PX4 ULog file (``.ulg`` or ``.ulg.gz``) with the vectorised reader.
+def read_ulog_fast(path: str | Path, data: bytes | None = None) -> Flight:
+    """Read a PX4 ULog file (``.ulg`` or ``.ulg.gz``) with the vectorised reader; ``data``: the
+    file's stored bytes if already read.
 
     Raises
     ------
@@ -302,7 +307,7 @@ def read_ulog_fast(path: str | Path) -> Flight:
         As :func:`flightlab.io.ulog.reader.read_ulog`.
     """
     path = Path(path)
-    data = read_bytes(path)
+    data = read_bytes(path, data=data)
     check_header(path, data)
     digest = hashlib.sha256()
     if len(data) < THREADED_HASH_BYTES:
@@ -322,4 +327,5 @@ def read_ulog_fast(path: str | Path) -> Flight:
         contents.topics, source=str(path), fmt="ulog", sha256=digest.hexdigest(),
         info=info_fields(contents.info), parameters=dict(contents.parameters), warnings=warnings,
         dropouts=[(int(t), float(d)) for t, d in contents.dropouts],
+        file_topics=sorted(contents.subscribed),
     )

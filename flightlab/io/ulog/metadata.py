@@ -1,6 +1,7 @@
 """ULog metadata shared by both ULog readers: cleaned info fields and the truncation warning."""
 from __future__ import annotations
 
+import numbers
 from typing import Any
 
 
@@ -27,7 +28,8 @@ def info_fields(raw: dict[str, Any]) -> dict[str, Any]:
         if key.startswith("perf_") or key.startswith("boot_console"):
             continue
         info[key] = value.item() if hasattr(value, "item") else value
-    release = release_string(raw["ver_sw_release"]) if "ver_sw_release" in raw else None
+    value = raw.get("ver_sw_release")
+    release = release_string(int(value)) if isinstance(value, numbers.Integral) else None
     if release:
         info["firmware"] = release
     elif "ver_sw" in info:

@@ -8,8 +8,8 @@ from flightlab.flight import Flight
 from flightlab.io.ulog.definitions import ReaderRefused
 
 
-def read_ulog_with(path: Path, reader: str) -> Flight:
-    """Read a ULog file with ``reader`` (``fast`` or ``pyulog``).
+def read_ulog_with(path: Path, reader: str, data: bytes | None = None) -> Flight:
+    """Read a ULog file with ``reader`` (``fast`` or ``pyulog``); ``data``: its stored bytes if already read.
 
     The fast reader refuses files that need pyulog's corruption handling; those are read
     with pyulog and the Flight carries a warning saying why.
@@ -26,7 +26,7 @@ def read_ulog_with(path: Path, reader: str) -> Flight:
         from flightlab.io.ulog.fast import read_ulog_fast
 
         try:
-            flight = read_ulog_fast(path)
+            flight = read_ulog_fast(path, data)
         except ReaderRefused as exc:
             refusal = exc.problem
         else:
@@ -34,7 +34,7 @@ def read_ulog_with(path: Path, reader: str) -> Flight:
             return flight
     from flightlab.io.ulog.reader import read_ulog
 
-    flight = read_ulog(path)
+    flight = read_ulog(path, data)
     flight.meta.reader = "pyulog"
     if refusal:
         flight.meta.warnings.append(f"{refusal}; read with pyulog instead")

@@ -2,10 +2,12 @@
 from __future__ import annotations
 
 import gzip
+import io
 import zlib
 from pathlib import Path
 
 from flightlab.errors import LogFormatError
+from flightlab.io.source import read_regular_file
 
 ULOG_MAGIC = b"ULog\x01\x12\x35"
 HEADER_SIZE = 16
@@ -16,7 +18,7 @@ MAX_DECOMPRESSED_BYTES = 4 << 30
 _CHUNK = 16 << 20
 
 
-def read_bytes(path: Path, limit: int | None = None) -> bytes:
+def read_bytes(path: Path, limit: int | None = None, data: bytes | None = None) -> bytes:
     """The file's bytes, gunzipped for ``.gz``; clear errors for unreadable files.
 
     Parameters
@@ -25,18 +27,24 @@ def read_bytes(path: Path, limit: int | None = None) -> bytes:
         The file.
     limit : int, optional
         Largest decompressed size [bytes]; default :data:`MAX_DECOMPRESSED_BYTES`.
+    data : bytes, optional
+        The file's bytes as stored (compressed for ``.gz``) if the caller has read them;
+        otherwise the file is read once, refusing anything but a regular file.
 
     Raises
     ------
     LogFormatError
-        Unreadable file, broken gzip data, or more than ``limit`` bytes once decompressed.
+        Not a regular file, unreadable, broken gzip data, or more than ``limit`` bytes once
+        decompressed.
     """
     limit = MAX_DECOMPRESSED_BYTES if limit is None else limit
+    if data is None:
+        data = read_regular_file(path)
+    if path.suffix != ".gz":
+        return data
     try:
-        if path.suffix != ".gz":
-            return path.read_bytes()
         parts, total = [], 0
-        with gzip.open(path, "rb") as stream:
+        with gzip.GzipFile(fileobj=io.BytesIO(data), mode="rb") as stream:
             while chunk := stream.read(min(_CHUNK, limit + 1 - total)):
                 parts.append(chunk)
                 total += len(chunk)
@@ -46,8 +54,6 @@ def read_bytes(path: Path, limit: int | None = None) -> bytes:
         return b"".join(parts)
     except (EOFError, zlib.error, gzip.BadGzipFile) as exc:
         raise LogFormatError(path, f"not a readable gzip file ({exc})") from None
-    except OSError as exc:
-        raise LogFormatError(path, f"cannot read file ({exc.strerror or exc})") from None
 
 
 def check_header(path: Path, data: bytes) -> None:
