@@ -43,6 +43,8 @@ class Analysis:
     skipped : list of (str, str)
         Files not analysed and why.
     window : Window
+    findings : list of dict
+        Conclusions drawn from the comparison, each with a ``text`` sentence.
     """
 
     runs: pd.DataFrame
@@ -50,6 +52,7 @@ class Analysis:
     tests: pd.DataFrame
     skipped: list[tuple[str, str]] = field(default_factory=list)
     window: Window = field(default_factory=Window)
+    findings: list = field(default_factory=list)
 
 
 def read_manifest(path: str | Path) -> dict[str, str]:

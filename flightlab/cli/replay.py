@@ -29,9 +29,12 @@ def replay(
     if output:
         write_table(result.table, output)
     if plot:
-        from flightlab.report.figures import replay_pwm_figure
+        from flightlab.report.charts import Book
+        from flightlab.report.comparison import replay_chart, replay_source
+        from flightlab.report.static import draw
 
-        fig = replay_pwm_figure(result, title=log.name)
+        book = Book()
+        fig = draw(replay_chart("replay", replay_source(book, "replay", result.table), log.name), book)
         write_atomic(plot, lambda p: fig.savefig(p, format=plot.suffix.lstrip(".") or "png"))
     if as_json:
         typer.echo(json.dumps(result.summary(), indent=2, default=float))

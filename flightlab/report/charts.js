@@ -1,0 +1,93 @@
+// Build the page's figures with BokehJS from the chart data embedded as JSON
+// (flightlab/report/interactive.py writes it; flightlab/report/charts.py describes it).
+(function () {
+  "use strict";
+  const spec = JSON.parse(document.getElementById("flightlab-charts").textContent);
+  const P = Bokeh.Plotting, M = Bokeh.Models;
+
+  function floats(b64) {
+    const bin = atob(b64), bytes = new Uint8Array(bin.length);
+    for (let i = 0; i < bin.length; i++) bytes[i] = bin.charCodeAt(i);
+    return new Float32Array(bytes.buffer);
+  }
+
+  const sources = {};
+  for (const [name, columns] of Object.entries(spec.sources)) {
+    const data = {};
+    for (const [column, b64] of Object.entries(columns)) data[column] = floats(b64);
+    sources[name] = new M.ColumnDataSource({data: data});
+  }
+
+  function panel(chart, index, xRange) {
+    const path = chart.equal_aspect, row = chart.layout === "row";
+    const options = {
+      height: path ? 460 : (row ? Math.round(chart.panel_height * 1.4) : chart.panel_height),
+      sizing_mode: "stretch_width", min_border_left: 70, name: chart.key + "-p" + index,
+      // the first drag tool is the active one: dragging across a panel zooms its time axis
+      tools: path ? "box_zoom,pan,wheel_zoom,reset" : "xbox_zoom,xpan,box_zoom,xwheel_zoom,reset",
+      match_aspect: path,
+      x_axis_label: (row || index === chart.panels.length - 1) ? chart.xlabel : null,
+      y_axis_label: chart.panels[index].ylabel, title: chart.panels[index].title || null,
+    };
+    if (xRange && !row) options.x_range = xRange;
+    const fig = P.figure(options);
+    fig.toolbar.logo = null;
+    if (chart.xticks) {
+      fig.xaxis.ticker = new M.FixedTicker({ticks: chart.xticks.map((t) => t[0])});
+      const labels = {};
+      for (const [pos, label] of chart.xticks) labels[pos] = label;
+      fig.xaxis.major_label_overrides = labels;
+    }
+    return fig;
+  }
+
+  function draw(chart) {
+    const plots = [], items = new Map();
+    let xRange = null;
+    chart.panels.forEach((p, index) => {
+      const fig = panel(chart, index, xRange);
+      xRange = xRange || fig.x_range;
+      const hovered = [];
+      for (const line of p.lines) {
+        const args = {x: {field: line.x}, y: {field: line.y}, source: sources[line.source], name: line.label || ""};
+        let renderer;
+        if (line.kind === "points") {
+          renderer = fig.scatter(Object.assign(args, {color: line.color, size: 6}));
+        } else {
+          Object.assign(args, {line_color: line.color, line_dash: line.dash, line_width: line.width});
+          renderer = line.kind === "step" ? fig.step(Object.assign(args, {mode: "after"})) : fig.line(args);
+        }
+        if (line.hover) hovered.push(renderer);
+        if (line.label) {
+          if (!items.has(line.label)) items.set(line.label, []);
+          items.get(line.label).push(renderer);
+        }
+      }
+      if (hovered.length) {
+        fig.add_tools(new M.HoverTool({renderers: hovered,
+          tooltips: [["", "$name"], ["x", "$x{0.000}"], ["y", "$y{0.000}"]]}));
+      }
+      plots.push(fig);
+    });
+    if (items.size) {
+      const legend = new M.Legend({
+        items: Array.from(items, ([label, renderers]) => new M.LegendItem({label: label, renderers: renderers})),
+        click_policy: "hide", orientation: "horizontal", location: "top_left", label_text_font_size: "8pt",
+        spacing: 12,
+      });
+      plots[0].add_layout(legend, "above");
+    }
+    const grid = P.gridplot(chart.layout === "row" ? [plots] : plots.map((p) => [p]),
+      {sizing_mode: "stretch_width", toolbar_location: "right", merge_tools: true});
+    grid.name = chart.key;
+    return grid;
+  }
+
+  // one document for the whole page: figures share their sources
+  const doc = new Bokeh.Document();
+  const targets = spec.charts.map((chart) => {
+    doc.add_root(draw(chart));
+    return document.getElementById(chart.key + "-chart");
+  });
+  window.flightlabCharts = Bokeh.embed.add_document_standalone(doc, targets[0], targets);
+})();

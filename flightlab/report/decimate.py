@@ -1,0 +1,70 @@
+"""Reduce a line to what a figure can show: the min/max envelope per pixel column.
+
+A line of n samples drawn into a figure w pixels wide cannot show more than two values per
+column: the lowest and the highest. :func:`envelope` keeps exactly those, in the order they
+occur, so peaks and chattering amplitude survive while the point count drops to 2 w.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+PLOT_COLUMNS = 700
+"""Pixel columns a time-series panel is decimated to (the plot area of a figure 8 in wide at 100 dpi)."""
+
+SPREAD_COLUMNS = 240
+"""Columns for the thin lines of the other runs of a group (drawn 0.6 px wide in grey)."""
+
+
+def envelope_index(n: int, columns: int = PLOT_COLUMNS) -> tuple[int, int]:
+    """Samples per column and column count for a line of ``n`` samples (1 and n: no reduction)."""
+    per = int(np.ceil(n / columns)) if columns > 0 else 1
+    if per <= 2:
+        return 1, n
+    return per, int(np.ceil(n / per))
+
+
+def envelope_time(t: np.ndarray, columns: int = PLOT_COLUMNS) -> np.ndarray:
+    """Time axis of :func:`envelope` for samples at times ``t`` [s] (uniform grid expected).
+
+    Each column's two points sit a quarter of the column width either side of its centre.
+    """
+    per, bins = envelope_index(len(t), columns)
+    if per == 1:
+        return np.asarray(t, dtype=np.float64)
+    start = np.asarray(t[::per], dtype=np.float64)
+    width = np.diff(np.append(start, start[-1] + (start[-1] - start[-2] if bins > 1 else 1.0)))
+    return np.column_stack([start + 0.25 * width, start + 0.75 * width]).ravel()
+
+
+def envelope(values: np.ndarray, columns: int = PLOT_COLUMNS) -> np.ndarray:
+    """Min and max of each column of ``values``, in the order they occur (2 per column).
+
+    Parameters
+    ----------
+    values : ndarray
+        Samples on a uniform time grid (NaN allowed: an all-NaN column stays NaN, a gap).
+    columns : int
+        Pixel columns.
+
+    Returns
+    -------
+    ndarray
+        ``2 * bins`` values, aligned with :func:`envelope_time` of the same length; the input
+        itself where it has no more than two samples per column.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    per, bins = envelope_index(len(values), columns)
+    if per == 1:
+        return values
+    padded = np.full(per * bins, np.nan)
+    padded[: len(values)] = values
+    block = padded.reshape(bins, per)
+    empty = np.isnan(block).all(axis=1)
+    lo = np.argmin(np.where(np.isnan(block), np.inf, block), axis=1)
+    hi = np.argmax(np.where(np.isnan(block), -np.inf, block), axis=1)
+    rows = np.arange(bins)
+    first = np.where(lo <= hi, block[rows, lo], block[rows, hi])
+    second = np.where(lo <= hi, block[rows, hi], block[rows, lo])
+    first[empty] = np.nan
+    second[empty] = np.nan
+    return np.column_stack([first, second]).ravel()

@@ -1,0 +1,116 @@
+"""Static rendering of a :class:`~flightlab.report.charts.Chart` with matplotlib, to SVG.
+
+Fixed margins instead of constrained layout (the layout solver costs more than the drawing),
+and numbers rounded to 0.1 pt while the SVG is written.
+"""
+from __future__ import annotations
+
+import io
+from importlib import resources
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib import _path  # noqa: E402
+from matplotlib.backends import backend_svg  # noqa: E402
+from matplotlib.backends.backend_mixed import MixedModeRenderer  # noqa: E402
+
+from flightlab.report.charts import Book, Chart  # noqa: E402
+
+STYLE = str(resources.files("flightlab.report").joinpath("flightlab.mplstyle"))
+
+DASHES = {"solid": "-", "dashed": (0, (5.0, 2.5)), "dotted": (0, (1.0, 1.6)), "dashdot": (0, (6.0, 2.0, 1.5, 2.0))}
+"""Matplotlib line styles of the chart dash names."""
+
+WIDTH_IN = 8.0
+MARGINS_IN = {"left": 0.85, "right": 0.15, "top": 0.45, "bottom": 0.5, "gap": 0.18}
+"""Figure margins [in]: room for the y labels, the legend above the panels, the x label."""
+
+
+class _CompactRendererSVG(backend_svg.RendererSVG):
+    """SVG renderer writing path coordinates to 0.1 pt (invisible at any reading zoom)."""
+
+    def _convert_path(self, path, transform=None, clip=None, simplify=None, sketch=None):
+        clip = (0.0, 0.0, self.width, self.height) if clip else None
+        return _path.convert_to_string(
+            path, transform, clip, simplify, sketch, 1, [b"M", b"L", b"Q", b"C", b"z"], False).decode("ascii")
+
+
+def draw(chart: Chart, book: Book):
+    """The chart as a matplotlib Figure."""
+    n = len(chart.panels)
+    column = chart.layout == "column"
+    panel_in = chart.panel_height / 96.0
+    m = MARGINS_IN
+    if column:
+        height = m["top"] + m["bottom"] + n * panel_in + (n - 1) * m["gap"]
+        width = WIDTH_IN if not chart.equal_aspect else 6.0
+    else:
+        height = m["top"] + m["bottom"] + panel_in * 1.3
+        width = WIDTH_IN
+    with plt.style.context(STYLE):
+        plt.rcParams["figure.constrained_layout.use"] = False
+        fig, axes = plt.subplots(n if column else 1, 1 if column else n, sharex=column and not chart.equal_aspect,
+                                 figsize=(width, height), squeeze=False)
+        axes = axes.ravel()
+        fig.subplots_adjust(left=m["left"] / width, right=1 - m["right"] / width, bottom=m["bottom"] / height,
+                            top=1 - m["top"] / height,
+                            hspace=m["gap"] / panel_in if column else 0.2, wspace=0.35)
+        handles = {}
+        for ax, panel in zip(axes, chart.panels):
+            for line in panel.lines:
+                x, y = book.column(line, "x"), book.column(line, "y")
+                kw = dict(color=line.color, lw=line.width, zorder=3 if line.hover else 1)
+                if line.kind == "points":
+                    artist = ax.scatter(x, y, s=10, color=line.color, zorder=3)
+                elif line.kind == "step":
+                    (artist,) = ax.step(x, y, where="post", ls=DASHES[line.dash], **kw)
+                else:
+                    (artist,) = ax.plot(x, y, ls=DASHES[line.dash], **kw)
+                if line.label and line.label not in handles:
+                    handles[line.label] = artist
+            ax.set_ylabel(panel.ylabel)
+            if panel.title:
+                ax.set_title(panel.title)
+            if chart.equal_aspect:
+                ax.set_aspect("equal", adjustable="datalim")
+            if chart.xticks:
+                ax.set_xticks([p for p, _ in chart.xticks], [lab for _, lab in chart.xticks])
+            if not column or ax is axes[-1]:
+                ax.set_xlabel(chart.xlabel)
+        if handles:
+            fig.legend(list(handles.values()), list(handles), loc="upper center", ncols=min(len(handles), 3),
+                       bbox_to_anchor=(0.5, 1.0), handlelength=3.0)
+    return fig
+
+
+def to_svg(fig, salt: str) -> str:
+    """The figure as an inline ``<svg>`` element (no XML prolog), ids salted to stay unique."""
+    buf = io.StringIO()
+    with plt.rc_context({"svg.hashsalt": salt}):
+        dpi = fig.dpi
+        fig.dpi = 72
+        width, height = fig.get_size_inches()
+        renderer = MixedModeRenderer(fig, width, height, dpi,
+                                     _CompactRendererSVG(width * 72, height * 72, buf, image_dpi=dpi))
+        fig.draw(renderer)
+        renderer.finalize()
+        fig.dpi = dpi
+    plt.close(fig)
+    text = buf.getvalue()
+    return text[text.index("<svg"):]
+
+
+def chart_svg(chart: Chart, book: Book) -> str:
+    """A chart as inline SVG."""
+    return to_svg(draw(chart, book), salt=chart.key)
+
+
+def chart_png(chart: Chart, book: Book, path) -> None:
+    """A chart as a PNG file (for pixel comparisons)."""
+    fig = draw(chart, book)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
