@@ -94,6 +94,8 @@ class FlightMeta:
         The log's info fields (strings, numbers), flightlab's own under ``flightlab_*``.
     parameters : dict
         Initial parameter values.
+    parameter_defaults : dict
+        The firmware's default values (ULog default-parameter messages; empty where absent).
     warnings : list of str
         Problems a user should know before trusting the data.
     """
@@ -117,12 +119,14 @@ class FlightMeta:
     dropout_ms: float = 0.0
     info: dict[str, Any] = field(default_factory=dict)
     parameters: dict[str, Any] = field(default_factory=dict)
+    parameter_defaults: dict[str, Any] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dictionary (without the parameter table)."""
         out = asdict(self)
         out.pop("parameters")
+        out.pop("parameter_defaults")
         out["modes"] = [asdict(m) for m in self.modes]
         return out
 

@@ -1,6 +1,11 @@
-"""`flightlab report`: the HTML comparison report."""
+"""`flightlab report`: the comparison report of a folder, or the report of one flight."""
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import inspect
+import os
+import shutil
 import sys
 from pathlib import Path
 from typing import Annotated, Optional
@@ -9,31 +14,83 @@ import typer
 
 from flightlab.cli.app import app, user_errors
 
+SAMPLE_FOLDER = Path("sample_logs")
+
+
+def campaign_key() -> str:
+    """Names the reference campaign: the flightlab version and ``flightlab simulate``'s defaults."""
+    import flightlab
+    from flightlab.cli.simulate import simulate
+
+    defaults = [(p.name, repr(p.default)) for p in inspect.signature(simulate).parameters.values()]
+    return hashlib.sha256(repr((flightlab.__version__, defaults)).encode()).hexdigest()[:16]
+
+
+def reference_campaign(cache_root: Path) -> Path:
+    """The bundled reference campaign: ``flightlab simulate`` with its defaults, generated once.
+
+    The logs are written by the ``simulate`` command itself (its progress bar and summary go to
+    stderr) into a temporary folder under ``cache_root``, then renamed into place.
+    """
+    target = cache_root / f"reference-campaign-{campaign_key()}"
+    if target.is_dir():
+        return target
+    cache_root.mkdir(parents=True, exist_ok=True)
+    partial = cache_root / f".{target.name}-{os.getpid()}"
+    shutil.rmtree(partial, ignore_errors=True)
+    typer.echo(f"no ./{SAMPLE_FOLDER}: generating the reference campaign into {target} (once)", err=True)
+    with contextlib.redirect_stdout(sys.stderr):
+        typer.main.get_command(app).main(["simulate", "--out", str(partial)], prog_name="flightlab",
+                                         standalone_mode=False)
+    try:
+        partial.rename(target)
+    except OSError:  # another process finished first: its copy is the same
+        shutil.rmtree(partial, ignore_errors=True)
+    return target
+
 
 @app.command()
 @user_errors
 def report(
-    folder: Annotated[Path, typer.Argument(help="Folder of logs (searched recursively).")] = Path("sample_logs"),
+    source: Annotated[Optional[Path], typer.Argument(
+        help="Folder of logs (searched recursively) for the comparison report, or one log file "
+             "(.ulg, .ulg.gz, .mcap) for its flight report. Default: ./sample_logs, else the bundled "
+             "reference campaign (generated once into the cache).")] = None,
     output: Annotated[Optional[Path], typer.Option("-o", "--output", help="HTML file.")] = None,
     manifest: Annotated[Optional[Path], typer.Option(help="CSV (file,label) or TOML [labels] file.")] = None,
     window: Annotated[str, typer.Option(help="whole, reference or START:END [s].")] = "reference",
+    controller: Annotated[Optional[str], typer.Option(
+        "-c", "--controller", help="Flight report: controller to replay (default: the log's, else bs-smc).")] = None,
+    static: Annotated[bool, typer.Option("--static", help="Static SVG figures and no script (print, papers).")] = False,
     cache: Annotated[bool, typer.Option(help="Use the parse cache.")] = True,
     jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
 ) -> None:
-    """The comparison report: the paper's figures 2-13 and Table 2, and more, as one HTML file."""
-    from rich.progress import Progress
-
+    """The comparison report (the paper's figures 2-13 and Table 2, and more) or one flight's report."""
     from flightlab.analysis.metrics import Window
     from flightlab.io.cache import default_cache_dir
+
+    cache_dir = default_cache_dir() if cache else None
+    if source is None:
+        source = SAMPLE_FOLDER if SAMPLE_FOLDER.is_dir() else reference_campaign(default_cache_dir())
+    command_line = "flightlab " + " ".join(sys.argv[1:])
+    if source.is_file():
+        from flightlab.report.single import build_flight_report
+
+        path = build_flight_report(source, output, controller, Window.parse(window), cache_dir,
+                                   interactive=not static, command_line=command_line)
+        typer.echo(f"wrote {path}")
+        return
+    from rich.console import Console
+    from rich.progress import Progress
+
     from flightlab.report.build import build_report
 
-    with Progress(transient=True) as progress:
+    with Progress(transient=True, console=Console(stderr=True)) as progress:
         task = progress.add_task("report", total=None)
 
         def advance(stage, done, total):
             progress.update(task, description=stage, completed=done, total=total)
 
-        path = build_report(folder, output, manifest, Window.parse(window),
-                            default_cache_dir() if cache else None, jobs, advance,
-                            command_line="flightlab " + " ".join(sys.argv[1:]))
+        path = build_report(source, output, manifest, Window.parse(window), cache_dir, jobs, advance,
+                            command_line=command_line, interactive=not static)
     typer.echo(f"wrote {path}")

@@ -39,6 +39,7 @@ def assemble(
     parameters: dict[str, Any],
     warnings: list[str],
     dropouts: list[tuple[int, float]] = (),
+    parameter_defaults: dict[str, Any] | None = None,
 ) -> Flight:
     """Build a Flight from raw topic tables.
 
@@ -54,6 +55,8 @@ def assemble(
         Warnings the reader already has (for example truncation).
     dropouts : list of (int, float)
         Logging dropouts as (timestamp [us], duration [ms]).
+    parameter_defaults : dict, optional
+        The firmware's default parameter values, where the log carries them.
 
     Raises
     ------
@@ -96,7 +99,8 @@ def assemble(
         controller=info.get("flightlab_controller"),
         output_instance=instance, output_choice=choice,
         dropouts=len(dropouts), dropout_ms=float(sum(d for _, d in dropouts)),
-        info=info, parameters=parameters, warnings=list(warnings),
+        info=info, parameters=parameters, parameter_defaults=dict(parameter_defaults or {}),
+        warnings=list(warnings),
     )
     if "status" in streams:
         meta.modes = _mode_segments(streams["status"], meta.duration_s)

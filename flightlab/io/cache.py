@@ -21,7 +21,7 @@ import flightlab
 from flightlab.atomic import write_atomic
 from flightlab.flight import Flight, FlightMeta, ModeSegment
 
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2
 """Bumped whenever the stored layout or the readers' output changes."""
 
 

@@ -105,6 +105,28 @@ STREAM_MAPS: dict[str, list[TopicMap]] = {
         TopicMap("vehicle_status", {"nav_state": "nav_state", "arming_state": "arming_state"},
                  required=("nav_state",)),
     ],
+    "attitude_setpoint": [
+        TopicMap("vehicle_attitude_setpoint", {"q0": "q_d[0]", "q1": "q_d[1]", "q2": "q_d[2]", "q3": "q_d[3]"},
+                 required=("q0", "q1", "q2", "q3")),
+    ],
+    "rates_setpoint": [
+        TopicMap("vehicle_rates_setpoint", {"p": "roll", "q": "pitch", "r": "yaw"}, required=("p", "q", "r")),
+    ],
+    "battery": [
+        TopicMap("battery_status", {"voltage": "voltage_v", "current": "current_a"}, required=("voltage",)),
+        TopicMap("battery_status", {"voltage": "voltage_filtered_v", "current": "current_filtered_a"},
+                 required=("voltage",)),
+    ],
+    "accel": [
+        TopicMap("sensor_combined", {"ax": "accelerometer_m_s2[0]", "ay": "accelerometer_m_s2[1]",
+                                     "az": "accelerometer_m_s2[2]"}, required=("ax", "ay", "az")),
+    ],
+    "estimator": [
+        TopicMap("estimator_status", {"filter_fault_flags": "filter_fault_flags",
+                                      "gps_check_fail_flags": "gps_check_fail_flags",
+                                      "innovation_check_flags": "innovation_check_flags"},
+                 required=("filter_fault_flags",)),
+    ],
     "truth": [
         TopicMap(
             "flightlab_true_state",
@@ -201,6 +223,21 @@ def to_paper_frame(stream: str, raw: pd.DataFrame) -> pd.DataFrame:
     elif stream == "rates":
         for axis in "pqr":
             out[axis] = col(axis)
+    elif stream == "attitude_setpoint":
+        out["roll_sp"], out["pitch_sp"], out["yaw_sp"] = quaternion_to_euler(
+            col("q0"), col("q1"), col("q2"), col("q3"))
+    elif stream == "rates_setpoint":
+        for axis in "pqr":
+            out[f"{axis}_sp"] = col(axis)
+    elif stream == "battery":
+        out["voltage"], out["current"] = col("voltage"), col("current")
+    elif stream == "accel":
+        for axis in ("ax", "ay", "az"):
+            out[axis] = col(axis)
+    elif stream == "estimator":
+        for flag in ("filter_fault_flags", "gps_check_fail_flags", "innovation_check_flags"):
+            if flag in raw:
+                out[flag] = raw[flag].to_numpy().astype(np.int64)
     elif stream == "reference":
         out["x_ref"], out["y_ref"], out["z_ref"] = col("x"), col("y"), -col("z")
         out["vx_ref"], out["vy_ref"], out["vz_ref"] = col("vx"), col("vy"), -col("vz")

@@ -81,6 +81,7 @@ def read_ulog(path: str | Path) -> Flight:
         topics, source=str(path), fmt="ulog", sha256=hashlib.sha256(data).hexdigest(),
         info=_info(ulog), parameters=dict(ulog.initial_parameters), warnings=warnings,
         dropouts=[(int(d.timestamp), float(d.duration)) for d in ulog.dropouts],
+        parameter_defaults=ulog.get_default_parameters(0),
     )
 
 
