@@ -1,46 +1,67 @@
-"""The HTML report: content, escaping, and how it renders in headless Chromium."""
+"""The comparison report: content, escaping, and how it renders in headless Chromium, in both modes."""
 from __future__ import annotations
 
-import os
 import re
-import shutil
 from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
 
+from browser import ARTIFACTS, LEGEND_JS, PANEL_JS, LoadedPage, launch, need_chromium
 from flightlab.cli import app
 from flightlab.report.build import build_report
+from flightlab.report.page import script_hash
 from flightlab.sim.log import write_sim_ulog
 from flightlab.sim.runner import simulate
 
 REPO = Path(__file__).resolve().parent.parent
-ARTIFACTS = REPO / "test-artifacts"
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 HOSTILE = "<script>alert(1)</script>"
+MODES = ("interactive", "static")
 
 
-@pytest.fixture(scope="module")
-def sample_report(tmp_path_factory):
-    out = tmp_path_factory.mktemp("report") / "sample.html"
-    result = CliRunner().invoke(app, ["report", str(REPO / "sample_logs"), "-o", str(out)])
+@pytest.fixture(scope="module", params=MODES)
+def sample_report(request, tmp_path_factory):
+    out = tmp_path_factory.mktemp("report") / f"sample-{request.param}.html"
+    args = ["report", str(REPO / "sample_logs"), "-o", str(out)] + (["--static"] if request.param == "static" else [])
+    result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
-    return out
+    return request.param, out
+
+
+def shipped_csp(html: str) -> str:
+    return re.search(r"http-equiv='Content-Security-Policy' content=\"([^\"]+)\"", html).group(1)
+
+
+def check_scripts(html: str, mode: str) -> None:
+    """Static pages run no script; interactive ones only their own inline scripts, each hashed in the CSP."""
+    policy = shipped_csp(html)
+    assert "default-src 'none'" in policy and "unsafe-eval" not in policy
+    executable = re.findall(r"<script>(.*?)</script>", html, flags=re.S)
+    if mode == "static":
+        assert "<script" not in html.lower() and "script-src" not in policy
+        return
+    allowed = re.search(r"script-src ([^;]+)", policy).group(1).split()
+    assert len(executable) == 3 and sorted(allowed) == sorted(script_hash(s) for s in executable)
+    tags = re.findall(r"<script[^>]*>", html, flags=re.I)
+    assert all(t in ("<script>", "<script type='application/json' id='flightlab-charts'>") for t in tags), tags
 
 
 def test_report_contents(sample_report):
-    html = sample_report.read_text()
+    mode, path = sample_report
+    html = path.read_text()
     for number in range(2, 14):
         assert f"id='fig-{number}'" in html and f"<b>Figure {number}.</b>" in html
     assert "id='table-2'" in html and "1351.63" in html and "662.48" in html
-    assert "Content-Security-Policy" in html and "script-src" not in html.split("default-src 'none'")[0]
-    assert "<script" not in html.lower()
+    check_scripts(html, mode)
     # no resource is referenced from anywhere (SVG namespace URIs are names, not requests)
-    refs = re.findall(r"""(?:src|href)\s*=\s*["']([^"']+)""", html)
+    refs = re.findall(r"""(?:src|href)\s*=\s*["']([^"']+)""", html.split("<script>")[0])
     assert all(r.startswith(("#", "data:")) for r in refs), refs
     assert "bs-smc_paper-smooth_run08.ulg.gz (median IAE)" in html
     assert "id='overlay-positions'" in html and "id='iae-distribution'" in html and "id='replay-pd'" in html
     assert "Welch t-test" in html and "sha256" in html and "flightlab report" in html
+    assert "bs-smc: solid; pd: dashed" in html   # overlays: colour and dash per controller
+    assert "<td class='name'>bs-smc</td>" in html   # the group cell does not wrap
+    assert path.stat().st_size <= 8 * 2**20
 
 
 def _hostile_folder(tmp_path: Path) -> Path:
@@ -55,10 +76,20 @@ def _hostile_folder(tmp_path: Path) -> Path:
     return folder
 
 
-def test_log_strings_are_escaped(tmp_path):
-    out = build_report(_hostile_folder(tmp_path), tmp_path / "odd.html", jobs=1, command_line="test")
+@pytest.fixture(scope="module")
+def hostile_folder(tmp_path_factory):
+    return _hostile_folder(tmp_path_factory.mktemp("hostile"))
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_log_strings_are_escaped(hostile_folder, tmp_path, mode):
+    out = build_report(hostile_folder, tmp_path / "odd.html", jobs=1, command_line="test",
+                       interactive=mode == "interactive")
     html = out.read_text()
-    assert "<script" not in html.lower() and "<img" not in html.lower() and "<b>bold" not in html
+    check_scripts(html, mode)
+    outside_scripts = re.sub(r"<script>.*?</script>", "", html, flags=re.S)
+    assert "<script" not in outside_scripts.replace("<script type='application/json' id='flightlab-charts'>", "")
+    assert "<img" not in html.lower() and "<b>bold" not in html
     assert "&lt;script&gt;alert(1)&lt;/script&gt;" in html
     assert "&lt;img src=x onerror=alert(2)&gt;.ulg" in html   # the skipped file, listed as text
     assert "odd $x$ &lt;b&gt;&amp;amp; &#x27;run&#x27; 0.ulg" in html
@@ -72,62 +103,94 @@ def test_real_logs_report(real_logs, tmp_path):
     for name in ("sample.ulg", "sample_appended_multiple.ulg", "quadrotor_local.ulg", "sample_log_small.ulg"):
         assert name in skipped
     assert "not a quadrotor" in skipped and "vehicle&#x27;s own controller" in html
+    assert "true IAE" not in html   # real logs have no true state: neither the columns nor their note
 
 
-def _browser(playwright):
-    return playwright.chromium.launch(
-        executable_path=CHROMIUM,
-        args=["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-              "--disable-background-networking", "--disable-component-update", "--disable-sync"])
+def test_findings_are_shown_first(tmp_path, monkeypatch):
+    from flightlab.analysis import compare
+
+    real = compare.analyse
+
+    def with_findings(*args, **kwargs):
+        result = real(*args, **kwargs)
+        result.findings = [{"text": "BS+SMC tracks x better than PD <by far>."}]
+        return result
+
+    monkeypatch.setattr("flightlab.report.build.analyse", with_findings)
+    html = build_report(REPO / "sample_logs", tmp_path / "f.html", command_line="test", interactive=False).read_text()
+    assert html.index("<h2>Findings</h2>") < html.index("<h2>Table 2</h2>")
+    assert "<li>BS+SMC tracks x better than PD &lt;by far&gt;.</li>" in html
 
 
-def _need_chromium():
-    if not CHROMIUM:
-        if os.environ.get("CI") == "true":
-            pytest.fail("chromium is not installed (.ci/run installs it)")
-        pytest.skip("chromium is not installed")
-
-
-def test_report_in_headless_chromium(sample_report, tmp_path):
-    _need_chromium()
+def test_report_in_headless_chromium(sample_report):
+    need_chromium()
     from playwright.sync_api import sync_playwright
 
+    mode, path = sample_report
     with sync_playwright() as p:
-        browser = _browser(p)
-        page = browser.new_page(viewport={"width": 1280, "height": 900})
-        requests, problems = [], []
-        page.on("request", lambda r: requests.append(r.url))
-        page.on("console", lambda m: problems.append(m.text) if m.type in ("error", "warning") else None)
-        page.on("pageerror", lambda e: problems.append(str(e)))
-        page.goto(sample_report.as_uri())
-        page.wait_for_load_state("load")
-        for key in [f"fig-{n}" for n in range(2, 14)] + ["table-2"]:
+        browser = launch(p)
+        loaded = LoadedPage(browser, path)
+        page = loaded.page
+        for key in [f"fig-{n}" for n in range(2, 14)] + ["table-2", "overlay-positions", "iae-distribution"]:
             box = page.locator(f"#{key}").bounding_box()
             assert box and box["width"] > 300 and box["height"] > 100, key
             if key.startswith("fig-"):
-                svg = page.locator(f"#{key} svg").bounding_box()
-                assert svg and svg["width"] > 300 and svg["height"] > 200, key
+                inner = page.locator(f"#{key} svg" if mode == "static" else f"#{key}-chart").bounding_box()
+                assert inner and inner["width"] > 300 and inner["height"] > 200, key
         ARTIFACTS.mkdir(exist_ok=True)
-        page.screenshot(path=str(ARTIFACTS / "report.png"), full_page=False)
-        page.locator("#fig-4").screenshot(path=str(ARTIFACTS / "report-fig4.png"))
+        page.screenshot(path=str(ARTIFACTS / f"report-{mode}.png"), full_page=False)
+        page.locator("#fig-7").screenshot(path=str(ARTIFACTS / f"report-{mode}-fig7.png"))
+        assert loaded.violations() == []
         browser.close()
-    assert requests == [sample_report.as_uri()]
-    assert problems == []
-    assert (ARTIFACTS / "report.png").stat().st_size > 10_000
+    assert loaded.requests == [path.as_uri()]
+    assert loaded.problems == []
+    assert (ARTIFACTS / f"report-{mode}.png").stat().st_size > 10_000
 
 
-def test_hostile_report_runs_no_script(tmp_path):
-    _need_chromium()
+@pytest.mark.parametrize("sample_report", ["interactive"], indirect=True)
+def test_zoom_is_linked_and_legend_hides(sample_report):
+    need_chromium()
     from playwright.sync_api import sync_playwright
 
-    out = build_report(_hostile_folder(tmp_path), tmp_path / "odd.html", jobs=1, command_line="test")
+    _, path = sample_report
     with sync_playwright() as p:
-        browser = _browser(p)
+        browser = launch(p)
+        page = LoadedPage(browser, path).page
+        page.locator("#fig-2").scroll_into_view_if_needed()
+        before = [page.evaluate(PANEL_JS, f"fig-2-p{i}") for i in range(3)]
+        box = before[0]
+        y = (box["y0"] + box["y1"]) / 2
+        page.mouse.move(box["x0"] + 0.3 * (box["x1"] - box["x0"]), y)
+        page.mouse.down()
+        page.mouse.move(box["x0"] + 0.5 * (box["x1"] - box["x0"]), y, steps=5)
+        page.mouse.up()
+        after = [page.evaluate(PANEL_JS, f"fig-2-p{i}") for i in range(3)]
+        width = before[0]["end"] - before[0]["start"]
+        for a in after:   # every panel now shows about a fifth of the time axis, the same span
+            assert 0.1 * width < a["end"] - a["start"] < 0.3 * width
+            assert (a["start"], a["end"]) == (after[0]["start"], after[0]["end"])
+        legend = page.evaluate(LEGEND_JS, "fig-2-p0")
+        visible = "(n) => window.flightlabDocument.get_model_by_name(n).above[0].items[0].renderers.map(r => r.visible)"
+        assert page.evaluate(visible, "fig-2-p0") == [True, True, True]
+        page.mouse.click(legend["x"], legend["y"])
+        assert page.evaluate(visible, "fig-2-p0") == [False, False, False]   # hidden in all three panels
+        browser.close()
+
+
+def test_hostile_report_runs_no_script(hostile_folder, tmp_path):
+    need_chromium()
+    from playwright.sync_api import sync_playwright
+
+    out = build_report(hostile_folder, tmp_path / "odd.html", jobs=1, command_line="test")
+    with sync_playwright() as p:
+        browser = launch(p)
         page = browser.new_page()
+        page.set_default_timeout(180_000)
         dialogs = []
         page.on("dialog", lambda d: (dialogs.append(d.message), d.dismiss()))
         page.goto(out.as_uri())
         page.wait_for_load_state("load")
+        page.evaluate("window.flightlabCharts.then(() => true)")
         assert page.get_by_text(HOSTILE).count() > 0   # shown as text
         browser.close()
     assert dialogs == []

@@ -23,7 +23,6 @@
     const options = {
       height: path ? 460 : (row ? Math.round(chart.panel_height * 1.4) : chart.panel_height),
       sizing_mode: "stretch_width", min_border_left: 70, name: chart.key + "-p" + index,
-      // the first drag tool is the active one: dragging across a panel zooms its time axis
       tools: path ? "box_zoom,pan,wheel_zoom,reset" : "xbox_zoom,xpan,box_zoom,xwheel_zoom,reset",
       match_aspect: path,
       x_axis_label: (row || index === chart.panels.length - 1) ? chart.xlabel : null,
@@ -80,6 +79,11 @@
     const grid = P.gridplot(chart.layout === "row" ? [plots] : plots.map((p) => [p]),
       {sizing_mode: "stretch_width", toolbar_location: "right", merge_tools: true});
     grid.name = chart.key;
+    // dragging across a panel zooms its time axis (box zoom for maps)
+    const base = (tool) => (tool.tools ? tool.tools[0] : tool);
+    const zooms = grid.toolbar.tools.filter((tool) => base(tool) instanceof M.BoxZoomTool);
+    const zoom = zooms.find((tool) => base(tool).dimensions === "width") || zooms[0];
+    if (zoom) grid.toolbar.active_drag = zoom;
     return grid;
   }
 
@@ -89,5 +93,6 @@
     doc.add_root(draw(chart));
     return document.getElementById(chart.key + "-chart");
   });
+  window.flightlabDocument = doc;
   window.flightlabCharts = Bokeh.embed.add_document_standalone(doc, targets[0], targets);
 })();
