@@ -21,7 +21,9 @@
   function panel(chart, index, xRange) {
     const path = chart.equal_aspect, row = chart.layout === "row";
     const options = {
-      height: path ? 460 : (row ? Math.round(chart.panel_height * 1.4) : chart.panel_height),
+      // the first panel also holds the legend and the last the x-axis label: equal plotting frames
+      height: path ? 460 : (row ? Math.round(chart.panel_height * 1.4) + 70 : chart.panel_height
+        + (index === 0 ? 34 : 0) + (index === chart.panels.length - 1 ? 36 : 0)),
       sizing_mode: "stretch_width", min_border_left: 70, name: chart.key + "-p" + index,
       tools: path ? "box_zoom,pan,wheel_zoom,reset" : "xbox_zoom,xpan,box_zoom,xwheel_zoom,reset",
       match_aspect: path,

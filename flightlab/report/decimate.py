@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
-PLOT_COLUMNS = 700
-"""Pixel columns a time-series panel is decimated to (the plot area of a figure 8 in wide at 100 dpi)."""
+PLOT_COLUMNS = 1400
+"""Columns a bold line is decimated to: two per pixel of the 700-pixel plot area of a figure
+8 in wide at 100 dpi (a column that straddles two pixels then still has its own extremes)."""
 
-SPREAD_COLUMNS = 240
-"""Columns for the thin lines of the other runs of a group (drawn 0.6 px wide in grey)."""
+SPREAD_COLUMNS = 700
+"""Columns for the thin lines of the other runs of a group (one per pixel; drawn 0.6 px wide in grey)."""
 
 
 def envelope_index(n: int, columns: int = PLOT_COLUMNS) -> tuple[int, int]:
@@ -24,16 +25,18 @@ def envelope_index(n: int, columns: int = PLOT_COLUMNS) -> tuple[int, int]:
 
 
 def envelope_time(t: np.ndarray, columns: int = PLOT_COLUMNS) -> np.ndarray:
-    """Time axis of :func:`envelope` for samples at times ``t`` [s] (uniform grid expected).
+    """Time axis of :func:`envelope` for samples at times ``t`` [s].
 
-    Each column's two points sit a quarter of the column width either side of its centre.
+    A column's two points sit at the times of its first and last sample, so the decimated
+    line spans exactly the original time range.
     """
+    t = np.asarray(t, dtype=np.float64)
     per, bins = envelope_index(len(t), columns)
     if per == 1:
-        return np.asarray(t, dtype=np.float64)
-    start = np.asarray(t[::per], dtype=np.float64)
-    width = np.diff(np.append(start, start[-1] + (start[-1] - start[-2] if bins > 1 else 1.0)))
-    return np.column_stack([start + 0.25 * width, start + 0.75 * width]).ravel()
+        return t
+    first = np.arange(bins) * per
+    last = np.minimum(first + per - 1, len(t) - 1)
+    return np.column_stack([t[first], t[last]]).ravel()
 
 
 def envelope(values: np.ndarray, columns: int = PLOT_COLUMNS) -> np.ndarray:
