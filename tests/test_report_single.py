@@ -4,7 +4,6 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-import pytest
 from typer.testing import CliRunner
 
 from browser import ARTIFACTS, PANEL_JS, LoadedPage, launch, need_chromium
