@@ -22,11 +22,8 @@ def test_installed_report_runs_anywhere(tmp_path):
     # the dependencies come from this interpreter's environment (no downloads); flightlab does not
     (site / "dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    # a wheel built with this environment's setuptools, installed (not editable) into the fresh venv
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--no-build-isolation",
-                    "--wheel-dir", str(tmp_path / "wheel"), str(REPO)], check=True, env=env, cwd=tmp_path)
-    wheel = next((tmp_path / "wheel").glob("flightlab-*.whl"))
-    subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--no-deps", str(wheel)], check=True, env=env,
+    # not editable: pip builds a wheel of the checkout (fetching only the build backend) and installs it
+    subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--no-deps", str(REPO)], check=True, env=env,
                    cwd=tmp_path)
     empty = tmp_path / "empty"
     empty.mkdir()
