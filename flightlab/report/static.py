@@ -43,7 +43,7 @@ def draw(chart: Chart, book: Book):
     n = len(chart.panels)
     column = chart.layout == "column"
     panel_in = chart.panel_height / 96.0
-    m = MARGINS_IN
+    m = dict(MARGINS_IN, top=MARGINS_IN["top"] + (0.0 if column else 0.2))   # row panels carry titles
     if column:
         height = m["top"] + m["bottom"] + n * panel_in + (n - 1) * m["gap"]
         width = WIDTH_IN if not chart.equal_aspect else 6.0
