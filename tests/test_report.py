@@ -194,3 +194,16 @@ def test_hostile_report_runs_no_script(hostile_folder, tmp_path):
         assert page.get_by_text(HOSTILE).count() > 0   # shown as text
         browser.close()
     assert dialogs == []
+
+
+def test_table2_rows_labelled_by_state():
+    import pandas as pd
+
+    from flightlab.analysis.compare import Analysis
+    from flightlab.report.html import table2_html
+
+    row = {f"{k}_{a}": v for a in "xyz" for k, v in (("iae", 1300.0), ("ci95", 20.0), ("sigma", 0.08))}
+    t2 = pd.DataFrame([{"group": "bs-smc", "state": s, "runs": 10, **row} for s in ("estimated", "true")])
+    html = table2_html(Analysis(pd.DataFrame(), t2.set_index(["group", "state"]), pd.DataFrame()))
+    assert "<th>bs-smc (estimated)</th><th>published</th><th>bs-smc (true)</th><th>published</th>" in html
+    assert html.count("<td class='pub'>1351.63</td>") == 2 and "bs-smc (true): 10 runs" in html
