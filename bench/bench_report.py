@@ -35,11 +35,16 @@ print(stamps["figures_end"] - stamps["replayed"])
 """
 
 
-def run(pythonpath: Path, args: list[str], cache: Path, cwd: Path | None = None) -> float:
-    """Wall time [s] of ``python -m flightlab ARGS`` with the given source tree and cache."""
+def run(pythonpath: Path, args: list[str], cache: Path) -> float:
+    """Wall time [s] of ``python -m flightlab ARGS`` with the given source tree and cache.
+
+    Runs in the cache's parent folder: ``python -m`` and ``-c`` put the working directory first on
+    the import path, so running from the checkout would import it instead of ``pythonpath``.
+    """
     env = dict(os.environ, PYTHONPATH=str(pythonpath), FLIGHTLAB_CACHE=str(cache))
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "flightlab", *args], check=True, env=env, capture_output=True, cwd=cwd)
+    subprocess.run([sys.executable, "-m", "flightlab", *args], check=True, env=env, capture_output=True,
+                   cwd=cache.parent)
     return time.perf_counter() - start
 
 
@@ -47,7 +52,7 @@ def figure_time(pythonpath: Path, mode: str, out: Path, cache: Path) -> float:
     """Figure rendering [s] inside one report build (after analysis and replay)."""
     env = dict(os.environ, PYTHONPATH=str(pythonpath))
     done = subprocess.run([sys.executable, "-c", FIGURE_TIMER, str(SAMPLES), str(out), mode, str(cache)],
-                          check=True, env=env, capture_output=True, text=True)
+                          check=True, env=env, capture_output=True, text=True, cwd=cache.parent)
     return float(done.stdout.strip().splitlines()[-1])
 
 
@@ -64,6 +69,8 @@ def main() -> None:
                                  capture_output=True).stdout
         subprocess.run(["tar", "-x", "-C", str(old)], input=archive, check=True)
         caches = {"old": tmp / "cache-old", "new": tmp / "cache-new"}
+        for cache in caches.values():
+            cache.mkdir()
         trees = {"old": old, "new": REPO}
         for name in ("old", "new"):   # warm each parse cache once
             run(trees[name], ["report", str(SAMPLES), "-o", str(tmp / f"warm-{name}.html")], caches[name])
@@ -77,6 +84,7 @@ def main() -> None:
             whole[name] = min(run(trees[tree], ["report", str(SAMPLES), "-o", str(tmp / "w.html"), *extra],
                                   caches[tree]) for _ in range(2))
         sizes = {mode: (tmp / f"f-{mode}.html").stat().st_size / 2**20 for mode in ("new", "static")}
+        assert sizes["new"] != (tmp / "f-old.html").stat().st_size / 2**20, "the old tree was not the one imported"
 
         print(f"figure rendering, 20 logs: old {figures['old']:.2f} s; interactive {figures['interactive']:.2f} s "
               f"({figures['old'] / figures['interactive']:.0f}x faster); static {figures['static']:.2f} s "
