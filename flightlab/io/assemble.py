@@ -46,6 +46,7 @@ def assemble(
     mapping: str | None = None,
     reference_hold_s: float = HOLD_LIMIT_S,
     file_topics: Sequence[str] = (),
+    parameter_defaults: dict[str, Any] | None = None,
 ) -> Flight:
     """Build a Flight from raw topic tables.
 
@@ -68,6 +69,8 @@ def assemble(
     file_topics : sequence of str
         Every topic the file holds, PX4 or not, for the error message when nothing is usable
         (default: the keys of ``topics``).
+    parameter_defaults : dict, optional
+        The firmware's default parameter values, where the log carries them.
 
     Raises
     ------
@@ -117,8 +120,8 @@ def assemble(
         controller=info.get("flightlab_controller"),
         output_instance=instance, output_choice=choice,
         dropouts=len(dropouts), dropout_ms=float(sum(d for _, d in dropouts)),
-        info=info, parameters=parameters, warnings=list(warnings),
-        mapping=mapping, reference_hold_s=reference_hold_s,
+        info=info, parameters=parameters, parameter_defaults=dict(parameter_defaults or {}),
+        warnings=list(warnings), mapping=mapping, reference_hold_s=reference_hold_s,
     )
     if "status" in streams:
         meta.modes = _mode_segments(streams["status"], meta.duration_s)

@@ -27,7 +27,7 @@ from flightlab.atomic import write_atomic
 from flightlab.flight import Flight, FlightMeta, ModeSegment
 from flightlab.io.source import read_regular_file
 
-CACHE_FORMAT = 3
+CACHE_FORMAT = 4
 """Bumped whenever the stored layout or the readers' output changes."""
 
 

@@ -327,5 +327,5 @@ def read_ulog_fast(path: str | Path, data: bytes | None = None) -> Flight:
         contents.topics, source=str(path), fmt="ulog", sha256=digest.hexdigest(),
         info=info_fields(contents.info), parameters=dict(contents.parameters), warnings=warnings,
         dropouts=[(int(t), float(d)) for t, d in contents.dropouts],
-        file_topics=sorted(contents.subscribed),
+        file_topics=sorted(contents.subscribed), parameter_defaults=contents.default_parameters.get(0, {}),
     )

@@ -63,6 +63,7 @@ def read_ulog(path: str | Path, data: bytes | None = None) -> Flight:
         info=info_fields(ulog.msg_info_dict), parameters=dict(ulog.initial_parameters), warnings=warnings,
         dropouts=[(int(d.timestamp), float(d.duration)) for d in ulog.dropouts],
         file_topics=logged,
+        parameter_defaults=ulog.get_default_parameters(0),
     )
 
 
