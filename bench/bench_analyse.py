@@ -30,7 +30,7 @@ def bare_parse():
 
 
 def main() -> None:
-    flight = flightlab.load(SAMPLES / "bs-smc_paper-smooth_run00.ulg.gz")
+    flight = flightlab.load(SAMPLES / "bs-smc_paper-outdoor_run00.ulg.gz")
     replay(flight, "bs-smc")  # warm-up (compiled cache)
     parse = best_of(bare_parse)
     cold = best_of(lambda: analyse(SAMPLES))

@@ -13,7 +13,7 @@ SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
 
 
 def test_round_trip_sim_log(tmp_path):
-    flight = flightlab.load(SAMPLES / "bs-smc_paper-smooth_run03.ulg.gz")
+    flight = flightlab.load(SAMPLES / "bs-smc_paper-outdoor_run03.ulg.gz")
     save_flight(flight, tmp_path / "c.parquet")
     back = read_flight(tmp_path / "c.parquet")
     assert back.meta == flight.meta
@@ -32,7 +32,7 @@ def test_round_trip_real_log(real_logs, tmp_path):
 
 
 def test_damaged_entry_is_reparsed(tmp_path):
-    log = SAMPLES / "pd_paper-smooth_run02.ulg.gz"
+    log = SAMPLES / "pd_paper-outdoor_run02.ulg.gz"
     entry = tmp_path / f"{cache_key(log)}.parquet"
     entry.write_bytes(b"not parquet")
     flight = load_cached(log, tmp_path)

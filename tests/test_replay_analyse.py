@@ -29,20 +29,20 @@ def test_replay_reproduces_logged_pwm(log):
     assert list(comparison.index) == ["motor_1", "motor_2", "motor_3", "motor_4", "altitude", "pitch", "yaw", "roll"]
     assert comparison["within_0p1pct"].min() == 1.0
     motors = comparison[comparison.unit == "us"]
-    # 1e-3 us is float32 logging alone; the committed bs-smc logs were flown before the pitch
-    # gyroscopic pre-compensation got the rigid-body sign, which moves their PWM by up to 0.03 us
-    bound = 1e-3 if flight.meta.controller == "pd" else 0.05
+    # 1e-3 us is float32 logging alone
     channels = comparison[comparison.unit != "us"]
-    assert motors["max_error"].max() < bound and channels["max_error"].max() < 1e-4 * 100
+    assert motors["max_error"].max() < 1e-3 and channels["max_error"].max() < 1e-4 * 100
     assert "reconstruction vs logged PWM" in result.note
 
 
 def test_replay_other_controller_says_what_it_means():
-    flight = flightlab.load(SAMPLES / "pd_paper-smooth_run00.ulg.gz")
+    flight = flightlab.load(SAMPLES / "pd_paper-outdoor_run00.ulg.gz")
     result = replay(flight, "bs-smc")
     assert result.note.startswith("log flown by pd: shows what bs-smc (tuned) would have commanded")
     pct = result.table["pct_altitude"]
-    assert 25 < pct.mean() < 40   # hover at about 32 % (Fig. 7 convention)
+    # above the hover share of about 32 % (Fig. 7 convention): bs-smc would push harder than pd
+    # against the battery sag and the altitude error pd left; far from full thrust
+    assert 32 < pct.mean() < 60
 
 
 def test_replay_real_log(real_logs):
@@ -54,7 +54,7 @@ def test_replay_real_log(real_logs):
 
 def test_replay_cli(tmp_path):
     out, plot = tmp_path / "r.parquet", tmp_path / "r.png"
-    result = CliRunner().invoke(app, ["replay", str(SAMPLES / "bs-smc_paper-smooth_run01.ulg.gz"),
+    result = CliRunner().invoke(app, ["replay", str(SAMPLES / "bs-smc_paper-outdoor_run01.ulg.gz"),
                                       "-o", str(out), "--plot", str(plot), "--json"])
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout, parse_constant=lambda c: pytest.fail(f"non-standard JSON token {c}"))
@@ -76,12 +76,13 @@ def test_analyse_table2_numbers():
     assert list(a.table2.index) == ["bs-smc", "pd"] and (a.table2["runs"] == 10).all()
     assert a.table2.loc["bs-smc", "iae_z"] < a.table2.loc["pd", "iae_z"]
     estimated = a.tests[a.tests.state == "estimated"]
-    assert estimated.loc["z", "welch_p"] < 1e-3
-    # run i of both controllers shares seed i: paired tests apply (x: 0.08 paired, 0.97 unpaired)
+    assert estimated.loc["z", "welch_p"] == pytest.approx(0.002638, abs=1e-5)
+    # run i of both controllers flies the same drawn conditions: paired tests apply
+    # (x: 1.8e-10 paired, 0.016 unpaired, since the day-to-day spread is shared by the pair)
     assert (a.tests["test"] == "paired t-test").all() and a.tests["paired"].all()
-    assert estimated.loc["x", "p"] == pytest.approx(0.0817, abs=1e-4)
-    assert estimated.loc["x", "welch_p"] == pytest.approx(0.975, abs=1e-3)
-    assert estimated.loc["y", "p"] == pytest.approx(0.00304, abs=1e-5)
+    assert estimated.loc["x", "p"] == pytest.approx(1.8115e-10, rel=1e-3)
+    assert estimated.loc["x", "welch_p"] == pytest.approx(0.01576, abs=1e-4)
+    assert estimated.loc["y", "p"] == pytest.approx(0.8416, abs=1e-3)
     assert set(a.tests["state"]) == {"estimated", "true"} and len(a.findings) == 12
     assert a.table2.loc["bs-smc", "true_iae_x"] > 3 * a.table2.loc["bs-smc", "iae_x"]
     assert set(a.runs["label_source"]) == {"log metadata"}
@@ -99,7 +100,7 @@ def test_analyse_real_logs(real_logs):
 
 def test_analyse_skips_bad_files_and_groups_by_manifest(tmp_path):
     for name in ("a.ulg.gz", "b.ulg.gz"):
-        (tmp_path / name).write_bytes((SAMPLES / "pd_paper-smooth_run00.ulg.gz").read_bytes())
+        (tmp_path / name).write_bytes((SAMPLES / "pd_paper-outdoor_run00.ulg.gz").read_bytes())
     (tmp_path / "broken.ulg").write_bytes(b"junk")
     manifest = tmp_path / "m.csv"
     manifest.write_text("file,label\na.ulg.gz,first\n")
@@ -111,7 +112,7 @@ def test_analyse_skips_bad_files_and_groups_by_manifest(tmp_path):
 def test_analyse_fail_if_exit_code():
     result = CliRunner().invoke(app, ["analyse", str(SAMPLES), "--fail-if", "iae_z > 500", "--format", "csv"])
     assert result.exit_code == 1
-    assert "pd: iae_z = 604.5 > 500" in result.output
+    assert "pd: iae_z = 946.2 > 500" in result.output
 
 
 def test_analyse_json_carries_tests_effects_and_findings():
@@ -122,8 +123,8 @@ def test_analyse_json_carries_tests_effects_and_findings():
     assert set(tests) == {(a, s) for a in "xyz" for s in ("estimated", "true")}
     z = tests[("z", "estimated")]
     assert z["test"] == "paired t-test" and z["pairing"].startswith("paired: run i of both groups has the same")
-    assert z["p"] <= z["p_holm"] < 1e-6 and z["pct_low"] < z["pct"] < z["pct_high"] < 0
+    assert z["p"] <= z["p_holm"] < 0.01 and z["pct_low"] < z["pct"] < z["pct_high"] < 0
     assert z["hl_low"] < z["hl"] < z["hl_high"] and z["verdict"] == "lower"
-    assert z["finding"].startswith("IAE z, estimated state: bs-smc is lower than pd by 27.9 %")
+    assert z["finding"].startswith("IAE z, estimated state: bs-smc is lower than pd by 87.4 %")
     assert [f["text"] for f in doc["findings"] if f["kind"] == "iae"] == [t["finding"] for t in doc["tests"]]
     assert len(doc["repeatability"]) == 6

@@ -13,7 +13,7 @@ from flightlab.sim.log import write_sim_log
 from flightlab.sim.runner import simulate
 
 REPO = Path(__file__).resolve().parent.parent
-SAMPLE = REPO / "sample_logs" / "bs-smc_paper-smooth_run00.ulg.gz"
+SAMPLE = REPO / "sample_logs" / "bs-smc_paper-outdoor_run00.ulg.gz"
 SECTIONS = ("tracking", "attitude", "rates", "motors", "setpoints", "battery", "vibration", "modes", "estimator",
             "metrics", "parameters")
 
