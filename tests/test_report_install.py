@@ -40,7 +40,7 @@ def test_installed_report_runs_anywhere(tmp_path):
     assert run.stdout.strip() == f"wrote {Path('reports') / Path(report).name}-report.html"
     assert "generating the reference campaign" in run.stderr
     assert "id='fig-13'" in html and "bs-smc: 10 runs" in html and "pd: 10 runs" in html
-    # the campaign is the README's `flightlab simulate --runs 10`: the same bytes as sample_logs/
+    # the campaign is the README's regeneration command: the same bytes as sample_logs/
     campaign = (tmp_path / "cache") / Path(report).name
     for log in sorted((REPO / "sample_logs").glob("*.ulg.gz")):
         assert (campaign / log.name).read_bytes() == log.read_bytes(), log.name

@@ -27,8 +27,8 @@ def test_cli_single_flight_report_of_a_simulated_log(tmp_path):
         assert f"<h2 id='{key}'>" in html, key
     for figure in ("tracking", "attitude", "rates", "motors", "setpoints", "mode-timeline", "estimator"):
         assert f"id='{figure}'" in html, figure
-    # the simulator logs no battery, accelerometer, attitude setpoints or default parameters: one line each
-    assert "No battery data in this log (battery_status)." in html
+    # the simulator logs its battery, but no accelerometer, attitude setpoints or default parameters
+    assert "No battery data" not in html and "id='battery'" in html
     assert "No accelerometer data in this log (sensor_combined)." in html
     assert "No setpoints (vehicle_attitude_setpoint) in this log" in html
     assert "The log carries no default parameter values" in html

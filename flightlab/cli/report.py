@@ -30,7 +30,8 @@ def campaign_key() -> str:
 
 
 def reference_campaign(cache_root: Path) -> Path:
-    """The bundled reference campaign: ``flightlab simulate`` with its defaults, generated once.
+    """The bundled reference campaign: ``flightlab simulate --compress`` with its defaults (the README's
+    regeneration command for sample_logs/), generated once.
 
     The logs are written by the ``simulate`` command itself (its progress bar and summary go to
     stderr) into a temporary folder under ``cache_root``, then renamed into place.
@@ -43,7 +44,7 @@ def reference_campaign(cache_root: Path) -> Path:
     shutil.rmtree(partial, ignore_errors=True)
     typer.echo(f"no ./{SAMPLE_FOLDER}: generating the reference campaign into {target} (once)", err=True)
     with contextlib.redirect_stdout(sys.stderr):
-        typer.main.get_command(app).main(["simulate", "--out", str(partial)], prog_name="flightlab",
+        typer.main.get_command(app).main(["simulate", "--compress", "--out", str(partial)], prog_name="flightlab",
                                          standalone_mode=False)
     try:
         partial.rename(target)
