@@ -1,5 +1,5 @@
 """``flightlab report``: figure rendering and whole-process time against the previous report code
-(commit be00c6d, extracted with ``git archive`` into a temporary folder and run in the same session),
+(commit be00c6d, extracted with ``git archive`` into a temporary folder and run in the same process tree),
 memory on 200 logs, report sizes, and the single-flight report.
 
 Run:  python bench/bench_report.py [--skip-200]
