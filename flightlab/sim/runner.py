@@ -80,8 +80,10 @@ class SimResult:
 
 def check_conditions(model: str = "full", campaign: str | None = None, estimator: str | None = None,
                      wind: str | WindSpec | None = None, mean_wind: float | None = None,
-                     noise: str | NoiseSpec | None = None, control_delay: float = 0.0) -> str:
-    """Check simulation conditions before any flight; returns the estimator they resolve to.
+                     noise: str | NoiseSpec | None = None, control_delay: float = 0.0) -> tuple[str, Any]:
+    """Check simulation conditions before any flight.
+
+    Returns the estimator they resolve to and the loaded campaign (None without one).
 
     Raises ConfigError naming the first problem: an unknown model, estimator, wind or noise
     preset, a campaign file that does not validate, conditions that contradict each other.
@@ -102,13 +104,12 @@ def check_conditions(model: str = "full", campaign: str | None = None, estimator
             raise ConfigError(None, "a campaign sets wind and sensor noise: leave wind, mean_wind and noise unset")
         if estimator == "raw":
             raise ConfigError(None, "a campaign's sensors need an estimator: use ekf or ideal")
-        load_campaign(campaign)
-    else:
-        if not isinstance(wind, WindSpec):
-            wind_preset(wind or "light", mean_wind or 0.0)
-        if not isinstance(noise, NoiseSpec):
-            noise_preset(noise or "paper")
-    return estimator
+        return estimator, load_campaign(campaign)
+    if not isinstance(wind, WindSpec):
+        wind_preset(wind or "light", mean_wind or 0.0)
+    if not isinstance(noise, NoiseSpec):
+        noise_preset(noise or "paper")
+    return estimator, None
 
 
 def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str | Mission = "paper-smooth",
@@ -153,7 +154,7 @@ def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str 
     control_delay : float
         Added loop delay between the controller and the motors [s].
     """
-    estimator = check_conditions(model, campaign, estimator, wind, mean_wind, noise, control_delay)
+    estimator, drawn_from = check_conditions(model, campaign, estimator, wind, mean_wind, noise, control_delay)
     nominal = vehicle or Vehicle()
     ctrl = Controller.for_name(controller, gains, nominal, dt=1.0 / CONTROL_HZ)
     plan = mission if isinstance(mission, Mission) else get_mission(mission)
@@ -162,8 +163,10 @@ def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str 
     t = np.arange(n) / CONTROL_HZ
     refs = plan.reference(t)
     if campaign:
-        conditions = _campaign_conditions(campaign, seed, plan.duration)
-        inputs = _campaign_inputs(conditions, nominal, t, estimator, seed)
+        from flightlab.campaign.draw import draw_conditions
+
+        conditions = draw_conditions(drawn_from, seed, plan.duration)
+        inputs = _campaign_inputs(conditions, nominal, t, seed)
     else:
         conditions = None
         inputs = _explicit_inputs(wind if wind is not None else "light", noise if noise is not None else "paper",
@@ -198,13 +201,6 @@ def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str 
                      signal_names=ctrl.signal_names, **{k: v[:steps] for k, v in record._asdict().items()})
 
 
-def _campaign_conditions(campaign: str, seed: int, duration: float) -> dict:
-    from flightlab.campaign.draw import draw_conditions
-    from flightlab.campaign.spec import load_campaign
-
-    return draw_conditions(load_campaign(campaign), seed, duration)
-
-
 @dataclass
 class _Inputs:
     """What the conditions decide, as the compiled loop takes it."""
@@ -221,7 +217,7 @@ class _Inputs:
     names: dict[str, Any]
 
 
-def _campaign_inputs(conditions: dict, nominal: Vehicle, t: np.ndarray, estimator: str, seed: int) -> _Inputs:
+def _campaign_inputs(conditions: dict, nominal: Vehicle, t: np.ndarray, seed: int) -> _Inputs:
     from flightlab.campaign.build import plant_schedule_arrays, run_setup
     from flightlab.campaign.draw import component_streams
 
