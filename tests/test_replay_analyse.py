@@ -77,13 +77,13 @@ def test_analyse_table2_numbers():
     assert a.table2.loc["bs-smc", "iae_z"] < a.table2.loc["pd", "iae_z"]
     assert a.table2.loc["pd", "iae_x"] < a.table2.loc["bs-smc", "iae_x"]
     estimated = a.tests[a.tests.state == "estimated"]
-    assert estimated.loc["z", "welch_p"] == pytest.approx(0.004147, abs=1e-5)
+    assert estimated.loc["z", "welch_p"] == pytest.approx(0.026568, abs=1e-5)
     # run i of both controllers flies the same drawn conditions: paired tests apply
-    # (x: 1.6e-6 paired, 1.1e-3 unpaired, since the day-to-day spread is shared by the pair)
+    # (x: 9.0e-8 paired, 3.7e-4 unpaired, since the day-to-day spread is shared by the pair)
     assert (a.tests["test"] == "paired t-test").all() and a.tests["paired"].all()
-    assert estimated.loc["x", "p"] == pytest.approx(1.6480e-06, rel=1e-3)
-    assert estimated.loc["x", "welch_p"] == pytest.approx(0.001055, abs=1e-5)
-    assert estimated.loc["y", "p"] == pytest.approx(3.0540e-05, rel=1e-3)
+    assert estimated.loc["x", "p"] == pytest.approx(8.9570e-08, rel=1e-3)
+    assert estimated.loc["x", "welch_p"] == pytest.approx(0.000369, abs=1e-5)
+    assert estimated.loc["y", "p"] == pytest.approx(1.6717e-05, rel=1e-3)
     assert set(a.tests["state"]) == {"estimated", "true"} and len(a.findings) == 12
     assert a.table2.loc["bs-smc", "true_iae_x"] > 2 * a.table2.loc["bs-smc", "iae_x"]  # the GPS slow error
     assert set(a.runs["label_source"]) == {"log metadata"}
@@ -110,9 +110,9 @@ def test_analyse_skips_bad_files_and_groups_by_manifest(tmp_path):
 
 
 def test_analyse_fail_if_exit_code():
-    result = CliRunner().invoke(app, ["analyse", str(SAMPLES), "--fail-if", "iae_z > 500", "--format", "csv"])
+    result = CliRunner().invoke(app, ["analyse", str(SAMPLES), "--fail-if", "iae_z > 150", "--format", "csv"])
     assert result.exit_code == 1
-    assert "pd: iae_z = 644.2 > 500" in result.output
+    assert "pd: iae_z = 198.9 > 150" in result.output
 
 
 def test_analyse_json_carries_tests_effects_and_findings():
@@ -123,8 +123,8 @@ def test_analyse_json_carries_tests_effects_and_findings():
     assert set(tests) == {(a, s) for a in "xyz" for s in ("estimated", "true")}
     z = tests[("z", "estimated")]
     assert z["test"] == "paired t-test" and z["pairing"].startswith("paired: run i of both groups has the same")
-    assert z["p"] <= z["p_holm"] < 0.01 and z["pct_low"] < z["pct"] < z["pct_high"] < 0
+    assert z["p"] <= z["p_holm"] < 0.05 and z["pct_low"] < z["pct"] < z["pct_high"] < 0
     assert z["hl_low"] < z["hl"] < z["hl_high"] and z["verdict"] == "lower"
-    assert z["finding"].startswith("IAE z, estimated state: bs-smc is lower than pd by 69.0 %")
+    assert z["finding"].startswith("IAE z, estimated state: bs-smc is lower than pd by 54.6 %")
     assert [f["text"] for f in doc["findings"] if f["kind"] == "iae"] == [t["finding"] for t in doc["tests"]]
     assert len(doc["repeatability"]) == 6

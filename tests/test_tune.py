@@ -1,6 +1,8 @@
 """flightlab tune: the objective's pieces, the delay check, determinism of a short tune, the TOML."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from typer.testing import CliRunner
@@ -13,8 +15,8 @@ from flightlab.control.gains import load_gains
 from flightlab.mission import Mission
 from flightlab.sim.log import write_sim_ulog
 from flightlab.sim.runner import simulate
-from flightlab.tune.objective import INFEASIBLE, Objective, damping_ratios, fly_once, hover_violation
-from flightlab.tune.search import tune
+from flightlab.tune.objective import INFEASIBLE, Objective, damping_ratios, delay_violation, fly_once, hover_violation
+from flightlab.tune.search import best_spread, tune
 from flightlab.tune.space import FREE_PARAMETERS, from_search, start_values, with_values
 
 
@@ -29,6 +31,7 @@ def _step(t):
 
 
 SHORT = Mission("short-step", (_hold, _step), (2.0,), 8.0)
+DATA = Path(__file__).parent / "data"
 
 
 def test_free_parameters_round_trip():
@@ -55,6 +58,20 @@ def test_objective_terms_match_the_log_metrics(tmp_path):
         assert flight.iae[k] == pytest.approx(metrics[f"true_iae_paper_{axis}"], rel=0.01)
 
 
+def test_a_prepared_run_is_not_changed_by_flying_it():
+    """The tuner draws each seed's conditions once and flies every candidate on them: a prepared
+    run flown by another gain set in between still flies exactly as a fresh :func:`simulate`."""
+    from flightlab.sim.runner import fly_run, prepare_run
+
+    run = prepare_run(mission=SHORT, seed=1001, campaign="paper-outdoor")
+    fly_run("pd", load_gains("pd"), run, control_delay=0.04)
+    again = fly_run("bs-smc", load_gains("tuned"), run)
+    fresh = simulate("bs-smc", load_gains("tuned"), mission=SHORT, seed=1001, campaign="paper-outdoor")
+    assert again.settings == fresh.settings
+    for name in ("true", "seen", "control", "motor_thrust", "battery"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(fresh, name), err_msg=name)
+
+
 def test_delay_check_by_simulation():
     """Both shipped sets lose the 40 ms check on the campaign; the PD passes with 20 ms."""
     from flightlab.tune.search import Evaluator
@@ -65,6 +82,38 @@ def test_delay_check_by_simulation():
         (ev,) = evaluator([gains])
         assert ev.delay_stable is stable and ev.feasible is stable
         assert (ev.value >= 2 * INFEASIBLE) is (not stable)
+
+
+def test_the_delay_check_covers_every_run():
+    """A set that rides out 40 ms of delay on run 0 but crashes with it on later runs is infeasible."""
+    from flightlab.tune.search import Evaluator
+
+    gains = load_gains(str(DATA / "bs-smc-one-run-delay-check.toml"))
+    objective = Objective(runs=5, delay=0.04)
+    assert fly_once("bs-smc", gains, 1000, objective.simulate_options(), 0.04).flown == 1.0
+    crashed = [s for s in (1001, 1002, 1003, 1004) if fly_once("bs-smc", gains, s, objective.simulate_options(), 0.04).flown < 1.0]
+    assert crashed == [1001, 1003, 1004]
+    (ev,) = Evaluator("bs-smc", objective, jobs=2)([gains])
+    assert not ev.feasible and ev.delay_stable is False and 2 * INFEASIBLE < ev.value <= 4 * INFEASIBLE
+    flights = [fly_once("bs-smc", gains, s, objective.simulate_options()) for s in objective.seeds]
+    late = [fly_once("bs-smc", gains, s, objective.simulate_options(), 0.04) for s in objective.seeds]
+    assert delay_violation(late[:1], flights[:1], objective) == 0.0   # run 0 alone would pass
+    assert delay_violation(late, flights, objective) == pytest.approx(2.0 - late[4].flown)   # the worst run
+
+
+def test_restarts_continue_until_the_best_agree():
+    """Extra restarts run only while the asked-for number of best restarts disagree."""
+    assert best_spread([10.0, 12.0, 10.1, 10.15], 3) == pytest.approx(0.015)
+    assert best_spread([10.0, 12.0, 10.1], 3) == pytest.approx(0.2)
+    objective = Objective(runs=1, delay=0.0, mission=SHORT)
+    result = tune(load_gains("pd"), objective, evals_per_parameter=1, restarts=2, seed=3, jobs=1, popsize=3,
+                  max_restarts=4)
+    n = len(result.restart_values)
+    assert 2 <= n <= 4 and result.agreeing == 2 and result.evaluations == n * 6
+    for k in range(2, n):   # every extra restart was run because the best two before it disagreed
+        assert best_spread(result.restart_values[:k], 2) > 0.02
+    assert result.restarts_agree is (best_spread(result.restart_values, 2) <= 0.02)
+    assert n == 4 or result.restarts_agree
 
 
 def test_a_cascade_underdamped_at_hover_is_infeasible_without_flying():

@@ -25,7 +25,8 @@ def tune(
     min_damping: Annotated[float, typer.Option(min=0.0, max=1.0, help="Smallest damping ratio of a linearised hover pole.")] = 0.3,
     delay: Annotated[float, typer.Option(min=0.0, help="Added loop delay the gains must tolerate [s] (0: no check).")] = 0.04,
     evals_per_parameter: Annotated[int, typer.Option(min=1, help="Evaluations per free parameter and restart.")] = 60,
-    restarts: Annotated[int, typer.Option(min=1, help="Independent CMA-ES restarts.")] = 3,
+    restarts: Annotated[int, typer.Option(min=1, help="Independent CMA-ES restarts whose best objectives must agree within 2 %.")] = 3,
+    max_restarts: Annotated[int, typer.Option(min=1, help="Most restarts: more run until the best --restarts agree.")] = 6,
     seed: Annotated[int, typer.Option(min=1, help="CMA-ES seed of the first restart.")] = 1,
     jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
 ) -> None:
@@ -45,16 +46,16 @@ def tune(
     total = evals_per_parameter * len(FREE_PARAMETERS[controller]) * restarts
     with progress_bar() as progress:
         task = progress.add_task(f"tuning {controller}", total=total)
-        result = run_tune(start, objective, evals_per_parameter, restarts, seed, jobs,
-                          progress=lambda done, best: progress.update(
-                              task, completed=done, description=f"tuning {controller} (best {best:.1f})"))
+        result = run_tune(start, objective, evals_per_parameter, restarts, seed, jobs, max_restarts=max_restarts,
+                          progress=lambda done, planned, best: progress.update(
+                              task, completed=done, total=planned, description=f"tuning {controller} (best {best:.1f})"))
     path = write_tuned(out, result, objective, start, seed)
     ev = result.evaluation
     typer.echo(f"wrote {path}: objective {ev.value:.2f} (IAE x {ev.iae[0]:.1f}, y {ev.iae[1]:.1f}, "
                f"z {ev.iae[2]:.1f}; chattering {ev.chattering:.1f} %/s; saturation {ev.saturation:.4f})")
     verdict = "agree" if result.restarts_agree else "do not agree"
     typer.echo("restarts: " + ", ".join(f"{v:.2f}" for v in result.restart_values)
-               + f"; spread {100 * result.spread:.2f} % ({verdict} within 2 %)", err=True)
+               + f"; the {result.agreeing} best spread {100 * result.spread:.2f} % ({verdict} within 2 %)", err=True)
     poles = hover_poles(result.gains)
     typer.echo(f"hover poles: x {describe_poles(poles['x'])}; z {describe_poles(poles['z'])}", err=True)
     if not ev.feasible:

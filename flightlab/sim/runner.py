@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from flightlab.control.controllers import Controller
+from flightlab.control.gains import GainSet
 from flightlab.errors import ConfigError
 from flightlab.estimator.onboard import initial_memory
 from flightlab.estimator.params import PX4_DEFAULTS
@@ -78,6 +79,12 @@ class SimResult:
     signal_names: tuple[str, ...] = field(default=())
 
 
+def check_delay(control_delay: float) -> None:
+    """Raise ConfigError unless the added loop delay ``control_delay`` [s] is zero or positive."""
+    if not (control_delay >= 0.0):
+        raise ConfigError(None, f"control delay must be zero or positive, got {control_delay}")
+
+
 def check_conditions(model: str = "full", campaign: str | None = None, estimator: str | None = None,
                      wind: str | WindSpec | None = None, mean_wind: float | None = None,
                      noise: str | NoiseSpec | None = None, control_delay: float = 0.0) -> tuple[str, Any]:
@@ -95,8 +102,7 @@ def check_conditions(model: str = "full", campaign: str | None = None, estimator
         raise ConfigError(None, f"unknown estimator {estimator!r} ({', '.join(ESTIMATORS)})")
     if estimator == "ekf" and MODELS[model] != MODEL_FULL:
         raise ConfigError(None, "the onboard estimator needs the full 6-DOF model (--model full)")
-    if not (control_delay >= 0.0):
-        raise ConfigError(None, f"control delay must be zero or positive, got {control_delay}")
+    check_delay(control_delay)
     if campaign:
         from flightlab.campaign.spec import load_campaign
 
@@ -112,7 +118,7 @@ def check_conditions(model: str = "full", campaign: str | None = None, estimator
     return estimator, None
 
 
-def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str | Mission = "paper-smooth",
+def simulate(controller: str = "bs-smc", gains: str | GainSet | None = None, mission: str | Mission = "paper-smooth",
              wind: str | WindSpec | None = None, noise: str | NoiseSpec | None = None, seed: int = 0,
              model: str = "full", vehicle: Vehicle | None = None, mean_wind: float | None = None,
              wind_direction_deg: float = 45.0, campaign: str | None = None, estimator: str | None = None,
@@ -122,14 +128,14 @@ def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str 
     Two ways to set the conditions: a campaign (``campaign="paper-outdoor"`` or a TOML file),
     which draws run ``seed``'s wind, gusts, battery, vehicle, sensors and take-off point; or
     explicit ``wind``, ``mean_wind`` and ``noise`` (the default: light Dryden turbulence, the
-    paper's sensors, no campaign).
+    paper's sensors, no campaign). The same as :func:`fly_run` on :func:`prepare_run`'s conditions.
 
     Parameters
     ----------
     controller : str
         ``bs-smc`` or ``pd``.
-    gains : str, optional
-        Gain-set name or TOML path (default: the controller's default set).
+    gains : str or GainSet, optional
+        Gain-set name, TOML path or set (default: the controller's default set).
     mission : str or Mission
         ``paper`` (as printed, with reference jumps), ``paper-smooth``, or a Mission.
     wind : str or WindSpec, optional
@@ -154,14 +160,56 @@ def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str 
     control_delay : float
         Added loop delay between the controller and the motors [s].
     """
-    estimator, drawn_from = check_conditions(model, campaign, estimator, wind, mean_wind, noise, control_delay)
+    run = prepare_run(mission, wind, noise, seed, model, vehicle, mean_wind, wind_direction_deg, campaign, estimator)
+    return fly_run(controller, gains, run, control_delay)
+
+
+@dataclass(frozen=True)
+class RunConditions:
+    """What a run's conditions and seed decide before any controller flies it (read-only: one
+    instance can be flown by many gain sets, as the tuner does).
+
+    Attributes
+    ----------
+    model : str
+        ``full`` or ``paper``.
+    estimator : str
+        ``ekf``, ``ideal`` or ``raw``.
+    seed : int
+    nominal : Vehicle
+        The controller's design model.
+    plan : Mission
+    t : ndarray (n,)
+        Control period times [s].
+    refs : ndarray (n, 12)
+        The mission reference at ``t``.
+    inputs : RunInputs
+        The drawn plant, wind, sensor errors, battery and schedules.
+    conditions : dict or None
+        The campaign's drawn conditions (None without a campaign).
+    """
+
+    model: str
+    estimator: str
+    seed: int
+    nominal: Vehicle
+    plan: Mission
+    t: np.ndarray
+    refs: np.ndarray
+    inputs: RunInputs
+    conditions: dict | None
+
+
+def prepare_run(mission: str | Mission = "paper-smooth", wind: str | WindSpec | None = None,
+                noise: str | NoiseSpec | None = None, seed: int = 0, model: str = "full",
+                vehicle: Vehicle | None = None, mean_wind: float | None = None, wind_direction_deg: float = 45.0,
+                campaign: str | None = None, estimator: str | None = None) -> RunConditions:
+    """Draw run ``seed``'s conditions (the parameters are :func:`simulate`'s)."""
+    estimator, drawn_from = check_conditions(model, campaign, estimator, wind, mean_wind, noise)
     nominal = vehicle or Vehicle()
-    ctrl = Controller.for_name(controller, gains, nominal, dt=1.0 / CONTROL_HZ)
     plan = mission if isinstance(mission, Mission) else get_mission(mission)
     n = int(round(plan.duration * CONTROL_HZ)) + 1
-    substeps = PHYSICS_HZ // CONTROL_HZ
     t = np.arange(n) / CONTROL_HZ
-    refs = plan.reference(t)
     if campaign:
         from flightlab.campaign.draw import draw_conditions
 
@@ -171,10 +219,21 @@ def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str 
         conditions = None
         inputs = _explicit_inputs(wind if wind is not None else "light", noise if noise is not None else "paper",
                                   mean_wind or 0.0, wind_direction_deg, nominal, t, estimator, seed)
+    return RunConditions(model=model, estimator=estimator, seed=seed, nominal=nominal, plan=plan, t=t,
+                         refs=plan.reference(t), inputs=inputs, conditions=conditions)
+
+
+def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, control_delay: float = 0.0) -> SimResult:
+    """Fly the prepared run ``run`` with ``controller`` and ``gains`` (see :func:`simulate`)."""
+    check_delay(control_delay)
+    nominal, inputs, refs, t, model = run.nominal, run.inputs, run.refs, run.t, run.model
+    ctrl = Controller.for_name(controller, gains, nominal, dt=1.0 / CONTROL_HZ)
+    n = len(t)
+    substeps = PHYSICS_HZ // CONTROL_HZ
     start = (refs[0, 0] + inputs.takeoff_offset[0], refs[0, 1] + inputs.takeoff_offset[1], refs[0, 2])
     state = initial_state(MODELS[model], inputs.plant.hover_thrust, start)
     mem = initial_memory(PX4_DEFAULTS, (start[0], start[1], -start[2]))
-    view = VIEW_ONBOARD if estimator == "ekf" else VIEW_TRUE_PLUS_ERRORS
+    view = VIEW_ONBOARD if run.estimator == "ekf" else VIEW_TRUE_PLUS_ERRORS
     if view == VIEW_ONBOARD:
         truth0 = np.zeros(13)
         truth0[0:3] = (start[0], start[1], -start[2])
@@ -188,21 +247,21 @@ def simulate(controller: str = "bs-smc", gains: str | None = None, mission: str 
     steps, crashed = fly(MODELS[model], state, ctrl.kernel_id, ctrl.params, ctrl.memory, refs, inputs.wind,
                          physics_parameters(inputs.plant), substeps, 1.0 / PHYSICS_HZ, view, inputs.errors,
                          inputs.sensors, inputs.preflight, PX4_DEFAULTS, mem, schedule, inputs.battery, record)
-    settings = {"controller": ctrl.name, "gains": ctrl.gains.name, "seed": seed, "mission": plan.name,
-                **inputs.names, "model": model, "estimator": estimator}
+    settings = {"controller": ctrl.name, "gains": ctrl.gains.name, "seed": run.seed, "mission": run.plan.name,
+                **inputs.names, "model": model, "estimator": run.estimator}
     if control_delay:
         settings["control_delay"] = control_delay
-    if conditions is not None:
-        settings["campaign"] = conditions["campaign"]
-        settings["pair_id"] = f"{conditions['campaign']}:{seed}"
-        settings["conditions"] = json.dumps(conditions, sort_keys=True)
+    if run.conditions is not None:
+        settings["campaign"] = run.conditions["campaign"]
+        settings["pair_id"] = f"{run.conditions['campaign']}:{run.seed}"
+        settings["conditions"] = json.dumps(run.conditions, sort_keys=True)
     return SimResult(settings=settings, vehicle=nominal, t=t[:steps],
                      crashed_at=float(t[steps]) if crashed else None,
                      signal_names=ctrl.signal_names, **{k: v[:steps] for k, v in record._asdict().items()})
 
 
 @dataclass
-class _Inputs:
+class RunInputs:
     """What the conditions decide, as the compiled loop takes it."""
 
     plant: Vehicle
@@ -217,7 +276,7 @@ class _Inputs:
     names: dict[str, Any]
 
 
-def _campaign_inputs(conditions: dict, nominal: Vehicle, t: np.ndarray, seed: int) -> _Inputs:
+def _campaign_inputs(conditions: dict, nominal: Vehicle, t: np.ndarray, seed: int) -> RunInputs:
     from flightlab.campaign.build import plant_schedule_arrays, run_setup
     from flightlab.campaign.draw import component_streams
 
@@ -228,7 +287,7 @@ def _campaign_inputs(conditions: dict, nominal: Vehicle, t: np.ndarray, seed: in
     series = sensor_series(setup.sensors, preflight + len(t), dt,
                            {name: streams[name][1] for name in SENSOR_STREAMS})
     mass_scale, motor_gain = plant_schedule_arrays(setup, t)
-    return _Inputs(plant=setup.plant, wind=wind_field(setup.wind, t, streams["wind"][1]),
+    return RunInputs(plant=setup.plant, wind=wind_field(setup.wind, t, streams["wind"][1]),
                    errors=np.zeros((len(t), 12)), sensors=series, preflight=preflight,
                    takeoff_offset=setup.takeoff_offset, battery=setup.battery, mass_scale=mass_scale,
                    motor_gain=motor_gain, names={"wind": "campaign", "noise": "campaign",
@@ -236,7 +295,7 @@ def _campaign_inputs(conditions: dict, nominal: Vehicle, t: np.ndarray, seed: in
 
 
 def _explicit_inputs(wind, noise, mean_wind: float, direction: float, nominal: Vehicle, t: np.ndarray,
-                     estimator: str, seed: int) -> _Inputs:
+                     estimator: str, seed: int) -> RunInputs:
     spec = wind if isinstance(wind, WindSpec) else wind_preset(wind, mean_wind, direction)
     noise_spec = noise if isinstance(noise, NoiseSpec) else noise_preset(noise)
     dt = float(t[1] - t[0])
@@ -253,7 +312,7 @@ def _explicit_inputs(wind, noise, mean_wind: float, direction: float, nominal: V
         series = sensor_series(sensors_for_noise(noise_spec), preflight + len(t), dt, rngs)
     else:
         series = _no_sensors()
-    return _Inputs(plant=nominal, wind=wind_ned, errors=errors, sensors=series, preflight=preflight,
+    return RunInputs(plant=nominal, wind=wind_ned, errors=errors, sensors=series, preflight=preflight,
                    takeoff_offset=(0.0, 0.0), battery=IDEAL_BATTERY, mass_scale=np.ones(len(t)),
                    motor_gain=np.ones((len(t), 4)),
                    names={"wind": spec.name, "mean_wind": mean_wind, "noise": noise_spec.name})

@@ -12,11 +12,13 @@ full differential authority), w is in IAE units per %/s. Constraints: no run cra
 of control periods with a motor command at 0 or at T_max stays at or below a bound; every pole
 of the linearised hover loops (x and z, :func:`flightlab.control.linear.hover_poles`) has a
 damping ratio of at least ``min_damping`` (0.3: a second-order mode overshoots at most 37 %); and
-with an added loop delay (40 ms by default) the first run still completes with a true position error
+with an added loop delay (40 ms by default) every run still completes with a true position error
 at most ``delay_iae_ratio`` times the true-state IAE of the same run without it (delay margin,
-checked by simulation with the estimator and the sensor delays in the loop). An infeasible gain
-set costs :data:`INFEASIBLE` times 1 plus its crash and saturation violation (up to 2), times 2
-plus its delay violation (2 to 4; its other runs are not flown), or times 4 plus its damping
+checked by simulation with the estimator and the sensor delays in the loop, on every run: one run
+is not enough, a BS+SMC set that rode out the delay on run 0 crashed with it on three of the other
+four, its attitude oscillating to the tilt limits under bang-bang thrust). An infeasible gain set costs :data:`INFEASIBLE` times 1 plus its crash and
+saturation violation (up to 2), times 2 plus its worst run's delay violation (2 to 4; when run 0
+fails, the other runs are not flown), or times 4 plus its damping
 deficit (4 to 5; not flown at all), so that the search is led back towards the feasible region.
 The damping check exists because the search finds cascades whose attitude loop is barely faster
 than the position loop: unstable (a right-half-plane pole) or barely stable (damping 0.003) at
@@ -26,13 +28,14 @@ competitive IAE, which no flight-level cost rules out.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from flightlab.analysis.metrics import chattering_index
 from flightlab.control.gains import GainSet
 from flightlab.mission import Mission, get_mission
-from flightlab.sim.runner import CONTROL_HZ, simulate
+from flightlab.sim.runner import CONTROL_HZ, RunConditions, fly_run, prepare_run
 
 INFEASIBLE = 1.0e6
 """Cost of an infeasible gain set, per unit of violation (far above any feasible cost)."""
@@ -113,9 +116,15 @@ class Flight:
     periods: int
 
 
+@lru_cache(maxsize=32)
+def _prepared(seed: int, options: tuple) -> RunConditions:
+    """Run ``seed``'s conditions, drawn once per process: every candidate flies the same ones."""
+    return prepare_run(seed=seed, **dict(options))
+
+
 def fly_once(controller: str, gains: GainSet, seed: int, options: dict, delay: float = 0.0) -> Flight:
     """Fly one run and reduce it to a :class:`Flight` (runs in a worker process)."""
-    result = simulate(controller, gains, seed=seed, control_delay=delay, **options)
+    result = fly_run(controller, gains, _prepared(seed, tuple(sorted(options.items()))), delay)
     n = len(result.t)
     mission = options["mission"]
     total = int(round((mission if isinstance(mission, Mission) else get_mission(mission)).duration * CONTROL_HZ)) + 1
@@ -162,15 +171,20 @@ class Evaluation:
     reason: str
 
 
-def delay_violation(check: Flight | None, nominal: Flight, objective: Objective) -> float:
-    """0 when stable with the added delay, else how far from it: in (0, 1] for an IAE ratio
-    above the bound, 1 plus the unflown share (up to 2) for a crash."""
-    if check is None:
+def delay_violation(checks: list[Flight] | None, nominals: list[Flight], objective: Objective) -> float:
+    """0 when every delayed run is stable, else how far the worst one is from it: in (0, 1] for
+    an IAE ratio above the bound, 1 plus the unflown share (up to 2) for a crash. ``checks[i]``
+    is run i flown with the added delay, ``nominals[i]`` the same run without it."""
+    if checks is None:
         return 0.0
-    if check.flown < 1.0 or nominal.flown < 1.0:
-        return 2.0 - check.flown * nominal.flown
-    ratio = sum(check.iae) / max(sum(nominal.iae), 1e-9)
-    return min(1.0, max(0.0, ratio / objective.delay_iae_ratio - 1.0))
+    worst = 0.0
+    for check, nominal in zip(checks, nominals):
+        if check.flown < 1.0 or nominal.flown < 1.0:
+            worst = max(worst, 2.0 - check.flown * nominal.flown)
+            continue
+        ratio = sum(check.iae) / max(sum(nominal.iae), 1e-9)
+        worst = max(worst, min(1.0, max(0.0, ratio / objective.delay_iae_ratio - 1.0)))
+    return worst
 
 
 def damping_ratios(poles: np.ndarray) -> np.ndarray:
@@ -199,13 +213,13 @@ def underdamped_at_hover(violation: float, min_damping: float) -> Evaluation:
                       f"a linearised hover pole has a damping ratio below {min_damping:g}")
 
 
-def judge(flights: list[Flight], check: Flight | None, objective: Objective) -> Evaluation:
-    """The :class:`Evaluation` of a gain set from its nominal flights (all runs, or only run 0
-    when the delay check failed) and its delayed flight."""
-    late = delay_violation(check, flights[0], objective)
-    stable = None if check is None else late == 0.0
+def judge(flights: list[Flight], checks: list[Flight] | None, objective: Objective) -> Evaluation:
+    """The :class:`Evaluation` of a gain set from its nominal flights and the same runs flown with
+    the added delay (None: no delay check); when run 0 failed the check, the others were not flown."""
+    late = delay_violation(checks, flights, objective)
+    stable = None if checks is None else late == 0.0
     nan3 = (np.nan, np.nan, np.nan)
-    if late > 0.0:   # the other runs were not flown
+    if late > 0.0:
         return Evaluation(INFEASIBLE * (2.0 + late), False, nan3, np.nan, np.nan, False,
                           f"unstable with {1000 * objective.delay:.0f} ms of added loop delay")
     crashed = sum(1.0 - f.flown for f in flights) / len(flights)

@@ -64,18 +64,19 @@ def provenance(result: TuneResult, objective: Objective, start: GainSet, seed: i
         f"+ {objective.weight:g} x summed chattering of the four Fig. 7 channels [%/s].",
         f"Constraints: no crash; motor saturation share <= {objective.max_saturation:g}; every linearised "
         f"hover pole damped at least {objective.min_damping:g}; stable with "
-        f"{1000 * objective.delay:.0f} ms of added loop delay (run 0 completes, its true-state IAE at most "
+        f"{1000 * objective.delay:.0f} ms of added loop delay (every run completes, its true-state IAE at most "
         f"{objective.delay_iae_ratio:g} x the IAE without the delay).",
         f"Conditions: campaign {rec['campaign']}, estimator {rec['estimator'] or 'default'}, mission "
         f"{rec['mission']}; seeds {rec['seeds'][0]}-{rec['seeds'][-1]} (common random numbers).",
         f"Search: CMA-ES on log gains (within x{SEARCH_FACTOR:g} of the start), free: {free}; {result.budget_per_restart} "
-        f"evaluations per restart x {len(result.restart_values)} restarts = {result.evaluations}, seed {seed}.",
+        f"evaluations per restart x {len(result.restart_values)} restarts = {result.evaluations}, seed {seed} "
+        f"(restarts run until the {result.agreeing} best agree).",
         f"Result: objective {ev.value:.2f} (IAE x {ev.iae[0]:.1f}, y {ev.iae[1]:.1f}, z {ev.iae[2]:.1f}; "
         f"chattering {ev.chattering:.1f} %/s; saturation share {ev.saturation:.4f}; feasible {ev.feasible}).",
         "Linearised hover poles [1/s] (rigid body, no motor lag or delay): x loop "
         f"{describe_poles(hover_poles(result.gains)['x'])}; z loop {describe_poles(hover_poles(result.gains)['z'])}.",
         "Restarts' best objectives: " + ", ".join(f"{v:.2f}" for v in result.restart_values)
-        + f" (spread {100 * result.spread:.2f} %; agree within {100 * RESTART_AGREEMENT:.0f} %: "
+        + f" (the {result.agreeing} best spread {100 * result.spread:.2f} %; agree within {100 * RESTART_AGREEMENT:.0f} %: "
         f"{'yes' if result.restarts_agree else 'no'}).",
     ]
 
