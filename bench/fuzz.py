@@ -5,7 +5,9 @@ Run:  python bench/fuzz.py --cases N --seconds S [--workers W] [--reader ulog|mc
       add --failures FILE to save every failure as JSON
 
 Seeds are a short simulated flight written as ULog and as MCAP (into a temporary folder),
-the real logs below ``$FLIGHTLAB_REAL_LOGS`` (or ../shared/real_logs) and a sample log.
+the real logs below ``$FLIGHTLAB_REAL_LOGS`` (or ../shared/real_logs), a sample log, and each
+of those PX4 ULogs converted to MCAP (the real MCAP files hold no PX4 data). When some seeds of
+a reader load as a flight and others do not, every other case goes to a flight seed.
 Each case applies one to three mutations (bit flips, insertions, deletions, truncations,
 length-field edits, array-size edits in format definitions and schemas, edits of timestamps
 and values, message splices, MCAP chunk-header edits and edits inside decompressed chunks) and
@@ -510,20 +512,36 @@ class Campaign:
     def failures(self) -> list[dict]:
         return [r for r in self.results if r["outcome"] in FAILURES]
 
-    def distribution(self) -> dict[str, Counter]:
+    def distribution(self, flight_seeds: bool | None = None) -> dict[str, Counter]:
+        """Outcome counts per reader (only cases on seeds that load as a flight, or only the
+        others, when ``flight_seeds`` is given)."""
         out: dict[str, Counter] = {}
         for r in self.results:
-            out.setdefault(r["reader"], Counter())[r["outcome"]] += 1
+            if flight_seeds is None or r["flight_seed"] == flight_seeds:
+                out.setdefault(r["reader"], Counter())[r["outcome"]] += 1
         return out
 
     def data_share(self) -> float:
         return sum(r["in_data"] for r in self.results) / max(len(self.results), 1)
 
 
+def case_order(seeds: list[Seed]) -> list[Seed]:
+    """The seeds in the order cases take them: when some seeds load as a flight and others do
+    not (real MCAP files of other stacks), every other case goes to a flight seed, so that at
+    least half the cases reach decoding and assembly; otherwise plain round robin."""
+    flights = [s for s in seeds if s.span_us is not None]
+    others = [s for s in seeds if s.span_us is None]
+    if not flights or not others:
+        return list(seeds)
+    n = max(len(flights), len(others))
+    return [s for k in range(n) for s in (flights[k % len(flights)], others[k % len(others)])]
+
+
 def run_campaign(seeds: list[Seed], cases: int, seconds: float, workers: int = 2,
                  first_case: int = 0) -> Campaign:
-    """Run up to ``cases`` cases (round robin over the seeds) for at most ``seconds``."""
+    """Run up to ``cases`` cases (round robin over :func:`case_order`) for at most ``seconds``."""
     campaign = Campaign()
+    order = case_order(seeds)
     gc.collect()
     gc.freeze()  # children then do not copy the whole heap page by page when the collector runs
     folder = Path(tempfile.mkdtemp(prefix="flightlab-fuzz-"))
@@ -554,14 +572,14 @@ def run_campaign(seeds: list[Seed], cases: int, seconds: float, workers: int = 2
             result = {**info, "outcome": "crash", "detail": f"exit status {status}, signal {sig}"}
         if usage.ru_maxrss * 1024 > MEMORY_BYTES and result["outcome"] not in FAILURES:
             result.update(outcome="memory", detail=f"peak RSS {usage.ru_maxrss // 1024} MiB")
-        result["reader"] = info["reader"]
+        result["reader"], result["flight_seed"] = info["reader"], info["flight_seed"]
         campaign.results.append(result)
         (folder / f"stdout{info['case']}").unlink(missing_ok=True)
 
     while True:
         now = time.monotonic()
         while (len(running) < workers and next_case < cases and now - started < seconds):
-            seed = seeds[next_case % len(seeds)]
+            seed = order[next_case % len(order)]
             case = first_case + next_case
             read_fd, write_fd = os.pipe()
             pid = os.fork()
@@ -569,7 +587,7 @@ def run_campaign(seeds: list[Seed], cases: int, seconds: float, workers: int = 2
                 os.close(read_fd)
                 _child(seed, case, folder, write_fd)
             os.close(write_fd)
-            running[pid] = ({"seed": seed.name, "case": case, "reader": seed.reader,
+            running[pid] = ({"seed": seed.name, "case": case, "reader": seed.reader, "flight_seed": seed.span_us is not None,
                              "mutations": [], "in_data": False}, read_fd, time.monotonic())
             next_case += 1
         if not running:
@@ -645,7 +663,36 @@ def all_seeds(folder: Path, max_bytes: int = 1_500_000, sample_log: bool = True)
     samples = sorted((REPO / "sample_logs").glob("*.ulg.gz"))
     if sample_log and samples:
         seeds.append(make_seed(samples[0].name[:-3], "ulog", gzip.decompress(samples[0].read_bytes()), folder))
+    seeds += converted_seeds([s for s in seeds if s.reader == "ulog" and s.name != "sim.ulg"], folder)
     return seeds
+
+
+def converted_seeds(ulog_seeds: list[Seed], folder: Path) -> list[Seed]:
+    """PX4 MCAP seeds with real flight data: each ULog seed that loads, converted by
+    ``flightlab convert`` (the real MCAP files hold no PX4 data, so without these only the
+    simulated seed would take a damaged MCAP through decoding and assembly)."""
+    from flightlab.convert import convert
+
+    out = []
+    for seed in ulog_seeds:
+        if seed.span_us is None:
+            continue
+        source, target = folder / "convert.ulg", folder / "convert.mcap"
+        source.write_bytes(seed.data)
+        try:
+            convert(source, target)
+        except FlightlabError:
+            continue
+        finally:
+            source.unlink()
+        out.append(make_seed(f"{seed.name.rsplit('.', 1)[0]}-converted.mcap", "mcap", target.read_bytes(), folder))
+        target.unlink()
+    return out
+
+
+def _shares(counts: Counter) -> str:
+    total = sum(counts.values())
+    return f"{total} cases: " + ", ".join(f"{k} {v} ({100 * v / total:.1f} %)" for k, v in counts.most_common())
 
 
 def report(campaign: Campaign) -> str:
@@ -654,9 +701,12 @@ def report(campaign: Campaign) -> str:
              f"largest case resident set {campaign.peak_rss / 2**20:.0f} MiB "
              f"(forked from {campaign.parent_rss / 2**20:.0f} MiB)"]
     for reader, counts in sorted(campaign.distribution().items()):
-        total = sum(counts.values())
-        share = ", ".join(f"{k} {v} ({100 * v / total:.1f} %)" for k, v in counts.most_common())
-        lines.append(f"  {reader}: {total} cases: {share}")
+        lines.append(f"  {reader}: {_shares(counts)}")
+        for which, title in ((True, "on seeds that load as a flight"),
+                             (False, "on seeds without flight data (whose own load is an error)")):
+            part = campaign.distribution(which).get(reader)
+            if part and sum(part.values()) < sum(counts.values()):
+                lines.append(f"    {title}: {_shares(part)}")
     failures = campaign.failures()
     lines.append(f"failures: {len(failures)}")
     for r in failures[:50]:

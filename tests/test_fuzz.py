@@ -47,6 +47,15 @@ def test_seeds_load_and_mutations_are_deterministic(seeds):
             assert fuzz.mutate(sim, case)[0] != sim.data
 
 
+def test_half_the_cases_go_to_seeds_that_load_as_a_flight():
+    flights = [fuzz.Seed(f"f{i}", "mcap", b"", 0, 0, span_us=(0, 1)) for i in range(2)]
+    others = [fuzz.Seed(f"o{i}", "mcap", b"", 0, 0) for i in range(5)]
+    order = fuzz.case_order(others[:3] + flights + others[3:])
+    assert [s.name for s in order[:4]] == ["f0", "o0", "f1", "o1"] and len(order) == 10
+    assert sum(s.span_us is not None for s in order) == 5 and {s.name for s in order} == {s.name for s in flights + others}
+    assert fuzz.case_order(flights) == flights and fuzz.case_order(others) == others
+
+
 @pytest.mark.parametrize("reader", ["ulog", "mcap"])
 def test_mutation_campaign(seeds, reader):
     campaign = fuzz.run_campaign(seeds[reader], CASES_PER_READER, seconds=600.0,
