@@ -20,7 +20,7 @@ from flightlab.cli import app
 from flightlab.errors import LogFormatError, MissingDataError
 from flightlab.io import cache, find_logs
 from flightlab.io.mcap.writer import write_mcap
-from flightlab.io.timestamps import ISOLATION_S, ordered_mask
+from flightlab.io.timestamps import ISOLATION_S, isolated, ordered_mask
 from flightlab.io.ulog.reader import parser_messages
 from flightlab.io.ulog.writer import Topic, encode_ulog, write_ulog
 
@@ -163,6 +163,22 @@ def test_other_topics_do_not_hold_a_damaged_state_sample_in_place(tmp_path):
         "or isolated from all other data"]
 
 
+@pytest.mark.parametrize("suffix", [".ulg", ".mcap"])
+def test_span_topics_at_one_wrong_time_do_not_vouch_for_each_other(tmp_path, suffix):
+    """A damaged block that gives position, attitude and the setpoint one sample each at the
+    same wrong time (found by the MCAP fuzz campaign: the duration became 1,100 years)."""
+    topics = with_reference(flight_topics())
+    for k in (0, 1, 2):
+        data = topics[k].data.copy()
+        data["timestamp"][-1] = 10**15
+        topics[k] = Topic(topics[k].name, data)
+    flight = flightlab.load(write_flight(tmp_path / f"block{suffix}", topics))
+    assert flight.meta.t0_us == START_US and abs(flight.meta.duration_s - SECONDS) <= 1.0 / RATE_HZ
+    assert sorted(w for w in flight.meta.warnings if "dropped" in w) == [
+        f"{name} (instance 0): dropped 1 of 1201 samples whose timestamp is out of time order "
+        "or isolated from all other data" for name in ("vehicle_attitude", "vehicle_local_position")]
+
+
 def test_a_flipped_bit_in_the_file_drops_the_sample_out_of_order(tmp_path):
     data = bytearray(encode_ulog(flight_topics(), {"sys_name": "PX4"}, {"MAV_TYPE": 2}, 0))
     pos, position_messages = 16, []
@@ -195,6 +211,16 @@ def test_real_gaps_and_late_sections_are_kept(tmp_path, suffix):
     assert len(both.streams["position"]) == 402
     for flight in (gap, both):
         assert not any("dropped" in w for w in flight.meta.warnings)
+
+
+def test_isolation_by_clusters():
+    flight = [np.array([0.0, 1e4, 2e4, 1e15]), np.array([0.0, 1e4, 1e15])]
+    assert [m.tolist() for m in isolated(flight)] == [[False, False, False, True], [False, False, True]]
+    near = [np.array([0.0, 1e4, 2e4, 5e6]), np.array([5.5e6, 6e6])]   # attitude holds its cluster
+    assert not any(m.any() for m in isolated(near))
+    assert [m.tolist() for m in isolated([near[0], near[1][:1]])] == [[False, False, False, True], [True]]
+    tiny = [np.array([5e6]), np.array([5e6])]   # a file of single samples has nothing better to trust
+    assert not any(m.any() for m in isolated(tiny)) and isolated([]) == []
 
 
 def test_longest_ordered_subsequence():

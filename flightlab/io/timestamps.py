@@ -14,11 +14,13 @@ The rule, per topic instance:
    non-decreasing subsequence: the fewest samples are dropped that leave the rest in
    time order.
 2. **Isolation**, for the topics that define the flight's time span (position and
-   attitude, :data:`SPAN_TOPICS`): a sample with no other sample of these topics within
-   :data:`ISOLATION_S` of it is dropped. Other topics keep such samples: sparse topics (a
-   status published on change, an output instance logged once at boot) are real, and
-   outside the flight's span they change nothing; nor can they hold a damaged state sample
-   in place (a damaged compressed block can give several topics the same wrong time).
+   attitude, :data:`SPAN_TOPICS`): their samples are grouped into clusters separated by more
+   than :data:`ISOLATION_S`, and a cluster in which no instance has more than one sample is
+   dropped when some other cluster has an instance with more: a lone sample, or one sample of
+   each at the same wrong time (a damaged compressed block gives several topics the same wrong
+   time, so they cannot vouch for each other). Other
+   topics keep such samples: sparse topics (a status published on change, an output instance
+   logged once at boot) are real, and outside the flight's span they change nothing.
 """
 from __future__ import annotations
 
@@ -75,6 +77,42 @@ def ordered_mask(t: np.ndarray) -> np.ndarray:
     return keep
 
 
+def _lonely(t: np.ndarray, limit: float) -> np.ndarray:
+    """Mask of the samples of the ordered series ``t`` with no other sample within ``limit``."""
+    gaps = np.diff(t)
+    lonely = np.ones(len(t), dtype=bool)
+    lonely[1:] &= gaps > limit
+    lonely[:-1] &= gaps > limit
+    return lonely
+
+
+def isolated(series: list[np.ndarray]) -> list[np.ndarray]:
+    """Rule 2: masks of the samples to drop from each ordered timestamp series [us].
+
+    The samples of all series are grouped into clusters: runs in time with no gap over
+    :data:`ISOLATION_S`. A cluster in which no series has more than one sample is isolated
+    (a lone sample, or one sample of each topic at the same wrong time: a damaged block) when
+    another cluster is not; a file of single samples (a tiny test file) keeps them.
+    Only a sample with no neighbour of its own series within the span can be in such a
+    cluster, so a file without one is done after a difference per series.
+    """
+    limit = ISOLATION_S * 1e6
+    series = [np.asarray(u, dtype=np.float64) for u in series]  # distances cannot overflow
+    if not any(_lonely(u, limit).any() for u in series):
+        return [np.zeros(len(u), dtype=bool) for u in series]
+    t = np.concatenate(series + [np.zeros(0)])
+    label = np.concatenate([np.full(len(u), k) for k, u in enumerate(series)] + [np.zeros(0, np.int64)])
+    order = np.argsort(t, kind="stable")  # a merge of sorted runs
+    cluster = np.zeros(len(t), dtype=np.int64)
+    cluster[order[1:]] = np.cumsum(np.diff(t[order]) > limit)
+    n_clusters = int(cluster.max()) + 1 if len(t) else 0
+    per_series = np.bincount(cluster * len(series) + label, minlength=n_clusters * len(series))
+    real = per_series.reshape(n_clusters, len(series)).max(axis=1, initial=0) > 1
+    drop = ~real[cluster] if real.any() else np.zeros(len(t), dtype=bool)
+    bounds = np.cumsum([0] + [len(u) for u in series])
+    return [drop[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+
+
 def clean_timestamps(topics: Mapping[str, list[Mapping[str, np.ndarray]]]
                      ) -> tuple[dict[str, list[dict[str, np.ndarray]]], list[str]]:
     """Apply the rule of this module to every topic instance.
@@ -111,28 +149,9 @@ def clean_timestamps(topics: Mapping[str, list[Mapping[str, np.ndarray]]]
         keep = ordered_mask(t)
         times.append(t)
         keeps.append(keep)
-    ordered = [t[keep].astype(np.float64) for t, keep in zip(times, keeps)]  # distances cannot overflow
-    limit = ISOLATION_S * 1e6
-    for j, t in enumerate(ordered):
-        if len(t) == 0 or stamped[j][0] not in SPAN_TOPICS:
-            continue
-        gaps = np.diff(t)
-        lonely = np.ones(len(t), dtype=bool)
-        lonely[1:] &= gaps > limit
-        lonely[:-1] &= gaps > limit
-        candidates = np.nonzero(lonely)[0]
-        if len(candidates) == 0:
-            continue
-        supported = np.zeros(len(candidates), dtype=bool)
-        for other, u in enumerate(ordered):
-            if other == j or len(u) == 0 or stamped[other][0] not in SPAN_TOPICS:
-                continue
-            at = np.searchsorted(u, t[candidates])
-            before = np.abs(t[candidates] - u[np.clip(at - 1, 0, len(u) - 1)])
-            after = np.abs(u[np.clip(at, 0, len(u) - 1)] - t[candidates])
-            supported |= np.minimum(before, after) <= limit
-        kept_index = np.nonzero(keeps[j])[0]
-        keeps[j][kept_index[candidates[~supported]]] = False
+    span = [j for j, (name, _, _) in enumerate(stamped) if name in SPAN_TOPICS]
+    for j, drop in zip(span, isolated([times[j][keeps[j]] for j in span])):
+        keeps[j][np.nonzero(keeps[j])[0][drop]] = False
 
     for (name, i, table), t, keep in zip(stamped, times, keeps):
         dropped = int(len(keep) - np.count_nonzero(keep))

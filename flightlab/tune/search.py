@@ -125,7 +125,7 @@ def tune(start: GainSet, objective: Objective, evals_per_parameter: int = 60, re
 
     The search runs ``restarts`` independent CMA-ES restarts, then more, up to ``max_restarts``,
     until the ``restarts`` best agree within :data:`RESTART_AGREEMENT`: a restart stuck at a worse
-    local optimum does not cast doubt on an optimum that three others reach, and the stopping rule
+    local optimum does not cast doubt on an optimum that the others reach, and the stopping rule
     looks only at the restarts' own values.
 
     Parameters
