@@ -14,13 +14,13 @@ The rule, per topic instance:
    non-decreasing subsequence: the fewest samples are dropped that leave the rest in
    time order.
 2. **Isolation**, for the topics that define the flight's time span (position and
-   attitude, :data:`SPAN_TOPICS`): their samples are grouped into clusters separated by more
-   than :data:`ISOLATION_S`, and a cluster in which no instance has more than one sample is
-   dropped when some other cluster has an instance with more: a lone sample, or one sample of
-   each at the same wrong time (a damaged compressed block gives several topics the same wrong
-   time, so they cannot vouch for each other). Other
-   topics keep such samples: sparse topics (a status published on change, an output instance
-   logged once at boot) are real, and outside the flight's span they change nothing.
+   attitude, :data:`SPAN_TOPICS`): their samples are grouped into clusters separated by
+   more than :data:`ISOLATION_S`, and a cluster in which no instance has more than one
+   sample is dropped when some other cluster has an instance with more: a lone sample, or
+   one sample of each at the same wrong time (a damaged compressed block gives several
+   topics the same wrong time, so they cannot vouch for each other). Other topics keep such
+   samples: sparse topics (a status published on change, an output instance logged once
+   at boot) are real, and outside the flight's span they change nothing.
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ from collections.abc import Mapping
 import numpy as np
 
 ISOLATION_S = 2.0
-"""A sample with no other sample of the file within this span [s] is an outlier."""
+"""Gap that separates two clusters of span-topic samples (rule 2) [s]."""
 
 SPAN_TOPICS = frozenset({"vehicle_local_position", "vehicle_attitude"})
 """Topics whose first and last samples set t = 0 and the duration."""

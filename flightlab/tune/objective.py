@@ -15,11 +15,12 @@ damping ratio of at least ``min_damping`` (0.3: a second-order mode overshoots a
 with an added loop delay (40 ms by default) every run still completes with a true position error
 at most ``delay_iae_ratio`` times the true-state IAE of the same run without it (delay margin,
 checked by simulation with the estimator and the sensor delays in the loop, on every run: one run
-is not enough, a BS+SMC set that rode out the delay on run 0 crashed with it on three of the other
-four, its attitude oscillating to the tilt limits under bang-bang thrust). An infeasible gain set costs :data:`INFEASIBLE` times 1 plus its crash and
-saturation violation (up to 2), times 2 plus its worst run's delay violation (2 to 4; when run 0
-fails, the other runs are not flown), or times 4 plus its damping
-deficit (4 to 5; not flown at all), so that the search is led back towards the feasible region.
+is not enough, a BS+SMC set that rode out the delay on run 0 crashed with it on three of the
+other four, its attitude oscillating to the tilt limits under bang-bang thrust). An infeasible
+gain set costs :data:`INFEASIBLE` times 1 plus its crash and saturation violation (up to 2),
+times 2 plus its worst run's delay violation (2 to 4; when run 0 fails, the other runs are not
+flown), or times 4 plus its damping deficit (4 to 5; not flown at all), so that the search is
+led back towards the feasible region.
 The damping check exists because the search finds cascades whose attitude loop is barely faster
 than the position loop: unstable (a right-half-plane pole) or barely stable (damping 0.003) at
 hover, they fly the mission in a pitch limit cycle of 15-20 deg held by the tilt limit with a
