@@ -587,8 +587,9 @@ def run_campaign(seeds: list[Seed], cases: int, seconds: float, workers: int = 2
                 os.close(read_fd)
                 _child(seed, case, folder, write_fd)
             os.close(write_fd)
-            running[pid] = ({"seed": seed.name, "case": case, "reader": seed.reader, "flight_seed": seed.span_us is not None,
-                             "mutations": [], "in_data": False}, read_fd, time.monotonic())
+            running[pid] = ({"seed": seed.name, "case": case, "reader": seed.reader,
+                             "flight_seed": seed.span_us is not None, "mutations": [], "in_data": False},
+                             read_fd, time.monotonic())
             next_case += 1
         if not running:
             break
