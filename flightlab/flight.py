@@ -208,8 +208,8 @@ class Flight:
         """Median sample rate [Hz] of each stream (0 for a single sample)."""
         rates = {}
         for name, cols in self._columns.items():
-            dt = np.diff(cols["t"])
-            rates[name] = float(1.0 / np.median(dt)) if len(dt) and np.median(dt) > 0 else 0.0
+            dt = _median(np.diff(cols["t"])) if len(cols["t"]) > 1 else 0.0
+            rates[name] = 1.0 / dt if dt > 0 else 0.0
         return rates
 
     def table(self, rate_hz: float = 100.0) -> pd.DataFrame:
@@ -315,3 +315,12 @@ def column_units() -> dict[str, str]:
         units[f"pwm_{i}"] = "us"
         units[f"motor_{i}"] = "1"
     return units
+
+
+def _median(values: np.ndarray) -> float:
+    """Median of finite values, as ``np.median`` (which imports ``numpy.ma``: 20 ms of ``flightlab info``)."""
+    middle = len(values) // 2
+    if len(values) % 2:
+        return float(np.partition(values, middle)[middle])
+    low, high = np.partition(values, (middle - 1, middle))[middle - 1:middle + 1]
+    return float((low + high) / 2)

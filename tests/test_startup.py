@@ -55,10 +55,17 @@ def test_help_imports_neither_numpy_nor_numba():
     assert not {m for m in loaded if m.split(".")[0] in ("numpy", "numba", "scipy", "pandas")}
 
 
-def test_info_loads_no_pandas_scipy_matplotlib_or_simulator(tmp_path):
+def test_info_loads_no_pandas_scipy_numba_matplotlib_or_simulator(tmp_path):
     loaded = _modules("info", str(_small_log(tmp_path / "small.ulg")))
     assert "flightlab.io.ulog.fast" in loaded
     assert not {m for m in loaded for heavy in HEAVY if m == heavy or m.startswith(heavy + ".")}
-    scipy = {m for m in loaded if m.startswith("scipy")}
+    assert not {m for m in loaded if m.split(".")[0] in ("numba", "scipy")}
+
+
+def test_the_compiled_walk_loads_numba_without_scipy_linalg():
+    code = ("import json, sys; from flightlab.io.ulog.walk import _compiled_walk; _compiled_walk(); "
+            "print(json.dumps([m for m in sys.modules if m.startswith('scipy')]))")
+    scipy = set(json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                          check=True).stdout))
     assert "scipy.linalg" not in scipy
     assert scipy <= _numba_scipy_modules()

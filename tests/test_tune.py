@@ -10,7 +10,6 @@ from typer.testing import CliRunner
 import flightlab
 from flightlab.analysis.metrics import flight_metrics
 from flightlab.cli import app
-from flightlab.control.controllers import Controller
 from flightlab.control.gains import load_gains
 from flightlab.mission import Mission
 from flightlab.sim.log import write_sim_ulog

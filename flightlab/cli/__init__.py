@@ -1,5 +1,9 @@
-"""The flightlab command line: thin wrappers around the library, one module per command."""
-from __future__ import annotations
+"""The flightlab command line: thin wrappers around the library, one module per command.
+
+The command modules do not use ``from __future__ import annotations``: typer reads every
+command's parameter annotations when the app starts, and string annotations would be
+compiled and evaluated then, on every run (about 20 ms of ``flightlab --help``).
+"""
 
 import sys
 

@@ -1,5 +1,4 @@
 """`flightlab analyse`: per-run metrics, Table 2 and the tests."""
-from __future__ import annotations
 
 from enum import Enum
 from pathlib import Path

@@ -10,7 +10,6 @@
 
 The exit codes are listed in docs/cli.md.
 """
-from __future__ import annotations
 
 import functools
 import math

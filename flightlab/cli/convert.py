@@ -1,5 +1,4 @@
 """`flightlab convert`: ULog -> MCAP (ROS 2) and MCAP (px4_msgs) -> ULog."""
-from __future__ import annotations
 
 from pathlib import Path
 from typing import Annotated, Optional

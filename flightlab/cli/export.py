@@ -1,5 +1,4 @@
 """`flightlab export`: the aligned table as CSV or Parquet."""
-from __future__ import annotations
 
 from enum import Enum
 from pathlib import Path

@@ -1,5 +1,4 @@
 """`flightlab info`: summarise logs."""
-from __future__ import annotations
 
 from pathlib import Path
 from typing import Annotated

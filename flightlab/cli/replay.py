@@ -1,5 +1,4 @@
 """`flightlab replay`: re-run a controller on a log's states."""
-from __future__ import annotations
 
 from pathlib import Path
 from typing import Annotated, Optional

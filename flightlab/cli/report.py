@@ -1,5 +1,4 @@
 """`flightlab report`: the comparison report of a folder, or the report of one flight."""
-from __future__ import annotations
 
 import contextlib
 import hashlib

@@ -1,5 +1,4 @@
 """`flightlab simulate`: fly the mission in the bundled simulator."""
-from __future__ import annotations
 
 from enum import Enum
 from pathlib import Path

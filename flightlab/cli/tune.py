@@ -1,5 +1,4 @@
 """`flightlab tune`: tune a controller's gains on the simulator and write a gain TOML."""
-from __future__ import annotations
 
 from pathlib import Path
 from typing import Annotated, Optional

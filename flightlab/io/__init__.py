@@ -5,7 +5,6 @@ import os
 from pathlib import Path
 
 from flightlab.flight import Flight
-from flightlab.io.source import read_regular_file
 
 LOG_SUFFIXES = (".ulg", ".ulg.gz", ".mcap")
 """File endings that batch commands pick up in a folder."""
@@ -36,7 +35,8 @@ def load(path: str | Path, mapping: str | Path | None = None, reader: str | None
         with a warning. The parser used is ``flight.meta.reader``.
     data : bytes, optional
         The file's bytes if the caller has read them already (the parse cache hashes and
-        parses the same bytes); by default the file is read once here.
+        parses the same bytes); by default the reader reads the file once, and a ULog
+        file's bytes are released before its Flight is assembled.
 
     Raises
     ------
@@ -45,8 +45,6 @@ def load(path: str | Path, mapping: str | Path | None = None, reader: str | None
         devices and sockets, which are never opened for a blocking read.
     """
     path = Path(path)
-    if data is None:
-        data = read_regular_file(path)
     if path.suffix == ".mcap":
         from flightlab.io.mcap.reader import read_mcap
 

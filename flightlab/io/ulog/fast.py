@@ -1,4 +1,4 @@
-"""The vectorised ULog reader: one compiled header walk, one row gather per read topic.
+"""The vectorised ULog reader: one header walk, one numpy row gather per read topic.
 
 :func:`parse_ulog` reduces a file's bytes to the same raw topic tables, info fields,
 parameters and dropouts that pyulog gives for the topics flightlab reads (multi-instance
@@ -26,7 +26,8 @@ from flightlab.io.ulog import definitions as defs
 from flightlab.io.ulog.definitions import ReaderRefused, Subscription
 from flightlab.io.ulog.metadata import info_fields, truncation_warning
 from flightlab.io.ulog.source import check_header, read_bytes
-from flightlab.io.ulog.walk import FILTERED, walk, collect
+from flightlab.io.ulog.gather import FILTERED, Events, gather
+from flightlab.io.ulog.walk import walk
 
 FILE_HEADER_BYTES = 16
 SYNC_BYTES = b"\x2F\x73\x13\x20\x25\x0C\xBB\x12"
@@ -175,7 +176,7 @@ class _Parser:
 
     def section(self, offsets: np.ndarray, types: np.ndarray, sizes: np.ndarray) -> None:
         """Read one data section (up to an appended offset, or to the end)."""
-        events_index, events_id, events_sub = [], [], []
+        events = Events([], [], [])
         subs: list[Subscription] = []
         changed: list[tuple[int, tuple[str, Any]]] = []
         dropouts: list[tuple[int, int]] = []
@@ -188,14 +189,14 @@ class _Parser:
                 sub = defs.parse_subscription(self.path, payload)
                 defs.row_bytes(self.path, sub.name, self.formats, self.row_memo)
                 self.out.subscribed.add(sub.name)
-                events_index.append(index)
-                events_id.append(sub.msg_id)
+                events.index.append(index)
+                events.msg_id.append(sub.msg_id)
                 if sub.name in self.wanted:
                     defs.layout(self.path, sub, self.formats, self.row_memo)
-                    events_sub.append(len(subs))
+                    events.sub.append(len(subs))
                     subs.append(sub)
                 else:
-                    events_sub.append(FILTERED)
+                    events.sub.append(FILTERED)
             elif msg_type == INFO:
                 self.key_value(payload, multiple=False)
             elif msg_type == INFO_MULTIPLE:
@@ -213,35 +214,30 @@ class _Parser:
                 dropouts.append((index, pos))
             elif msg_type != SYNC:
                 self.unknown(pos, msg_type, in_data=True)
-        row_bytes = np.array([s.dtype.itemsize for s in subs], dtype=np.int64)
-        stamp_at = np.array([s.timestamp_offset for s in subs], dtype=np.int64)
-        rows, row_start, counts, corrupt, short, rare_stamps, last = collect(
-            self.buf, offsets, types, np.array(events_index, np.int64), np.array(events_id, np.int64),
-            np.array(events_sub, np.int64), row_bytes, stamp_at, self.filtered,
-            np.uint64(self.last_timestamp), bool(changed or dropouts or self.out.appended_offsets))
-        if corrupt or short:
-            raise self.refuse(f"{corrupt + short} corrupt data messages")
-        stamp_of = dict(zip(rare.tolist(), rare_stamps.tolist()))
+        got = gather(self.buf, offsets, types, sizes, events, [s.dtype.itemsize for s in subs],
+                     [s.timestamp_offset for s in subs], self.filtered, self.last_timestamp,
+                     bool(changed or dropouts or self.out.appended_offsets))
+        if got.corrupt or got.short:
+            raise self.refuse(f"{got.corrupt + got.short} corrupt data messages")
+        stamp_of = dict(zip(rare.tolist(), got.rare_timestamps.tolist()))
         for index, (key, value) in changed:
             self.out.changed_parameters.append((stamp_of[index], key, value))
         for index, pos in dropouts:
             self.out.dropouts.append((stamp_of[index], int.from_bytes(self.payload(pos), "little")))
-        self.last_timestamp = int(last)
+        self.last_timestamp = got.last_timestamp
         alive: dict[int, int] = {}
-        for msg_id, k in zip(events_id, events_sub):
+        for msg_id, k in zip(events.msg_id, events.sub):
             if k != FILTERED:
                 alive[msg_id] = k
         # pyulog keeps the latest subscription of each id and hands them over newest id first.
         for msg_id in reversed(list(alive)):
             k = alive[msg_id]
-            if counts[k]:
-                table = np.frombuffer(rows, dtype=subs[k].dtype, count=int(counts[k]),
-                                      offset=int(row_start[k]))
-                self.finished.append((subs[k], table))
+            if got.rows[k] is not None:
+                self.finished.append((subs[k], got.rows[k].view(subs[k].dtype)))
 
     def parse(self) -> ULogContents:
         n = len(self.data)
-        offsets, types, sizes, end = walk(self.buf, FILE_HEADER_BYTES, n)
+        offsets, types, sizes, end = walk(self.data, self.buf, FILE_HEADER_BYTES, n)
         self.out.incomplete_bytes = _incomplete(self.buf, end)
         first_data = self.definitions(offsets, types, sizes)
         if first_data == len(offsets) and end != n:
@@ -255,7 +251,7 @@ class _Parser:
         else:
             starts, stops = [section_start, *bounds], [*bounds, n]
             for start, stop in zip(starts, stops):
-                self.section(*walk(self.buf, start, stop)[:3])
+                self.section(*walk(self.data, self.buf, start, stop)[:3])
         ordered = sorted(self.finished, key=lambda item: (item[0].name, item[0].multi_id))
         for sub, table in ordered:
             self.out.topics.setdefault(sub.name, []).append({f: table[f] for f in table.dtype.names})
@@ -297,7 +293,8 @@ def parse_ulog(path: Path, data: bytes, topics: Collection[str] | None = None) -
 
 def read_ulog_fast(path: str | Path, data: bytes | None = None) -> Flight:
     """Read a PX4 ULog file (``.ulg`` or ``.ulg.gz``) with the vectorised reader; ``data``: the
-    file's stored bytes if already read.
+    file's stored bytes if already read (otherwise the file is read here, and its bytes are
+    released before the Flight is assembled).
 
     Raises
     ------
@@ -307,25 +304,31 @@ def read_ulog_fast(path: str | Path, data: bytes | None = None) -> Flight:
         As :func:`flightlab.io.ulog.reader.read_ulog`.
     """
     path = Path(path)
-    data = read_bytes(path, data=data)
-    check_header(path, data)
-    digest = hashlib.sha256()
-    if len(data) < THREADED_HASH_BYTES:
-        digest.update(data)
-        contents = parse_ulog(path, data)
-    else:
-        hashing = threading.Thread(target=digest.update, args=(data,))  # hashlib releases the GIL
-        hashing.start()
-        try:
-            contents = parse_ulog(path, data)
-        finally:
-            hashing.join()
+    contents, sha256 = _parse_file(path, data)
+    del data
     warnings = []
     if contents.incomplete_bytes:
         warnings.append(truncation_warning(contents.incomplete_bytes))
     return assemble(
-        contents.topics, source=str(path), fmt="ulog", sha256=digest.hexdigest(),
+        contents.topics, source=str(path), fmt="ulog", sha256=sha256,
         info=info_fields(contents.info), parameters=dict(contents.parameters), warnings=warnings,
         dropouts=[(int(t), float(d)) for t, d in contents.dropouts],
         file_topics=sorted(contents.subscribed), parameter_defaults=contents.default_parameters.get(0, {}),
     )
+
+
+def _parse_file(path: Path, stored: bytes | None) -> tuple[ULogContents, str]:
+    """The file's contents (which hold no reference to its bytes) and the SHA-256 of its bytes."""
+    data = read_bytes(path, data=stored)
+    check_header(path, data)
+    digest = hashlib.sha256()
+    if len(data) < THREADED_HASH_BYTES:
+        digest.update(data)
+        return parse_ulog(path, data), digest.hexdigest()
+    hashing = threading.Thread(target=digest.update, args=(data,))  # hashlib releases the GIL
+    hashing.start()
+    try:
+        contents = parse_ulog(path, data)
+    finally:
+        hashing.join()
+    return contents, digest.hexdigest()

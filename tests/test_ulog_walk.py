@@ -1,0 +1,85 @@
+"""The ULog header walk: Python and compiled walks agree, and a process picks the cheaper one."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flightlab.io.ulog import walk as ulog_walk
+from flightlab.io.ulog.source import read_bytes
+
+SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
+FILE_HEADER_BYTES = 16
+
+
+def _both(data: bytes, start: int, stop: int) -> None:
+    buf = np.frombuffer(data, np.uint8)
+    found, python_end = ulog_walk._walk_python(data, start, stop)
+    offsets, compiled_end = ulog_walk._compiled_walk()(buf, start, stop)
+    assert found == offsets.tolist()
+    assert python_end == compiled_end
+    # every message found ends at or before the stop, and the next one would not fit
+    if found:
+        last = found[-1]
+        assert last + 3 + (data[last] | data[last + 1] << 8) == python_end <= stop
+    assert python_end + 3 > stop or python_end + 3 + (data[python_end] | data[python_end + 1] << 8) > stop
+
+
+def _logs(real_logs: Path) -> list[Path]:
+    return sorted((real_logs / "ulog").glob("*.ulg")) + sorted(SAMPLES.glob("*.ulg.gz"))[:4]
+
+
+def test_python_and_compiled_walks_agree_on_every_log_and_every_cut(real_logs):
+    rng = np.random.default_rng(7)
+    for path in _logs(real_logs):
+        data = read_bytes(path)
+        _both(data, FILE_HEADER_BYTES, len(data))
+        for cut in rng.integers(FILE_HEADER_BYTES, len(data), 6).tolist() + [len(data) - 1, len(data) - 2]:
+            _both(data[:cut], FILE_HEADER_BYTES, cut)  # a file cut inside a header or a payload
+            _both(data, FILE_HEADER_BYTES, cut)  # a section that ends at an appended offset
+
+
+@pytest.mark.parametrize("data", [b"", b"\x01", b"\x00\x00D", b"\x05\x00D\x01", b"\x00\x00D\x00\x00I"])
+def test_tiny_and_empty_ranges(data):
+    _both(data, 0, len(data))
+
+
+def test_walk_reports_types_and_sizes():
+    data = b"\x02\x00Dab\x00\x00S\x01\x00Lz\x07\x00"
+    offsets, types, sizes, end = ulog_walk.walk(data, np.frombuffer(data, np.uint8), 0, len(data))
+    assert offsets.tolist() == [0, 5, 8]
+    assert bytes(types.tolist()) == b"DSL"
+    assert sizes.tolist() == [2, 0, 1]
+    assert end == 12  # the last 2 bytes are a cut header
+
+
+PICK = """
+import json, sys
+import flightlab
+import flightlab.io.ulog.walk as walk
+walk.PYTHON_WALK_BUDGET = int(sys.argv[2])
+first = flightlab.load(sys.argv[1])
+numba_after_first = "numba" in sys.modules
+second = flightlab.load(sys.argv[1])
+same = all((first.streams[k] == second.streams[k]).all().all() for k in first.streams)
+print(json.dumps([numba_after_first, "numba" in sys.modules, same]))
+"""
+
+
+def _pick(log: Path, budget: int) -> list[bool]:
+    out = subprocess.run([sys.executable, "-c", PICK, str(log), str(budget)], capture_output=True,
+                         text=True, check=True).stdout
+    return json.loads(out)
+
+
+def test_a_process_walks_in_python_until_its_budget_is_spent(real_logs):
+    log = real_logs / "ulog" / "sample.ulg"
+    size = len(log.read_bytes())
+    # within the budget: numba is never imported
+    assert _pick(log, 4 * size) == [False, False, True]
+    # the second load would pass the budget: it walks compiled and reads the same flight
+    assert _pick(log, size + size // 2) == [False, True, True]
