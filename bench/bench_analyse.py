@@ -58,7 +58,7 @@ def main() -> None:
     print(f"analyse cold (no cache): {cold:5.2f} s, ratio {cold / parse:4.2f}  (goal <= 0.4)")
     print(f"analyse, cache warm:     {warm:5.2f} s, ratio {warm / parse:4.2f}  (goal <= 0.3)")
     print(f"one replay:              {one * 1e3:5.1f} ms, ratio {one / (parse / 20):4.2f} of one log's parse")
-    fleets = [(20, SAMPLES, 5)] + ([] if args.skip_200 else [(200, None, 2)])
+    fleets = [(20, SAMPLES, 5)] + ([] if args.skip_200 else [(200, None, 3)])
     with tempfile.TemporaryDirectory() as tmp:
         for count, folder, rounds in fleets:
             folder = folder or make_fleet(Path(tmp) / f"fleet{count}", count)
