@@ -56,7 +56,7 @@ sys.path.insert(0, sys.argv[1])
 from timing import best_of
 import flightlab
 import flightlab.io.ulog.walk as walk
-walk.PYTHON_WALK_BUDGET = 1 << 62  # stay in Python for every round
+walk._python_budget = 1 << 62  # stay in Python for every round
 files = sys.argv[2:]
 flightlab.load(files[0])
 print(json.dumps([best_of(lambda: flightlab.load(path)) for path in files]))

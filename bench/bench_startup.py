@@ -6,7 +6,7 @@ Ratios (best of 7 rounds, rounds interleaved; wall time and CPU time of the chil
 1. ``flightlab --help`` against ``python -c "import typer, rich"`` (goal <= 2);
 2. ``flightlab info LOG`` against ``python -c "import numpy, typer, rich"``, what the reader
    needs for a log it walks in Python (goal <= 1.5); and, for reference, against the same with
-   numba, which the reader imports only for logs of 128 MiB or more.
+   numba, which the reader imports only after walking 2.5 million messages (about 150 MB).
 
 Children may write bytecode caches (``PYTHONDONTWRITEBYTECODE`` is dropped from their
 environment), as an installed flightlab does: otherwise every child would recompile

@@ -18,9 +18,9 @@ FILE_HEADER_BYTES = 16
 
 def _both(data: bytes, start: int, stop: int) -> None:
     buf = np.frombuffer(data, np.uint8)
-    found, python_end = ulog_walk._walk_python(data, start, stop)
+    found, python_end = ulog_walk._walk_python(data, start, stop, len(data))
     offsets, compiled_end = ulog_walk._compiled_walk()(buf, start, stop)
-    assert found == offsets.tolist()
+    assert found.tolist() == offsets.tolist()
     assert python_end == compiled_end
     # every message found ends at or before the stop, and the next one would not fit
     if found:
@@ -61,7 +61,7 @@ PICK = """
 import json, sys
 import flightlab
 import flightlab.io.ulog.walk as walk
-walk.PYTHON_WALK_BUDGET = int(sys.argv[2])
+walk._python_budget = int(sys.argv[2])
 first = flightlab.load(sys.argv[1])
 numba_after_first = "numba" in sys.modules
 second = flightlab.load(sys.argv[1])
@@ -78,8 +78,15 @@ def _pick(log: Path, budget: int) -> list[bool]:
 
 def test_a_process_walks_in_python_until_its_budget_is_spent(real_logs):
     log = real_logs / "ulog" / "sample.ulg"
-    size = len(log.read_bytes())
+    data = log.read_bytes()
+    messages = len(ulog_walk._walk_python(data, FILE_HEADER_BYTES, len(data), len(data))[0])
     # within the budget: numba is never imported
-    assert _pick(log, 4 * size) == [False, False, True]
-    # the second load would pass the budget: it walks compiled and reads the same flight
-    assert _pick(log, size + size // 2) == [False, True, True]
+    assert _pick(log, 4 * messages) == [False, False, True]
+    # the budget runs out inside the second load: its walk goes on compiled, same flight
+    assert _pick(log, messages + messages // 2) == [False, True, True]
+
+
+def test_the_python_walk_stops_at_its_limit():
+    data = b"\x00\x00S" * 10
+    found, end = ulog_walk._walk_python(data, 0, len(data), 4)
+    assert found.tolist() == [0, 3, 6, 9] and end == 12

@@ -3,15 +3,18 @@
 A ULog message is a 3-byte header (uint16 payload size, uint8 type) and its payload. The walk
 follows the sizes from a start offset; it is the only per-message loop of the reader
 (:mod:`flightlab.io.ulog.gather` does the rest with numpy). It runs as plain Python over
-``bytes`` (about 0.25 us per message, 5 ms per MB here) or compiled over a numpy view (about
-1 ns per byte), and importing numba and loading its compiled code costs about 0.6 s once.
-So a process walks in Python until that would have cost as much as the start-up (ski
-rental: never much more than twice the cheaper choice), and compiled from then on, or
-right away when numba is already loaded.
+``bytes`` (about 0.2 us per message, 4 ms per MB of a PX4 log here) or compiled over a numpy
+view (about 1 ns per byte), and importing numba and loading its compiled code costs about
+0.6 s once. So a process walks its first :data:`PYTHON_WALK_MESSAGES` messages in Python,
+about what the start-up costs (ski rental: never much more than twice the cheaper choice),
+and the rest compiled, or all of them compiled when numba is already loaded. The budget
+counts messages, not bytes, so a file of tiny messages bounds the Python walk's time and
+memory too.
 """
 from __future__ import annotations
 
 import sys
+from array import array
 from contextlib import contextmanager
 
 import numpy as np
@@ -21,20 +24,23 @@ from flightlab.io.ulog.gather import byte_rows
 HEADER_BYTES = 3
 """Bytes of a message header before the payload."""
 
-PYTHON_WALK_BUDGET = 128 << 20
-"""Bytes a process walks in Python before it switches to the compiled walk: at 5 ms per MB,
-about numba's start-up."""
+PYTHON_WALK_MESSAGES = 2_500_000
+"""Messages a process walks in Python before it switches to the compiled walk: at 0.2 us a
+message, about numba's start-up."""
 
-_walked_in_python = 0
+_python_budget = PYTHON_WALK_MESSAGES
 
 
-def _walk_python(data: bytes, start: int, stop: int) -> tuple[list[int], int]:
-    """Header offsets of the whole messages in ``data[start:stop]``, and where the walk stopped."""
-    offsets = []
+def _walk_python(data: bytes, start: int, stop: int, limit: int) -> tuple[array, int]:
+    """Header offsets of the whole messages in ``data[start:stop]``, at most ``limit`` of them,
+    and where the walk stopped."""
+    offsets = array("q")
     append = offsets.append
     pos = start
     last_header = stop - HEADER_BYTES
-    while pos <= last_header:
+    for _ in range(limit):
+        if pos > last_header:
+            break
         append(pos)
         pos += HEADER_BYTES + (data[pos] | (data[pos + 1] << 8))
     if pos > stop:  # the last message runs past the end: the walk stops at its header
@@ -98,14 +104,19 @@ def walk(data: bytes, buf: np.ndarray, start: int, stop: int) -> tuple[np.ndarra
     end : int
         Offset of the first message that does not fit (``stop`` if all do).
     """
-    global _walked_in_python
+    global _python_budget
     stop = min(len(data), stop)
-    if "numba" in sys.modules or _walked_in_python + (stop - start) > PYTHON_WALK_BUDGET:
-        offsets, end = _compiled_walk()(buf, start, stop)
-    else:
-        _walked_in_python += stop - start
-        found, end = _walk_python(data, start, stop)
-        offsets = np.array(found, dtype=np.int64)
+    pieces, pos = [], start
+    compiled = "numba" in sys.modules or _python_budget <= 0
+    if not compiled:
+        found, pos = _walk_python(data, start, stop, _python_budget)
+        _python_budget -= len(found)
+        pieces.append(np.frombuffer(found, np.int64))
+        compiled = _python_budget <= 0 and pos + HEADER_BYTES <= stop  # stopped by the budget
+    if compiled:
+        rest, pos = _compiled_walk()(buf, pos, stop)
+        pieces.append(rest)
+    offsets, end = (pieces[0] if len(pieces) == 1 else np.concatenate(pieces)), pos
     headers = byte_rows(buf, offsets, HEADER_BYTES).view(np.uint8).reshape(-1, HEADER_BYTES)
     sizes = headers[:, :2].copy().view("<u2")[:, 0].astype(np.int32)
     return offsets, headers[:, 2].copy(), sizes, int(end)
