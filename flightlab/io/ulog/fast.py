@@ -26,11 +26,12 @@ from flightlab.io.ulog import definitions as defs
 from flightlab.io.ulog.definitions import ReaderRefused, Subscription
 from flightlab.io.ulog.metadata import info_fields, truncation_warning
 from flightlab.io.ulog.source import check_header, read_bytes
-from flightlab.io.ulog.gather import FILTERED, Events, gather
+from flightlab.io.ulog.gather import FILTERED, Events, byte_rows, gather
 from flightlab.io.ulog.walk import walk
 
 FILE_HEADER_BYTES = 16
 SYNC_BYTES = b"\x2F\x73\x13\x20\x25\x0C\xBB\x12"
+SYNC_WORD = np.frombuffer(SYNC_BYTES, "<u8")[0]
 
 THREADED_HASH_BYTES = 16 << 20
 """Files at least this large [bytes] are hashed in a thread while they are parsed (smaller
@@ -51,6 +52,16 @@ SYNC = ord("S")
 
 CORRUPT_SIZE = 10000
 """pyulog treats an unknown message type with a larger (or zero) size as corruption."""
+
+DEFINITION_TYPES = np.frombuffer(b"IMFPQB", np.uint8)
+"""Message types decoded in the definitions section; any other is checked as unknown."""
+
+SECTION_TYPES = np.frombuffer(b"AIMPQLCO", np.uint8)
+"""Message types decoded in a data section; data and sync messages are skipped, any other is
+checked as unknown."""
+
+CHUNK_MESSAGES = 1 << 16
+"""Messages turned into Python values at a time (bounds the memory of a file of many tiny messages)."""
 
 
 @dataclass
@@ -138,21 +149,27 @@ class _Parser:
             if bits & (1 << bit):  # pyulog keys a default by its bit's value minus one
                 self.out.default_parameters.setdefault((1 << bit) - 1, {})[key] = value
 
-    def unknown(self, pos: int, msg_type: int, in_data: bool) -> None:
-        size = self.data[pos] | (self.data[pos + 1] << 8)
-        if msg_type == 0 or size == 0 or size > CORRUPT_SIZE:
-            raise self.refuse(f"corrupt message header at byte {pos}")
-        if in_data and SYNC_BYTES in self.payload(pos):
-            raise self.refuse(f"sync bytes inside a message at byte {pos}")
+    def check_unknown(self, offsets: np.ndarray, types: np.ndarray, sizes: np.ndarray, in_data: bool) -> None:
+        """Refuse unknown messages that pyulog treats as corruption: type 0, size 0 or above
+        :data:`CORRUPT_SIZE`, or (in a data section) the sync bytes inside the payload."""
+        bad = (types == 0) | (sizes == 0) | (sizes > CORRUPT_SIZE)
+        if bad.any():
+            raise self.refuse(f"corrupt message header at byte {int(offsets[bad][0])}")
+        if in_data and len(offsets):
+            inside = _sync_bytes_inside(self.buf, offsets, sizes)
+            if inside is not None:
+                raise self.refuse(f"sync bytes inside a message at byte {inside}")
 
     def definitions(self, offsets: np.ndarray, types: np.ndarray, sizes: np.ndarray) -> int:
         """Read the definitions section; index of the first data-section message."""
         # the definitions end at the first subscription or logged string, as in pyulog
         starts = (types == SUBSCRIBE) | (types == LOGGING) | (types == LOGGING_TAGGED)
         first_data = int(starts.argmax()) if starts.any() else len(offsets)
+        offsets, types, sizes = offsets[:first_data], types[:first_data], sizes[:first_data]
+        known = np.isin(types, DEFINITION_TYPES)
+        self.check_unknown(offsets[~known], types[~known], sizes[~known], in_data=False)
         data = self.data
-        for pos, msg_type, size in zip(offsets[:first_data].tolist(), types[:first_data].tolist(),
-                                       sizes[:first_data].tolist()):
+        for _, pos, msg_type, size in _messages(np.flatnonzero(known), offsets, types, sizes):
             payload = data[pos + 3:pos + 3 + size]
             if msg_type == INFO:
                 self.key_value(payload, multiple=False)
@@ -170,8 +187,6 @@ class _Parser:
                 _, incompat, offsets_ = defs.parse_flag_bits(self.path, payload)
                 if incompat[0] & 1:
                     self.out.appended_offsets = offsets_
-            else:
-                self.unknown(pos, msg_type, in_data=False)
         return first_data
 
     def section(self, offsets: np.ndarray, types: np.ndarray, sizes: np.ndarray) -> None:
@@ -180,10 +195,11 @@ class _Parser:
         subs: list[Subscription] = []
         changed: list[tuple[int, tuple[str, Any]]] = []
         dropouts: list[tuple[int, int]] = []
-        rare = np.flatnonzero(types != DATA)
+        known = np.isin(types, SECTION_TYPES)
+        unknown = ~known & (types != DATA) & (types != SYNC)
+        self.check_unknown(offsets[unknown], types[unknown], sizes[unknown], in_data=True)
         data = self.data
-        for index, pos, msg_type, size in zip(rare.tolist(), offsets[rare].tolist(), types[rare].tolist(),
-                                              sizes[rare].tolist()):
+        for index, pos, msg_type, size in _messages(np.flatnonzero(known), offsets, types, sizes):
             payload = data[pos + 3:pos + 3 + size]
             if msg_type == SUBSCRIBE:
                 sub = defs.parse_subscription(self.path, payload)
@@ -212,14 +228,13 @@ class _Parser:
                 if len(payload) != 2:
                     raise self.refuse(f"dropout message of {len(payload)} bytes at byte {pos}")
                 dropouts.append((index, pos))
-            elif msg_type != SYNC:
-                self.unknown(pos, msg_type, in_data=True)
+        stamped = [index for index, _ in changed] + [index for index, _ in dropouts]
         got = gather(self.buf, offsets, types, sizes, events, [s.dtype.itemsize for s in subs],
                      [s.timestamp_offset for s in subs], self.filtered, self.last_timestamp,
-                     bool(changed or dropouts or self.out.appended_offsets))
+                     stamped if stamped or self.out.appended_offsets else None)
         if got.corrupt or got.short:
             raise self.refuse(f"{got.corrupt + got.short} corrupt data messages")
-        stamp_of = dict(zip(rare.tolist(), got.rare_timestamps.tolist()))
+        stamp_of = dict(zip(stamped, got.stamps.tolist()))
         for index, (key, value) in changed:
             self.out.changed_parameters.append((stamp_of[index], key, value))
         for index, pos in dropouts:
@@ -256,6 +271,23 @@ class _Parser:
         for sub, table in ordered:
             self.out.topics.setdefault(sub.name, []).append({f: table[f] for f in table.dtype.names})
         return self.out
+
+
+def _messages(chosen: np.ndarray, offsets: np.ndarray, types: np.ndarray, sizes: np.ndarray):
+    """(index, offset, type, size) of the messages ``chosen``, as Python ints, a chunk at a time."""
+    for lo in range(0, len(chosen), CHUNK_MESSAGES):
+        picked = chosen[lo:lo + CHUNK_MESSAGES]
+        yield from zip(picked.tolist(), offsets[picked].tolist(), types[picked].tolist(), sizes[picked].tolist())
+
+
+def _sync_bytes_inside(buf: np.ndarray, offsets: np.ndarray, sizes: np.ndarray) -> int | None:
+    """Offset of the first message whose payload holds the sync bytes, if any."""
+    candidates = np.flatnonzero(buf[:max(len(buf) - len(SYNC_BYTES) + 1, 0)] == SYNC_BYTES[0])
+    hits = candidates[byte_rows(buf, candidates, len(SYNC_BYTES)).view("<u8") == SYNC_WORD]
+    owner = np.searchsorted(offsets, hits, side="right") - 1
+    hits, owner = hits[owner >= 0], owner[owner >= 0]
+    inside = (hits >= offsets[owner] + 3) & (hits + len(SYNC_BYTES) <= offsets[owner] + 3 + sizes[owner])
+    return int(offsets[owner[inside][0]]) if inside.any() else None
 
 
 def _incomplete(buf: np.ndarray, end: int) -> int:

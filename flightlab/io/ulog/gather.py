@@ -46,9 +46,9 @@ class Gathered:
         Data messages with an unknown id or a payload size that does not match the format.
     short : int
         Data messages too short to hold an id.
-    rare_timestamps : ndarray of uint64
-        The running largest data timestamp at each message that is not a data message, in
-        order (pyulog stamps dropouts and parameter changes with it) [us].
+    stamps : ndarray of uint64
+        The running largest data timestamp at each message asked for (pyulog stamps dropouts
+        and parameter changes with it) [us].
     last_timestamp : int
         Largest data timestamp at the end of the section [us].
     """
@@ -56,7 +56,7 @@ class Gathered:
     rows: list[np.ndarray | None]
     corrupt: int
     short: int
-    rare_timestamps: np.ndarray
+    stamps: np.ndarray
     last_timestamp: int
 
 
@@ -75,7 +75,7 @@ def byte_rows(buf: np.ndarray, starts: np.ndarray, width: int) -> np.ndarray:
 
 def gather(buf: np.ndarray, offsets: np.ndarray, types: np.ndarray, sizes: np.ndarray, events: Events,
            row_bytes: list[int], stamp_at: list[int], filtered: np.ndarray, last_timestamp: int,
-           need_stamps: bool) -> Gathered:
+           stamped: list[int] | None) -> Gathered:
     """Route one section's data messages and copy out each subscription's rows.
 
     Parameters
@@ -94,8 +94,10 @@ def gather(buf: np.ndarray, offsets: np.ndarray, types: np.ndarray, sizes: np.nd
         Ids of topics not read; updated in place (the set outlives a data section).
     last_timestamp : int
         Largest data timestamp before this section [us] (dropouts are stamped with it).
-    need_stamps : bool
-        Whether to track timestamps (only dropouts and parameter changes need them).
+    stamped : list of int or None
+        Messages (indices into ``offsets``) to stamp with the running largest
+        timestamp: parameter changes and dropouts; None when neither these nor a later
+        section need timestamps.
 
     Returns
     -------
@@ -117,9 +119,10 @@ def gather(buf: np.ndarray, offsets: np.ndarray, types: np.ndarray, sizes: np.nd
     no_stamps = np.zeros(0, np.uint64)
     if corrupt or short:
         return Gathered([None] * len(row_bytes), corrupt, short, no_stamps, last_timestamp)
-    rare_stamps, last = no_stamps, last_timestamp
-    if need_stamps:
-        rare_stamps, last = _running_stamps(buf, offsets, data_index, starts, sub, stamp_at, last_timestamp)
+    stamps, last = no_stamps, last_timestamp
+    if stamped is not None:
+        stamps, last = _running_stamps(buf, data_index, starts, sub, stamp_at, last_timestamp,
+                                       np.asarray(stamped, np.int64))
     del data_index
     counts = np.bincount(sub[sub >= 0], minlength=len(row_bytes))
     first = len(sub) - int(counts.sum()) + np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
@@ -131,7 +134,7 @@ def gather(buf: np.ndarray, offsets: np.ndarray, types: np.ndarray, sizes: np.nd
     del starts, order
     rows = [byte_rows(buf, ordered[a:a + n] + ROW_START, width) if n else None
             for a, n, width in zip(first.tolist(), counts.tolist(), row_bytes)]
-    return Gathered(rows, 0, 0, rare_stamps, last)
+    return Gathered(rows, 0, 0, stamps, last)
 
 
 def _route(data_index: np.ndarray, msg_id: np.ndarray, has_id: np.ndarray, events: Events,
@@ -157,16 +160,13 @@ def _route(data_index: np.ndarray, msg_id: np.ndarray, has_id: np.ndarray, event
     return sub, corrupt
 
 
-def _running_stamps(buf: np.ndarray, offsets: np.ndarray, data_index: np.ndarray, starts: np.ndarray,
-                    sub: np.ndarray, stamp_at: list[int], last_timestamp: int) -> tuple[np.ndarray, int]:
-    """The largest data timestamp so far at each message that is not a data message, and at the end."""
+def _running_stamps(buf: np.ndarray, data_index: np.ndarray, starts: np.ndarray, sub: np.ndarray,
+                    stamp_at: list[int], last_timestamp: int, stamped: np.ndarray) -> tuple[np.ndarray, int]:
+    """The largest data timestamp so far at each message of ``stamped``, and at the end."""
     routed = np.flatnonzero(sub >= 0)
     at = starts[routed] + ROW_START + np.asarray(stamp_at, np.int64)[sub[routed]]
     stamps = byte_rows(buf, at, 8).view("<u8")
     running = np.maximum.accumulate(np.maximum(stamps, np.uint64(last_timestamp)))
-    not_data = np.ones(len(offsets), bool)
-    not_data[data_index] = False
-    rare = np.flatnonzero(not_data)
-    before = np.searchsorted(data_index[routed], rare)
+    before = np.searchsorted(data_index[routed], stamped)
     padded = np.concatenate([np.array([last_timestamp], np.uint64), running])
     return padded[before], int(padded[-1])
