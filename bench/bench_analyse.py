@@ -26,8 +26,6 @@ from flightlab.io.px4 import all_topics
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
 
 
-
-
 def bare_parse():
     for path in sorted(SAMPLES.glob("*.ulg.gz")):
         ULog(io.BytesIO(gzip.decompress(path.read_bytes())), all_topics())

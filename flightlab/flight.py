@@ -318,7 +318,8 @@ def column_units() -> dict[str, str]:
 
 
 def _median(values: np.ndarray) -> float:
-    """Median of finite values, as ``np.median`` (which imports ``numpy.ma``: 20 ms of ``flightlab info``)."""
+    """Median, as ``np.median`` gives it for values without NaN (stream times are finite); ``np.median``
+    imports ``numpy.ma``, 20 ms of ``flightlab info``."""
     middle = len(values) // 2
     if len(values) % 2:
         return float(np.partition(values, middle)[middle])

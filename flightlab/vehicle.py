@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flightlab.control._jit import jit
+from flightlab.jit import jit
 from flightlab.errors import ConfigError
 
 GRAVITY = 9.80665

@@ -277,6 +277,48 @@ def test_format_bomb_is_one_line_error_at_once(tmp_path):
     assert "\n" not in str(info.value) and str(path) in str(info.value)
 
 
+def test_format_bomb_fails_first_when_the_section_is_also_corrupt(tmp_path):
+    """A corrupt unknown message would send the file to pyulog, which expands the bomb."""
+    path = _log(tmp_path, "bomb.ulg", _bomb("trajectory_setpoint") + _message(b"\x00", b""))
+    start = time.perf_counter()
+    with pytest.raises(LogFormatError, match="flattens to 17179344908 bytes"):
+        flightlab.load(path)
+    assert time.perf_counter() - start < 1.0
+
+
+@pytest.mark.parametrize("payload", [b"", b"\x00"])
+@pytest.mark.parametrize("sections", [0, 1])
+def test_data_messages_too_short_for_an_id_go_to_pyulog(tmp_path, payload, sections):
+    data = (_appended(sections) if sections else _basic()) + _message(b"D", payload)
+    path = _log(tmp_path, "short.ulg", data)
+    flight, reference = flightlab.load(path), flightlab.load(path, reader="pyulog")
+    assert flight.meta.reader == "pyulog"
+    refusal = "fast ULog reader: 1 corrupt data messages; read with pyulog instead"
+    assert [w for w in flight.meta.warnings if w != refusal] == reference.meta.warnings
+    for name in reference.streams:
+        pd.testing.assert_frame_equal(flight.streams[name], reference.streams[name], check_exact=True)
+
+
+def test_the_sync_search_keeps_to_the_unknown_messages(tmp_path):
+    """Rows full of the sync pattern's first byte, and one harmless unknown message: the search
+    for sync bytes inside unknown messages adds little memory to the parse."""
+    import tracemalloc
+
+    positions = _position(100_000)
+    for name in ("x", "y", "z", "vx", "vy", "vz"):
+        positions[name] = np.frombuffer(b"\x2f" * 4, "<f4")[0]
+    data = encode_ulog([Topic("vehicle_local_position", positions), Topic("vehicle_attitude", _attitude(10))],
+                       {"sys_name": "PX4"}, {"MAV_TYPE": 2}, 0)
+    peaks = []
+    for variant in (data, data + _message(b"X", b"hi")):
+        tracemalloc.start()
+        contents = parse_ulog(Path("sync.ulg"), variant)
+        peaks.append(tracemalloc.get_traced_memory()[1])
+        tracemalloc.stop()
+        assert len(contents.topics["vehicle_local_position"][0]["x"]) == 100_000
+    assert peaks[1] - peaks[0] < len(data) // 4, peaks
+
+
 def test_format_bomb_in_a_topic_not_read_is_ignored(tmp_path):
     path = _log(tmp_path, "bomb.ulg", _bomb("bomb_topic"))
     start = time.perf_counter()

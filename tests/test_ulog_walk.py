@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -33,7 +34,9 @@ def _logs(real_logs: Path) -> list[Path]:
     return sorted((real_logs / "ulog").glob("*.ulg")) + sorted(SAMPLES.glob("*.ulg.gz"))[:4]
 
 
-def test_python_and_compiled_walks_agree_on_every_log_and_every_cut(real_logs):
+def test_python_and_compiled_walks_agree_on_every_log_and_random_cuts(real_logs):
+    """The walks' offsets are their only output: where they agree, the Python walk's flights are
+    the compiled walk's, which test_ulog_fast compares with pyulog's."""
     rng = np.random.default_rng(7)
     for path in _logs(real_logs):
         data = read_bytes(path)
@@ -65,14 +68,16 @@ walk._python_budget = int(sys.argv[2])
 first = flightlab.load(sys.argv[1])
 numba_after_first = "numba" in sys.modules
 second = flightlab.load(sys.argv[1])
-same = all((first.streams[k] == second.streams[k]).all().all() for k in first.streams)
-print(json.dumps([numba_after_first, "numba" in sys.modules, same]))
+same = list(first.streams) == list(second.streams) and all(
+    first.streams[k].equals(second.streams[k]) for k in first.streams)
+fast = first.meta.reader == second.meta.reader == "fast"
+print(json.dumps([numba_after_first, "numba" in sys.modules, same and fast, walk._compiled is not None]))
 """
 
 
-def _pick(log: Path, budget: int) -> list[bool]:
+def _pick(log: Path, budget: int, **env: str) -> list[bool]:
     out = subprocess.run([sys.executable, "-c", PICK, str(log), str(budget)], capture_output=True,
-                         text=True, check=True).stdout
+                         text=True, check=True, env={**os.environ, **env}).stdout
     return json.loads(out)
 
 
@@ -81,9 +86,11 @@ def test_a_process_walks_in_python_until_its_budget_is_spent(real_logs):
     data = log.read_bytes()
     messages = len(ulog_walk._walk_python(data, FILE_HEADER_BYTES, len(data), len(data))[0])
     # within the budget: numba is never imported
-    assert _pick(log, 4 * messages) == [False, False, True]
+    assert _pick(log, 4 * messages) == [False, False, True, False]
     # the budget runs out inside the second load: its walk goes on compiled, same flight
-    assert _pick(log, messages + messages // 2) == [False, True, True]
+    assert _pick(log, messages + messages // 2) == [False, True, True, True]
+    # with compilation switched off, the walk stays in Python
+    assert _pick(log, messages // 2, FLIGHTLAB_NO_JIT="1") == [False, False, True, False]
 
 
 def test_the_python_walk_stops_at_its_limit():

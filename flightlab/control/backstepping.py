@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 
-from flightlab.control._jit import jit
+from flightlab.jit import jit
 
 
 @jit

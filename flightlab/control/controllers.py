@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flightlab.control._jit import jit
+from flightlab.jit import jit
 from flightlab.control.backstepping import chain_law, lyapunov_weights, yaw_law
 from flightlab.control.gains import DEFAULT_GAINS, GainSet, load_gains
 from flightlab.control.sliding_mode import SURFACES, sliding_variable, smc_thrust

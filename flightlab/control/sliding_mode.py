@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 
-from flightlab.control._jit import jit
+from flightlab.jit import jit
 
 SURFACES = {"terminal": 0, "nonsingular": 1}
 """Sliding-surface name -> id inside the compiled kernels."""

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 
-from flightlab.control._jit import jit_inline
+from flightlab.jit import jit_inline
 
 SPIN_RATE_BIAS_LIMIT = 0.175
 """Above this body rate [rad/s] the gyro bias is not learnt (attitude_estimator_q)."""

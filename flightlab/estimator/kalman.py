@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flightlab.control._jit import jit_inline
+from flightlab.jit import jit_inline
 
 P_POS, P_VEL, P_BIAS = 0, 1, 2
 """Indices of position, velocity and bias in an axis state."""

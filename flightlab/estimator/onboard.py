@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from flightlab.control._jit import jit
+from flightlab.jit import jit
 from flightlab.estimator.attitude import mahony_update
 from flightlab.estimator.kalman import P_POS, P_VEL, fuse_axis, predict_axis, propagate_mean
 from flightlab.estimator.params import EstimatorParams

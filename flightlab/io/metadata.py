@@ -19,6 +19,9 @@ LABEL_FIELDS = ("flightlab_controller", "ver_hw", "ver_sw", "firmware")
 
 
 def _number(value: Any) -> int | float | None:
+    kind = type(value)
+    if kind is int or (kind is float and math.isfinite(value)):  # nearly every parameter
+        return value
     if isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, bool) or not isinstance(value, (int, float)):

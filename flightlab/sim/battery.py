@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from flightlab.control._jit import jit_inline
+from flightlab.jit import jit_inline
 
 V_CHARGED_CELL = 4.05
 """PX4 BAT_V_CHARGED: full cell under load [V]."""

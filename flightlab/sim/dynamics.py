@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from flightlab.control._jit import jit, jit_inline
+from flightlab.jit import jit, jit_inline
 from flightlab.vehicle import GRAVITY, Vehicle
 
 MODEL_FULL = 0

@@ -9,7 +9,8 @@ of ``scipy.signal.lfilter``). Both are here so that a simulation does not import
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from flightlab.jit import jit
 
 
 def zoh_transfer(num, den, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -53,7 +54,7 @@ def zoh_transfer(num, den, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return b, a
 
 
-@njit(cache=True)
+@jit
 def lfilter(b, a, x, zi):  # pragma: no cover - compiled
     """Filter ``x`` by ``b(z) / a(z)`` from the delay state ``zi`` (direct form II transposed).
 

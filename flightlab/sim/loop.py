@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from flightlab.control._jit import jit, jit_inline
+from flightlab.jit import jit, jit_inline
 from flightlab.control.controllers import step_kernel
 from flightlab.estimator.onboard import estimate_as_paper_state, onboard_step
 from flightlab.sim.battery import compensation_scale, pack_state, thrust_factor

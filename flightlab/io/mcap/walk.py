@@ -5,13 +5,16 @@ walk follows the lengths from a start position and stops at the end of the range
 record that would run past it (a cut or damaged length), or after a given opcode (the
 footer). Short walks run as plain Python over ``bytes``; a long walk (the records inside
 chunks without a message index, or a file without chunks) continues in compiled code over a
-numpy view, so its cost is a few nanoseconds per record. numba is imported only then.
+numpy view, so its cost is a few nanoseconds per record. numba is imported only then (and
+never with ``FLIGHTLAB_NO_JIT`` set: every walk then runs in Python).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+
+from flightlab.jit import JIT_ENABLED, jit
 
 HEADER_SIZE = 9
 """Bytes before a record's content: opcode (1) and content length (8)."""
@@ -57,8 +60,6 @@ _compiled = None
 def _compiled_walk():
     global _compiled
     if _compiled is None:
-        from flightlab.control._jit import jit
-
         _compiled = jit(_walk)
     return _compiled
 
@@ -95,11 +96,12 @@ class Walker:
         """The records of ``data[start:end]`` (positions relative to ``data``)."""
         pieces, pos, view = [], start, None
         while True:
-            capacity = self.python_budget if self.python_budget > 0 else BLOCK
+            in_python = self.python_budget > 0 or not JIT_ENABLED  # without numba: always
+            capacity = min(self.python_budget, BLOCK) if self.python_budget > 0 else BLOCK
             opcodes = np.empty(capacity, np.uint8)
             offsets = np.empty(capacity, np.int64)
             lengths = np.empty(capacity, np.int64)
-            if self.python_budget > 0:
+            if in_python:
                 count, pos = _walk(data, pos, end, stop_opcode, opcodes, offsets, lengths)
                 self.python_budget -= count
             else:

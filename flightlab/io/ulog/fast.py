@@ -60,6 +60,9 @@ SECTION_TYPES = np.frombuffer(b"AIMPQLCO", np.uint8)
 """Message types decoded in a data section; data and sync messages are skipped, any other is
 checked as unknown."""
 
+SCAN_BYTES = 1 << 20
+"""Bytes searched for sync bytes at a time (bounds the search's memory)."""
+
 CHUNK_MESSAGES = 1 << 16
 """Messages turned into Python values at a time (bounds the memory of a file of many tiny messages)."""
 
@@ -196,8 +199,6 @@ class _Parser:
         changed: list[tuple[int, tuple[str, Any]]] = []
         dropouts: list[tuple[int, int]] = []
         known = np.isin(types, SECTION_TYPES)
-        unknown = ~known & (types != DATA) & (types != SYNC)
-        self.check_unknown(offsets[unknown], types[unknown], sizes[unknown], in_data=True)
         data = self.data
         for index, pos, msg_type, size in _messages(np.flatnonzero(known), offsets, types, sizes):
             payload = data[pos + 3:pos + 3 + size]
@@ -228,6 +229,9 @@ class _Parser:
                 if len(payload) != 2:
                     raise self.refuse(f"dropout message of {len(payload)} bytes at byte {pos}")
                 dropouts.append((index, pos))
+        # after the layouts, so that a format bomb fails with its own error, not a refusal
+        unknown = ~known & (types != DATA) & (types != SYNC)
+        self.check_unknown(offsets[unknown], types[unknown], sizes[unknown], in_data=True)
         stamped = [index for index, _ in changed] + [index for index, _ in dropouts]
         got = gather(self.buf, offsets, types, sizes, events, [s.dtype.itemsize for s in subs],
                      [s.timestamp_offset for s in subs], self.filtered, self.last_timestamp,
@@ -264,6 +268,7 @@ class _Parser:
         if not bounds:
             self.section(offsets[first_data:], types[first_data:], sizes[first_data:])
         else:
+            del offsets, types, sizes  # each section is walked again on its own
             starts, stops = [section_start, *bounds], [*bounds, n]
             for start, stop in zip(starts, stops):
                 self.section(*walk(self.data, self.buf, start, stop)[:3])
@@ -281,13 +286,21 @@ def _messages(chosen: np.ndarray, offsets: np.ndarray, types: np.ndarray, sizes:
 
 
 def _sync_bytes_inside(buf: np.ndarray, offsets: np.ndarray, sizes: np.ndarray) -> int | None:
-    """Offset of the first message whose payload holds the sync bytes, if any."""
-    candidates = np.flatnonzero(buf[:max(len(buf) - len(SYNC_BYTES) + 1, 0)] == SYNC_BYTES[0])
-    hits = candidates[byte_rows(buf, candidates, len(SYNC_BYTES)).view("<u8") == SYNC_WORD]
-    owner = np.searchsorted(offsets, hits, side="right") - 1
-    hits, owner = hits[owner >= 0], owner[owner >= 0]
-    inside = (hits >= offsets[owner] + 3) & (hits + len(SYNC_BYTES) <= offsets[owner] + 3 + sizes[owner])
-    return int(offsets[owner[inside][0]]) if inside.any() else None
+    """Offset of the first message (of ``offsets``, ascending) whose payload holds the sync bytes,
+    if any. Only the bytes from the first payload to the end of the last are scanned, a block of
+    :data:`SCAN_BYTES` at a time."""
+    if len(offsets) == 0:
+        return None
+    width = len(SYNC_BYTES)
+    last_start = int(offsets[-1]) + 3 + int(sizes[-1]) - width  # the last place the bytes can start
+    for lo in range(int(offsets[0]) + 3, last_start + 1, SCAN_BYTES):
+        candidates = lo + np.flatnonzero(buf[lo:min(lo + SCAN_BYTES, last_start + 1)] == SYNC_BYTES[0])
+        hits = candidates[byte_rows(buf, candidates, width).view("<u8") == SYNC_WORD]
+        owner = np.searchsorted(offsets, hits, side="right") - 1
+        inside = (hits >= offsets[owner] + 3) & (hits + width <= offsets[owner] + 3 + sizes[owner])
+        if inside.any():
+            return int(offsets[owner[inside][0]])
+    return None
 
 
 def _incomplete(buf: np.ndarray, end: int) -> int:

@@ -43,9 +43,10 @@ class Gathered:
         Per subscription: its rows in file order, as raw bytes (numpy void items of the row
         size, to be viewed with the topic's dtype); None for a subscription without data.
     corrupt : int
-        Data messages with an unknown id or a payload size that does not match the format.
+        Data messages with an unknown id or a payload size that does not match the format
+        (not counted when some are short).
     short : int
-        Data messages too short to hold an id.
+        Data messages too short to hold an id (the section is not routed).
     stamps : ndarray of uint64
         The running largest data timestamp at each message asked for (pyulog stamps dropouts
         and parameter changes with it) [us].
@@ -104,21 +105,21 @@ def gather(buf: np.ndarray, offsets: np.ndarray, types: np.ndarray, sizes: np.nd
     Gathered
         With no rows when any message is corrupt or short (the reader refuses the file).
     """
+    no_stamps = np.zeros(0, np.uint64)
     data_index = np.flatnonzero(types == DATA)
-    starts = offsets[data_index]
     payload = sizes[data_index]
-    has_id = payload >= 2
-    short = len(has_id) - int(np.count_nonzero(has_id))
-    msg_id = np.zeros(len(starts), np.int32)
-    msg_id[has_id] = byte_rows(buf, starts[has_id] + 3, 2).view("<u2")
-    sub, corrupt = _route(data_index, msg_id, has_id, events, filtered)
-    del msg_id, has_id  # long sections: free the per-message temporaries as soon as they are spent
-    expected = np.array(row_bytes + [0], np.int64)[sub]  # sub -1 picks the 0, masked below
+    short = int(np.count_nonzero(payload < 2))
+    if short:
+        return Gathered([None] * len(row_bytes), 0, short, no_stamps, last_timestamp)
+    starts = offsets[data_index]
+    msg_id = byte_rows(buf, starts + 3, 2).view("<u2")
+    sub, corrupt = _route(data_index, msg_id, events, filtered)
+    del msg_id  # long sections: free the per-message temporaries as soon as they are spent
+    expected = np.array(row_bytes + [0], np.int32)[sub]  # sub -1 picks the 0, masked below
     corrupt += int(np.count_nonzero((payload - 2 != expected) & (sub >= 0)))
     del payload, expected
-    no_stamps = np.zeros(0, np.uint64)
-    if corrupt or short:
-        return Gathered([None] * len(row_bytes), corrupt, short, no_stamps, last_timestamp)
+    if corrupt:
+        return Gathered([None] * len(row_bytes), corrupt, 0, no_stamps, last_timestamp)
     stamps, last = no_stamps, last_timestamp
     if stamped is not None:
         stamps, last = _running_stamps(buf, data_index, starts, sub, stamp_at, last_timestamp,
@@ -137,7 +138,7 @@ def gather(buf: np.ndarray, offsets: np.ndarray, types: np.ndarray, sizes: np.nd
     return Gathered(rows, 0, 0, stamps, last)
 
 
-def _route(data_index: np.ndarray, msg_id: np.ndarray, has_id: np.ndarray, events: Events,
+def _route(data_index: np.ndarray, msg_id: np.ndarray, events: Events,
            filtered: np.ndarray) -> tuple[np.ndarray, int]:
     """Subscription of each data message (-1: none), and the count of unknown ids."""
     sub = np.full(len(msg_id), -1, np.int32)
@@ -149,14 +150,13 @@ def _route(data_index: np.ndarray, msg_id: np.ndarray, has_id: np.ndarray, event
             ids = msg_id[lo:hi]
             segment = current[ids]
             sub[lo:hi] = segment
-            corrupt += int(np.count_nonzero((segment < 0) & ~filtered[ids] & has_id[lo:hi]))
+            corrupt += int(np.count_nonzero((segment < 0) & ~filtered[ids]))
             lo = hi
         if e < len(events.index):
             if events.sub[e] == FILTERED:
                 filtered[events.msg_id[e]] = True
             else:
                 current[events.msg_id[e]] = events.sub[e]
-    sub[~has_id] = -1
     return sub, corrupt
 
 

@@ -12,7 +12,9 @@ def read_ulog_with(path: Path, reader: str, data: bytes | None = None) -> Flight
     """Read a ULog file with ``reader`` (``fast`` or ``pyulog``); ``data``: its stored bytes if already read.
 
     The fast reader refuses files that need pyulog's corruption handling; those are read
-    with pyulog and the Flight carries a warning saying why.
+    with pyulog and the Flight carries a warning saying why. Unless ``data`` is given, the
+    file is then read (and decompressed) again: the fast reader keeps no bytes once it has
+    parsed them, and refusals are rare.
 
     Raises
     ------

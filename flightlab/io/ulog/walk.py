@@ -3,13 +3,13 @@
 A ULog message is a 3-byte header (uint16 payload size, uint8 type) and its payload. The walk
 follows the sizes from a start offset; it is the only per-message loop of the reader
 (:mod:`flightlab.io.ulog.gather` does the rest with numpy). It runs as plain Python over
-``bytes`` (about 0.2 us per message, 4 ms per MB of a PX4 log here) or compiled over a numpy
-view (about 1 ns per byte), and importing numba and loading its compiled code costs about
-0.6 s once. So a process walks its first :data:`PYTHON_WALK_MESSAGES` messages in Python,
+``bytes`` (about 0.17 us per message, under 3 ms per MB of a PX4 log here) or compiled over a
+numpy view (about 1 ns per byte), and importing numba and loading its compiled code costs
+0.4-0.7 s once. So a process walks its first :data:`PYTHON_WALK_MESSAGES` messages in Python,
 about what the start-up costs (ski rental: never much more than twice the cheaper choice),
 and the rest compiled, or all of them compiled when numba is already loaded. The budget
 counts messages, not bytes, so a file of tiny messages bounds the Python walk's time and
-memory too.
+memory too. With ``FLIGHTLAB_NO_JIT`` set, every walk runs in Python.
 """
 from __future__ import annotations
 
@@ -19,14 +19,15 @@ from contextlib import contextmanager
 
 import numpy as np
 
+from flightlab.jit import JIT_ENABLED, jit
 from flightlab.io.ulog.gather import byte_rows
 
 HEADER_BYTES = 3
 """Bytes of a message header before the payload."""
 
 PYTHON_WALK_MESSAGES = 2_500_000
-"""Messages a process walks in Python before it switches to the compiled walk: at 0.2 us a
-message, about numba's start-up."""
+"""Messages a process walks in Python before it switches to the compiled walk: at 0.17 us a
+message, about 0.4 s, numba's start-up."""
 
 _python_budget = PYTHON_WALK_MESSAGES
 
@@ -74,8 +75,6 @@ def _compiled_walk():
     global _compiled
     if _compiled is None:
         with _without_blas_probe():
-            from flightlab.control._jit import jit
-
             _compiled = jit(_walk_compiled_kernel)
             _compiled(np.zeros(0, np.uint8), 0, 0)  # numba's target and this kernel, from the cache
     return _compiled
@@ -107,12 +106,12 @@ def walk(data: bytes, buf: np.ndarray, start: int, stop: int) -> tuple[np.ndarra
     global _python_budget
     stop = min(len(data), stop)
     pieces, pos = [], start
-    compiled = "numba" in sys.modules or _python_budget <= 0
+    compiled = JIT_ENABLED and ("numba" in sys.modules or _python_budget <= 0)
     if not compiled:
-        found, pos = _walk_python(data, start, stop, _python_budget)
+        found, pos = _walk_python(data, start, stop, _python_budget if JIT_ENABLED else stop)
         _python_budget -= len(found)
         pieces.append(np.frombuffer(found, np.int64))
-        compiled = _python_budget <= 0 and pos + HEADER_BYTES <= stop  # stopped by the budget
+        compiled = JIT_ENABLED and _python_budget <= 0 and pos + HEADER_BYTES <= stop  # stopped by the budget
     if compiled:
         rest, pos = _compiled_walk()(buf, pos, stop)
         pieces.append(rest)
