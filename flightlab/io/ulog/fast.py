@@ -26,16 +26,16 @@ from flightlab.io.ulog import definitions as defs
 from flightlab.io.ulog.definitions import ReaderRefused, Subscription
 from flightlab.io.ulog.metadata import info_fields, truncation_warning
 from flightlab.io.ulog.source import check_header, read_bytes
-from flightlab.io.ulog.gather import FILTERED, Events, byte_rows, gather
+from flightlab.io.ulog.gather import FILTERED, Events, Routed, byte_rows, route
 from flightlab.io.ulog.walk import walk
 
 FILE_HEADER_BYTES = 16
 SYNC_BYTES = b"\x2F\x73\x13\x20\x25\x0C\xBB\x12"
 SYNC_WORD = np.frombuffer(SYNC_BYTES, "<u8")[0]
 
-THREADED_HASH_BYTES = 16 << 20
-"""Files at least this large [bytes] are hashed in a thread while they are parsed (smaller
-ones hash faster than a thread starts)."""
+THREADED_HASH_BYTES = 1 << 20
+"""Files at least this large [bytes] are hashed in a thread while they are parsed (hashing
+1 MiB takes about 0.65 ms here, starting and joining a thread 0.1 ms)."""
 
 SUBSCRIBE = ord("A")
 FLAG_BITS = ord("B")
@@ -192,8 +192,12 @@ class _Parser:
                     self.out.appended_offsets = offsets_
         return first_data
 
-    def section(self, offsets: np.ndarray, types: np.ndarray, sizes: np.ndarray) -> None:
-        """Read one data section (up to an appended offset, or to the end)."""
+    def section(self, offsets: np.ndarray, types: np.ndarray, sizes: np.ndarray
+                ) -> tuple[list[tuple[int, Subscription]], Routed]:
+        """Read one data section (up to an appended offset, or to the end): the subscriptions
+        whose rows pyulog keeps, each with its number in the routing, and the routing of the
+        data messages (the rows are copied by :meth:`keep_rows`, once the caller has freed the
+        message arrays)."""
         events = Events([], [], [])
         subs: list[Subscription] = []
         changed: list[tuple[int, tuple[str, Any]]] = []
@@ -233,26 +237,30 @@ class _Parser:
         unknown = ~known & (types != DATA) & (types != SYNC)
         self.check_unknown(offsets[unknown], types[unknown], sizes[unknown], in_data=True)
         stamped = [index for index, _ in changed] + [index for index, _ in dropouts]
-        got = gather(self.buf, offsets, types, sizes, events, [s.dtype.itemsize for s in subs],
-                     [s.timestamp_offset for s in subs], self.filtered, self.last_timestamp,
-                     stamped if stamped or self.out.appended_offsets else None)
-        if got.corrupt or got.short:
-            raise self.refuse(f"{got.corrupt + got.short} corrupt data messages")
-        stamp_of = dict(zip(stamped, got.stamps.tolist()))
+        routed = route(self.buf, offsets, types, sizes, events, [s.dtype.itemsize for s in subs],
+                       [s.timestamp_offset for s in subs], self.filtered, self.last_timestamp,
+                       stamped if stamped or self.out.appended_offsets else None)
+        if routed.corrupt or routed.short:
+            raise self.refuse(f"{routed.corrupt + routed.short} corrupt data messages")
+        stamp_of = dict(zip(stamped, routed.stamps.tolist()))
         for index, (key, value) in changed:
             self.out.changed_parameters.append((stamp_of[index], key, value))
         for index, pos in dropouts:
             self.out.dropouts.append((stamp_of[index], int.from_bytes(self.payload(pos), "little")))
-        self.last_timestamp = got.last_timestamp
+        self.last_timestamp = routed.last_timestamp
         alive: dict[int, int] = {}
         for msg_id, k in zip(events.msg_id, events.sub):
             if k != FILTERED:
                 alive[msg_id] = k
         # pyulog keeps the latest subscription of each id and hands them over newest id first.
-        for msg_id in reversed(list(alive)):
-            k = alive[msg_id]
-            if got.rows[k] is not None:
-                self.finished.append((subs[k], got.rows[k].view(subs[k].dtype)))
+        return [(alive[msg_id], subs[alive[msg_id]]) for msg_id in reversed(list(alive))], routed
+
+    def keep_rows(self, kept: list[tuple[int, Subscription]], routed: Routed) -> None:
+        """Copy the rows of a section's ``kept`` subscriptions out of the file."""
+        for k, sub in kept:
+            rows = routed.rows(self.buf, k)
+            if rows is not None:
+                self.finished.append((sub, rows.view(sub.dtype)))
 
     def parse(self) -> ULogContents:
         n = len(self.data)
@@ -266,12 +274,14 @@ class _Parser:
         if any(b < section_start or b > n for b in bounds) or bounds != sorted(bounds):
             raise self.refuse("appended-data offsets outside the data section")
         if not bounds:
-            self.section(offsets[first_data:], types[first_data:], sizes[first_data:])
+            section = self.section(offsets[first_data:], types[first_data:], sizes[first_data:])
+            del offsets, types, sizes  # spent: freed before the rows are copied
+            self.keep_rows(*section)
         else:
             del offsets, types, sizes  # each section is walked again on its own
             starts, stops = [section_start, *bounds], [*bounds, n]
             for start, stop in zip(starts, stops):
-                self.section(*walk(self.data, self.buf, start, stop)[:3])
+                self.keep_rows(*self.section(*walk(self.data, self.buf, start, stop)[:3]))
         ordered = sorted(self.finished, key=lambda item: (item[0].name, item[0].multi_id))
         for sub, table in ordered:
             self.out.topics.setdefault(sub.name, []).append({f: table[f] for f in table.dtype.names})

@@ -2,10 +2,10 @@
 
 A data message's payload is the uint16 id of its subscription and one row of the topic.
 Ids start feeding a subscription at an ``A`` message, so the section is cut into segments
-at those messages and each segment is routed with one table lookup. Each subscription's
-rows are then copied out in one fancy-indexing gather over an overlapping view of the file
-(element ``k`` of the view is the ``width`` bytes from offset ``k``), so no per-message
-Python runs.
+at those messages and each segment is routed with one table lookup (:func:`route`). Each
+subscription's rows are then copied out in one fancy-indexing gather over an overlapping view
+of the file (element ``k`` of the view is the ``width`` bytes from offset ``k``;
+:meth:`Routed.rows`), so no per-message Python runs.
 """
 from __future__ import annotations
 
@@ -34,14 +34,18 @@ class Events:
 
 
 @dataclass
-class Gathered:
-    """One data section's rows, per subscription.
+class Routed:
+    """One data section's data messages, routed to their subscriptions.
 
     Attributes
     ----------
-    rows : list of ndarray or None
-        Per subscription: its rows in file order, as raw bytes (numpy void items of the row
-        size, to be viewed with the topic's dtype); None for a subscription without data.
+    row_starts : ndarray of int64
+        Byte offset of each routed message's row, grouped by subscription, in file order within
+        each group.
+    first, counts : list of int
+        Per subscription: where its rows start in ``row_starts``, and how many there are.
+    row_bytes : list of int
+        Per subscription: bytes of a row.
     corrupt : int
         Data messages with an unknown id or a payload size that does not match the format
         (not counted when some are short).
@@ -54,11 +58,20 @@ class Gathered:
         Largest data timestamp at the end of the section [us].
     """
 
-    rows: list[np.ndarray | None]
+    row_starts: np.ndarray
+    first: list[int]
+    counts: list[int]
+    row_bytes: list[int]
     corrupt: int
     short: int
     stamps: np.ndarray
     last_timestamp: int
+
+    def rows(self, buf: np.ndarray, sub: int) -> np.ndarray | None:
+        """Subscription ``sub``'s rows in file order, as raw bytes (numpy void items of the row
+        size, to be viewed with the topic's dtype); None without data."""
+        start, count = self.first[sub], self.counts[sub]
+        return byte_rows(buf, self.row_starts[start:start + count], self.row_bytes[sub]) if count else None
 
 
 def byte_rows(buf: np.ndarray, starts: np.ndarray, width: int) -> np.ndarray:
@@ -74,10 +87,13 @@ def byte_rows(buf: np.ndarray, starts: np.ndarray, width: int) -> np.ndarray:
     return windows[starts]
 
 
-def gather(buf: np.ndarray, offsets: np.ndarray, types: np.ndarray, sizes: np.ndarray, events: Events,
-           row_bytes: list[int], stamp_at: list[int], filtered: np.ndarray, last_timestamp: int,
-           stamped: list[int] | None) -> Gathered:
-    """Route one section's data messages and copy out each subscription's rows.
+def route(buf: np.ndarray, offsets: np.ndarray, types: np.ndarray, sizes: np.ndarray, events: Events,
+          row_bytes: list[int], stamp_at: list[int], filtered: np.ndarray, last_timestamp: int,
+          stamped: list[int] | None) -> Routed:
+    """Route one section's data messages: where each subscription's rows are.
+
+    The result holds one offset per data message and no reference to the message arrays,
+    which the caller can free before it copies the rows (:meth:`Routed.rows`).
 
     Parameters
     ----------
@@ -102,24 +118,28 @@ def gather(buf: np.ndarray, offsets: np.ndarray, types: np.ndarray, sizes: np.nd
 
     Returns
     -------
-    Gathered
-        With no rows when any message is corrupt or short (the reader refuses the file).
+    Routed
+        Without rows when any message is corrupt or short (the reader refuses the file).
     """
     no_stamps = np.zeros(0, np.uint64)
+    unrouted = Routed(np.zeros(0, np.int64), [0] * len(row_bytes), [0] * len(row_bytes), row_bytes, 0, 0,
+                      no_stamps, last_timestamp)
     data_index = np.flatnonzero(types == DATA)
     payload = sizes[data_index]
     short = int(np.count_nonzero(payload < 2))
     if short:
-        return Gathered([None] * len(row_bytes), 0, short, no_stamps, last_timestamp)
+        unrouted.short = short
+        return unrouted
     starts = offsets[data_index]
     msg_id = byte_rows(buf, starts + 3, 2).view("<u2")
-    sub, corrupt = _route(data_index, msg_id, events, filtered)
+    sub, corrupt = _subscriptions(data_index, msg_id, events, filtered)
     del msg_id  # long sections: free the per-message temporaries as soon as they are spent
     expected = np.array(row_bytes + [0], np.int32)[sub]  # sub -1 picks the 0, masked below
-    corrupt += int(np.count_nonzero((payload - 2 != expected) & (sub >= 0)))
+    corrupt += int(np.count_nonzero((payload != expected + 2) & (sub >= 0)))
     del payload, expected
     if corrupt:
-        return Gathered([None] * len(row_bytes), corrupt, 0, no_stamps, last_timestamp)
+        unrouted.corrupt = corrupt
+        return unrouted
     stamps, last = no_stamps, last_timestamp
     if stamped is not None:
         stamps, last = _running_stamps(buf, data_index, starts, sub, stamp_at, last_timestamp,
@@ -131,15 +151,14 @@ def gather(buf: np.ndarray, offsets: np.ndarray, types: np.ndarray, sizes: np.nd
     order = np.argsort(sub.astype(np.int16 if len(row_bytes) < np.iinfo(np.int16).max else np.int32),
                        kind="stable")
     del sub
-    ordered = starts[order]
+    row_starts = starts[order]
     del starts, order
-    rows = [byte_rows(buf, ordered[a:a + n] + ROW_START, width) if n else None
-            for a, n, width in zip(first.tolist(), counts.tolist(), row_bytes)]
-    return Gathered(rows, 0, 0, stamps, last)
+    row_starts += ROW_START
+    return Routed(row_starts, first.tolist(), counts.tolist(), row_bytes, 0, 0, stamps, last)
 
 
-def _route(data_index: np.ndarray, msg_id: np.ndarray, events: Events,
-           filtered: np.ndarray) -> tuple[np.ndarray, int]:
+def _subscriptions(data_index: np.ndarray, msg_id: np.ndarray, events: Events,
+                   filtered: np.ndarray) -> tuple[np.ndarray, int]:
     """Subscription of each data message (-1: none), and the count of unknown ids."""
     sub = np.full(len(msg_id), -1, np.int32)
     current = np.full(65536, -1, np.int32)

@@ -98,7 +98,7 @@ def walk(data: bytes, buf: np.ndarray, start: int, stop: int) -> tuple[np.ndarra
         Byte offset of each message header.
     types : ndarray of uint8
         Message type of each message.
-    sizes : ndarray of int32
+    sizes : ndarray of uint16
         Payload size of each message [bytes].
     end : int
         Offset of the first message that does not fit (``stop`` if all do).
@@ -117,7 +117,7 @@ def walk(data: bytes, buf: np.ndarray, start: int, stop: int) -> tuple[np.ndarra
         pieces.append(rest)
     offsets, end = (pieces[0] if len(pieces) == 1 else np.concatenate(pieces)), pos
     headers = byte_rows(buf, offsets, HEADER_BYTES).view(np.uint8).reshape(-1, HEADER_BYTES)
-    sizes = headers[:, :2].copy().view("<u2")[:, 0].astype(np.int32)
+    sizes = headers[:, :2].copy().view("<u2")[:, 0]
     return offsets, headers[:, 2].copy(), sizes, int(end)
 
 
