@@ -1,16 +1,22 @@
-"""Offline replay: feed logged states and references through a controller, rebuild its PWM."""
+"""Offline replay: feed logged states and references through a controller, rebuild its PWM.
+
+The controllers and the vehicle model (compiled code) are imported by :func:`replay` itself, so
+that a replay read back from the cache (:mod:`flightlab.analysis.replay_cache`) loads no numba.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
 from flightlab.analysis.metrics import CHANNELS
-from flightlab.control.controllers import Controller
 from flightlab.errors import MissingDataError
 from flightlab.flight import Flight
-from flightlab.vehicle import Vehicle, allocate_rows, channel_percent, motor_pwm
+
+if TYPE_CHECKING:
+    from flightlab.vehicle import Vehicle
 
 STATE_COLUMNS = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r")
 PWM_FULL_SCALE = 1000.0
@@ -86,6 +92,9 @@ def replay(flight: Flight, controller: str, gains: str | None = None, vehicle: V
     rate_hz : float
         Control rate [Hz].
     """
+    from flightlab.control.controllers import Controller
+    from flightlab.vehicle import Vehicle, allocate_rows, channel_percent, motor_pwm
+
     table = flight.table(rate_hz)
     if not np.isfinite(table[["x_ref", "y_ref", "z_ref"]].to_numpy()).all(axis=1).any():
         raise MissingDataError(flight.meta.source, "no position reference to replay a controller against")
@@ -157,4 +166,10 @@ def compare(result: pd.DataFrame, pairs) -> pd.DataFrame:
             "within_1pct": float(np.mean(np.abs(d) <= 0.01 * full_scale)) if any_ok else np.nan,
             "within_0p1pct": float(np.mean(np.abs(d) <= 0.001 * full_scale)) if any_ok else np.nan,
         }
+    return comparison_table(rows)
+
+
+def comparison_table(rows: dict[str, dict]) -> pd.DataFrame:
+    """The comparison DataFrame of per-pair rows (name -> column -> value), as :func:`compare`
+    builds it; ``comparison_table(table.to_dict(orient="index"))`` gives ``table`` back."""
     return pd.DataFrame(rows).T

@@ -75,8 +75,8 @@ def _column_digest(values: np.ndarray) -> str:
     return digest.hexdigest()
 
 
-def _metadata_digest(meta_json: bytes, lengths_json: bytes, columns_json: bytes) -> str:
-    return hashlib.sha256(b"\0".join((meta_json, lengths_json, columns_json))).hexdigest()
+def _metadata_digest(blobs: list[bytes]) -> str:
+    return hashlib.sha256(b"\0".join(blobs)).hexdigest()
 
 
 def _json_default(value):
@@ -85,6 +85,47 @@ def _json_default(value):
     if isinstance(value, bytes):
         return value.decode(errors="replace")
     raise TypeError(type(value))
+
+
+def write_checked_table(target: Path, columns: dict[str, np.ndarray], blobs: dict[str, bytes]) -> None:
+    """Write equal-length ``columns`` and named metadata ``blobs`` to one Parquet file, with a
+    SHA-256 checksum of every column and one over the blobs and the column checksums."""
+    columns_json = json.dumps({k: _column_digest(v) for k, v in columns.items()}).encode()
+    table = pa.table(columns).replace_schema_metadata({
+        **blobs, "flightlab_columns": columns_json,
+        "flightlab_digest": _metadata_digest([*blobs.values(), columns_json])})
+    write_atomic(target, lambda p: pq.write_table(table, p, compression="zstd"))
+
+
+def read_checked_table(source: Path, blob_names: tuple[str, ...]) -> tuple[dict[str, np.ndarray], list[bytes]]:
+    """The columns and the blobs (in the order of ``blob_names``) of a file written by
+    :func:`write_checked_table`, every checksum verified.
+
+    Raises
+    ------
+    DamagedEntry
+        A blob is missing, or the blobs or a column do not match their checksums.
+    """
+    table = pq.read_table(source)
+    metadata = table.schema.metadata or {}
+    try:
+        blobs = [metadata[name.encode()] for name in blob_names]
+        columns_json = metadata[b"flightlab_columns"]
+        stored_digest = metadata[b"flightlab_digest"].decode()
+    except (KeyError, UnicodeDecodeError):
+        raise DamagedEntry(f"{source}: cache metadata missing") from None
+    if _metadata_digest([*blobs, columns_json]) != stored_digest:
+        raise DamagedEntry(f"{source}: cache metadata checksum mismatch")
+    digests = json.loads(columns_json)
+    arrays = {}
+    for name in table.column_names:
+        values = table.column(name).to_numpy()
+        if digests.get(name) != _column_digest(values):
+            raise DamagedEntry(f"{source}: column {name} checksum mismatch")
+        arrays[name] = values
+    if set(digests) != set(arrays):
+        raise DamagedEntry(f"{source}: columns missing")
+    return arrays, blobs
 
 
 def save_flight(flight: Flight, target: Path) -> None:
@@ -98,17 +139,18 @@ def save_flight(flight: Flight, target: Path) -> None:
             padded = np.zeros(longest, dtype=values.dtype) if values.dtype.kind != "f" else np.full(longest, np.nan)
             padded[: len(values)] = values
             columns[f"{name}/{col}"] = padded
-    meta_json = json.dumps(asdict(flight.meta), default=_json_default).encode()
-    lengths_json = json.dumps(lengths).encode()
-    columns_json = json.dumps({k: _column_digest(v) for k, v in columns.items()}).encode()
-    table = pa.table(columns)
-    table = table.replace_schema_metadata({
-        "flightlab_meta": meta_json,
-        "flightlab_lengths": lengths_json,
-        "flightlab_columns": columns_json,
-        "flightlab_digest": _metadata_digest(meta_json, lengths_json, columns_json),
-    })
-    write_atomic(target, lambda p: pq.write_table(table, p, compression="zstd"))
+    write_checked_table(target, columns, {
+        "flightlab_meta": json.dumps(asdict(flight.meta), default=_json_default).encode(),
+        "flightlab_lengths": json.dumps(lengths).encode()})
+
+
+def flight_digest(flight: Flight) -> str:
+    """SHA-256 of a Flight's content: its metadata and every column of every stream (hex)."""
+    digest = hashlib.sha256(json.dumps(asdict(flight.meta), default=_json_default, sort_keys=True).encode())
+    for name in flight.stream_names:
+        for col, values in flight.columns(name).items():
+            digest.update(f"\0{name}/{col}\0".encode() + _column_digest(values).encode())
+    return digest.hexdigest()
 
 
 def read_flight(source: Path) -> Flight:
@@ -119,32 +161,14 @@ def read_flight(source: Path) -> Flight:
     DamagedEntry
         The metadata or a column does not match its checksum.
     """
-    table = pq.read_table(source)
-    metadata = table.schema.metadata or {}
-    try:
-        meta_json, lengths_json, columns_json = (metadata[k] for k in (
-            b"flightlab_meta", b"flightlab_lengths", b"flightlab_columns"))
-        stored_digest = metadata[b"flightlab_digest"].decode()
-    except (KeyError, UnicodeDecodeError):
-        raise DamagedEntry(f"{source}: cache metadata missing") from None
-    if _metadata_digest(meta_json, lengths_json, columns_json) != stored_digest:
-        raise DamagedEntry(f"{source}: cache metadata checksum mismatch")
-    digests = json.loads(columns_json)
-    arrays = {}
-    for name in table.column_names:
-        values = table.column(name).to_numpy()
-        if digests.get(name) != _column_digest(values):
-            raise DamagedEntry(f"{source}: column {name} checksum mismatch")
-        arrays[name] = values
-    if set(digests) != set(arrays):
-        raise DamagedEntry(f"{source}: columns missing")
+    arrays, (meta_json, lengths_json) = read_checked_table(source, ("flightlab_meta", "flightlab_lengths"))
     meta = json.loads(meta_json)
     lengths = json.loads(lengths_json)
     meta["modes"] = [ModeSegment(**m) for m in meta["modes"]]
     meta["reference_segments"] = [tuple(s) for s in meta["reference_segments"]]
     streams = {}
     for name, n in lengths.items():
-        cols = [c for c in table.column_names if c.split("/", 1)[0] == name]
+        cols = [c for c in arrays if c.split("/", 1)[0] == name]
         streams[name] = {c.split("/", 1)[1]: arrays[c][:n] for c in cols}
     return Flight(FlightMeta(**meta), streams)
 

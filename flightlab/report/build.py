@@ -64,13 +64,14 @@ def _sim_settings(flight) -> str:
     return ", ".join(f"{k}={v}" for k, v in sorted(sim.items()) if k not in ("seed", "crashed_at"))
 
 
-def _replay(flight, label: str, name: str, book: Book) -> dict | None:
-    """Replay a representative run with its group's controller (bs-smc for other labels)."""
-    from flightlab.analysis.replay import replay
+def _replay(flight, label: str, name: str, book: Book, settings: TaskSettings) -> dict | None:
+    """Replay a representative run with its group's controller (bs-smc for other labels), from
+    the cache where it was replayed before."""
+    from flightlab.analysis.replay_cache import cached_replay
 
     controller = label if label in KNOWN_CONTROLLERS else "bs-smc"
     try:
-        result = replay(flight, controller)
+        result = cached_replay(flight, controller, settings.cache_dir)
     except flightlab.FlightlabError:
         return None
     source = replay_source(book, label, result.table)
@@ -94,7 +95,7 @@ def collect_groups(analysis: Analysis, listing: Listing, task_settings: TaskSett
             group.runs.append(RunPlot.from_table(name, flight.table(), bold=name == group.representative))
             if setting := _sim_settings(flight):
                 settings.setdefault(label, set()).add(setting)
-            if name == group.representative and (result := _replay(flight, label, name, book)):
+            if name == group.representative and (result := _replay(flight, label, name, book, task_settings)):
                 replays[label] = result
         groups.append(group)
     return groups, replays, {k: sorted(v) for k, v in settings.items()}

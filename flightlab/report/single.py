@@ -125,15 +125,15 @@ def _against_setpoint(s: _Sections, flight: Flight, key: str, title: str, state:
     s.chart(Chart(key, panels), title, f"{title} against the setpoints ({topic}).")
 
 
-def _motors(s: _Sections, flight: Flight, controller: str) -> dict | None:
-    from flightlab.analysis.replay import replay
+def _motors(s: _Sections, flight: Flight, controller: str, cache_dir: Path | None) -> dict | None:
+    from flightlab.analysis.replay_cache import cached_replay
 
     s.heading("Motor outputs", "motors")
     logged = _stream(s.book, flight, "pwm", {f"pwm_{i}": f"pwm_{i}" for i in range(1, 5)})
     if logged is None:
         s.missing(f"No motor PWM in this log ({flight.meta.output_choice or 'no actuator_outputs'}).")
     try:
-        result = replay(flight, controller)
+        result = cached_replay(flight, controller, cache_dir)
     except flightlab.FlightlabError as exc:
         result = None
         s.missing(f"No replay of {controller}: {exc.problem}.")
@@ -320,7 +320,7 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
     window : Window
         Evaluation window of the metrics.
     cache_dir : Path, optional
-        Parse cache folder (None: parse the file).
+        Cache folder of parses and replays (None: parse the file and replay).
     interactive : bool
         Bokeh figures; False: static SVG and no script.
     command_line : str, optional
@@ -345,7 +345,7 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
     _against_setpoint(s, flight, "rates", "Rates", "rates", "rates_setpoint",
                       (("p", "p_sp", "roll rate"), ("q", "q_sp", "pitch rate"), ("r", "r_sp", "yaw rate")),
                       "deg/s", "vehicle_rates_setpoint")
-    replay_summary = _motors(s, flight, controller)
+    replay_summary = _motors(s, flight, controller, cache_dir)
     _setpoints(s, flight)
     _battery(s, flight)
     _vibration(s, flight)

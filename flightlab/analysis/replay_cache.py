@@ -1,0 +1,88 @@
+"""Replays kept in the cache folder, so that a report with a warm cache neither replays nor loads
+the compiled controllers.
+
+An entry is one checksummed Parquet file (:func:`flightlab.io.cache.write_checked_table`) under
+``replays/`` in the cache folder: the replay table, with the note and the comparison as JSON. Its
+name is a key over the flight's content (metadata and every column), the controller, the gain set
+asked for, the control rate, and a digest of every file of the flightlab package, so any change
+to the flight, the code or the presets that compute a replay makes its entry a miss. A damaged
+entry is a miss too: it is removed and replaced.
+"""
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+from pathlib import Path
+
+import pandas as pd
+
+import flightlab
+from flightlab.analysis.replay import ReplayResult, comparison_table, replay
+from flightlab.flight import Flight
+from flightlab.io.cache import flight_digest, read_checked_table, write_checked_table
+
+BLOBS = ("flightlab_replay_note", "flightlab_replay_comparison")
+"""Metadata blobs of an entry: the note (UTF-8) and the comparison's rows (JSON, or ``null``)."""
+
+
+def tree_digest(root: Path) -> str:
+    """SHA-256 over the relative path and bytes of every file below ``root`` (``__pycache__`` left out)."""
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*")):
+        if path.is_file() and "__pycache__" not in path.relative_to(root).parts:
+            digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+@functools.cache
+def code_digest() -> str:
+    """:func:`tree_digest` of the installed flightlab package (its code and presets)."""
+    return tree_digest(Path(flightlab.__file__).parent)
+
+
+def replay_key(flight: Flight, controller: str, gains: str | None, rate_hz: float) -> str:
+    """Name of the cache entry of a replay (hex)."""
+    parts = [flight_digest(flight), controller, gains or "", repr(float(rate_hz)), code_digest()]
+    return hashlib.sha256("\0".join(parts).encode()).hexdigest()
+
+
+def cached_replay(flight: Flight, controller: str, cache_dir: Path | None, gains: str | None = None,
+                  rate_hz: float = 100.0) -> ReplayResult:
+    """:func:`flightlab.analysis.replay.replay` of ``flight``, read from ``cache_dir`` where it
+    was computed before (None: always computed).
+
+    Parameters
+    ----------
+    flight : Flight
+    controller, gains, rate_hz
+        As for :func:`~flightlab.analysis.replay.replay`.
+    cache_dir : Path or None
+        The cache folder.
+
+    Raises
+    ------
+    FlightlabError
+        As :func:`~flightlab.analysis.replay.replay` (failures are not cached).
+    """
+    if cache_dir is None:
+        return replay(flight, controller, gains, rate_hz=rate_hz)
+    entry = Path(cache_dir) / "replays" / f"{replay_key(flight, controller, gains, rate_hz)}.parquet"
+    if entry.is_file():
+        try:
+            return _read(entry)
+        except Exception:  # noqa: BLE001 - any damage to an entry is a miss, as in the parse cache
+            entry.unlink(missing_ok=True)
+    result = replay(flight, controller, gains, rate_hz=rate_hz)
+    entry.parent.mkdir(parents=True, exist_ok=True)
+    comparison = None if result.comparison is None else result.comparison.to_dict(orient="index")
+    write_checked_table(entry, {c: result.table[c].to_numpy() for c in result.table.columns},
+                        dict(zip(BLOBS, (result.note.encode(), json.dumps(comparison).encode()))))
+    return result
+
+
+def _read(entry: Path) -> ReplayResult:
+    columns, (note, comparison_json) = read_checked_table(entry, BLOBS)
+    rows = json.loads(comparison_json)
+    comparison = None if rows is None else comparison_table(rows)
+    return ReplayResult(pd.DataFrame(columns), comparison, note.decode())
