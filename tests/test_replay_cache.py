@@ -53,6 +53,47 @@ def test_controller_gains_rate_and_flight_are_in_the_key():
     assert len(keys) == 6
 
 
+def test_a_gain_file_is_keyed_by_its_content(tmp_path):
+    flight = flightlab.load(LOG)
+    gains = tmp_path / "gains.toml"
+    gains.write_text((Path(flightlab.__file__).parent / "control/presets/fair-pd.toml").read_text())
+    before = replay_key(flight, "pd", str(gains), 100.0)
+    assert before != replay_key(flight, "pd", "fair-pd", 100.0)
+    gains.write_text(gains.read_text() + "\n# edited\n")
+    assert replay_key(flight, "pd", str(gains), 100.0) != before
+
+
+def test_an_entry_that_is_not_a_replay_table_is_a_miss(tmp_path):
+    from flightlab.io.cache import write_checked_table
+
+    flight = flightlab.load(LOG)
+    fresh = cached_replay(flight, "pd", tmp_path)
+    entry, = _entries(tmp_path)
+    columns = {c: fresh.table[c].to_numpy().astype("int8") for c in fresh.table.columns}  # checksums recomputed
+    write_checked_table(entry, columns, {name: b"null" for name in replay_cache.BLOBS})
+    _same(cached_replay(flight, "pd", tmp_path), fresh)
+
+
+def test_a_cache_that_cannot_keep_the_entry_does_not_fail_the_replay(tmp_path):
+    flight = flightlab.load(LOG)
+    (tmp_path / "replays").write_text("a file where the folder should be")
+    _same(cached_replay(flight, "pd", tmp_path), replay(flight, "pd"))
+
+
+def test_an_unwritable_cache_folder_is_said_once_and_skipped(tmp_path):
+    from typer.testing import CliRunner
+
+    from flightlab.cli import app
+
+    blocked = tmp_path / "cache"
+    blocked.write_text("not a folder")
+    result = CliRunner(env={"FLIGHTLAB_CACHE": str(blocked)}).invoke(
+        app, ["report", str(LOG), "-o", str(tmp_path / "r.html")])
+    assert result.exit_code == 0, result.output
+    assert result.output.count(f"cache folder {blocked} cannot be written") == 1
+    assert (tmp_path / "r.html").is_file()
+
+
 def test_a_damaged_entry_is_replaced(tmp_path):
     flight = flightlab.load(LOG)
     fresh = cached_replay(flight, "pd", tmp_path)

@@ -99,8 +99,7 @@ def replay(flight: Flight, controller: str, gains: str | None = None, vehicle: V
     if not np.isfinite(table[["x_ref", "y_ref", "z_ref"]].to_numpy()).all(axis=1).any():
         raise MissingDataError(flight.meta.source, "no position reference to replay a controller against")
     logged_ctrl = flight.meta.controller
-    if gains is None and logged_ctrl == controller:
-        gains = flight.meta.info.get("flightlab_gains")
+    gains = replay_gains(flight, controller, gains)
     vehicle = vehicle or Vehicle()
     ctrl = Controller.for_name(controller, gains, vehicle, dt=1.0 / rate_hz)
     states, refs = replay_inputs(table)
@@ -134,6 +133,14 @@ def replay(flight: Flight, controller: str, gains: str | None = None, vehicle: V
         note = (f"log flown by the vehicle's own controller: shows what {controller} ({ctrl.gains.name}) "
                 "would have commanded on these states, not an error")
     return ReplayResult(result, comparison, note)
+
+
+def replay_gains(flight: Flight, controller: str, gains: str | None) -> str | None:
+    """The gain set a replay uses: ``gains``, else the log's own set when ``controller`` flew it,
+    else None (the controller's default)."""
+    if gains is None and flight.meta.controller == controller:
+        return flight.meta.info.get("flightlab_gains")
+    return gains
 
 
 def compare(result: pd.DataFrame, pairs) -> pd.DataFrame:

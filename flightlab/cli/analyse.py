@@ -10,8 +10,8 @@ from flightlab.analysis.window import Window
 from flightlab.analysis.thresholds import Threshold, parse_rule
 from flightlab.cli.app import (EXIT_THRESHOLD, DatasetOption, EngineName, EngineOption, JsonAlias, MappingOption,
                                ReaderOption, SchedulerOption, UlogReader, VerifyOption, WorkersOption, app,
-                               check_dataset, chosen_format, echo_json, engine_for, parsed_by, progress_bar,
-                               use_reader, user_errors)
+                               cache_folder, check_dataset, chosen_format, echo_json, engine_for, parsed_by,
+                               progress_bar, use_reader, user_errors)
 
 
 class AnalysisFormat(str, Enum):
@@ -50,7 +50,6 @@ def analyse(
     from flightlab.analysis.compare import analyse as run_analyse
     from flightlab.analysis.compare import require_runs, table2_text
     from flightlab.analysis.thresholds import check_thresholds
-    from flightlab.io.cache import default_cache_dir
     from flightlab.sources import resolve_source
 
     output = chosen_format(fmt, as_json)
@@ -60,7 +59,7 @@ def analyse(
     with engines as running, progress_bar(counts=True) as progress:
         task = progress.add_task("analysing", total=len(listing.entries))
         result = run_analyse(listing, window=window, progress=lambda _: progress.advance(task),
-                             cache_dir=default_cache_dir() if cache else None, mapping=mapping, engine=running,
+                             cache_dir=cache_folder(cache), mapping=mapping, engine=running,
                              dataset=out_dataset, verify=verify, reader=reader.value)
     if out_dataset is not None:
         typer.echo(f"run dataset {out_dataset}: {len(result.runs)} rows, {len(result.reused)} reused", err=True)

@@ -158,6 +158,26 @@ def number(low: float | None = None, high: float | None = None, *, low_open: boo
     return callback
 
 
+def cache_folder(enabled: bool) -> Path | None:
+    """The cache folder (``$FLIGHTLAB_CACHE``, ...), or None: caching switched off, or a folder that
+    cannot be written (said on stderr; the command then runs without a cache)."""
+    if not enabled:
+        return None
+    from flightlab.io.cache import default_cache_dir
+
+    folder = default_cache_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".flightlab-probe.", dir=folder)
+    except OSError as exc:
+        typer.echo(f"flightlab: warning: cache folder {folder} cannot be written ({exc.strerror or exc}); "
+                   "running without a cache", err=True)
+        return None
+    os.close(fd)
+    os.unlink(probe)
+    return folder
+
+
 def check_output(target: str | Path, *, inputs: Iterable[str | Path] = (), suffixes: Iterable[str] = (),
                  folder: bool = False) -> Path:
     """Check that ``target`` can be written, before the work that produces it starts.

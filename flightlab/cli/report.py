@@ -14,8 +14,8 @@ import typer
 
 from flightlab.analysis.window import Window
 from flightlab.cli.app import (DatasetOption, EngineName, EngineOption, MappingOption, ReaderOption, SchedulerOption,
-                               UlogReader, VerifyOption, WorkersOption, app, check_dataset, check_output, engine_for,
-                               parsed_by, progress_bar, use_reader, user_errors)
+                               UlogReader, VerifyOption, WorkersOption, app, cache_folder, check_dataset, check_output,
+                               engine_for, parsed_by, progress_bar, use_reader, user_errors)
 
 SAMPLE_FOLDER = Path("sample_logs")
 REPORT_SUFFIXES = (".html", ".htm")
@@ -101,7 +101,7 @@ def report(
 
     engines = engine_for(engine, scheduler, workers, jobs)
     check_dataset(out_dataset)
-    cache_dir = default_cache_dir() if cache else None
+    cache_dir = cache_folder(cache)
     if source is None:
         source = str(SAMPLE_FOLDER if SAMPLE_FOLDER.is_dir() else reference_campaign(default_cache_dir()))
     command_line = "flightlab " + " ".join(sys.argv[1:])

@@ -216,5 +216,8 @@ def load_cached(path: str | Path, cache_dir: Path | None, mapping: str | Path | 
     if flight := _read_entry(entry):
         return flight
     flight = load(path, mapping, reader, data=data)
-    save_flight(flight, entry)
+    try:
+        save_flight(flight, entry)
+    except OSError:  # a cache that cannot keep the entry does not fail the read
+        pass
     return flight

@@ -376,14 +376,17 @@ def _parse_file(path: Path, stored: bytes | None) -> tuple[ULogContents, str]:
     """The file's contents (which hold no reference to its bytes) and the SHA-256 of its bytes."""
     data = read_bytes(path, data=stored)
     check_header(path, data)
-    digest = hashlib.sha256()
     if len(data) < THREADED_HASH_BYTES:
-        digest.update(data)
-        return parse_ulog(path, data), digest.hexdigest()
-    hashing = threading.Thread(target=digest.update, args=(data,))  # hashlib releases the GIL
-    hashing.start()
+        return parse_ulog(path, data), hashlib.sha256(data).hexdigest()
+    digests: list[str] = []
+    hashing = threading.Thread(target=lambda: digests.append(hashlib.sha256(data).hexdigest()))
+    try:
+        hashing.start()  # hashlib releases the GIL
+    except RuntimeError:  # no thread to be had: hashed below
+        pass
     try:
         contents = parse_ulog(path, data)
     finally:
-        hashing.join()
-    return contents, digest.hexdigest()
+        if hashing.ident is not None:
+            hashing.join()
+    return contents, digests[0] if digests else hashlib.sha256(data).hexdigest()
