@@ -21,7 +21,8 @@ import pandas as pd
 import flightlab
 from flightlab.analysis.replay import ReplayResult, comparison_table, replay, replay_gains
 from flightlab.flight import Flight
-from flightlab.io.cache import DamagedEntry, flight_digest, read_checked_table, write_checked_table
+from flightlab.io.cache import (DamagedEntry, flight_digest, read_checked_table, read_entry, store_entry,
+                                write_checked_table)
 
 BLOBS = ("flightlab_replay_note", "flightlab_replay_comparison")
 """Metadata blobs of an entry: the note (UTF-8) and the comparison's rows (JSON, or ``null``)."""
@@ -84,19 +85,13 @@ def cached_replay(flight: Flight, controller: str, cache_dir: Path | None, gains
     if cache_dir is None:
         return replay(flight, controller, gains, rate_hz=rate_hz)
     entry = Path(cache_dir) / "replays" / f"{replay_key(flight, controller, gains, rate_hz)}.parquet"
-    if entry.is_file():
-        try:
-            return _read(entry)
-        except Exception:  # noqa: BLE001 - any damage to an entry is a miss, as in the parse cache
-            entry.unlink(missing_ok=True)
+    if (cached := read_entry(entry, _read)) is not None:
+        return cached
     result = replay(flight, controller, gains, rate_hz=rate_hz)
     comparison = None if result.comparison is None else result.comparison.to_dict(orient="index")
-    try:
-        entry.parent.mkdir(parents=True, exist_ok=True)
-        write_checked_table(entry, {c: result.table[c].to_numpy() for c in result.table.columns},
-                            dict(zip(BLOBS, (result.note.encode(), json.dumps(comparison).encode()))))
-    except OSError:  # a cache that cannot keep the entry does not fail the replay
-        pass
+    store_entry(lambda: write_checked_table(
+        entry, {c: result.table[c].to_numpy() for c in result.table.columns},
+        dict(zip(BLOBS, (result.note.encode(), json.dumps(comparison).encode())))))
     return result
 
 

@@ -168,14 +168,19 @@ def cache_folder(enabled: bool) -> Path | None:
     folder = default_cache_dir()
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".flightlab-probe.", dir=folder)
+        _probe_write(folder)
     except OSError as exc:
         typer.echo(f"flightlab: warning: cache folder {folder} cannot be written ({exc.strerror or exc}); "
                    "running without a cache", err=True)
         return None
+    return folder
+
+
+def _probe_write(folder: Path) -> None:
+    """Create and remove a file in ``folder``; raises OSError if it cannot be written."""
+    fd, probe = tempfile.mkstemp(prefix=".flightlab-probe.", dir=folder)
     os.close(fd)
     os.unlink(probe)
-    return folder
 
 
 def check_output(target: str | Path, *, inputs: Iterable[str | Path] = (), suffixes: Iterable[str] = (),
@@ -223,11 +228,9 @@ def check_output(target: str | Path, *, inputs: Iterable[str | Path] = (), suffi
     if not existing.is_dir():
         raise ConfigError(target, f"cannot create the output folder ({existing} is not a folder)")
     try:
-        fd, probe = tempfile.mkstemp(prefix=".flightlab-probe.", dir=existing)
+        _probe_write(existing)
     except OSError as exc:
         raise ConfigError(target, f"cannot write to {existing} ({exc.strerror})") from None
-    os.close(fd)
-    os.unlink(probe)
     return target
 
 

@@ -18,6 +18,7 @@ import os
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import pyarrow as pa
@@ -27,6 +28,8 @@ import flightlab
 from flightlab.atomic import write_atomic
 from flightlab.flight import Flight, FlightMeta, ModeSegment
 from flightlab.io.source import read_regular_file
+
+T = TypeVar("T")
 
 CACHE_FORMAT = 5
 """Bumped whenever the stored layout, the key or the readers' output changes."""
@@ -173,15 +176,24 @@ def read_flight(source: Path) -> Flight:
     return Flight(FlightMeta(**meta), streams)
 
 
-def _read_entry(entry: Path) -> Flight | None:
-    """The Flight of a cache entry; None if there is none or it is damaged (then removed)."""
+def read_entry(entry: Path, read: Callable[[Path], T] = read_flight) -> T | None:
+    """``read(entry)`` of a cache entry; None if there is none or it is damaged (then removed)."""
     if not entry.is_file():
         return None
     try:
-        return read_flight(entry)
+        return read(entry)
     except Exception:  # noqa: BLE001 - any damage to an entry (even a TypeError from edited JSON) is a miss
-        entry.unlink(missing_ok=True)  # never trusted: parsed again and replaced
+        entry.unlink(missing_ok=True)  # never trusted: computed again and replaced
         return None
+
+
+def store_entry(save: Callable[[], object]) -> None:
+    """Run ``save`` (which writes an entry); a cache that cannot keep the entry does not fail the
+    work that produced it."""
+    try:
+        save()
+    except OSError:
+        pass
 
 
 def load_cached(path: str | Path, cache_dir: Path | None, mapping: str | Path | None = None,
@@ -209,15 +221,12 @@ def load_cached(path: str | Path, cache_dir: Path | None, mapping: str | Path | 
     mapping = mapping_for(path, mapping)
     if cache_dir is None or (mapping is not None and not mapping.is_file()):
         return load(path, mapping, reader, data=None if read is None else read())  # the reader raises its clear errors
-    if sha256 is not None and (flight := _read_entry(Path(cache_dir) / f"{digest_key(sha256, mapping)}.parquet")):
+    if sha256 is not None and (flight := read_entry(Path(cache_dir) / f"{digest_key(sha256, mapping)}.parquet")):
         return flight
     data = read() if read is not None else read_regular_file(path)
     entry = Path(cache_dir) / f"{content_key(data, mapping)}.parquet"
-    if flight := _read_entry(entry):
+    if flight := read_entry(entry):
         return flight
     flight = load(path, mapping, reader, data=data)
-    try:
-        save_flight(flight, entry)
-    except OSError:  # a cache that cannot keep the entry does not fail the read
-        pass
+    store_entry(lambda: save_flight(flight, entry))
     return flight
