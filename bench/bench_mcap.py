@@ -20,7 +20,7 @@ from timing import best_of
 import flightlab
 from flightlab.io.mcap.reader import decode_px4_channel
 from flightlab.io.mcap.scan import scan_mcap
-from flightlab.sim.log import write_sim_mcap
+from flightlab.io.simlog import write_sim_mcap
 from flightlab.sim.runner import simulate
 
 

@@ -618,7 +618,7 @@ def simulated_seeds(folder: Path) -> list[Seed]:
     """A short simulated flight as ULog and as MCAP bytes."""
     from flightlab.io.mcap.writer import encode_mcap
     from flightlab.io.ulog.writer import Topic, encode_ulog
-    from flightlab.sim.log import BOOT_US, ulog_metadata, ulog_topics
+    from flightlab.io.simlog import BOOT_US, ulog_metadata, ulog_topics
     from flightlab.sim.runner import simulate
 
     sim = simulate("bs-smc", seed=7)

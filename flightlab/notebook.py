@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from flightlab.paper import PUBLISHED, TABLE_AXES
+
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
@@ -138,8 +140,6 @@ def flight_plot(flight: Flight, kind: str | list[str] = "positions", rate_hz: fl
 
 def analysis_html(analysis: Analysis) -> str:
     """A compact HTML summary of an analysis: runs per group, Table 2 beside the published values, skips."""
-    from flightlab.analysis.compare import PUBLISHED, TABLE_AXES
-
     t2 = analysis.table2
     head = "".join(f"<th style='{CELL}'>IAE {a}</th>" for a in TABLE_AXES) + "".join(
         f"<th style='{CELL}'>sigma {a} [m]</th>" for a in TABLE_AXES)
@@ -172,7 +172,6 @@ def analysis_plot(analysis: Analysis, metric: str = "iae_paper") -> Figure:
     from matplotlib import style
     from matplotlib.figure import Figure
 
-    from flightlab.analysis.compare import TABLE_AXES
     from flightlab.errors import ConfigError
 
     runs = analysis.runs

@@ -16,7 +16,7 @@ from flightlab.convert import convert
 from flightlab.convert.schema import formats_from_ros2msg, formats_from_ulog, ros2msg
 from flightlab.frames import quaternion_to_euler, swap_enu_ned_quaternion
 from flightlab.io.mcap.reader import scan_mcap
-from flightlab.sim.log import write_sim_mcap, write_sim_ulog
+from flightlab.io.simlog import write_sim_mcap, write_sim_ulog
 from flightlab.sim.runner import simulate
 
 REAL_ULOGS = ["battery_brownout.ulg", "motor_failure.ulg", "quadrotor_local.ulg", "sample.ulg",

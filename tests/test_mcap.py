@@ -18,7 +18,7 @@ from flightlab.frames import euler_to_quaternion
 from flightlab.io.mcap.reader import decode_px4_channel, scan_mcap
 from flightlab.io.mcap.writer import encode_mcap
 from flightlab.io.px4 import canonical_topic
-from flightlab.sim.log import ulog_metadata, ulog_topics, write_sim_mcap, write_sim_ulog
+from flightlab.io.simlog import ulog_metadata, ulog_topics, write_sim_mcap, write_sim_ulog
 from flightlab.sim.runner import simulate
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "docs" / "examples"

@@ -21,7 +21,7 @@ from flightlab.cli import app
 from flightlab.errors import FlightlabError, LogFormatError
 from flightlab.io.mcap.scan import EXPANSION_FLOOR, scan_mcap
 from flightlab.io.mcap.writer import encode_mcap
-from flightlab.sim.log import ulog_metadata, ulog_topics
+from flightlab.io.simlog import ulog_metadata, ulog_topics
 from flightlab.sim.runner import simulate
 
 CHUNK, MESSAGE_INDEX, FOOTER, CHANNEL, MESSAGE = 0x06, 0x07, 0x02, 0x04, 0x05

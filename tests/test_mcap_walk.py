@@ -14,7 +14,7 @@ import flightlab
 from flightlab.io.mcap import walk
 from flightlab.io.mcap.reader import decode_px4_channel
 from flightlab.io.mcap.scan import scan_mcap
-from flightlab.sim.log import write_sim_mcap
+from flightlab.io.simlog import write_sim_mcap
 from flightlab.sim.runner import simulate
 
 LAYOUTS = {

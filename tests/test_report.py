@@ -11,7 +11,7 @@ from browser import ARTIFACTS, LEGEND_JS, PANEL_JS, LoadedPage, launch, need_chr
 from flightlab.cli import app
 from flightlab.report.build import build_report
 from flightlab.report.page import script_hash
-from flightlab.sim.log import write_sim_ulog
+from flightlab.io.simlog import write_sim_ulog
 from flightlab.sim.runner import simulate
 
 REPO = Path(__file__).resolve().parent.parent

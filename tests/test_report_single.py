@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 from browser import ARTIFACTS, PANEL_JS, LoadedPage, launch, need_chromium
 from flightlab.cli import app
 from flightlab.report.single import build_flight_report
-from flightlab.sim.log import write_sim_log
+from flightlab.io.simlog import write_sim_log
 from flightlab.sim.runner import simulate
 
 REPO = Path(__file__).resolve().parent.parent

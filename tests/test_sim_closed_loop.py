@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 import flightlab
 from flightlab.cli import app
 from flightlab.mission import STEP
-from flightlab.sim.log import write_sim_ulog
+from flightlab.io.simlog import write_sim_ulog
 from flightlab.sim.runner import simulate
 
 REPO = Path(__file__).resolve().parent.parent

@@ -12,7 +12,7 @@ from flightlab.analysis.metrics import flight_metrics
 from flightlab.cli import app
 from flightlab.control.gains import load_gains
 from flightlab.mission import Mission
-from flightlab.sim.log import write_sim_ulog
+from flightlab.io.simlog import write_sim_ulog
 from flightlab.sim.runner import simulate
 from flightlab.tune.objective import INFEASIBLE, Objective, damping_ratios, delay_violation, fly_once, hover_violation
 from flightlab.tune.search import best_spread, tune

@@ -16,20 +16,10 @@ from flightlab.analysis.window import Window
 from flightlab.engine import Engine
 from flightlab.errors import MissingDataError
 from flightlab.flight import Flight
+from flightlab.paper import PUBLISHED, STATES, TABLE_AXES
 from flightlab.sources import Listing, resolve_source
 from flightlab.sources.manifest import read_manifest  # noqa: F401 - public API
 
-PUBLISHED = {
-    "bs-smc": {"iae_x": 1351.63, "iae_y": 1128.32, "iae_z": 493.70, "sigma_x": 0.077, "sigma_y": 0.07, "sigma_z": 0.06},
-    "pd": {"iae_x": 1471.82, "iae_y": 1289.06, "iae_z": 662.48, "sigma_x": 0.12, "sigma_y": 0.12, "sigma_z": 0.21},
-}
-"""The paper's Table 2 (IAE in its convention: sum of abs(e_k) at 100 Hz; sigma in m)."""
-
-STATES = {"estimated": "", "true": "true_"}
-"""State -> metric-column prefix: the estimate the controller saw (all logs), the true state
-(simulated logs only)."""
-
-TABLE_AXES = ("x", "y", "z")
 TABLE2_METRICS = ("runs",) + tuple(f"{kind}_{axis}" for axis in TABLE_AXES
                                    for kind in ("iae", "iae_sd", "ci95", "sigma"))
 """The columns of :func:`table2`: run count, then per axis mean IAE, its spread, 95 % CI, sigma."""

@@ -13,13 +13,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from flightlab.analysis.compare import PAIR_KEYS, PUBLISHED, STATES
+from flightlab.analysis.run import PAIR_KEYS
 from flightlab.analysis.stats import (ALPHA, EQUIVALENCE_MARGIN, GroupComparison, compare_paired,
                                       compare_unpaired, holm, sigma_ratio)
-
-AXES = ("x", "y", "z")
-PAPER_CLAIM = ("bs-smc", "pd")
-"""The paper's claim (Table 2): the first controller has the lower IAE and the lower sigma on every axis."""
+from flightlab.paper import PAPER_CLAIM, PUBLISHED, STATES, TABLE_AXES
 
 KNOWN_ORDER = ("bs-smc", "pd")
 
@@ -89,7 +86,7 @@ def compare_groups(runs: pd.DataFrame) -> Comparison:
         a, b = a.sort_values("pair_id"), b.sort_values("pair_id")
     tests, repeat = [], []
     for state, prefix in STATES.items():
-        for axis in AXES:
+        for axis in TABLE_AXES:
             column = f"{prefix}iae_paper_{axis}"
             if column not in runs or len(a) < 2 or len(b) < 2:
                 continue

@@ -44,7 +44,7 @@ def simulate(
     """Simulate the paper's mission and write PX4-style logs (defaults: the sample_logs/ conditions)."""
     from flightlab.control.controllers import Controller
     from flightlab.mission import get_mission
-    from flightlab.sim.batch import conditions_label, plan_runs, simulate_runs
+    from flightlab.io.simruns import conditions_label, plan_runs, simulate_runs
     from flightlab.sim.runner import check_conditions
 
     controllers = controller or ["bs-smc", "pd"]

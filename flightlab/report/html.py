@@ -9,7 +9,7 @@ from html import escape
 
 import numpy as np
 
-from flightlab.analysis.compare import PUBLISHED, TABLE_AXES
+from flightlab.paper import PUBLISHED, TABLE_AXES
 from flightlab.report.charts import Book
 from flightlab.report.page import figure_html, page, render_charts
 

@@ -13,7 +13,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from flightlab.sim.log import write_sim_log
+from flightlab.io.simlog import write_sim_log
 from flightlab.sim.runner import simulate
 
 SAMPLE_CONDITIONS = dict(campaign="paper-outdoor", mission="paper-smooth", estimator="ekf", model="full",
