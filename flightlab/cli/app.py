@@ -271,12 +271,10 @@ VerifyOption = Annotated[bool, typer.Option(
 
 
 def engine_for(engine: EngineName, scheduler: str | None, workers: int | None, jobs: int | None):
-    """The engine context of ``--engine``/``--scheduler``/``--workers``; a usage error for a
-    scheduler without ``--engine dask``."""
+    """The engine context of ``--engine``/``--scheduler``/``--workers`` (checked at once:
+    :func:`flightlab.engine.open_engine`)."""
     from flightlab.engine import open_engine
 
-    if scheduler is not None and engine != EngineName.dask:
-        raise typer.BadParameter("--scheduler needs --engine dask")
     return open_engine(engine.value, scheduler, workers or jobs)
 
 

@@ -10,62 +10,18 @@ or reached at a scheduler address (:mod:`flightlab.engine.dask`).
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
-from typing import Any, Protocol
+from collections.abc import Iterator
 
-from flightlab.errors import ConfigError, FlightlabError
+from flightlab.engine.base import Engine, Outcome, guarded  # noqa: F401 - public API
+from flightlab.errors import ConfigError
 
 ENGINES = ("local", "dask")
 """Engine names accepted by :func:`open_engine` and ``--engine``."""
 
 
-@dataclass(frozen=True)
-class Outcome:
-    """The result of one item.
-
-    Attributes
-    ----------
-    index : int
-        Position of the item in the sequence given to ``map``.
-    ok : bool
-        Whether the task returned.
-    value : object
-        The task's return value, or the reason it failed (str).
-    """
-
-    index: int
-    ok: bool
-    value: Any
-
-
-class Engine(Protocol):
-    """What every engine offers."""
-
-    name: str
-    start_s: float
-    """Seconds it took to start the engine (0 for a pool started lazily)."""
-
-    def map(self, task: Callable[..., Any], items: Sequence[Any], *shared: Any) -> Iterator[Outcome]:
-        """Run ``task(item, *shared)`` for every item; yield outcomes as they complete."""
-
-    def close(self) -> None:
-        """Release the workers."""
-
-
-def guarded(task: Callable[..., Any], item: Any, *shared: Any) -> tuple[bool, Any]:
-    """``(True, result)``, or ``(False, reason)``: a batch never stops at one item."""
-    try:
-        return True, task(item, *shared)
-    except FlightlabError as exc:
-        return False, exc.problem
-    except Exception as exc:  # a bug in a reader must not lose the other items' results
-        return False, f"unexpected error ({type(exc).__name__}: {exc}); please report it"
-
-
-@contextlib.contextmanager
-def open_engine(name: str = "local", scheduler: str | None = None, workers: int | None = None) -> Iterator[Engine]:
-    """The engine ``name``, closed on exit.
+def open_engine(name: str = "local", scheduler: str | None = None,
+                workers: int | None = None) -> contextlib.AbstractContextManager[Engine]:
+    """The engine ``name``, started on entry and closed on exit; the arguments are checked at once.
 
     Parameters
     ----------
@@ -83,9 +39,14 @@ def open_engine(name: str = "local", scheduler: str | None = None, workers: int 
     """
     if name not in ENGINES:
         raise ConfigError(None, f"unknown engine {name!r} (use {', '.join(ENGINES)})")
+    if name == "local" and scheduler is not None:
+        raise ConfigError(None, "--scheduler needs --engine dask")
+    return _opened(name, scheduler, workers)
+
+
+@contextlib.contextmanager
+def _opened(name: str, scheduler: str | None, workers: int | None) -> Iterator[Engine]:
     if name == "local":
-        if scheduler is not None:
-            raise ConfigError(None, "--scheduler needs --engine dask")
         from flightlab.engine.local import LocalEngine
 
         engine: Engine = LocalEngine(workers)

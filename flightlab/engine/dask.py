@@ -25,7 +25,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-from flightlab.engine import Outcome, guarded
+from flightlab.engine.base import Outcome, guarded
 from flightlab.errors import ConfigError
 
 CONNECT_TIMEOUT_S = 10

@@ -7,7 +7,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from flightlab.engine import Outcome, guarded
+from flightlab.engine.base import Outcome, guarded
 
 
 class LocalEngine:
