@@ -14,11 +14,10 @@ import numpy as np
 import pandas as pd
 
 from flightlab.analysis.run import PAIR_KEYS
+from flightlab.registry import ordered
 from flightlab.analysis.stats import (ALPHA, EQUIVALENCE_MARGIN, GroupComparison, compare_paired,
                                       compare_unpaired, holm, sigma_ratio)
 from flightlab.paper import PAPER_CLAIM, PUBLISHED, STATES, TABLE_AXES
-
-KNOWN_ORDER = ("bs-smc", "pd")
 
 
 @dataclass
@@ -38,11 +37,6 @@ class Comparison:
     tests: pd.DataFrame = field(default_factory=pd.DataFrame)
     repeatability: pd.DataFrame = field(default_factory=pd.DataFrame)
     findings: list[dict] = field(default_factory=list)
-
-
-def ordered_groups(labels) -> list[str]:
-    """BS+SMC first, PD second (the paper's order), other labels after, alphabetically."""
-    return [g for g in KNOWN_ORDER if g in labels] + sorted(g for g in labels if g not in KNOWN_ORDER)
 
 
 def pairing(a: pd.DataFrame, b: pd.DataFrame) -> tuple[bool, str]:
@@ -79,7 +73,7 @@ def compare_groups(runs: pd.DataFrame) -> Comparison:
     """Tests, repeatability and findings between exactly two groups (else an empty Comparison)."""
     if runs.empty or runs["group"].nunique() != 2:
         return Comparison()
-    ga, gb = ordered_groups(runs["group"].unique())
+    ga, gb = ordered(runs["group"].unique())
     a, b = runs[runs.group == ga], runs[runs.group == gb]
     paired, reason = pairing(a, b)
     if paired:

@@ -85,7 +85,7 @@ def replay(flight: Flight, controller: str, gains: str | None = None, vehicle: V
     ----------
     flight : Flight
     controller : str
-        ``bs-smc`` or ``pd``.
+        A controller name (:mod:`flightlab.registry`).
     gains : str, optional
         Gain set; default: the one the log names (simulated logs), else the controller's default.
     vehicle : Vehicle, optional

@@ -7,6 +7,7 @@ import typer
 
 from flightlab.cli.app import (JsonAlias, MappingOption, ReaderOption, TextOrJson, UlogReader, app, check_output, chosen_format, echo_json,
                                user_errors)
+from flightlab.registry import FALLBACK, names_text
 
 TABLE_SUFFIXES = (".csv", ".parquet")
 PLOT_SUFFIXES = (".png", ".svg", ".pdf")
@@ -16,7 +17,7 @@ PLOT_SUFFIXES = (".png", ".svg", ".pdf")
 @user_errors
 def replay(
     log: Annotated[Path, typer.Argument(help="ULog or MCAP file with states and a position reference.")],
-    controller: Annotated[str, typer.Option("--controller", "-c", help="bs-smc or pd.")] = "bs-smc",
+    controller: Annotated[str, typer.Option("--controller", "-c", help=f"{names_text()}.")] = FALLBACK,
     gains: Annotated[Optional[str], typer.Option(help="Gain set name or TOML file.")] = None,
     output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Table (.csv or .parquet).")] = None,
     plot: Annotated[Optional[Path], typer.Option(help="PNG, SVG or PDF: reconstructed vs logged PWM.")] = None,

@@ -2,7 +2,6 @@
 
 import contextlib
 import hashlib
-import inspect
 import os
 import shutil
 import sys
@@ -16,6 +15,8 @@ from flightlab.analysis.window import Window
 from flightlab.cli.app import (DatasetOption, EngineName, EngineOption, MappingOption, ReaderOption, SchedulerOption,
                                UlogReader, VerifyOption, WorkersOption, app, cache_folder, check_dataset, check_output,
                                engine_for, parsed_by, progress_bar, use_reader, user_errors)
+from flightlab.samples import SAMPLE_CAMPAIGN
+from flightlab.registry import FALLBACK, NAMES
 
 SAMPLE_FOLDER = Path("sample_logs")
 REPORT_SUFFIXES = (".html", ".htm")
@@ -30,21 +31,23 @@ class ReportMode(str, Enum):
 
 
 def campaign_key() -> str:
-    """Names the reference campaign: the flightlab version and ``flightlab simulate``'s defaults."""
+    """Names the reference campaign: the flightlab version, the controllers and the sample campaign."""
     import flightlab
-    from flightlab.cli.simulate import simulate
 
-    defaults = [(p.name, repr(p.default)) for p in inspect.signature(simulate).parameters.values()]
-    return hashlib.sha256(repr((flightlab.__version__, defaults)).encode()).hexdigest()[:16]
+    return hashlib.sha256(repr((flightlab.__version__, NAMES, SAMPLE_CAMPAIGN)).encode()).hexdigest()[:16]
 
 
 def reference_campaign(cache_root: Path) -> Path:
-    """The bundled reference campaign: ``flightlab simulate --compress`` with its defaults (the README's
-    regeneration command for sample_logs/), generated once.
+    """The bundled reference campaign: the sample campaign (:data:`flightlab.samples.SAMPLE_CAMPAIGN`,
+    what ``flightlab simulate --compress`` writes: the README's regeneration command for sample_logs/),
+    generated once.
 
-    The logs are written by the ``simulate`` command itself (its progress bar and summary go to
-    stderr) into a temporary folder under ``cache_root``, then renamed into place.
+    The logs are written (progress bar and summary on stderr) into a temporary folder under
+    ``cache_root``, then renamed into place.
     """
+    from flightlab.cli.simulate import write_runs
+    from flightlab.io.simruns import sample_runs
+
     target = cache_root / f"reference-campaign-{campaign_key()}"
     if target.is_dir():
         return target
@@ -52,9 +55,9 @@ def reference_campaign(cache_root: Path) -> Path:
     partial = cache_root / f".{target.name}-{os.getpid()}"
     shutil.rmtree(partial, ignore_errors=True)
     typer.echo(f"no ./{SAMPLE_FOLDER}: generating the reference campaign into {target} (once)", err=True)
+    specs, conditions = sample_runs(partial)
     with contextlib.redirect_stdout(sys.stderr):
-        typer.main.get_command(app).main(["simulate", "--compress", "--out", str(partial)], prog_name="flightlab",
-                                         standalone_mode=False)
+        write_runs(specs, conditions, partial)
     try:
         partial.rename(target)
     except OSError:  # another process finished first: its copy is the same
@@ -76,7 +79,7 @@ def report(
     window: Annotated[Window, typer.Option(parser=parsed_by(Window.parse), metavar="WINDOW",
                                            help="whole, reference or START:END [s].")] = "reference",
     controller: Annotated[Optional[str], typer.Option(
-        "-c", "--controller", help="Flight report: controller to replay (default: the log's, else bs-smc).")] = None,
+        "-c", "--controller", help=f"Flight report: controller to replay (default: the log's, else {FALLBACK}).")] = None,
     static: Annotated[bool, typer.Option("--static", help="Static SVG figures and no script (print, papers).")] = False,
     cache: Annotated[bool, typer.Option(help="Use the parse cache.")] = True,
     jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,

@@ -6,8 +6,9 @@ from typing import Annotated, Optional
 
 import typer
 
+from flightlab.samples import SAMPLE_CAMPAIGN
 from flightlab.cli.app import app, check_output, number, progress_bar, user_errors
-from flightlab.errors import ConfigError
+from flightlab.registry import NAMES, names_text
 
 
 class LogFormat(str, Enum):
@@ -19,13 +20,13 @@ class LogFormat(str, Enum):
 @user_errors
 def simulate(
     controller: Annotated[Optional[list[str]], typer.Option(
-        "--controller", "-c", help="bs-smc or pd; repeat for both (default: both).")] = None,
-    runs: Annotated[int, typer.Option(min=1, max=1000, help="Runs per controller.")] = 10,
-    seed: Annotated[int, typer.Option(min=0, help="Seed of run 0; run i uses seed + i.")] = 0,
-    mission: Annotated[str, typer.Option(help="paper (as printed) or paper-smooth.")] = "paper-smooth",
+        "--controller", "-c", help=f"{names_text()}; repeat for both (default: both).")] = None,
+    runs: Annotated[int, typer.Option(min=1, max=1000, help="Runs per controller.")] = SAMPLE_CAMPAIGN.runs,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of run 0; run i uses seed + i.")] = SAMPLE_CAMPAIGN.seed,
+    mission: Annotated[str, typer.Option(help="paper (as printed) or paper-smooth.")] = SAMPLE_CAMPAIGN.mission,
     campaign: Annotated[str, typer.Option(
         help="Run-to-run conditions: a campaign name, a campaign TOML file, or none "
-             "(then --wind, --mean-wind and --noise apply).")] = "paper-outdoor",
+             "(then --wind, --mean-wind and --noise apply).")] = SAMPLE_CAMPAIGN.campaign,
     estimator: Annotated[Optional[str], typer.Option(
         help="What the controllers see: ekf (onboard estimator), ideal (true state) or raw "
              "(true state plus error series). Default: ekf with a campaign, raw without.")] = None,
@@ -36,33 +37,35 @@ def simulate(
     noise: Annotated[Optional[str], typer.Option(
         help="With --campaign none: sensor errors, none or paper (default).")] = None,
     gains: Annotated[Optional[str], typer.Option(help="Gain set name or TOML file.")] = None,
-    model: Annotated[str, typer.Option(help="full (6-DOF) or paper (simplified eq. 15).")] = "full",
+    model: Annotated[str, typer.Option(help="full (6-DOF) or paper (simplified eq. 15).")] = SAMPLE_CAMPAIGN.model,
     fmt: Annotated[LogFormat, typer.Option("--format", help="ulog (.ulg) or mcap (ROS 2, px4_msgs).")] = "ulog",
     compress: Annotated[bool, typer.Option(help="Gzip the ULogs (.ulg.gz).")] = False,
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("sample_logs"),
 ) -> None:
     """Simulate the paper's mission and write PX4-style logs (defaults: the sample_logs/ conditions)."""
     from flightlab.control.controllers import Controller
+    from flightlab.io.simruns import conditions_label, plan_runs
     from flightlab.mission import get_mission
-    from flightlab.io.simruns import conditions_label, plan_runs, simulate_runs
     from flightlab.sim.runner import check_conditions
 
-    controllers = controller or ["bs-smc", "pd"]
+    controllers = controller or list(NAMES)
     get_mission(mission)
-    conditions = dict(mission=mission, gains=gains, model=model, estimator=estimator)
-    if campaign != "none":
-        if wind is not None or mean_wind is not None or noise is not None:
-            raise ConfigError(None, "--wind, --mean-wind and --noise go with --campaign none; "
-                                    "a campaign draws the wind and the sensors")
-        conditions["campaign"] = campaign
-    else:
-        conditions.update(wind=wind or "light", mean_wind=mean_wind or 0.0, noise=noise or "paper")
+    explicit = {k: v for k, v in dict(wind=wind, mean_wind=mean_wind, noise=noise).items() if v is not None}
+    conditions = dict(mission=mission, gains=gains, model=model, estimator=estimator,
+                      campaign=None if campaign == "none" else campaign, **explicit)
     check_conditions(**{k: v for k, v in conditions.items() if k not in ("mission", "gains")})
     for name in controllers:
         Controller.for_name(name, gains)
     check_output(out, folder=True)
     suffix = ".mcap" if LogFormat(fmt) is LogFormat.mcap else (".ulg.gz" if compress else ".ulg")
-    specs = plan_runs(controllers, runs, seed, conditions_label(conditions), out, suffix)
+    write_runs(plan_runs(controllers, runs, seed, conditions_label(conditions), out, suffix), conditions, out)
+
+
+def write_runs(specs: list, conditions: dict, out: Path) -> None:
+    """Simulate and write ``specs`` (:func:`flightlab.io.simruns.simulate_runs`) with a progress bar,
+    then say how many logs were written to ``out`` and which runs crashed."""
+    from flightlab.io.simruns import simulate_runs
+
     crashes = []
     with progress_bar() as progress:
         task = progress.add_task("simulating", total=len(specs))

@@ -6,12 +6,13 @@ from typing import Annotated, Optional
 import typer
 
 from flightlab.cli.app import app, check_output, progress_bar, user_errors
+from flightlab.registry import names_text
 
 
 @app.command()
 @user_errors
 def tune(
-    controller: Annotated[str, typer.Argument(help="bs-smc or pd.")],
+    controller: Annotated[str, typer.Argument(help=f"{names_text()}.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Gain TOML to write.")],
     gains: Annotated[Optional[str], typer.Option(help="Starting gain set (default: the controller's).")] = None,
     campaign: Annotated[str, typer.Option(help="Campaign name or TOML file; 'none' for explicit conditions.")] = "paper-outdoor",

@@ -1,4 +1,4 @@
-"""The two controllers behind one interface, as compiled per-step kernels.
+"""The compiled controllers behind one interface, as compiled per-step kernels.
 
 Both kernels take the measured state and the reference as float64 vectors holding
 float32 values (a flight controller's inputs), so a replay of logged float32 data
@@ -7,7 +7,7 @@ reproduces the commands exactly.
 State vector (paper frame): ``x y z vx vy vz roll pitch yaw p q r`` ([m], [m/s], [rad],
 body rates [rad/s]). Reference vector: ``x y z vx vy vz ax ay az yaw yawrate yawacc``.
 Output vector: ``thrust [N], tau_roll, tau_pitch, tau_yaw [N m]`` followed by four
-controller-specific signals (:data:`SIGNALS`).
+controller-specific signals (the registry's ``signals``, :mod:`flightlab.registry`).
 """
 from __future__ import annotations
 
@@ -18,39 +18,18 @@ import numpy as np
 
 from flightlab.jit import jit
 from flightlab.control.backstepping import chain_law, lyapunov_weights, yaw_law
-from flightlab.control.gains import DEFAULT_GAINS, GainSet, load_gains
+from flightlab.control.gains import GainSet, load_gains
+from flightlab.registry import BS_SMC_PARAMETERS, CHAIN_FIELDS, PD_PARAMETERS, KernelVector, controller
 from flightlab.control.sliding_mode import SURFACES, sliding_variable, smc_thrust
 from flightlab.errors import ConfigError
 from flightlab.vehicle import GRAVITY, Vehicle
 
 STATE_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r")
 REFERENCE_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "yaw", "yawrate", "yawacc")
-OUTPUT_FIELDS = ("thrust", "tau_roll", "tau_pitch", "tau_yaw")
 N_OUT = 8
-SIGNALS = {
-    "bs-smc": ("smc_surface", "thrust_filtered", "kappa1_x", "kappa1_y"),
-    "pd": ("roll_desired", "pitch_desired", "accel_x_desired", "accel_y_desired"),
-}
-"""Names of output slots 4-7 per controller."""
 
 CONTROL_PERIOD = 0.01
 """Controller period [s] (the paper's T = 0.01 s on a Pixhawk)."""
-
-CHAIN_FIELDS = ("alpha1", "k1", "beta1", "k2", "beta2", "k3", "beta3")
-"""Order of one backstepping chain's gains inside a parameter vector."""
-
-BS_SMC_PARAMETERS = (
-    ("mass", "gravity", "ixx", "iyy", "izz", "dt", "thrust_filter_s", "thrust_floor")
-    + tuple(f"x_{f}" for f in CHAIN_FIELDS) + tuple(f"y_{f}" for f in CHAIN_FIELDS)
-    + ("yaw_alpha", "yaw_k", "tilt_saturation", "angle_limit", "heading_frame",
-       "rho", "big_r", "gamma", "eps", "boundary_layer", "cos_floor", "feedforward", "surface",
-       "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max"))
-"""Layout of :func:`bs_smc_step`'s parameter vector (units as in the gain set and Vehicle)."""
-
-PD_PARAMETERS = ("mass", "gravity", "ixx", "iyy", "izz", "kp_xy", "kd_xy", "kp_z", "kd_z",
-                 "kp_att", "kd_att", "kp_yaw", "kd_yaw", "tilt_limit", "cos_floor",
-                 "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max")
-"""Layout of :func:`pd_step`'s parameter vector."""
 
 PD_COS_FLOOR = 0.2
 """Floor of cos(roll) cos(pitch) in the PD's thrust compensation."""
@@ -184,14 +163,10 @@ def pd_step(st, rf, prm, mem, out):
     out[7] = ay
 
 
-KERNELS = {"bs-smc": 0, "pd": 1}
-"""Controller name -> kernel id. Compiled loops take the id, not the kernel: numba cannot
-reliably cache functions that take another compiled function as an argument."""
-
-
 @jit
 def step_kernel(kind, st, rf, prm, mem, out):
-    """One step of the controller with kernel id ``kind`` (see :data:`KERNELS`)."""
+    """One step of the controller with kernel id ``kind`` (:data:`KERNEL_STEPS`, the registry's
+    :class:`~flightlab.registry.KernelVector` ids)."""
     if kind == 0:
         bs_smc_step(st, rf, prm, mem, out)
     else:
@@ -237,7 +212,7 @@ def bs_smc_parameters(gains: GainSet, vehicle: Vehicle, dt: float) -> np.ndarray
     return _vector(BS_SMC_PARAMETERS, values)
 
 
-def pd_parameters(gains: GainSet, vehicle: Vehicle) -> np.ndarray:
+def pd_parameters(gains: GainSet, vehicle: Vehicle, dt: float) -> np.ndarray:
     """Parameter vector of :func:`pd_step` (layout :data:`PD_PARAMETERS`)."""
     g = gains.pd
     values = _common(vehicle) | {
@@ -245,6 +220,14 @@ def pd_parameters(gains: GainSet, vehicle: Vehicle) -> np.ndarray:
         "kd_att": g.kd_att, "kp_yaw": g.kp_yaw, "kd_yaw": g.kd_yaw,
         "tilt_limit": math.radians(g.tilt_limit_deg), "cos_floor": PD_COS_FLOOR}
     return _vector(PD_PARAMETERS, values)
+
+
+KERNEL_STEPS = (bs_smc_step, pd_step)
+"""The compiled step functions by kernel id. Compiled loops take the id, not the kernel: numba
+cannot reliably cache functions that take another compiled function as an argument."""
+
+KERNEL_PARAMETERS = (bs_smc_parameters, pd_parameters)
+"""By kernel id: ``(gains, vehicle, dt) -> parameter vector`` of that kernel."""
 
 
 @dataclass(frozen=True)
@@ -259,7 +242,7 @@ class ControlOutput:
 
 
 class Controller:
-    """A stateful controller: BS+SMC or PD, by the gain set's ``controller``.
+    """A stateful controller, the one the gain set's ``controller`` names (:mod:`flightlab.registry`).
 
     Parameters
     ----------
@@ -277,29 +260,29 @@ class Controller:
         self.vehicle = vehicle or Vehicle()
         self.dt = dt
         self.name = self.gains.controller
-        self.kernel_id = KERNELS[self.name]
-        if self.name == "bs-smc":
-            self.kernel, self.params = bs_smc_step, bs_smc_parameters(self.gains, self.vehicle, dt)
-        else:
-            self.kernel, self.params = pd_step, pd_parameters(self.gains, self.vehicle)
+        self.spec = controller(self.name)
+        source = self.spec.parameters
+        if not isinstance(source, KernelVector):
+            raise ConfigError(self.gains.source, f"controller {self.name!r} does not run as a compiled kernel")
+        self.kernel_id = source.kernel_id
+        self.kernel = KERNEL_STEPS[self.kernel_id]
+        self.params = KERNEL_PARAMETERS[self.kernel_id](self.gains, self.vehicle, dt)
         self.memory = np.zeros(2)
         self.reset()
 
     @classmethod
-    def for_name(cls, controller: str, gains: str | None = None, vehicle: Vehicle | None = None,
+    def for_name(cls, name: str, gains: str | None = None, vehicle: Vehicle | None = None,
                  dt: float = CONTROL_PERIOD) -> Controller:
-        """The controller ``bs-smc`` or ``pd`` with the named gains (or its default set)."""
-        if controller not in DEFAULT_GAINS:
-            raise ConfigError(None, f"unknown controller {controller!r} (bs-smc or pd)")
-        obj = cls(gains or DEFAULT_GAINS[controller], vehicle, dt)
-        if obj.name != controller:
-            raise ConfigError(obj.gains.source, f"gain set is for {obj.name}, not {controller}")
+        """The controller named ``name`` with the named gains (or its default set)."""
+        obj = cls(gains or controller(name).default_gains, vehicle, dt)
+        if obj.name != name:
+            raise ConfigError(obj.gains.source, f"gain set is for {obj.name}, not {name}")
         return obj
 
     @property
     def signal_names(self) -> tuple[str, ...]:
         """Names of output slots 4-7."""
-        return SIGNALS[self.name]
+        return self.spec.signals
 
     def reset(self) -> None:
         """Return to the initial state (thrust filter at hover)."""

@@ -6,13 +6,14 @@ from importlib import resources
 from pathlib import Path
 
 from flightlab.config import Field, Schema, build, check, parse_toml, read_text, schema_of
+from flightlab.registry import CONTROLLERS, NAMES, controller as controller_spec
 from flightlab.errors import ConfigError
 
 PRESETS = ("fair-bs-smc", "fair-pd", "paper", "tuned", "pd")
 """Shipped gain sets: ``fair-*`` from the tuning protocol (docs/tuning.md), ``paper`` (Table 1
 as printed), ``tuned`` (placed at chosen hover poles) and ``pd`` (tuned by step response)."""
-DEFAULT_GAINS = {"bs-smc": "fair-bs-smc", "pd": "fair-pd"}
-"""Gain set used when none is given, per controller."""
+DEFAULT_GAINS = {c.name: c.default_gains for c in CONTROLLERS}
+"""Gain set used when none is given, per controller (the registry's ``default_gains``)."""
 
 
 @dataclass(frozen=True)
@@ -128,18 +129,42 @@ class GainSet:
 
 
 _CHAIN = schema_of(ChainGains)
-_COMMON: Schema = {"name": Field(str, required=False), "controller": Field(str, choices=("bs-smc", "pd")),
+_COMMON: Schema = {"name": Field(str, required=False), "controller": Field(str, choices=NAMES),
                    "description": Field(str, required=False)}
-GAIN_SCHEMAS: dict[str, Schema] = {
-    "bs-smc": {**_COMMON,
-               "backstepping": schema_of(BacksteppingGains, x=_CHAIN, y=_CHAIN, yaw_alpha=None, yaw_k=None,
-                                         yaw={"alpha": Field(float), "k": Field(float)},
-                                         lyapunov_weights=Field(str, choices=("consistent", "paper"))),
-               "sliding_mode": schema_of(SlidingModeGains, form=Field(str, choices=("paper", "feedforward")),
-                                         surface=Field(str, required=False, choices=("terminal", "nonsingular")))},
-    "pd": {**_COMMON, "pd": schema_of(PDGains)},
+SECTION_SCHEMAS: dict[str, Schema] = {
+    "backstepping": schema_of(BacksteppingGains, x=_CHAIN, y=_CHAIN, yaw_alpha=None, yaw_k=None,
+                              yaw={"alpha": Field(float), "k": Field(float)},
+                              lyapunov_weights=Field(str, choices=("consistent", "paper"))),
+    "sliding_mode": schema_of(SlidingModeGains, form=Field(str, choices=("paper", "feedforward")),
+                              surface=Field(str, required=False, choices=("terminal", "nonsingular"))),
+    "pd": schema_of(PDGains),
 }
-"""The layout of a gain-set TOML file, per controller (see control/presets/*.toml)."""
+"""The layout of each gain-set section (a field of :class:`GainSet`)."""
+GAIN_SCHEMAS: dict[str, Schema] = {c.name: {**_COMMON, **{s: SECTION_SCHEMAS[s] for s in c.gain_sections}}
+                                   for c in CONTROLLERS}
+"""The layout of a gain-set TOML file, per controller: its registry ``gain_sections`` (see
+control/presets/*.toml)."""
+
+
+def _backstepping(section: dict, source: str) -> BacksteppingGains:
+    bs = dict(section)
+    x, y, yaw = bs.pop("x"), bs.pop("y"), bs.pop("yaw")
+    return build(BacksteppingGains, bs, x=build(ChainGains, x), y=build(ChainGains, y),
+                 yaw_alpha=float(yaw["alpha"]), yaw_k=float(yaw["k"]))
+
+
+def _sliding_mode(section: dict, source: str) -> SlidingModeGains:
+    sliding_mode = build(SlidingModeGains, section)
+    if not 0 < sliding_mode.p < sliding_mode.q:
+        raise ConfigError(source, "sliding_mode: needs 0 < p < q")
+    if sliding_mode.surface == "nonsingular" and not 2 * sliding_mode.p < sliding_mode.q:
+        raise ConfigError(source, "sliding_mode.surface = 'nonsingular' needs p/q < 1/2 "
+                                  "(surface exponent q/(q-p) between 1 and 2)")
+    return sliding_mode
+
+
+_SECTION_BUILDERS = {"backstepping": _backstepping, "sliding_mode": _sliding_mode,
+                     "pd": lambda section, source: build(PDGains, section)}
 
 
 def parse_gains(text: str, source: str) -> GainSet:
@@ -149,21 +174,9 @@ def parse_gains(text: str, source: str) -> GainSet:
     check(named, {"controller": _COMMON["controller"]}, source)   # it picks the schema of the rest
     controller = doc["controller"]
     check(doc, GAIN_SCHEMAS[controller], source)
-    common = dict(name=doc.get("name", Path(source).stem), controller=controller,
-                  description=doc.get("description", ""), source=source)
-    if controller == "pd":
-        return GainSet(**common, pd=build(PDGains, doc["pd"]))
-    bs = dict(doc["backstepping"])
-    x, y, yaw = bs.pop("x"), bs.pop("y"), bs.pop("yaw")
-    backstepping = build(BacksteppingGains, bs, x=build(ChainGains, x), y=build(ChainGains, y),
-                         yaw_alpha=float(yaw["alpha"]), yaw_k=float(yaw["k"]))
-    sliding_mode = build(SlidingModeGains, doc["sliding_mode"])
-    if not 0 < sliding_mode.p < sliding_mode.q:
-        raise ConfigError(source, "sliding_mode: needs 0 < p < q")
-    if sliding_mode.surface == "nonsingular" and not 2 * sliding_mode.p < sliding_mode.q:
-        raise ConfigError(source, "sliding_mode.surface = 'nonsingular' needs p/q < 1/2 "
-                                  "(surface exponent q/(q-p) between 1 and 2)")
-    return GainSet(**common, backstepping=backstepping, sliding_mode=sliding_mode)
+    sections = {s: _SECTION_BUILDERS[s](doc[s], source) for s in controller_spec(controller).gain_sections}
+    return GainSet(name=doc.get("name", Path(source).stem), controller=controller,
+                   description=doc.get("description", ""), source=source, **sections)
 
 
 def load_gains(name_or_path: str | Path) -> GainSet:

@@ -13,13 +13,10 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from flightlab.samples import SAMPLE_CAMPAIGN, SampleCampaign
+from flightlab.registry import NAMES
 from flightlab.io.simlog import write_sim_log
 from flightlab.sim.runner import simulate
-
-SAMPLE_CONDITIONS = dict(campaign="paper-outdoor", mission="paper-smooth", estimator="ekf", model="full",
-                         seed=0, runs=10)
-"""The conditions of sample_logs/: the paper mission without its jumps, flown in the
-``paper-outdoor`` campaign with the onboard estimator; these are ``flightlab simulate``'s defaults."""
 
 PARALLEL_MIN_RUNS = 4
 """Below this many runs a worker pool costs more than it saves."""
@@ -42,7 +39,7 @@ def conditions_label(conditions: dict) -> str:
 
 
 def run_file_name(controller: str, label: str, run: int, suffix: str = ".ulg.gz") -> str:
-    """File name saying controller, conditions and run, e.g. ``bs-smc_paper-outdoor_run03.ulg.gz``."""
+    """File name saying controller, conditions and run, e.g. ``CONTROLLER_paper-outdoor_run03.ulg.gz``."""
     return f"{controller}_{label}_run{run:02d}{suffix}"
 
 
@@ -93,3 +90,11 @@ def simulate_runs(specs: list[RunSpec], on_done: Callable[[RunSpec, float | None
         if pool is not None:
             pool.close()
             pool.join()
+
+
+def sample_runs(out: Path, sample: SampleCampaign = SAMPLE_CAMPAIGN) -> tuple[list[RunSpec], dict]:
+    """The runs of a sample campaign for every controller, written under ``out``, and the
+    conditions :func:`simulate_runs` flies them in."""
+    conditions = sample.conditions()
+    return plan_runs(list(NAMES), sample.runs, sample.seed, conditions_label(conditions), out,
+                     sample.suffix), conditions

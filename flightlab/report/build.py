@@ -1,10 +1,8 @@
 """Build the comparison report: analysis, figures 2-13 and Table 2, into one HTML file."""
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -16,24 +14,18 @@ from flightlab.analysis.compare import Analysis, analyse, require_runs
 from flightlab.analysis.task import TaskSettings, load_entry
 from flightlab.analysis.window import Window
 from flightlab.atomic import write_atomic
+from flightlab.registry import controller_for, ordered
 from flightlab.engine import Engine
 from flightlab.errors import ConfigError
 from flightlab.report.charts import Book
 from flightlab.report.comparison import FigureSpec, figure_specs, fill_book, replay_source
+from flightlab.report.page import provenance
 from flightlab.report.runs import GroupPlot, RunPlot
 from flightlab.sources import Listing, resolve_source, source_name
-
-KNOWN_CONTROLLERS = ("bs-smc", "pd")
 
 REPORT_MODES = ("auto", "comparison", "fleet")
 """``auto``: the fleet report above :data:`flightlab.report.fleet_page.FLEET_THRESHOLD` logs, else the
 comparison report."""
-
-
-def group_order(labels) -> list[str]:
-    """BS+SMC first, PD second (the paper's order), other labels after, alphabetically."""
-    known = [g for g in KNOWN_CONTROLLERS if g in labels]
-    return known + sorted(g for g in labels if g not in KNOWN_CONTROLLERS)
 
 
 def median_run(frame: pd.DataFrame) -> str:
@@ -65,11 +57,11 @@ def _sim_settings(flight) -> str:
 
 
 def _replay(flight, label: str, name: str, book: Book, settings: TaskSettings) -> dict | None:
-    """Replay a representative run with its group's controller (bs-smc for other labels), from
-    the cache where it was replayed before."""
+    """Replay a representative run with its group's controller (:func:`~flightlab.registry.controller_for`:
+    the fallback controller for other labels), from the cache where it was replayed before."""
     from flightlab.analysis.replay_cache import cached_replay
 
-    controller = label if label in KNOWN_CONTROLLERS else "bs-smc"
+    controller = controller_for(label)
     try:
         result = cached_replay(flight, controller, settings.cache_dir)
     except flightlab.FlightlabError:
@@ -87,7 +79,7 @@ def collect_groups(analysis: Analysis, listing: Listing, task_settings: TaskSett
     """
     entries = {entry.name: entry for entry in listing.entries}
     groups, settings, replays = [], {}, {}
-    for label in group_order(analysis.runs["group"].unique()):
+    for label in ordered(analysis.runs["group"].unique()):
         frame = analysis.runs[analysis.runs.group == label]
         group = GroupPlot(label, median_run(frame))
         for name in frame["file"]:
@@ -172,15 +164,8 @@ def build_report(folder: str | Path | Listing = "sample_logs", output: str | Pat
     step("replayed", 2, 3)
     fill_book(book, groups)
     specs = figure_specs(book, groups, analysis.runs, replays)
-    provenance = {
-        "flightlab_version": flightlab.__version__,
-        "generated_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "command_line": command_line if command_line is not None else " ".join(sys.argv),
-        "folder": listing.root,
-        "settings": settings,
-        "mappings": mappings_used(analysis.runs),
-    }
-    data = ReportData(analysis, groups, specs, replays, provenance)
+    data = ReportData(analysis, groups, specs, replays, provenance(command_line) | {
+        "folder": listing.root, "settings": settings, "mappings": mappings_used(analysis.runs)})
     html = comparison_page(data, book, interactive, lambda done, total: step("figures", done, total))
     step("figures", len(specs), len(specs))
     return write_atomic(output, lambda p: p.write_text(html, encoding="utf-8"))

@@ -6,11 +6,11 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from flightlab.registry import NAMES, controller
 from flightlab.report.charts import REFERENCE_STYLE, SPREAD_COLOR, Book, Chart, Line, Panel, group_style
 from flightlab.report.decimate import envelope, envelope_time
 from flightlab.report.runs import QUANTITIES, GroupPlot, joined
 
-CONTROLLER_PHRASE = {"bs-smc": "the BS and SM controllers", "pd": "a PD controller"}
 PAPER_FIGURES = (
     ("positions", "Position in the x, y and z axes applying {ctrl}."),
     ("velocities", "Velocities of the vehicle during the mission ({ctrl})."),
@@ -122,7 +122,7 @@ def figure_specs(book: Book, groups: list[GroupPlot], runs: pd.DataFrame, replay
     """Figures 2-13 (six per group), the overlays, the IAE distribution and the replay figures."""
     specs = []
     for gi, group in enumerate(groups):
-        ctrl = CONTROLLER_PHRASE.get(group.label, f"controller group {group.label}")
+        ctrl = controller(group.label).phrase if group.label in NAMES else f"controller group {group.label}"
         for k, (quantity, caption) in enumerate(PAPER_FIGURES):
             number = 2 + 6 * gi + k
             key = f"fig-{number}"

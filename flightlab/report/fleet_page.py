@@ -9,24 +9,22 @@ distribution of each run's IAE per axis, and the run table in pages of :data:`RU
 """
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable
-from datetime import datetime, timezone
 from html import escape
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-import flightlab
 from flightlab.analysis.compare import Analysis, analyse, require_runs
 from flightlab.analysis.window import Window
 from flightlab.atomic import write_atomic
+from flightlab.registry import ordered
 from flightlab.engine import Engine
 from flightlab.report.charts import REFERENCE_STYLE, SPREAD_COLOR, Book, Chart, Line, Panel, group_style
 from flightlab.report.fleet import QUANTILES, FleetBands, fleet_columns
 from flightlab.report.html import RUN_COLUMNS, findings_html, fmt, table2_html
-from flightlab.report.page import figure_html, page, render_charts
+from flightlab.report.page import figure_html, page, provenance, provenance_html, render_charts
 from flightlab.sources import Listing
 
 FLEET_THRESHOLD = 100
@@ -155,12 +153,9 @@ def fleet_page(analysis: Analysis, bands: FleetBands, labels: list[str], provena
     skipped = "".join(f"<li><code>{escape(f)}</code>: {escape(r)}</li>" for f, r in analysis.skipped)
     sections.append(f"<h2>Skipped files</h2><ul id='skipped'>{skipped or '<li>none</li>'}</ul>")
     p = provenance
-    sections.append(
-        "<h2>Provenance</h2><ul id='provenance'>"
-        f"<li>flightlab {escape(p['flightlab_version'])}, generated {escape(p['generated_utc'])}</li>"
-        f"<li>command: <code>{escape(p['command_line'])}</code></li>"
-        f"<li>source: <code>{escape(p['folder'])}</code> ({p['logs']} logs, engine {escape(p['engine'])})</li>"
-        f"<li>bands from at most {p['reservoir']} runs per group (a uniform sample beyond that)</li></ul>")
+    sections.append(provenance_html(p, [
+        f"source: <code>{escape(p['folder'])}</code> ({p['logs']} logs, engine {escape(p['engine'])})",
+        f"bands from at most {p['reservoir']} runs per group (a uniform sample beyond that)"]))
     intro = (f"<p class='note'>Fleet report: {len(analysis.runs)} runs in {len(labels)} groups. Per-run content "
              "hashes are in the run table; the figures show the spread across runs.</p>")
     return page(f"flightlab fleet report: {p['folder']}", intro, sections, rendered)
@@ -181,7 +176,6 @@ def build_fleet_report(listing: Listing, output: Path, window: Window = Window()
     MissingDataError
         No log could be analysed.
     """
-    from flightlab.report.build import group_order
     from flightlab.report.fleet import BIN_S, RESERVOIR_RUNS
 
     step = progress or (lambda *_: None)
@@ -198,13 +192,9 @@ def build_fleet_report(listing: Listing, output: Path, window: Window = Window()
                                     extract=fleet_columns,
                                     on_result=lambda result: bands.add(result.row["group"], result.extra)),
                             listing.root)
-    labels = group_order(analysis.runs["group"].unique())
-    provenance = {
-        "flightlab_version": flightlab.__version__,
-        "generated_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "command_line": command_line if command_line is not None else " ".join(sys.argv),
+    labels = ordered(analysis.runs["group"].unique())
+    made = provenance(command_line) | {
         "folder": listing.root, "logs": total, "engine": engine.name if engine is not None else "local",
-        "bin_s": BIN_S, "reservoir": RESERVOIR_RUNS,
-    }
-    html = fleet_page(analysis, bands, labels, provenance, interactive, lambda d, t: step("figures", d, t))
+        "bin_s": BIN_S, "reservoir": RESERVOIR_RUNS}
+    html = fleet_page(analysis, bands, labels, made, interactive, lambda d, t: step("figures", d, t))
     return write_atomic(Path(output), lambda p: p.write_text(html, encoding="utf-8"))

@@ -11,7 +11,7 @@ import numpy as np
 
 from flightlab.paper import PUBLISHED, TABLE_AXES
 from flightlab.report.charts import Book
-from flightlab.report.page import figure_html, page, render_charts
+from flightlab.report.page import figure_html, page, provenance_html, render_charts
 
 
 def fmt(value, digits=1) -> str:
@@ -130,14 +130,11 @@ def comparison_page(data, book: Book, interactive: bool,
     files = "".join(f"<tr><td>{escape(str(r['file']))}</td><td><code>{escape(str(r['sha256']))}</code></td></tr>"
                     for _, r in a.runs.iterrows()) if not a.runs.empty else ""
     settings = "".join(f"<li>{escape(g)}: {escape('; '.join(v))}</li>" for g, v in p["settings"].items())
-    sections.append(
-        "<h2>Provenance</h2><ul id='provenance'>"
-        f"<li>flightlab {escape(p['flightlab_version'])}, generated {escape(p['generated_utc'])}</li>"
-        f"<li>command: <code>{escape(p['command_line'])}</code></li>"
-        f"<li>folder: <code>{escape(p['folder'])}</code></li>"
-        f"<li>simulation settings and gain sets found in the logs: <ul>{settings or '<li>none</li>'}</ul></li>"
-        f"<li>MCAP channel mappings: {escape(', '.join(p['mappings'])) or 'none'}</li>"
-        f"</ul><table><tr><th>file</th><th>sha256</th></tr>{files}</table>")
+    sections.append(provenance_html(p, [
+        f"folder: <code>{escape(p['folder'])}</code>",
+        f"simulation settings and gain sets found in the logs: <ul>{settings or '<li>none</li>'}</ul>",
+        f"MCAP channel mappings: {escape(', '.join(p['mappings'])) or 'none'}"])
+        + f"<table><tr><th>file</th><th>sha256</th></tr>{files}</table>")
     intro = ("<p class='note'>Backstepping + terminal sliding mode vs PD, after “Backstepping and Robust Control "
              "for a Quadrotor in Outdoors Environments”. Controllers as corrected in flightlab's "
              "docs/paper-errata.md.</p>")

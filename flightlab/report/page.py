@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import base64
 import hashlib
-from collections.abc import Callable
+import sys
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from datetime import datetime, timezone
 from html import escape
 
+import flightlab
 from flightlab.report.charts import Book, Chart
 
 BASE_CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'; base-uri 'none'; form-action 'none'"
@@ -90,3 +93,18 @@ def page(title: str, intro: str, sections: list[str], rendered: RenderedCharts) 
             f"<title>{escape(title)}</title><style>{CSS}</style></head><body>"
             f"<h1>{escape(title)}</h1>{intro}" + "".join(sections) + rendered.data
             + "".join(f"<script>{s}</script>" for s in scripts) + "</body></html>")
+
+
+def provenance(command_line: str | None = None) -> dict[str, str]:
+    """What every report states about how it was made: flightlab's version, the time [UTC] and the
+    command line (default: this process's arguments)."""
+    return {"flightlab_version": flightlab.__version__,
+            "generated_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "command_line": command_line if command_line is not None else " ".join(sys.argv)}
+
+
+def provenance_html(made: dict, items: Sequence[str] = ()) -> str:
+    """The provenance section: :func:`provenance`'s fields, then ``items`` (HTML, escaped already)."""
+    lines = [f"flightlab {escape(made['flightlab_version'])}, generated {escape(made['generated_utc'])}",
+             f"command: <code>{escape(made['command_line'])}</code>", *items]
+    return "<h2>Provenance</h2><ul id='provenance'>" + "".join(f"<li>{li}</li>" for li in lines) + "</ul>"

@@ -8,8 +8,6 @@ A section whose data the log lacks says so in one line.
 """
 from __future__ import annotations
 
-import sys
-from datetime import datetime, timezone
 from html import escape
 from pathlib import Path
 
@@ -18,13 +16,13 @@ import numpy as np
 import flightlab
 from flightlab.analysis.window import Window
 from flightlab.atomic import write_atomic
+from flightlab.registry import controller_for
 from flightlab.flight import Flight
 from flightlab.io.cache import load_cached
 from flightlab.report.charts import REFERENCE_STYLE, Book, Chart, Line, Panel, group_style
-from flightlab.report.page import figure_html, page, render_charts
+from flightlab.report.page import figure_html, page, provenance, provenance_html, render_charts
 from flightlab.report.spectrum import welch_psd
 
-KNOWN_CONTROLLERS = ("bs-smc", "pd")
 LOGGED, SETPOINT, REPLAYED = "#1f4e79", "#c0392b", "#2e7d32"
 
 
@@ -316,7 +314,8 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
     output : str or Path, optional
         HTML file (default ``reports/<log name>-report.html``).
     controller : str, optional
-        Controller to replay (``bs-smc`` or ``pd``); default: the log's own, else ``bs-smc``.
+        Controller to replay (a name of :mod:`flightlab.registry`); default: the log's own,
+        else the registry's fallback.
     window : Window
         Evaluation window of the metrics.
     cache_dir : Path, optional
@@ -335,7 +334,7 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
     """
     log = Path(log)
     flight = load_cached(log, cache_dir, mapping)
-    controller = controller or (flight.meta.controller if flight.meta.controller in KNOWN_CONTROLLERS else "bs-smc")
+    controller = controller or controller_for(flight.meta.controller)
     output = Path(output) if output else Path("reports") / f"{log.name}-report.html"
     s = _Sections(Book())
     _tracking(s, flight)
@@ -354,9 +353,7 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
     _metrics(s, flight, window)
     _parameters(s, flight)
     rendered = render_charts(s.charts(), s.book, interactive)
-    provenance = (f"<h2>Provenance</h2><ul id='provenance'><li>flightlab {escape(flightlab.__version__)}, generated "
-                  f"{datetime.now(timezone.utc).isoformat(timespec='seconds')}</li><li>command: <code>"
-                  f"{escape(command_line if command_line is not None else ' '.join(sys.argv))}</code></li></ul>")
+    made = provenance_html(provenance(command_line))
     intro = _summary(flight, controller, replay_summary)
-    html = page(f"flightlab flight report: {log.name}", intro, s.render(rendered.bodies) + [provenance], rendered)
+    html = page(f"flightlab flight report: {log.name}", intro, s.render(rendered.bodies) + [made], rendered)
     return write_atomic(output, lambda p: p.write_text(html, encoding="utf-8"))

@@ -9,6 +9,7 @@ import numpy as np
 
 from flightlab.control.controllers import Controller
 from flightlab.control.gains import GainSet
+from flightlab.registry import FALLBACK
 from flightlab.errors import ConfigError
 from flightlab.estimator.onboard import initial_memory
 from flightlab.estimator.params import PX4_DEFAULTS
@@ -107,7 +108,8 @@ def check_conditions(model: str = "full", campaign: str | None = None, estimator
         from flightlab.campaign.spec import load_campaign
 
         if wind is not None or noise is not None or mean_wind is not None:
-            raise ConfigError(None, "a campaign sets wind and sensor noise: leave wind, mean_wind and noise unset")
+            raise ConfigError(None, "wind, mean_wind and noise (--wind, --mean-wind, --noise) go with --campaign none; "
+                                    "a campaign draws the wind and the sensors")
         if estimator == "raw":
             raise ConfigError(None, "a campaign's sensors need an estimator: use ekf or ideal")
         return estimator, load_campaign(campaign)
@@ -118,7 +120,7 @@ def check_conditions(model: str = "full", campaign: str | None = None, estimator
     return estimator, None
 
 
-def simulate(controller: str = "bs-smc", gains: str | GainSet | None = None, mission: str | Mission = "paper-smooth",
+def simulate(controller: str = FALLBACK, gains: str | GainSet | None = None, mission: str | Mission = "paper-smooth",
              wind: str | WindSpec | None = None, noise: str | NoiseSpec | None = None, seed: int = 0,
              model: str = "full", vehicle: Vehicle | None = None, mean_wind: float | None = None,
              wind_direction_deg: float = 45.0, campaign: str | None = None, estimator: str | None = None,
@@ -133,7 +135,7 @@ def simulate(controller: str = "bs-smc", gains: str | GainSet | None = None, mis
     Parameters
     ----------
     controller : str
-        ``bs-smc`` or ``pd``.
+        A controller name (:mod:`flightlab.registry`).
     gains : str or GainSet, optional
         Gain-set name, TOML path or set (default: the controller's default set).
     mission : str or Mission

@@ -37,7 +37,7 @@ def gains_toml(gains: GainSet, header: list[str]) -> str:
     lines = [f"# {h}" if h else "#" for h in header]
     lines += [f"name = {_value(gains.name)}", f"controller = {_value(gains.controller)}",
               f"description = {_value(gains.description)}", ""]
-    if gains.controller == "pd":
+    if gains.pd is not None:
         lines.append("[pd]")
         lines += [f"{k} = {_value(v)}" for k, v in vars(gains.pd).items()]
         return "\n".join(lines) + "\n"
@@ -103,7 +103,7 @@ def response_claims(gains: GainSet) -> list[str]:
     lines = ["Step response (full simulator, no wind or sensor errors): " + "; ".join(
         f"1 m step in {axis}: overshoot {over:.2f} %, 2 % settling {settle:.2f} s"
         for axis, (over, settle) in steps.items()) + "."]
-    if gains.controller == "bs-smc":
+    if gains.sliding_mode is not None:
         smc = gains.sliding_mode
         kind = "practical" if smc.boundary_layer > 0 else "ideal"
         line = f"Altitude: {kind} {smc.surface} sliding mode"

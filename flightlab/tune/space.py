@@ -7,6 +7,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from flightlab.control.gains import GainSet
+from flightlab.registry import CONTROLLERS
 
 SEARCH_FACTOR = 10.0
 """Each gain is searched within [start / SEARCH_FACTOR, start * SEARCH_FACTOR]."""
@@ -20,17 +21,9 @@ class FreeParameter:
     paths: tuple[str, ...]
 
 
-def _chain(field: str) -> FreeParameter:
-    return FreeParameter(field, (f"backstepping.x.{field}", f"backstepping.y.{field}"))
-
-
-FREE_PARAMETERS = {
-    "bs-smc": tuple(_chain(f) for f in ("alpha1", "k1", "alpha2", "k2", "alpha3", "k3"))
-    + tuple(FreeParameter(f, (f"sliding_mode.{f}",)) for f in ("rho", "R", "boundary_layer")),
-    "pd": tuple(FreeParameter(f, (f"pd.{f}",)) for f in ("kp_xy", "kd_xy", "kp_z", "kd_z", "kp_att", "kd_att")),
-}
-"""Per controller: the x and y chains are tied (the vehicle is symmetric); yaw gains, limits,
-the SMC exponent, eps and the guards stay as in the starting set, for both controllers alike."""
+FREE_PARAMETERS = {c.name: tuple(FreeParameter(name, paths) for name, paths in c.free_gains) for c in CONTROLLERS}
+"""Per controller: the registry's ``free_gains`` (x and y chains tied, the vehicle being
+symmetric; yaw gains, limits, the SMC exponent, eps and the guards stay as in the starting set)."""
 
 
 def _get(obj, path: str) -> float:

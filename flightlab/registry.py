@@ -1,0 +1,145 @@
+"""Every controller flightlab knows, in one table: what the simulator, replay, tuner, gain
+files, analysis and reports read about it.
+
+An entry names the controller, declares where its parameters come from, the signals it logs,
+the gain-set sections that configure it, its default gain set, the gains the tuner searches
+and the phrase the report's captions use. The table's order is the display order (the
+paper's: BS+SMC first). This module holds data only: it imports no numerical code, so the
+command line can list the controllers without loading numpy.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+from flightlab.errors import ConfigError
+
+
+class ParameterSource(Protocol):
+    """Where a controller's parameters come from; ``layout`` names them in order."""
+
+    layout: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class KernelVector:
+    """Parameters of a compiled per-step kernel: one float64 vector in ``layout`` order.
+
+    Attributes
+    ----------
+    kernel_id : int
+        The kernel's id in :func:`flightlab.control.controllers.step_kernel` (compiled loops
+        take the id, not the kernel function).
+    layout : tuple of str
+        Names of the vector's entries, in order.
+    """
+
+    kernel_id: int
+    layout: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """One controller.
+
+    Attributes
+    ----------
+    name : str
+        The controller's name: gain files, log metadata, group labels, the command line.
+    parameters : ParameterSource
+        Where its parameters come from (:class:`KernelVector` for a compiled kernel; a
+        controller set by other means declares its own source).
+    signals : tuple of str
+        Names of the four controller-specific output slots (4-7) it logs.
+    gain_sections : tuple of str
+        The sections of its gain-set TOML files (fields of
+        :class:`~flightlab.control.gains.GainSet`).
+    default_gains : str
+        The gain-set preset used when none is given.
+    free_gains : tuple of (str, tuple of str)
+        The gains the tuner searches: a name and the gain-set fields it sets (several when
+        tied).
+    phrase : str
+        How the report's figure captions name it.
+    """
+
+    name: str
+    parameters: ParameterSource
+    signals: tuple[str, ...]
+    gain_sections: tuple[str, ...]
+    default_gains: str
+    free_gains: tuple[tuple[str, tuple[str, ...]], ...]
+    phrase: str
+
+    @property
+    def kernel_id(self) -> int | None:
+        """The compiled kernel's id, or None for a controller that is not a compiled kernel."""
+        return getattr(self.parameters, "kernel_id", None)
+
+
+CHAIN_FIELDS = ("alpha1", "k1", "beta1", "k2", "beta2", "k3", "beta3")
+"""Order of one backstepping chain's gains inside a parameter vector."""
+
+BS_SMC_PARAMETERS = (
+    ("mass", "gravity", "ixx", "iyy", "izz", "dt", "thrust_filter_s", "thrust_floor")
+    + tuple(f"x_{f}" for f in CHAIN_FIELDS) + tuple(f"y_{f}" for f in CHAIN_FIELDS)
+    + ("yaw_alpha", "yaw_k", "tilt_saturation", "angle_limit", "heading_frame",
+       "rho", "big_r", "gamma", "eps", "boundary_layer", "cos_floor", "feedforward", "surface",
+       "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max"))
+"""Layout of :func:`~flightlab.control.controllers.bs_smc_step`'s parameter vector (units as in
+the gain set and Vehicle)."""
+
+PD_PARAMETERS = ("mass", "gravity", "ixx", "iyy", "izz", "kp_xy", "kd_xy", "kp_z", "kd_z",
+                 "kp_att", "kd_att", "kp_yaw", "kd_yaw", "tilt_limit", "cos_floor",
+                 "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max")
+"""Layout of :func:`~flightlab.control.controllers.pd_step`'s parameter vector."""
+
+_CHAIN_GAINS = ("alpha1", "k1", "alpha2", "k2", "alpha3", "k3")
+
+CONTROLLERS: tuple[ControllerSpec, ...] = (
+    ControllerSpec(
+        name="bs-smc", parameters=KernelVector(0, BS_SMC_PARAMETERS),
+        signals=("smc_surface", "thrust_filtered", "kappa1_x", "kappa1_y"),
+        gain_sections=("backstepping", "sliding_mode"), default_gains="fair-bs-smc",
+        free_gains=tuple((f, (f"backstepping.x.{f}", f"backstepping.y.{f}")) for f in _CHAIN_GAINS)
+        + tuple((f, (f"sliding_mode.{f}",)) for f in ("rho", "R", "boundary_layer")),
+        phrase="the BS and SM controllers"),
+    ControllerSpec(
+        name="pd", parameters=KernelVector(1, PD_PARAMETERS),
+        signals=("roll_desired", "pitch_desired", "accel_x_desired", "accel_y_desired"),
+        gain_sections=("pd",), default_gains="fair-pd",
+        free_gains=tuple((f, (f"pd.{f}",)) for f in ("kp_xy", "kd_xy", "kp_z", "kd_z", "kp_att", "kd_att")),
+        phrase="a PD controller"),
+)
+"""The controllers, in display order. The x and y chains' tuned gains are tied (the vehicle is
+symmetric); yaw gains, limits, the SMC exponent, eps and the guards stay as in the starting set."""
+
+NAMES = tuple(c.name for c in CONTROLLERS)
+"""Controller names in display order."""
+
+FALLBACK = NAMES[0]
+"""The controller replayed for a log or group whose label names no known controller."""
+
+_BY_NAME = {c.name: c for c in CONTROLLERS}
+
+
+def names_text(joiner: str = " or ") -> str:
+    """The controller names joined for help texts and messages (``bs-smc or pd``)."""
+    return joiner.join(NAMES)
+
+
+def controller(name: str) -> ControllerSpec:
+    """The entry of controller ``name``; ConfigError for an unknown name."""
+    if name not in _BY_NAME:
+        raise ConfigError(None, f"unknown controller {name!r} ({names_text()})")
+    return _BY_NAME[name]
+
+
+def controller_for(label: str | None) -> str:
+    """``label`` if it names a controller, else :data:`FALLBACK` (what a report replays)."""
+    return label if label in _BY_NAME else FALLBACK
+
+
+def ordered(labels) -> list[str]:
+    """Controllers first in display order (the paper's), other labels after, alphabetically."""
+    return [g for g in NAMES if g in labels] + sorted(g for g in labels if g not in _BY_NAME)

@@ -1,0 +1,57 @@
+"""The controller registry: every consumer's view of a controller agrees with its entry."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flightlab.control.controllers import (KERNEL_PARAMETERS, KERNEL_STEPS, N_OUT, STATE_FIELDS, Controller,
+                                           run_kernel)
+from flightlab.control.gains import DEFAULT_GAINS, GAIN_SCHEMAS, load_gains
+from flightlab.errors import ConfigError
+from flightlab.paper import PAPER_CLAIM, PUBLISHED
+from flightlab.registry import CONTROLLERS, FALLBACK, NAMES, KernelVector, controller, controller_for, ordered
+from flightlab.tune.space import FREE_PARAMETERS, start_values
+from flightlab.vehicle import Vehicle
+
+
+@pytest.mark.parametrize("spec", CONTROLLERS, ids=NAMES)
+def test_an_entry_builds_its_controller(spec):
+    ctrl = Controller.for_name(spec.name)
+    assert isinstance(spec.parameters, KernelVector)
+    assert ctrl.gains.name == spec.default_gains == DEFAULT_GAINS[spec.name]
+    assert ctrl.kernel is KERNEL_STEPS[spec.kernel_id]
+    assert ctrl.params.shape == (len(spec.parameters.layout),)
+    assert np.isfinite(ctrl.params).all()
+    assert len(spec.signals) == N_OUT - 4 and ctrl.signal_names == spec.signals
+    assert set(GAIN_SCHEMAS[spec.name]) - {"name", "controller", "description"} == set(spec.gain_sections)
+    assert all(getattr(ctrl.gains, s) is not None for s in spec.gain_sections)
+    assert len(start_values(ctrl.gains)) == len(FREE_PARAMETERS[spec.name]) == len(spec.free_gains)
+
+
+@pytest.mark.parametrize("spec", CONTROLLERS, ids=NAMES)
+def test_the_compiled_loop_runs_the_kernel_of_the_entry_id(spec):
+    rng = np.random.default_rng(7)
+    states = rng.normal(0.0, 0.3, (5, len(STATE_FIELDS)))
+    refs = np.zeros((5, 12))
+    refs[:, 2] = 1.0
+    params = KERNEL_PARAMETERS[spec.kernel_id](load_gains(spec.default_gains), Vehicle(), 0.01)
+    looped, stepped = np.empty((5, N_OUT)), np.empty((5, N_OUT))
+    run_kernel(spec.kernel_id, states, refs, params, np.array([12.0, 0.0]), looped)
+    memory = np.array([12.0, 0.0])
+    for k in range(5):
+        KERNEL_STEPS[spec.kernel_id](states[k], refs[k], params, memory, stepped[k])
+    assert np.array_equal(looped, stepped) and np.isfinite(looped).all()
+
+
+def test_names_order_and_fallback():
+    assert NAMES == tuple(c.name for c in CONTROLLERS) and FALLBACK == NAMES[0]
+    assert [controller_for(n) for n in NAMES] == list(NAMES)
+    assert controller_for("outdoor-2") == controller_for(None) == FALLBACK
+    assert ordered(["zeta", NAMES[-1], "alpha", NAMES[0]]) == [NAMES[0], NAMES[-1], "alpha", "zeta"]
+    with pytest.raises(ConfigError, match="unknown controller 'lqr'"):
+        controller("lqr")
+
+
+def test_the_papers_groups_are_registry_controllers_in_display_order():
+    assert set(PUBLISHED) <= set(NAMES)
+    assert list(PAPER_CLAIM) == ordered(PAPER_CLAIM)
