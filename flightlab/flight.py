@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
-from functools import lru_cache
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -87,7 +86,7 @@ class FlightMeta:
     start_time_utc : str or None
         ISO 8601 UTC time of t = 0 where the log has GPS time.
     controller : str or None
-        Controller label where the log says it (``bs-smc``, ``pd``).
+        Controller label where the log says it (a name of :mod:`flightlab.registry`).
     modes : list of ModeSegment
         Flight modes over time.
     reference_segments : list of (float, float)
@@ -295,26 +294,6 @@ def _hold_index(t: np.ndarray, grid: np.ndarray, limit_s: float = HOLD_LIMIT_S) 
         return idx, np.zeros(len(grid), dtype=bool)
     fresh = valid & (grid - t[idx] <= limit_s)
     return idx, fresh
-
-
-@lru_cache(maxsize=1)
-def column_units() -> dict[str, str]:
-    """Unit of every canonical column (as documented in docs/flight-format.md)."""
-    units = {"t": "s"}
-    for c in ("x", "y", "z", "x_ref", "y_ref", "z_ref", "x_true", "y_true", "z_true"):
-        units[c] = "m"
-    for c in ("vx", "vy", "vz", "vx_ref", "vy_ref", "vz_ref", "vx_true", "vy_true", "vz_true"):
-        units[c] = "m/s"
-    for c in ("ax_ref", "ay_ref", "az_ref"):
-        units[c] = "m/s^2"
-    for c in ("roll", "pitch", "yaw", "yaw_ref", "roll_true", "pitch_true", "yaw_true"):
-        units[c] = "rad"
-    for c in ("p", "q", "r", "yawrate_ref", "p_true", "q_true", "r_true"):
-        units[c] = "rad/s"
-    for i in range(1, 9):
-        units[f"pwm_{i}"] = "us"
-        units[f"motor_{i}"] = "1"
-    return units
 
 
 def _median(values: np.ndarray) -> float:

@@ -6,14 +6,11 @@ above, which is positive yaw in FRD.
 """
 from __future__ import annotations
 
-import tomllib
-from dataclasses import dataclass, fields, replace
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 
 from flightlab.jit import jit
-from flightlab.errors import ConfigError
 
 GRAVITY = 9.80665
 """Standard gravity [m/s^2]."""
@@ -82,24 +79,6 @@ class Vehicle:
     def max_torques(self) -> tuple[float, float]:
         """Full differential authority: (roll/pitch [N m], yaw [N m])."""
         return 2.0 * self.lever * self.thrust_max, 2.0 * self.yaw_per_newton * self.thrust_max
-
-
-VEHICLE_FIELDS = tuple(f.name for f in fields(Vehicle))
-
-
-def load_vehicle(path: str | Path | None = None, **overrides: float) -> Vehicle:
-    """The default vehicle, optionally updated from a TOML file ``[vehicle]`` table and keywords."""
-    values: dict[str, float] = {}
-    if path is not None:
-        try:
-            values.update(tomllib.loads(Path(path).read_text()).get("vehicle", {}))
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise ConfigError(path, f"cannot read vehicle file ({exc})") from None
-    values.update(overrides)
-    unknown = set(values) - set(VEHICLE_FIELDS)
-    if unknown:
-        raise ConfigError(path, f"unknown vehicle parameters: {', '.join(sorted(unknown))}")
-    return replace(Vehicle(), **{k: float(v) for k, v in values.items()})
 
 
 def mixer_matrix(lever: float, yaw_per_newton: float) -> np.ndarray:

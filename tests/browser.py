@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-REPO = Path(__file__).resolve().parent.parent
+from conftest import REPO
 ARTIFACTS = REPO / "test-artifacts"
 
 WATCH_CSP = ("window.__violations = [];"

@@ -30,7 +30,7 @@ from flightlab.config import Field, TableOf, check, schema_of
 from flightlab.control.gains import ChainGains, load_gains
 from flightlab.errors import ConfigError, MissingDataError
 
-REPO = Path(__file__).resolve().parent.parent
+from conftest import REPO
 SAMPLES = REPO / "sample_logs"
 SAMPLE = SAMPLES / "bs-smc_paper-outdoor_run01.ulg.gz"
 PRESET_TUNED = (REPO / "flightlab" / "control" / "presets" / "tuned.toml").read_text()

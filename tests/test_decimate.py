@@ -14,7 +14,7 @@ from flightlab.report.decimate import envelope, envelope_time
 from flightlab.report.runs import GroupPlot, RunPlot
 from flightlab.report.static import chart_png
 
-REPO = Path(__file__).resolve().parent.parent
+from conftest import REPO
 
 
 def test_envelope_keeps_extremes_in_order():

@@ -4,7 +4,6 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,7 +12,7 @@ from matplotlib.figure import Figure
 import flightlab
 from flightlab.errors import ConfigError
 
-REPO = Path(__file__).resolve().parent.parent
+from conftest import REPO
 
 
 def _readme_notebook_example() -> str:

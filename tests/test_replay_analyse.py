@@ -14,7 +14,7 @@ from flightlab.analysis.compare import analyse
 from flightlab.analysis.replay import replay
 from flightlab.cli import app
 
-REPO = Path(__file__).resolve().parent.parent
+from conftest import REPO
 SAMPLES = REPO / "sample_logs"
 GOLDEN = Path(__file__).parent / "golden"
 

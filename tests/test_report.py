@@ -14,7 +14,7 @@ from flightlab.report.page import script_hash
 from flightlab.io.simlog import write_sim_ulog
 from flightlab.sim.runner import simulate
 
-REPO = Path(__file__).resolve().parent.parent
+from conftest import REPO
 HOSTILE = "<script>alert(1)</script>"
 MODES = ("interactive", "static")
 

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 from typer.testing import CliRunner
 
@@ -12,7 +11,7 @@ from flightlab.report.single import build_flight_report
 from flightlab.io.simlog import write_sim_log
 from flightlab.sim.runner import simulate
 
-REPO = Path(__file__).resolve().parent.parent
+from conftest import REPO
 SAMPLE = REPO / "sample_logs" / "bs-smc_paper-outdoor_run00.ulg.gz"
 SECTIONS = ("tracking", "attitude", "rates", "motors", "setpoints", "battery", "vibration", "modes", "estimator",
             "metrics", "parameters")

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import gzip
 import hashlib
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,7 +14,7 @@ from flightlab.mission import STEP
 from flightlab.io.simlog import write_sim_ulog
 from flightlab.sim.runner import simulate
 
-REPO = Path(__file__).resolve().parent.parent
+from conftest import REPO
 
 
 def _max_error(result):

@@ -9,9 +9,6 @@ from flightlab.flight import Flight
 LOG_SUFFIXES = (".ulg", ".ulg.gz", ".mcap")
 """File endings that batch commands pick up in a folder."""
 
-ULOG_READERS = ("fast", "pyulog")
-"""ULog parsers: the vectorised reader (default) and pyulog."""
-
 READER_ENV = "FLIGHTLAB_ULOG_READER"
 """Environment variable naming the ULog parser when ``load`` is not told (worker processes
 inherit it)."""
