@@ -271,11 +271,14 @@ VerifyOption = Annotated[bool, typer.Option(
 
 
 def engine_for(engine: EngineName, scheduler: str | None, workers: int | None, jobs: int | None):
-    """The engine context of ``--engine``/``--scheduler``/``--workers`` (checked at once:
-    :func:`flightlab.engine.open_engine`)."""
+    """The engine context of ``--engine``/``--scheduler``/``--workers``; a usage error for options
+    :func:`flightlab.engine.open_engine` refuses (a scheduler without ``--engine dask``)."""
     from flightlab.engine import open_engine
 
-    return open_engine(engine.value, scheduler, workers or jobs)
+    try:
+        return open_engine(engine.value, scheduler, workers or jobs)
+    except FlightlabError as exc:
+        raise typer.BadParameter(exc.problem) from None
 
 
 def check_dataset(target: str | None) -> str | None:

@@ -130,7 +130,7 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
     s : ndarray (17,)
         Initial state.
     kind, ctrl_params, ctrl_mem
-        Controller kernel id (:data:`flightlab.control.controllers.KERNELS`), its parameters and memory.
+        Controller kernel id (the registry's :class:`~flightlab.registry.KernelVector` id), its parameters and memory.
     refs : ndarray (n, 12)
         Reference per control period.
     wind : ndarray (n, 3)

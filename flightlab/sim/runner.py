@@ -108,7 +108,7 @@ def check_conditions(model: str = "full", campaign: str | None = None, estimator
         from flightlab.campaign.spec import load_campaign
 
         if wind is not None or noise is not None or mean_wind is not None:
-            raise ConfigError(None, "wind, mean_wind and noise (--wind, --mean-wind, --noise) go with --campaign none; "
+            raise ConfigError(None, "--wind, --mean-wind and --noise go with --campaign none; "
                                     "a campaign draws the wind and the sensors")
         if estimator == "raw":
             raise ConfigError(None, "a campaign's sensors need an estimator: use ekf or ideal")
