@@ -4,8 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flightlab.control.controllers import (KERNEL_PARAMETERS, KERNEL_STEPS, N_OUT, STATE_FIELDS, Controller,
-                                           run_kernel)
+from flightlab.control.controllers import KERNEL_PARAMETERS, KERNEL_STEPS, N_OUT, STATE_FIELDS, Controller, run_kernel
 from flightlab.control.gains import DEFAULT_GAINS, GAIN_SCHEMAS, load_gains
 from flightlab.errors import ConfigError
 from flightlab.paper import PAPER_CLAIM, PUBLISHED

@@ -14,10 +14,10 @@ import numpy as np
 import pandas as pd
 
 from flightlab.analysis.run import PAIR_KEYS
-from flightlab.registry import ordered
 from flightlab.analysis.stats import (ALPHA, EQUIVALENCE_MARGIN, GroupComparison, compare_paired,
                                       compare_unpaired, holm, sigma_ratio)
 from flightlab.paper import PAPER_CLAIM, PUBLISHED, STATES, TABLE_AXES
+from flightlab.registry import ordered
 
 
 @dataclass

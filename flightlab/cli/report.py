@@ -15,8 +15,8 @@ from flightlab.analysis.window import Window
 from flightlab.cli.app import (DatasetOption, EngineName, EngineOption, MappingOption, ReaderOption, SchedulerOption,
                                UlogReader, VerifyOption, WorkersOption, app, cache_folder, check_dataset, check_output,
                                engine_for, parsed_by, progress_bar, use_reader, user_errors)
-from flightlab.samples import SAMPLE_CAMPAIGN
 from flightlab.registry import FALLBACK, NAMES
+from flightlab.samples import SAMPLE_CAMPAIGN
 
 SAMPLE_FOLDER = Path("sample_logs")
 REPORT_SUFFIXES = (".html", ".htm")

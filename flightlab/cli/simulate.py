@@ -6,9 +6,9 @@ from typing import Annotated, Optional
 
 import typer
 
-from flightlab.samples import SAMPLE_CAMPAIGN
 from flightlab.cli.app import app, check_output, number, progress_bar, user_errors
 from flightlab.registry import NAMES, names_text
+from flightlab.samples import SAMPLE_CAMPAIGN
 
 
 class LogFormat(str, Enum):

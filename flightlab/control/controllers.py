@@ -19,9 +19,9 @@ import numpy as np
 from flightlab.jit import jit
 from flightlab.control.backstepping import chain_law, lyapunov_weights, yaw_law
 from flightlab.control.gains import GainSet, load_gains
-from flightlab.registry import BS_SMC_PARAMETERS, CHAIN_FIELDS, PD_PARAMETERS, KernelVector, controller
 from flightlab.control.sliding_mode import SURFACES, sliding_variable, smc_thrust
 from flightlab.errors import ConfigError
+from flightlab.registry import BS_SMC_PARAMETERS, CHAIN_FIELDS, PD_PARAMETERS, KernelVector, controller
 from flightlab.vehicle import GRAVITY, Vehicle
 
 STATE_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r")

@@ -6,8 +6,8 @@ from importlib import resources
 from pathlib import Path
 
 from flightlab.config import Field, Schema, build, check, parse_toml, read_text, schema_of
-from flightlab.registry import CONTROLLERS, NAMES, controller as controller_spec
 from flightlab.errors import ConfigError
+from flightlab.registry import CONTROLLERS, NAMES, controller as controller_spec
 
 PRESETS = ("fair-bs-smc", "fair-pd", "paper", "tuned", "pd")
 """Shipped gain sets: ``fair-*`` from the tuning protocol (docs/tuning.md), ``paper`` (Table 1

@@ -13,9 +13,9 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from flightlab.samples import SAMPLE_CAMPAIGN, SampleCampaign
-from flightlab.registry import NAMES
 from flightlab.io.simlog import write_sim_log
+from flightlab.registry import NAMES
+from flightlab.samples import SAMPLE_CAMPAIGN, SampleCampaign
 from flightlab.sim.runner import simulate
 
 PARALLEL_MIN_RUNS = 4

@@ -14,9 +14,9 @@ from flightlab.analysis.compare import Analysis, analyse, require_runs
 from flightlab.analysis.task import TaskSettings, load_entry
 from flightlab.analysis.window import Window
 from flightlab.atomic import write_atomic
-from flightlab.registry import controller_for, ordered
 from flightlab.engine import Engine
 from flightlab.errors import ConfigError
+from flightlab.registry import controller_for, ordered
 from flightlab.report.charts import Book
 from flightlab.report.comparison import FigureSpec, figure_specs, fill_book, replay_source
 from flightlab.report.page import provenance

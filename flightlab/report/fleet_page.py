@@ -19,8 +19,8 @@ import pandas as pd
 from flightlab.analysis.compare import Analysis, analyse, require_runs
 from flightlab.analysis.window import Window
 from flightlab.atomic import write_atomic
-from flightlab.registry import ordered
 from flightlab.engine import Engine
+from flightlab.registry import ordered
 from flightlab.report.charts import REFERENCE_STYLE, SPREAD_COLOR, Book, Chart, Line, Panel, group_style
 from flightlab.report.fleet import QUANTILES, FleetBands, fleet_columns
 from flightlab.report.html import RUN_COLUMNS, findings_html, fmt, table2_html

@@ -16,9 +16,9 @@ import numpy as np
 import flightlab
 from flightlab.analysis.window import Window
 from flightlab.atomic import write_atomic
-from flightlab.registry import controller_for
 from flightlab.flight import Flight
 from flightlab.io.cache import load_cached
+from flightlab.registry import controller_for
 from flightlab.report.charts import REFERENCE_STYLE, Book, Chart, Line, Panel, group_style
 from flightlab.report.page import figure_html, page, provenance, provenance_html, render_charts
 from flightlab.report.spectrum import welch_psd

@@ -9,11 +9,11 @@ import numpy as np
 
 from flightlab.control.controllers import Controller
 from flightlab.control.gains import GainSet
-from flightlab.registry import FALLBACK
 from flightlab.errors import ConfigError
 from flightlab.estimator.onboard import initial_memory
 from flightlab.estimator.params import PX4_DEFAULTS
 from flightlab.mission import Mission, get_mission
+from flightlab.registry import FALLBACK
 from flightlab.sim.battery import IDEAL_BATTERY, BatteryModel
 from flightlab.sim.dynamics import MODEL_FULL, MODELS, initial_state, physics_parameters
 from flightlab.sim.loop import VIEW_ONBOARD, VIEW_TRUE_PLUS_ERRORS, FlightRecord, PlantSchedule, align, fly
