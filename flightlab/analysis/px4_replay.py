@@ -1,0 +1,465 @@
+"""Replay PX4's multicopter cascade stage by stage against what the firmware logged.
+
+Each stage is fed the logged inputs of that stage and its output is compared with the logged
+output at the logged sample times (docs/px4-replay.md):
+
+=========================  ==========================================  ===============================
+stage                      inputs (logged)                             compared with
+=========================  ==========================================  ===============================
+attitude -> rates          vehicle_attitude, vehicle_attitude_setpoint  vehicle_rates_setpoint
+rates -> torque            vehicle_angular_velocity, rates setpoint,    vehicle_torque_setpoint
+                           rate_ctrl_status, control_allocator_status   (actuator_controls_0 before
+                                                                        v1.13)
+allocation -> motors       vehicle_torque/thrust_setpoint               actuator_motors
+motors -> outputs          actuator_motors                              actuator_outputs
+=========================  ==========================================  ===============================
+
+Figures are taken over the in-air span (``vehicle_land_detected.landed`` false).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from flightlab.control.px4.params import Px4Parameters
+from flightlab.control.px4.rate import I_FACTOR_RATE, RateGains, integrator_step, lowpass_gain, rate_torque
+from flightlab.errors import MissingDataError
+
+TOPICS = (
+    "vehicle_attitude", "vehicle_attitude_setpoint", "vehicle_rates_setpoint", "vehicle_angular_velocity",
+    "rate_ctrl_status", "vehicle_torque_setpoint", "vehicle_thrust_setpoint", "actuator_motors",
+    "actuator_outputs", "actuator_controls_0", "control_allocator_status", "vehicle_land_detected",
+    "failure_detector_status", "battery_status",
+)
+"""Raw topics a PX4 replay reads."""
+
+SEGMENT_S = 1.0
+"""Length [s] of the segments the worst one is picked from."""
+
+GOALS = {"attitude": 0.10, "rate": {"roll": 0.05, "pitch": 0.05, "yaw": 0.10}, "allocation": 0.03, "output": 0.01}
+"""NRMSE goals per stage (v1.13 and later)."""
+
+AXES = ("roll", "pitch", "yaw")
+
+
+@dataclass
+class ChannelFit:
+    """Replayed against logged values of one channel.
+
+    Attributes
+    ----------
+    samples : int
+        Samples compared.
+    nrmse : float
+        RMS error over the standard deviation of the logged signal.
+    rmse : float
+        RMS error [unit of the channel].
+    correlation : float
+        Pearson correlation of replayed and logged values.
+    worst_t : float
+        Start [s from the log's first sample] of the segment with the largest RMS error.
+    worst_nrmse : float
+        That segment's RMS error over the whole span's logged standard deviation.
+    """
+
+    samples: int
+    nrmse: float
+    rmse: float
+    correlation: float
+    worst_t: float
+    worst_nrmse: float
+
+
+@dataclass
+class Stage:
+    """One stage's comparison.
+
+    Attributes
+    ----------
+    name : str
+        ``attitude``, ``rate``, ``allocation`` or ``output``.
+    compared_with : str
+        The logged topic the output is compared with.
+    channels : dict
+        Channel name -> :class:`ChannelFit` over the samples whose inputs were all logged;
+        empty where the stage could not run.
+    all_samples : dict
+        Channel name -> :class:`ChannelFit` over every in-air sample, inputs that were not
+        logged interpolated (see ``note``).
+    note : str
+        How samples were matched, or why the stage did not run.
+    findings : list of str
+        Causes the log shows for the worst segments.
+    """
+
+    name: str
+    compared_with: str
+    channels: dict[str, ChannelFit] = field(default_factory=dict)
+    all_samples: dict[str, ChannelFit] = field(default_factory=dict)
+    note: str = ""
+    findings: list[str] = field(default_factory=list)
+
+
+def fit(replayed: np.ndarray, logged: np.ndarray, t_s: np.ndarray) -> ChannelFit | None:
+    """Figures of one channel over the samples where both sides are finite; None if fewer than 3."""
+    ok = np.isfinite(replayed) & np.isfinite(logged)
+    if ok.sum() < 3:
+        return None
+    a, b, t = replayed[ok], logged[ok], t_s[ok]
+    err = a - b
+    rmse = float(np.sqrt(np.mean(err ** 2)))
+    std = float(np.std(b))
+    nrmse = rmse / std if std > 0 else (0.0 if rmse == 0 else float("inf"))
+    corr = float(np.corrcoef(a, b)[0, 1]) if std > 0 and np.std(a) > 0 else float("nan")
+    segment = np.floor((t - t[0]) / SEGMENT_S).astype(np.int64)
+    sums = np.bincount(segment, err ** 2)
+    counts = np.bincount(segment)
+    seg_rms = np.sqrt(np.divide(sums, counts, out=np.zeros_like(sums), where=counts > 0))
+    worst = int(np.argmax(seg_rms))
+    worst_t = float(t[0] + worst * SEGMENT_S)
+    return ChannelFit(int(ok.sum()), nrmse, rmse, corr, worst_t, float(seg_rms[worst] / std) if std > 0 else 0.0)
+
+
+def hold(times: np.ndarray, values: np.ndarray, at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Values of the latest sample at or before each of ``at`` (NaN before the first) and its index (-1)."""
+    idx = np.searchsorted(times, at, side="right") - 1
+    out = np.asarray(values, dtype=np.float64)[np.maximum(idx, 0)]
+    if out.ndim == 1:
+        out = np.where(idx >= 0, out, np.nan)
+    else:
+        out[idx < 0] = np.nan
+    return out, idx
+
+
+def vec(table: dict, name: str, n: int = 3) -> np.ndarray:
+    """(samples, n) array of the fields ``name[0]`` .. ``name[n-1]``."""
+    return np.column_stack([np.asarray(table[f"{name}[{i}]"], dtype=np.float64) for i in range(n)])
+
+
+def stamps(table: dict, name: str = "timestamp") -> np.ndarray:
+    return np.asarray(table[name], dtype=np.int64)
+
+
+@dataclass
+class LogView:
+    """A log's raw topics, parameters and the time base the stages share.
+
+    Attributes
+    ----------
+    source : str
+    topics : dict
+        Topic -> instance tables (:class:`flightlab.io.ulog.topics.RawTopics`).
+    params : Px4Parameters
+    version : tuple of int
+        Firmware (major, minor, patch); (0, 0, 0) where the log does not say.
+    t0_us : int
+        The first attitude sample [us] (the first sample of any topic where there is none);
+        times in the results are seconds from it.
+    """
+
+    source: str
+    topics: dict
+    params: Px4Parameters
+    version: tuple[int, int, int]
+    t0_us: int
+
+    def table(self, name: str, instance: int = 0) -> dict | None:
+        tables = self.topics.get(name, [])
+        return tables[instance] if instance < len(tables) else None
+
+    def seconds(self, t_us: np.ndarray) -> np.ndarray:
+        return (np.asarray(t_us, dtype=np.int64) - self.t0_us) * 1e-6
+
+    def in_air(self, t_us: np.ndarray) -> np.ndarray:
+        """Whether the land detector said airborne (``landed`` false) at each time; all true where
+        the log has no land detector."""
+        ld = self.table("vehicle_land_detected")
+        if ld is None:
+            return np.ones(len(t_us), dtype=bool)
+        landed, idx = hold(stamps(ld), np.asarray(ld["landed"], dtype=np.float64), t_us)
+        return (idx >= 0) & (landed == 0)
+
+    def landed_or_maybe(self, t_us: np.ndarray) -> np.ndarray:
+        """Whether the rate controller held its integrator (landed or maybe landed) at each time."""
+        ld = self.table("vehicle_land_detected")
+        if ld is None:
+            return np.zeros(len(t_us), dtype=bool)
+        flag = np.asarray(ld["landed"], dtype=np.float64)
+        if "maybe_landed" in ld:
+            flag = np.maximum(flag, np.asarray(ld["maybe_landed"], dtype=np.float64))
+        held, idx = hold(stamps(ld), flag, t_us)
+        return (idx < 0) | (held > 0)
+
+    def saturation(self, t_us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(n, 3) positive and negative torque saturation the allocator reported at each time:
+        torque not achieved and unallocated torque of that sign (as mc_rate_control reads it)."""
+        cas = self.table("control_allocator_status")
+        n = len(t_us)
+        if cas is None or "unallocated_torque[0]" not in cas:
+            return np.zeros((n, 3), dtype=bool), np.zeros((n, 3), dtype=bool)
+        un = vec(cas, "unallocated_torque")
+        achieved = np.asarray(cas["torque_setpoint_achieved"], dtype=np.float64)
+        un = np.where(achieved[:, None] > 0, 0.0, un)
+        held, idx = hold(stamps(cas), un, t_us)
+        held[idx < 0] = 0.0
+        eps = np.finfo(np.float32).eps
+        return held > eps, held < -eps
+
+
+def gyro_period_us(sample_us: np.ndarray) -> float:
+    """The rate controller's period [us]: the shortest spacing of the logged gyro sample times
+    (the logger keeps every n-th cycle, so every spacing is a multiple of it)."""
+    d = np.diff(np.unique(sample_us))
+    d = d[d > 0]
+    if not len(d):
+        return 1000.0
+    shortest = float(d.min())
+    steps = np.maximum(np.round(d / shortest), 1.0)
+    return float(np.median(d / steps))
+
+
+def rate_stage(log: LogView) -> Stage:
+    """rates -> torque (v1.13 and later): vehicle_torque_setpoint replayed from the logged gyro."""
+    stage = Stage("rate", "vehicle_torque_setpoint")
+    av, tq = log.table("vehicle_angular_velocity"), log.table("vehicle_torque_setpoint")
+    sp, st = log.table("vehicle_rates_setpoint"), log.table("rate_ctrl_status")
+    missing = [name for name, t in (("vehicle_angular_velocity", av), ("vehicle_torque_setpoint", tq),
+                                    ("vehicle_rates_setpoint", sp), ("rate_ctrl_status", st)) if t is None]
+    if not missing and "xyz_derivative[0]" not in av:
+        missing.append("vehicle_angular_velocity.xyz_derivative")
+    if not missing and "timestamp_sample" not in tq:
+        missing.append("vehicle_torque_setpoint.timestamp_sample")
+    if missing:
+        stage.note = "inputs not logged: " + ", ".join(missing)
+        return stage
+    av_sample = stamps(av, "timestamp_sample")
+    order = np.argsort(av_sample, kind="stable")
+    tq_sample, tq_pub = stamps(tq, "timestamp_sample"), stamps(tq)
+    pos = np.clip(np.searchsorted(av_sample[order], tq_sample), 0, len(av_sample) - 1)
+    matched = av_sample[order][pos] == tq_sample
+    gyro = order[pos[matched]]
+    k_sample, k_pub = tq_sample[matched], tq_pub[matched]
+    logged = vec(tq, "xyz")[matched]
+    rate, accel = vec(av, "xyz")[gyro], vec(av, "xyz_derivative")[gyro]
+    rate_sp, fresh = setpoint_in_force(stamps(sp), np.column_stack([np.asarray(sp[a], dtype=np.float64) for a in AXES]),
+                                       k_pub, publication_period_us(log))
+    rate_sp = np.where(np.isfinite(rate_sp), rate_sp, rate)
+    gains = RateGains.from_params(log.params, k_sample)
+    period_us = gyro_period_us(av_sample)
+    integ = replay_integrator(log, st, k_sample, k_pub, rate_sp - rate, gains, period_us)
+    torque = rate_torque(rate_sp, rate, accel, integ, gains)
+    scale = battery_scale(log, k_pub)
+    cutoff = log.params.at("MC_YAW_TQ_CUTOFF", k_sample)
+    if (cutoff > 0).any():
+        # the filter's state is the previous logged output (unscaled); it advances one step per
+        # gyro cycle over the logged interval, the input held at this sample's PID torque
+        prev = np.concatenate([[np.nan], logged[:-1, 2] / scale[:-1]])
+        steps = np.concatenate([[np.inf], np.diff(k_sample) / period_us])
+        g = lowpass_gain(cutoff, period_us * 1e-6, steps)
+        torque[:, 2] = np.where(np.isfinite(prev), prev + g * (torque[:, 2] - prev), torque[:, 2])
+    torque = np.where(scale[:, None] != 1.0, np.clip(torque * scale[:, None], -1.0, 1.0), torque)
+    air = log.in_air(k_sample) & np.isfinite(rate_sp).all(axis=1)
+    compare_channels(stage, log.seconds(k_sample), torque, logged, AXES, air, fresh)
+    stage.note = (f"{matched.mean():.1%} of {len(tq_sample)} torque samples matched to their gyro sample by "
+                  f"timestamp_sample; {share(fresh, air)} of the in-air ones ran on a logged rates setpoint "
+                  f"(the others: setpoint interpolated between its logged samples, in all_samples); integrator "
+                  f"from rate_ctrl_status, advanced over unlogged cycles (gyro period {period_us:.0f} us)")
+    return stage
+
+
+def share(mask: np.ndarray, within: np.ndarray) -> str:
+    """``mask``'s share of the ``within`` samples, as a percentage."""
+    n = int(within.sum())
+    return f"{(mask & within).sum() / n:.1%}" if n else "0%"
+
+
+def compare_channels(stage: Stage, t: np.ndarray, replayed: np.ndarray, logged: np.ndarray, names, air: np.ndarray,
+                     exact: np.ndarray) -> None:
+    """Fill a stage's figures: ``channels`` over in-air samples with logged inputs (``exact``),
+    ``all_samples`` over every in-air sample."""
+    for i, name in enumerate(names):
+        for target, mask in ((stage.channels, air & exact), (stage.all_samples, air)):
+            result = fit(replayed[mask, i], logged[mask, i], t[mask])
+            if result:
+                target[name] = result
+
+
+def setpoint_in_force(times: np.ndarray, values: np.ndarray, at: np.ndarray, period_us: float
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """The setpoint a controller ran on at each of ``at`` [us], and whether it was logged.
+
+    The latest logged sample is the one in force if it is younger than the setpoint's publication
+    period; otherwise a newer one, not logged, was in force, and the logged samples around it are
+    interpolated linearly in time.
+    """
+    held, idx = hold(times, values, at)
+    age = at - times[np.maximum(idx, 0)]
+    fresh = (idx >= 0) & (age <= period_us)
+    interp = np.column_stack([np.interp(at, times, values[:, i]) for i in range(values.shape[1])])
+    interp[idx < 0] = np.nan
+    return np.where(fresh[:, None], held, interp), fresh
+
+
+def publication_period_us(log: LogView) -> float:
+    """Period [us] of the attitude controller, which publishes the rates setpoint once per
+    vehicle_attitude update."""
+    att = log.table("vehicle_attitude")
+    if att is None:
+        return 0.0
+    return gyro_period_us(stamps(att, "timestamp_sample" if "timestamp_sample" in att else "timestamp"))
+
+
+def battery_scale(log: LogView, t_us: np.ndarray) -> np.ndarray:
+    """The battery scale mc_rate_control applied (MC_BAT_SCALE_EN), 1 where off or unknown."""
+    on = log.params.at("MC_BAT_SCALE_EN", t_us) > 0
+    bs = log.table("battery_status")
+    if not on.any() or bs is None or "scale" not in bs:
+        return np.ones(len(t_us))
+    scale = np.asarray(bs["scale"], dtype=np.float64)
+    ok = (scale > 0) & (np.asarray(bs.get("connected", np.ones(len(scale))), dtype=np.float64) > 0)
+    held, idx = hold(stamps(bs)[ok], scale[ok], t_us)
+    return np.where(on & (idx >= 0), held, 1.0)
+
+
+def replay_integrator(log: LogView, status: dict, k_sample: np.ndarray, k_pub: np.ndarray, error: np.ndarray,
+                      gains: RateGains, period_us: float) -> np.ndarray:
+    """(n, 3) integrator before each compared cycle's update.
+
+    rate_ctrl_status (logged at a lower rate) gives the integrator after the update of the cycle
+    that published it. A status published in the compared cycle itself is taken back by that
+    cycle's update; otherwise the last status is advanced to the cycle, each logged rate error
+    held over the time to the next logged sample, with the saturation and landed stops of that
+    time.
+    """
+    st_pub = stamps(status)
+    st_val = np.column_stack([np.asarray(status[f"{a}speed_integ"], dtype=np.float64) for a in AXES])
+    sat_pos, sat_neg = log.saturation(k_pub)
+    landed = log.landed_or_maybe(k_sample)
+    dt = period_us * 1e-6
+    out = np.empty_like(error)
+    j_next = 0
+    integ, t_integ = np.zeros(3), None
+    for k in range(len(k_sample)):
+        same_cycle = False
+        while j_next < len(st_pub) and st_pub[j_next] <= k_pub[k]:
+            integ = st_val[j_next]
+            same_cycle = st_pub[j_next] >= k_sample[k]
+            t_integ = k_sample[k] if same_cycle else st_pub[j_next]
+            j_next += 1
+        gi, lim = gains.i[k], gains.i_limit[k]
+        if same_cycle:
+            # undo this cycle's own update (exact unless the clamp acted)
+            e = np.where(sat_pos[k], np.minimum(error[k], 0.0), error[k])
+            e = np.where(sat_neg[k], np.maximum(e, 0.0), e)
+            f = np.maximum(0.0, 1.0 - (e / I_FACTOR_RATE) ** 2)
+            out[k] = integ if landed[k] else integ - f * gi * e * dt
+            t_integ = k_sample[k] + period_us
+            continue
+        if t_integ is not None and k > 0 and k_sample[k] > t_integ:
+            span = (k_sample[k] - t_integ) * 1e-6
+            integ = integrator_step(integ[None], error[k - 1][None], span, gi, lim, sat_pos[k - 1][None],
+                                    sat_neg[k - 1][None], landed[k - 1:k])[0]
+        out[k] = integ
+        integ = integrator_step(integ[None], error[k][None], dt, gi, lim, sat_pos[k][None], sat_neg[k][None],
+                                landed[k:k + 1])[0]
+        t_integ = k_sample[k] + period_us
+    return out
+
+
+def firmware_version(info: dict) -> tuple[int, int, int]:
+    """(major, minor, patch) from the ULog ``ver_sw_release`` field (0xAABBCCTT), (0, 0, 0) if absent."""
+    v = info.get("ver_sw_release")
+    if not isinstance(v, (int, np.integer)) or v <= 0:
+        return (0, 0, 0)
+    v = int(v)
+    return ((v >> 24) & 0xFF, (v >> 16) & 0xFF, (v >> 8) & 0xFF)
+
+
+def log_view(path: str | Path) -> LogView:
+    """Read the topics and parameters a PX4 replay needs from a ULog file.
+
+    Raises
+    ------
+    LogFormatError
+        Not a readable ULog file (an MCAP file is refused here too).
+    MissingDataError
+        No topic of the cascade in the log.
+    """
+    from flightlab.errors import LogFormatError
+    from flightlab.io.ulog.topics import read_topics
+
+    path = Path(path)
+    if path.suffix == ".mcap":
+        raise LogFormatError(path, "a PX4 replay reads ULog files (.ulg), not MCAP")
+    raw = read_topics(path, TOPICS)
+    if not raw.topics:
+        raise MissingDataError(path, "no PX4 controller topics (" + ", ".join(TOPICS[:6]) + ", ...) in the log")
+    first = raw.topics.get("vehicle_attitude") or [t for tables in raw.topics.values() for t in tables]
+    t0 = min(int(np.min(t["timestamp"])) for t in first if len(t["timestamp"]))
+    return LogView(str(path), raw.topics, Px4Parameters(raw.parameters, raw.changed_parameters),
+                   firmware_version(raw.info), t0)
+
+
+def motor_count(log: LogView) -> int:
+    return int(log.params.get("CA_ROTOR_COUNT"))
+
+
+def allocation_stage(log: LogView) -> Stage:
+    """allocation -> motors (v1.13 and later): actuator_motors replayed from the logged torque and thrust."""
+    from flightlab.control.px4.allocation import allocate, effectiveness, mixing_matrix, rotor_geometry
+
+    stage = Stage("allocation", "actuator_motors")
+    tq, th, am = log.table("vehicle_torque_setpoint"), log.table("vehicle_thrust_setpoint"), log.table("actuator_motors")
+    missing = [n for n, t in (("vehicle_torque_setpoint", tq), ("vehicle_thrust_setpoint", th),
+                              ("actuator_motors", am)) if t is None or "timestamp_sample" not in t]
+    if missing:
+        stage.note = "inputs not logged: " + ", ".join(missing)
+        return stage
+    if int(log.params.get("CA_AIRFRAME")) != 0:
+        stage.note = f"not compared: CA_AIRFRAME {int(log.params.get('CA_AIRFRAME'))} is not a multirotor"
+        return stage
+    n = motor_count(log)
+    am_sample = stamps(am, "timestamp_sample")
+    tq_pos, tq_ok = match_samples(stamps(tq, "timestamp_sample"), am_sample)
+    th_pos, th_ok = match_samples(stamps(th, "timestamp_sample"), am_sample)
+    ok = tq_ok & th_ok
+    control = np.full((len(am_sample), 6), np.nan)
+    control[ok, :3] = vec(tq, "xyz")[tq_pos[ok]]
+    control[ok, 3:] = vec(th, "xyz")[th_pos[ok]]
+    logged = vec(am, "control", n)
+    reversible = np.asarray(am.get("reversible_flags", np.zeros(len(am_sample))), dtype=np.int64)
+    replayed = np.full((len(am_sample), n), np.nan)
+    for rows in spans(am_sample, log.params.change_times(("CA_", "MC_AIRMODE")), ok):
+        now = log.params.snapshot(int(am_sample[rows][0]))
+        mix = mixing_matrix(effectiveness(rotor_geometry(now)))
+        rev = ((reversible[rows][0] >> np.arange(n)) & 1).astype(bool)
+        lo, hi = np.where(rev, -1.0, 0.0), np.ones(n)
+        replayed[rows] = allocate(mix, control[rows], int(now.get("MC_AIRMODE")), lo, hi)
+    stopped = ~np.isfinite(logged)
+    replayed[stopped] = np.nan
+    air = log.in_air(am_sample) & ok
+    compare_channels(stage, log.seconds(am_sample), replayed, logged, [f"motor_{i + 1}" for i in range(n)], air,
+                     np.ones(len(am_sample), dtype=bool))
+    stage.note = (f"{ok.mean():.1%} of {len(am_sample)} actuator_motors samples matched to their torque and thrust "
+                  f"setpoints by timestamp_sample; {n} rotors from CA_ROTOR*, MC_AIRMODE "
+                  f"{int(log.params.get('MC_AIRMODE'))}")
+    return stage
+
+
+def match_samples(source: np.ndarray, wanted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Index into ``source`` of each of ``wanted`` (equal sample times) and whether it was found."""
+    order = np.argsort(source, kind="stable")
+    pos = np.clip(np.searchsorted(source[order], wanted), 0, len(source) - 1)
+    found = source[order][pos] == wanted
+    return order[pos], found
+
+
+def spans(t_us: np.ndarray, change_times: list[int], within: np.ndarray):
+    """Boolean row masks of ``within`` split at parameter change times (non-empty spans only)."""
+    bounds = [np.iinfo(np.int64).min, *change_times, np.iinfo(np.int64).max]
+    for lo, hi in zip(bounds, bounds[1:]):
+        rows = within & (t_us >= lo) & (t_us < hi)
+        if rows.any():
+            yield rows
