@@ -463,3 +463,230 @@ def spans(t_us: np.ndarray, change_times: list[int], within: np.ndarray):
         rows = within & (t_us >= lo) & (t_us < hi)
         if rows.any():
             yield rows
+
+
+MOTOR_FUNCTION_FIRST = 101
+"""PX4 output function of motor 1 (PWM_MAIN_FUNCn, UAVCAN_EC_FUNCn)."""
+
+
+def motor_channels(params: Px4Parameters, prefix: str, count: int) -> dict[int, int]:
+    """Motor index -> zero-based channel from ``{prefix}FUNCn`` parameters (motor functions only)."""
+    out = {}
+    for name, value in params.initial.items():
+        tail = name[len(prefix) + 4:]
+        if name.startswith(prefix + "FUNC") and tail.isdigit():
+            motor = int(value) - MOTOR_FUNCTION_FIRST
+            if 0 <= motor < count:
+                out[motor] = int(tail) - 1
+    return out
+
+
+def protocol(params: Px4Parameters, pwm_motors: dict[int, int]) -> str | None:
+    """The motor output protocol where it is not PWM (``DShot``, ``UAVCAN``), else None."""
+    timers = [v for k, v in params.initial.items() if k.startswith("PWM_MAIN_TIM") and k[12:].isdigit()]
+    if params.has("DSHOT_CONFIG") and params.get("DSHOT_CONFIG") > 0 or any(v <= -2 for v in timers):
+        return "DShot"
+    if not pwm_motors and motor_channels(params, "UAVCAN_EC_", 12):
+        return "UAVCAN"
+    return None
+
+
+def output_stage(log: LogView) -> Stage:
+    """motors -> outputs (v1.13 and later): PWM replayed from the logged actuator_motors."""
+    from flightlab.control.px4.output import motor_to_pwm, thrust_curve
+    from flightlab.io.assemble import choose_pwm_instance
+
+    stage = Stage("output", "actuator_outputs")
+    am = log.table("actuator_motors")
+    outputs = log.topics.get("actuator_outputs", [])
+    if am is None or not outputs:
+        stage.note = "inputs not logged: " + ("actuator_motors" if am is None else "actuator_outputs")
+        return stage
+    n = motor_count(log)
+    channels = motor_channels(log.params, "PWM_MAIN_", n)
+    kind = protocol(log.params, channels)
+    if kind:
+        stage.note = f"not compared (protocol): motors driven by {kind}"
+        return stage
+    if len(channels) < n:
+        stage.note = f"not compared: PWM_MAIN_FUNCn assign {len(channels)} of {n} motors"
+        return stage
+    instance, reason, _ = choose_pwm_instance(outputs, log.params.initial)
+    if instance is None:
+        stage.note = f"not compared: no actuator_outputs instance in PWM range ({reason})"
+        return stage
+    out = outputs[instance]
+    out_t = stamps(out)
+    am_pub, am_u = stamps(am), vec(am, "control", n)
+    held, idx = hold(am_pub, am_u, out_t)
+    period = gyro_period_us(stamps(am, "timestamp_sample")) if "timestamp_sample" in am else 0.0
+    same = (idx >= 0) & (out_t - am_pub[np.maximum(idx, 0)] <= period)
+    interp = np.column_stack([np.interp(out_t, am_pub, am_u[:, i]) for i in range(n)])
+    u = np.where(same[:, None], held, interp)
+    order = [channels[m] for m in range(n)]
+    pick = lambda family: np.column_stack([log.params.at(f"{family}{c + 1}", out_t) for c in order])  # noqa: E731
+    reversed_mask = (int(log.params.get("PWM_MAIN_REV")) >> np.array(order)) & 1 if log.params.has("PWM_MAIN_REV") \
+        else np.zeros(n, dtype=int)
+    reversible = np.asarray(am.get("reversible_flags", np.zeros(len(am_pub))), dtype=np.int64)
+    rev_bits, _ = hold(am_pub, reversible.astype(np.float64), out_t)
+    rev = ((np.nan_to_num(rev_bits).astype(np.int64)[:, None] >> np.arange(n)) & 1).astype(bool)
+    x = thrust_curve(u, log.params.at("THR_MDL_FAC", out_t)[:, None])
+    pwm = motor_to_pwm(x, pick("PWM_MAIN_MIN"), pick("PWM_MAIN_MAX"), pick("PWM_MAIN_DIS"), rev,
+                       reversed_mask.astype(bool))
+    logged = np.column_stack([np.asarray(out[f"output[{c}]"], dtype=np.float64) for c in order])
+    air = log.in_air(out_t) & (idx >= 0)
+    compare_channels(stage, log.seconds(out_t), pwm, logged, [f"motor_{m + 1}" for m in range(n)], air, same)
+    stage.note = (f"actuator_outputs instance {instance}: {share(same, air)} of the in-air samples published in the "
+                  f"cycle of a logged actuator_motors sample (the others: motors interpolated linearly in time, "
+                  f"in all_samples); THR_MDL_FAC {log.params.get('THR_MDL_FAC'):g}")
+    return stage
+
+
+FAILURE_FLAGS = ("fd_roll", "fd_pitch", "fd_alt", "fd_ext", "fd_arm_escs", "fd_battery", "fd_imbalanced_prop",
+                 "fd_motor")
+
+
+def causes(log: LogView, t0_s: float, t1_s: float) -> list[str]:
+    """What the log says about the span [t0, t1) [s]: failure detector flags, allocator saturation,
+    parameter changes."""
+    lo, hi = log.t0_us + int(t0_s * 1e6), log.t0_us + int(t1_s * 1e6)
+    found = []
+    fd = log.table("failure_detector_status")
+    if fd is not None:
+        rows = (stamps(fd) >= lo) & (stamps(fd) < hi)
+        flags = [f for f in FAILURE_FLAGS if f in fd and np.any(np.asarray(fd[f])[rows])]
+        mask = int(np.bitwise_or.reduce(np.asarray(fd["motor_failure_mask"], dtype=np.int64)[rows])) \
+            if "motor_failure_mask" in fd and rows.any() else 0
+        if flags or mask:
+            found.append("failure detector: " + ", ".join(flags) + (f" (motor mask {mask:#x})" if mask else ""))
+    cas = log.table("control_allocator_status")
+    if cas is not None and "torque_setpoint_achieved" in cas:
+        rows = (stamps(cas) >= lo) & (stamps(cas) < hi)
+        missed = np.asarray(cas["torque_setpoint_achieved"])[rows] == 0
+        if missed.any():
+            found.append(f"allocator saturated: torque not achieved in {missed.mean():.0%} of its samples")
+    for t, name, value in log.params.changed_between(lo, hi):
+        found.append(f"parameter {name} set to {value:g} at {(t - log.t0_us) * 1e-6:.1f} s")
+    return found
+
+
+def add_findings(log: LogView, stage: Stage, goal: float | dict) -> None:
+    """Name what the log shows in each channel's worst segment where it is more than twice the goal."""
+    for name, c in stage.channels.items():
+        limit = goal[name] if isinstance(goal, dict) else goal
+        if c.worst_nrmse > 2 * limit:
+            said = causes(log, c.worst_t, c.worst_t + SEGMENT_S)
+            stage.findings.append(f"{name} diverges at {c.worst_t:.1f}-{c.worst_t + SEGMENT_S:.1f} s "
+                                  f"(segment NRMSE {c.worst_nrmse:.1%}): " + ("; ".join(said) or "the log names no cause"))
+
+
+@dataclass
+class Px4Replay:
+    """Every stage's comparison for one log.
+
+    Attributes
+    ----------
+    source : str
+    version : str
+        Firmware version the log names (``v1.15.1``), or ``unknown``.
+    stages : list of Stage
+    """
+
+    source: str
+    version: str
+    stages: list[Stage]
+
+    def summary(self) -> dict:
+        """JSON-ready figures of every stage and channel."""
+        def channels(d):
+            return {k: vars(v) for k, v in d.items()}
+        return {"source": self.source, "controller": "px4", "firmware": self.version,
+                "goals": GOALS,
+                "stages": {s.name: {"compared_with": s.compared_with, "note": s.note, "findings": s.findings,
+                                    "channels": channels(s.channels), "all_samples": channels(s.all_samples)}
+                           for s in self.stages}}
+
+    def text(self) -> str:
+        """The stage table: one line per stage and channel, notes and findings below each stage."""
+        lines = [f"{self.source}: PX4 {self.version}, stage-by-stage replay (in-air samples with logged inputs)",
+                 f"{'stage':<11} {'channel':<8} {'samples':>7} {'NRMSE':>8} {'RMSE':>10} {'corr':>7} "
+                 f"{'worst at [s]':>12} {'worst NRMSE':>11}"]
+        for s in self.stages:
+            for name, c in s.channels.items():
+                lines.append(f"{s.name:<11} {name:<8} {c.samples:>7} {c.nrmse:>8.2%} {c.rmse:>10.4g} "
+                             f"{c.correlation:>7.4f} {c.worst_t:>12.1f} {c.worst_nrmse:>11.2%}")
+            lines.append(f"{s.name:<11} {'':<8} {s.note}")
+            lines.extend(f"{s.name:<11} {'':<8} finding: {f}" for f in s.findings)
+        return "\n".join(lines)
+
+
+def replay_px4(path: str | Path) -> Px4Replay:
+    """Replay PX4's cascade on a ULog file, stage by stage.
+
+    Raises
+    ------
+    LogFormatError, MissingDataError
+        As :func:`log_view`.
+    """
+    log = log_view(path)
+    stages = []
+    for func in (attitude_stage, rate_stage, allocation_stage, output_stage):
+        stage = func(log)
+        add_findings(log, stage, GOALS[stage.name])
+        stages.append(stage)
+    version = "v{}.{}.{}".format(*log.version) if log.version != (0, 0, 0) else "unknown"
+    return Px4Replay(str(path), version, stages)
+
+
+def quaternions(table: dict, name: str) -> np.ndarray:
+    return vec(table, name, 4)
+
+
+def quaternion_in_force(times: np.ndarray, q: np.ndarray, at: np.ndarray, period_us: float
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Quaternions in force at ``at`` and whether they were logged (as :func:`setpoint_in_force`;
+    the others normalised-linear between their logged neighbours, signs aligned)."""
+    aligned = q.copy()
+    flip = np.concatenate([[False], np.sum(q[1:] * q[:-1], axis=1) < 0])
+    aligned[np.cumsum(flip) % 2 == 1] *= -1.0
+    values, fresh = setpoint_in_force(times, aligned, at, period_us)
+    return values / np.linalg.norm(values, axis=1, keepdims=True), fresh
+
+
+def attitude_stage(log: LogView) -> Stage:
+    """attitude -> rates: vehicle_rates_setpoint replayed from the logged attitude and its setpoint."""
+    from flightlab.control.px4.attitude import legacy_yaw_weight, rates_setpoint
+
+    stage = Stage("attitude", "vehicle_rates_setpoint")
+    att, asp, rsp = log.table("vehicle_attitude"), log.table("vehicle_attitude_setpoint"), log.table("vehicle_rates_setpoint")
+    missing = [n for n, t in (("vehicle_attitude", att), ("vehicle_attitude_setpoint", asp),
+                              ("vehicle_rates_setpoint", rsp)) if t is None]
+    if not missing and "q_d[0]" not in asp:
+        missing.append("vehicle_attitude_setpoint.q_d")
+    if missing:
+        stage.note = "inputs not logged: " + ", ".join(missing)
+        return stage
+    t = stamps(rsp)
+    att_t, asp_t = stamps(att), stamps(asp)
+    q, q_fresh = quaternion_in_force(att_t, quaternions(att, "q"), t, publication_period_us(log))
+    q_d, qd_fresh = quaternion_in_force(asp_t, quaternions(asp, "q_d"), t, gyro_period_us(asp_t))
+    yawspeed, _ = hold(asp_t, np.asarray(asp.get("yaw_sp_move_rate", np.full(len(asp_t), np.nan)), dtype=np.float64), t)
+    p = log.params
+    gains = np.column_stack([p.at(n, t) for n in ("MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P")])
+    if p.has("MC_YAW_WEIGHT"):
+        weight = p.at("MC_YAW_WEIGHT", t)
+        law = "yaw weight MC_YAW_WEIGHT"
+    else:
+        weight, gains = legacy_yaw_weight(gains)
+        law = "yaw weight from MC_YAW_P / mean(MC_ROLL_P, MC_PITCH_P) (firmware before MC_YAW_WEIGHT)"
+    if p.has("MC_YAW_FF"):
+        yawspeed = yawspeed * p.at("MC_YAW_FF", t)
+    rate_max = np.radians(p.per_axis("MC_{}RATE_MAX", t))
+    replayed = rates_setpoint(q, q_d, yawspeed, gains, weight, rate_max)
+    logged = np.column_stack([np.asarray(rsp[a], dtype=np.float64) for a in AXES])
+    air = log.in_air(t) & np.isfinite(q).all(axis=1) & np.isfinite(q_d).all(axis=1)
+    exact = q_fresh & qd_fresh
+    compare_channels(stage, log.seconds(t), replayed, logged, AXES, air, exact)
+    stage.note = (f"{share(exact, air)} of the in-air rates setpoints follow a logged attitude and attitude "
+                  f"setpoint (the others: quaternions interpolated between logged samples, in all_samples); {law}")
+    return stage
