@@ -153,7 +153,7 @@ class LogView:
         Topic -> instance tables (:class:`flightlab.io.ulog.topics.RawTopics`).
     params : Px4Parameters
     version : tuple of int
-        Firmware (major, minor, patch); (0, 0, 0) where the log does not say.
+        Firmware (major, minor, patch, type), as :func:`firmware_version`.
     t0_us : int
         The first attitude sample [us] (the first sample of any topic where there is none);
         times in the results are seconds from it.
@@ -162,7 +162,7 @@ class LogView:
     source: str
     topics: dict
     params: Px4Parameters
-    version: tuple[int, int, int]
+    version: tuple[int, int, int, int]
     t0_us: int
 
     def table(self, name: str, instance: int = 0) -> dict | None:
@@ -221,32 +221,35 @@ def gyro_period_us(sample_us: np.ndarray) -> float:
 
 
 def rate_stage(log: LogView) -> Stage:
-    """rates -> torque (v1.13 and later): vehicle_torque_setpoint replayed from the logged gyro."""
-    stage = Stage("rate", "vehicle_torque_setpoint")
-    av, tq = log.table("vehicle_angular_velocity"), log.table("vehicle_torque_setpoint")
-    sp, st = log.table("vehicle_rates_setpoint"), log.table("rate_ctrl_status")
-    missing = [name for name, t in (("vehicle_angular_velocity", av), ("vehicle_torque_setpoint", tq),
+    """rates -> torque: vehicle_torque_setpoint (v1.13 and later) or actuator_controls_0 (before)
+    replayed from the logged gyro, rates setpoint and integrator."""
+    tq = log.table("vehicle_torque_setpoint")
+    legacy = tq is None and log.table("actuator_controls_0") is not None
+    out_topic, out_field = ("actuator_controls_0", "control") if legacy else ("vehicle_torque_setpoint", "xyz")
+    stage = Stage("rate", out_topic)
+    out = log.table(out_topic)
+    av, sp, st = log.table("vehicle_angular_velocity"), log.table("vehicle_rates_setpoint"), log.table("rate_ctrl_status")
+    missing = [name for name, t in (("vehicle_angular_velocity", av), (out_topic, out),
                                     ("vehicle_rates_setpoint", sp), ("rate_ctrl_status", st)) if t is None]
-    if not missing and "xyz_derivative[0]" not in av:
-        missing.append("vehicle_angular_velocity.xyz_derivative")
-    if not missing and "timestamp_sample" not in tq:
-        missing.append("vehicle_torque_setpoint.timestamp_sample")
+    if not missing and "timestamp_sample" not in out:
+        missing.append(f"{out_topic}.timestamp_sample")
     if missing:
         stage.note = "inputs not logged: " + ", ".join(missing)
         return stage
     av_sample = stamps(av, "timestamp_sample")
-    order = np.argsort(av_sample, kind="stable")
-    tq_sample, tq_pub = stamps(tq, "timestamp_sample"), stamps(tq)
-    pos = np.clip(np.searchsorted(av_sample[order], tq_sample), 0, len(av_sample) - 1)
-    matched = av_sample[order][pos] == tq_sample
-    gyro = order[pos[matched]]
+    tq_sample, tq_pub = stamps(out, "timestamp_sample"), stamps(out)
+    gyro, matched = match_samples(av_sample, tq_sample)
+    gyro = gyro[matched]
     k_sample, k_pub = tq_sample[matched], tq_pub[matched]
-    logged = vec(tq, "xyz")[matched]
-    rate, accel = vec(av, "xyz")[gyro], vec(av, "xyz_derivative")[gyro]
+    logged = vec(out, out_field)[matched]
+    rate = vec(av, "xyz")[gyro]
+    gains = RateGains.from_params(log.params, k_sample)
+    has_derivative = "xyz_derivative[0]" in av
+    accel = vec(av, "xyz_derivative")[gyro] if has_derivative else np.zeros_like(rate)
+    compared = [i for i in range(3) if has_derivative or not np.any(gains.d[:, i])]
     rate_sp, fresh = setpoint_in_force(stamps(sp), np.column_stack([np.asarray(sp[a], dtype=np.float64) for a in AXES]),
                                        k_pub, publication_period_us(log))
     rate_sp = np.where(np.isfinite(rate_sp), rate_sp, rate)
-    gains = RateGains.from_params(log.params, k_sample)
     period_us = gyro_period_us(av_sample)
     integ = replay_integrator(log, st, k_sample, k_pub, rate_sp - rate, gains, period_us)
     torque = rate_torque(rate_sp, rate, accel, integ, gains)
@@ -261,11 +264,19 @@ def rate_stage(log: LogView) -> Stage:
         torque[:, 2] = np.where(np.isfinite(prev), prev + g * (torque[:, 2] - prev), torque[:, 2])
     torque = np.where(scale[:, None] != 1.0, np.clip(torque * scale[:, None], -1.0, 1.0), torque)
     air = log.in_air(k_sample) & np.isfinite(rate_sp).all(axis=1)
-    compare_channels(stage, log.seconds(k_sample), torque, logged, AXES, air, fresh)
-    stage.note = (f"{matched.mean():.1%} of {len(tq_sample)} torque samples matched to their gyro sample by "
-                  f"timestamp_sample; {share(fresh, air)} of the in-air ones ran on a logged rates setpoint "
-                  f"(the others: setpoint interpolated between its logged samples, in all_samples); integrator "
-                  f"from rate_ctrl_status, advanced over unlogged cycles (gyro period {period_us:.0f} us)")
+    compare_channels(stage, log.seconds(k_sample), torque[:, compared], logged[:, compared],
+                     [AXES[i] for i in compared], air, fresh)
+    notes = [f"{matched.mean():.1%} of {len(tq_sample)} {out_topic} samples matched to their gyro sample by "
+             f"timestamp_sample; {share(fresh, air)} of the in-air ones ran on a logged rates setpoint (the others: "
+             f"setpoint interpolated between its logged samples, in all_samples); integrator from rate_ctrl_status, "
+             f"advanced over unlogged cycles (gyro period {period_us:.0f} us)"]
+    skipped = [AXES[i] for i in range(3) if i not in compared]
+    if skipped:
+        notes.append(f"{', '.join(skipped)} not compared: the D term's input (vehicle_angular_acceleration) "
+                     "is not logged")
+    if log.table("control_allocator_status") is None:
+        notes.append("integrator saturation stops not logged (taken as none)")
+    stage.note = "; ".join(notes)
     return stage
 
 
@@ -368,13 +379,24 @@ def replay_integrator(log: LogView, status: dict, k_sample: np.ndarray, k_pub: n
     return out
 
 
-def firmware_version(info: dict) -> tuple[int, int, int]:
-    """(major, minor, patch) from the ULog ``ver_sw_release`` field (0xAABBCCTT), (0, 0, 0) if absent."""
+def firmware_version(info: dict) -> tuple[int, int, int, int]:
+    """(major, minor, patch, type) from the ULog ``ver_sw_release`` field (0xAABBCCTT; type 255 is a
+    release, 192 and up a release candidate, 128 beta, 64 alpha, 0 development), zeros if absent."""
     v = info.get("ver_sw_release")
     if not isinstance(v, (int, np.integer)) or v <= 0:
-        return (0, 0, 0)
+        return (0, 0, 0, 0)
     v = int(v)
-    return ((v >> 24) & 0xFF, (v >> 16) & 0xFF, (v >> 8) & 0xFF)
+    return ((v >> 24) & 0xFF, (v >> 16) & 0xFF, (v >> 8) & 0xFF, v & 0xFF)
+
+
+def version_text(version: tuple[int, int, int, int]) -> str:
+    """``v1.15.1``, ``v1.16.1 rc``, ``v1.6.0 dev`` ...; ``unknown`` where the log does not say."""
+    if version[:3] == (0, 0, 0):
+        return "unknown"
+    kind = version[3]
+    suffix = "" if kind == 255 else " rc" if kind >= 192 else " beta" if kind >= 128 else " alpha" if kind >= 64 \
+        else " dev"
+    return "v{}.{}.{}".format(*version[:3]) + suffix
 
 
 def log_view(path: str | Path) -> LogView:
@@ -634,8 +656,7 @@ def replay_px4(path: str | Path) -> Px4Replay:
         stage = func(log)
         add_findings(log, stage, GOALS[stage.name])
         stages.append(stage)
-    version = "v{}.{}.{}".format(*log.version) if log.version != (0, 0, 0) else "unknown"
-    return Px4Replay(str(path), version, stages)
+    return Px4Replay(str(path), version_text(log.version), stages)
 
 
 def quaternions(table: dict, name: str) -> np.ndarray:

@@ -9,6 +9,8 @@ from flightlab.cli.app import (JsonAlias, MappingOption, ReaderOption, TextOrJso
                                user_errors)
 
 TABLE_SUFFIXES = (".csv", ".parquet")
+PX4_CONTROLLER = "px4"
+"""``-c px4``: PX4's cascade replayed stage by stage (flightlab.analysis.px4_replay)."""
 PLOT_SUFFIXES = (".png", ".svg", ".pdf")
 
 
@@ -16,7 +18,8 @@ PLOT_SUFFIXES = (".png", ".svg", ".pdf")
 @user_errors
 def replay(
     log: Annotated[Path, typer.Argument(help="ULog or MCAP file with states and a position reference.")],
-    controller: Annotated[str, typer.Option("--controller", "-c", help="bs-smc or pd.")] = "bs-smc",
+    controller: Annotated[str, typer.Option("--controller", "-c",
+                                            help="bs-smc, pd, or px4 (PX4's own cascade, stage by stage).")] = "bs-smc",
     gains: Annotated[Optional[str], typer.Option(help="Gain set name or TOML file.")] = None,
     output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Table (.csv or .parquet).")] = None,
     plot: Annotated[Optional[Path], typer.Option(help="PNG, SVG or PDF: reconstructed vs logged PWM.")] = None,
@@ -32,6 +35,9 @@ def replay(
     from flightlab.io import load
 
     summary_format = chosen_format(fmt, as_json)
+    if controller == PX4_CONTROLLER:
+        replay_px4_cli(log, summary_format, gains=gains, output=output, plot=plot)
+        return
     Controller.for_name(controller, gains)
     inputs = [log] + ([Path(gains)] if gains and Path(gains).exists() else [])
     for target, suffixes in ((output, TABLE_SUFFIXES), (plot, PLOT_SUFFIXES)):
@@ -62,3 +68,18 @@ def replay(
     for target in (output, plot):
         if target:
             typer.echo(f"wrote {target}")
+
+
+def replay_px4_cli(log: Path, summary_format: str, **unused: object) -> None:
+    """``replay -c px4``: print the stage table (or its JSON)."""
+    from flightlab.analysis.px4_replay import replay_px4
+    from flightlab.errors import ConfigError
+
+    given = [f"--{name}" for name, value in unused.items() if value is not None]
+    if given:
+        raise ConfigError(None, f"{', '.join(given)} do not apply to -c px4 (it replays the log's own parameters)")
+    result = replay_px4(log)
+    if summary_format == "json":
+        echo_json(result.summary())
+    else:
+        typer.echo(result.text())

@@ -1,0 +1,221 @@
+"""PX4's cascade replayed stage by stage: laws on synthetic inputs, figures on the real logs, CLI."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from flightlab.analysis.px4_replay import GOALS, firmware_version, replay_px4, version_text
+from flightlab.cli import app
+from flightlab.control.px4.allocation import allocate, effectiveness, mixing_matrix, rotor_geometry
+from flightlab.control.px4.attitude import rates_setpoint
+from flightlab.control.px4.output import motor_to_pwm, thrust_curve
+from flightlab.control.px4.params import Px4Parameters
+from flightlab.control.px4.rate import I_FACTOR_RATE, RateGains, integrator_step, lowpass_gain, rate_torque
+
+QUAD_X = {"CA_ROTOR_COUNT": 4,
+          "CA_ROTOR0_PX": 0.15, "CA_ROTOR0_PY": 0.15, "CA_ROTOR0_KM": 0.05,
+          "CA_ROTOR1_PX": -0.15, "CA_ROTOR1_PY": -0.15, "CA_ROTOR1_KM": 0.05,
+          "CA_ROTOR2_PX": 0.15, "CA_ROTOR2_PY": -0.15, "CA_ROTOR2_KM": -0.05,
+          "CA_ROTOR3_PX": -0.15, "CA_ROTOR3_PY": 0.15, "CA_ROTOR3_KM": -0.05}
+"""PX4's generic quad X (motor 1 front right, 2 rear left, 3 front left, 4 rear right)."""
+
+LO, HI = np.zeros(4), np.ones(4)
+
+
+def quad():
+    effect = effectiveness(rotor_geometry(Px4Parameters(QUAD_X)))
+    return effect, mixing_matrix(effect)
+
+
+def test_hover_gives_equal_motors_on_a_symmetric_quad():
+    _, mix = quad()
+    u = allocate(mix, np.array([[0, 0, 0, 0, 0, -0.6]]), 0, LO, HI)
+    np.testing.assert_allclose(u, 0.6, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_allocation_reproduces_a_feasible_torque(axis):
+    # an unsaturated command gives exactly the torque asked for on that axis (in the mix's
+    # normalised units: a fixed scale per axis), nothing on the other axes, and the hover thrust
+    effect, mix = quad()
+    hover = effect @ allocate(mix, np.array([[0, 0, 0, 0, 0, -0.5]]), 0, LO, HI)[0]
+    achieved = []
+    for torque in (0.05, 0.1):
+        c = np.zeros((1, 6))
+        c[0, axis], c[0, 5] = torque, -0.5
+        u = allocate(mix, c, 0, LO, HI)[0]
+        assert ((u > 0) & (u < 1)).all()
+        out = effect @ u
+        others = [i for i in range(3) if i != axis]
+        np.testing.assert_allclose(out[others], 0.0, atol=1e-12)
+        np.testing.assert_allclose(out[3:], hover[3:], atol=1e-12)
+        achieved.append(out[axis] / torque)
+    assert achieved[0] == pytest.approx(achieved[1], rel=1e-12) and achieved[0] > 0
+
+
+def test_saturation_gives_up_yaw_before_roll():
+    effect, mix = quad()
+    c = np.array([[0.3, 0, 0.8, 0, 0, -0.5]])
+    u = allocate(mix, c, 0, LO, HI)[0]
+    assert ((u >= 0) & (u <= 1)).all()
+    roll_only = effect @ allocate(mix, np.array([[0.3, 0, 0, 0, 0, -0.5]]), 0, LO, HI)[0]
+    out = effect @ u
+    assert out[0] == pytest.approx(roll_only[0], rel=1e-9)  # roll kept whole
+    full_yaw = effect @ (c @ mix.T)[0]
+    assert 0 < out[2] < full_yaw[2]  # yaw cut
+
+
+def test_rate_law_on_a_step_against_the_analytic_value():
+    # a 1 rad/s roll step from rest: P*e + FF*sp at once, then the integrator ramps by
+    # i_factor * I * e * dt per cycle, with i_factor = 1 - (e / 400 deg/s)^2
+    params = Px4Parameters({"MC_ROLLRATE_P": 0.15, "MC_ROLLRATE_I": 0.2, "MC_ROLLRATE_K": 2.0, "MC_ROLLRATE_FF": 0.01,
+                            "MC_ROLLRATE_D": 0.003})
+    gains = RateGains.from_params(params, np.zeros(1))
+    sp, rate, accel = np.array([[1.0, 0, 0]]), np.zeros((1, 3)), np.array([[5.0, 0, 0]])
+    integ = np.zeros((1, 3))
+    dt, steps = 0.0025, 40
+    for _ in range(steps):
+        integ = integrator_step(integ, sp - rate, dt, gains.i[0], gains.i_limit[0], np.zeros(3, bool), np.zeros(3, bool),
+                                np.zeros(1, bool))
+    i_factor = 1 - (1 / I_FACTOR_RATE) ** 2
+    expected_i = steps * i_factor * 2.0 * 0.2 * 1.0 * dt
+    assert integ[0, 0] == pytest.approx(expected_i, rel=1e-12)
+    torque = rate_torque(sp, rate, accel, integ, gains)[0, 0]
+    assert torque == pytest.approx(2.0 * 0.15 + expected_i - 2.0 * 0.003 * 5.0 + 0.01, rel=1e-12)
+
+
+def test_integrator_stops_at_its_limit_when_saturated_and_when_landed():
+    lim, gain = np.full(3, 0.3), np.full(3, 1.0)
+    e = np.array([[2.0, 2.0, 2.0]])
+    none = np.zeros(3, bool)
+    assert integrator_step(np.full((1, 3), 0.29), e, 1.0, gain, lim, none, none, np.zeros(1, bool))[0, 0] == 0.3
+    sat = np.array([True, False, False])
+    out = integrator_step(np.zeros((1, 3)), e, 0.01, gain, lim, sat, none, np.zeros(1, bool))
+    assert out[0, 0] == 0.0 and out[0, 1] > 0
+    assert (integrator_step(np.full((1, 3), 0.1), e, 0.01, gain, lim, none, none, np.ones(1, bool)) == 0.1).all()
+
+
+def test_yaw_lowpass_follows_a_first_order_response():
+    dt, tau = 0.001, 1 / (2 * np.pi * 2.0)
+    assert lowpass_gain(2.0, dt, 500) == pytest.approx(1 - np.exp(-0.5 / tau), rel=2e-3)
+    assert lowpass_gain(0.0, dt, 3) == 1.0
+
+
+def test_thrust_curve_inverts_the_thrust_model():
+    u = np.linspace(0, 1, 11)
+    for f in (0.0, 0.3, 1.0):
+        x = thrust_curve(u, f)
+        np.testing.assert_allclose(f * x**2 + (1 - f) * x, u, atol=1e-12)
+
+
+def test_pwm_mapping():
+    pwm = motor_to_pwm(np.array([[0.0, 0.5, 1.0, np.nan]]), np.full(4, 1100.0), np.full(4, 1900.0), np.full(4, 900.0))
+    np.testing.assert_allclose(pwm, [[1100, 1500, 1900, 900]])
+
+
+def test_attitude_law_on_a_pure_roll_error():
+    # 0.1 rad roll error, level yaw: rate = 2 sin(0.05) * MC_ROLL_P about x only
+    q = np.array([[1.0, 0, 0, 0]])
+    q_d = np.array([[np.cos(0.05), np.sin(0.05), 0, 0]])
+    out = rates_setpoint(q, q_d, np.array([np.nan]), np.array([[6.5, 6.5, 2.8]]), np.array([0.4]),
+                         np.full((1, 3), 10.0))
+    np.testing.assert_allclose(out, [[2 * np.sin(0.05) * 6.5, 0, 0]], atol=1e-12)
+
+
+def test_parameter_changes_apply_from_their_time():
+    p = Px4Parameters({"MC_ROLL_P": 6.0}, [(200, "MC_ROLL_P", 7.0)])
+    np.testing.assert_array_equal(p.at("MC_ROLL_P", np.array([100, 200, 300])), [6.0, 7.0, 7.0])
+    assert p.get("MC_PITCH_P") == 6.5  # PX4's default
+
+
+def test_version_field():
+    assert version_text(firmware_version({"ver_sw_release": 0x010F01FF})) == "v1.15.1"
+    assert version_text(firmware_version({"ver_sw_release": 0x011001C0})) == "v1.16.1 rc"
+    assert version_text(firmware_version({})) == "unknown"
+
+
+# NRMSE and correlation over the in-air samples whose inputs were all logged; a log without such
+# samples (SITL lockstep: the rates setpoint in use is never the logged one) is pinned on all samples
+PINNED = {
+    "battery_brownout.ulg": {
+        "attitude": {"roll": (0.00731, 0.99997), "pitch": (0.00794, 0.99997), "yaw": (0.00203, 1.0)},
+        "rate": {"roll": (0.01457, 0.9999), "pitch": (0.01195, 0.99993), "yaw": (0.00197, 1.0)},
+        "allocation": {f"motor_{i}": (0.0, 1.0) for i in range(1, 5)},
+        "output": {"motor_1": (0.00559, 0.99998), "motor_2": (0.00518, 0.99999), "motor_3": (0.00521, 0.99999),
+                   "motor_4": (0.00464, 0.99999)}},
+    "quadrotor_local.ulg": {
+        "attitude": {"roll": (0.00433, 0.99999), "pitch": (0.00544, 0.99999), "yaw": (0.00169, 1.0)},
+        "rate": {"roll": (0.00364, 0.99999), "pitch": (0.00492, 0.99999), "yaw": (0.00589, 0.99998)},
+        "allocation": {f"motor_{i}": (0.0, 1.0) for i in range(1, 5)},
+        "output": {"motor_1": (0.00265, 1.0), "motor_2": (0.00242, 1.0), "motor_3": (0.00301, 1.0),
+                   "motor_4": (0.0042, 0.99999)}},
+    "sample_px4_events.ulg": {
+        "rate": {"roll": (0.03943, 0.99922), "pitch": (0.03094, 0.99953), "yaw": (0.04877, 0.99882)},
+        "allocation": {f"motor_{i}": (0.0, 1.0) for i in range(1, 5)},
+        "output": {"motor_1": (0.00249, 1.0), "motor_2": (0.00284, 1.0), "motor_3": (0.0025, 1.0),
+                   "motor_4": (0.0029, 1.0)}},
+}
+
+
+@pytest.fixture(scope="module")
+def replays(real_logs):
+    return {name: replay_px4(real_logs / "ulog" / name) for name in PINNED}
+
+
+@pytest.mark.parametrize("log", sorted(PINNED))
+def test_stage_figures_on_real_logs(replays, log):
+    stages = {s.name: s for s in replays[log].stages}
+    for stage, channels in PINNED[log].items():
+        figures = stages[stage].channels or stages[stage].all_samples
+        assert sorted(figures) == sorted(channels), stage
+        for channel, (nrmse, corr) in channels.items():
+            got = figures[channel]
+            assert got.nrmse == pytest.approx(nrmse, abs=2e-5), (stage, channel)
+            assert got.correlation == pytest.approx(corr, abs=2e-5), (stage, channel)
+            goal = GOALS[stage][channel] if isinstance(GOALS[stage], dict) else GOALS[stage]
+            assert got.nrmse <= goal, (stage, channel)
+
+
+def test_sitl_log_runs_on_interpolated_setpoints(replays):
+    rate = {s.name: s for s in replays["sample_px4_events.ulg"].stages}["rate"]
+    assert not rate.channels and "0.0% of the in-air ones ran on a logged rates setpoint" in rate.note
+
+
+def test_older_logs_say_which_inputs_are_missing(real_logs):
+    result = replay_px4(real_logs / "ulog" / "sample_log_small.ulg")
+    stages = {s.name: s for s in result.stages}
+    assert result.version == "v1.11.2 dev"
+    assert stages["rate"].compared_with == "actuator_controls_0" and list(stages["rate"].channels) == ["yaw"]
+    assert "roll, pitch not compared: the D term's input (vehicle_angular_acceleration) is not logged" \
+        in stages["rate"].note
+    assert stages["allocation"].note.startswith("inputs not logged: vehicle_torque_setpoint")
+    assert stages["output"].note == "inputs not logged: actuator_motors"
+
+
+def test_cli_replay_px4_json(real_logs):
+    result = CliRunner().invoke(app, ["replay", str(real_logs / "ulog" / "quadrotor_local.ulg"), "-c", "px4",
+                                      "--format", "json"])
+    assert result.exit_code == 0, result.output
+    doc = json.loads(result.stdout, parse_constant=lambda c: pytest.fail(f"non-standard JSON token {c}"))
+    assert doc["controller"] == "px4" and doc["firmware"] == "v1.16.1 rc"
+    assert list(doc["stages"]) == ["attitude", "rate", "allocation", "output"]
+    rate = doc["stages"]["rate"]
+    assert rate["compared_with"] == "vehicle_torque_setpoint"
+    assert rate["channels"]["yaw"]["nrmse"] == pytest.approx(0.00589, abs=2e-5)
+    assert set(rate["channels"]["roll"]) == {"samples", "nrmse", "rmse", "correlation", "worst_t", "worst_nrmse"}
+
+
+def test_cli_replay_px4_text_and_errors(real_logs, tmp_path):
+    log = str(real_logs / "ulog" / "battery_brownout.ulg")
+    result = CliRunner().invoke(app, ["replay", log, "-c", "px4"])
+    assert result.exit_code == 0, result.output
+    assert "PX4 v1.15.1" in result.stdout and "allocation  motor_1" in result.stdout
+    result = CliRunner().invoke(app, ["replay", log, "-c", "px4", "--gains", "pd"])
+    assert result.exit_code == 2 and "--gains do not apply to -c px4" in result.stderr
+    bad = tmp_path / "x.ulg"
+    bad.write_bytes(b"not a log at all")
+    result = CliRunner().invoke(app, ["replay", str(bad), "-c", "px4"])
+    assert result.exit_code == 2 and result.stderr.startswith("flightlab: error: ") and str(bad) in result.stderr
