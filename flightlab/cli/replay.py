@@ -29,15 +29,15 @@ def replay(
     reader: ReaderOption = UlogReader.fast,
 ) -> None:
     """Re-run a controller on the logged states: thrust, torques, motors, PWM, control percent."""
+    if controller == PX4_CONTROLLER:
+        replay_px4_cli(log, chosen_format(fmt, as_json), gains=gains, output=output, plot=plot)
+        return
     from flightlab.analysis.replay import replay as run_replay
     from flightlab.atomic import write_atomic, write_table
     from flightlab.control.controllers import Controller
     from flightlab.io import load
 
     summary_format = chosen_format(fmt, as_json)
-    if controller == PX4_CONTROLLER:
-        replay_px4_cli(log, summary_format, gains=gains, output=output, plot=plot)
-        return
     Controller.for_name(controller, gains)
     inputs = [log] + ([Path(gains)] if gains and Path(gains).exists() else [])
     for target, suffixes in ((output, TABLE_SUFFIXES), (plot, PLOT_SUFFIXES)):
