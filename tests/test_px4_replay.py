@@ -219,3 +219,24 @@ def test_cli_replay_px4_text_and_errors(real_logs, tmp_path):
     bad.write_bytes(b"not a log at all")
     result = CliRunner().invoke(app, ["replay", str(bad), "-c", "px4"])
     assert result.exit_code == 2 and result.stderr.startswith("flightlab: error: ") and str(bad) in result.stderr
+
+
+OLDER = {
+    "motor_failure.ulg": {"attitude": {"roll": (0.26114, 0.97203), "pitch": (0.2212, 0.97818),
+                                       "yaw": (0.14138, 0.99107)}},
+    "sample.ulg": {"attitude": {"roll": (0.03262, 0.99968), "pitch": (0.09682, 0.99714), "yaw": (0.01452, 0.99998)}},
+    "sample_log_small.ulg": {"attitude": {"roll": (0.11339, 0.99381), "pitch": (0.00595, 0.99998),
+                                          "yaw": (0.08451, 0.99711)},
+                             "rate": {"yaw": (0.17727, 0.9904)}},
+}
+"""Logs before v1.13: the stages whose inputs are logged (no goals: the loggers kept too little)."""
+
+
+@pytest.mark.parametrize("log", sorted(OLDER))
+def test_stage_figures_on_older_logs(real_logs, log):
+    stages = {s.name: s for s in replay_px4(real_logs / "ulog" / log).stages}
+    assert sorted(name for name, s in stages.items() if s.channels) == sorted(OLDER[log])
+    for stage, channels in OLDER[log].items():
+        for channel, (nrmse, corr) in channels.items():
+            assert stages[stage].channels[channel].nrmse == pytest.approx(nrmse, abs=2e-5), (stage, channel)
+            assert stages[stage].channels[channel].correlation == pytest.approx(corr, abs=2e-5), (stage, channel)

@@ -31,7 +31,7 @@ TOPICS = (
     "vehicle_attitude", "vehicle_attitude_setpoint", "vehicle_rates_setpoint", "vehicle_angular_velocity",
     "rate_ctrl_status", "vehicle_torque_setpoint", "vehicle_thrust_setpoint", "actuator_motors",
     "actuator_outputs", "actuator_controls_0", "control_allocator_status", "vehicle_land_detected",
-    "failure_detector_status", "battery_status",
+    "failure_detector_status", "battery_status", "vehicle_status",
 )
 """Raw topics a PX4 replay reads."""
 
@@ -568,6 +568,10 @@ FAILURE_FLAGS = ("fd_roll", "fd_pitch", "fd_alt", "fd_ext", "fd_arm_escs", "fd_b
                  "fd_motor")
 
 
+FAILURE_BITS = ("roll", "pitch", "alt", "ext", "arm_esc", "battery", "imbalanced_prop", "motor")
+"""Bits of vehicle_status.failure_detector_status (firmware before failure_detector_status had a topic)."""
+
+
 def causes(log: LogView, t0_s: float, t1_s: float) -> list[str]:
     """What the log says about the span [t0, t1) [s]: failure detector flags, allocator saturation,
     parameter changes."""
@@ -581,6 +585,14 @@ def causes(log: LogView, t0_s: float, t1_s: float) -> list[str]:
             if "motor_failure_mask" in fd and rows.any() else 0
         if flags or mask:
             found.append("failure detector: " + ", ".join(flags) + (f" (motor mask {mask:#x})" if mask else ""))
+    vs = log.table("vehicle_status")
+    if vs is not None and "failure_detector_status" in vs:
+        rows = (stamps(vs) >= lo) & (stamps(vs) < hi)
+        bits = int(np.bitwise_or.reduce(np.asarray(vs["failure_detector_status"], dtype=np.int64)[rows])) \
+            if rows.any() else 0
+        named = [name for bit, name in enumerate(FAILURE_BITS) if bits & (1 << bit)]
+        if named:
+            found.append("vehicle_status failure detector: " + ", ".join(named))
     cas = log.table("control_allocator_status")
     if cas is not None and "torque_setpoint_achieved" in cas:
         rows = (stamps(cas) >= lo) & (stamps(cas) < hi)
@@ -674,6 +686,19 @@ def quaternion_in_force(times: np.ndarray, q: np.ndarray, at: np.ndarray, period
     return values / np.linalg.norm(values, axis=1, keepdims=True), fresh
 
 
+AUTO_NAV_STATES = frozenset({3, 4, 5, 6, 7, 8, 9, 12, 17, 18, 19, 20})
+"""vehicle_status.nav_state values of PX4's auto modes (mission, loiter, RTL, land, takeoff ...)."""
+
+
+def auto_mode(log: LogView, t_us: np.ndarray) -> np.ndarray:
+    """Whether the vehicle was in an auto mode at each time (false where vehicle_status is not logged)."""
+    vs = log.table("vehicle_status")
+    if vs is None or "nav_state" not in vs:
+        return np.zeros(len(t_us), dtype=bool)
+    state, idx = hold(stamps(vs), np.asarray(vs["nav_state"], dtype=np.float64), t_us)
+    return (idx >= 0) & np.isin(state, list(AUTO_NAV_STATES))
+
+
 def attitude_stage(log: LogView) -> Stage:
     """attitude -> rates: vehicle_rates_setpoint replayed from the logged attitude and its setpoint."""
     from flightlab.control.px4.attitude import legacy_yaw_weight, rates_setpoint
@@ -703,6 +728,11 @@ def attitude_stage(log: LogView) -> Stage:
     if p.has("MC_YAW_FF"):
         yawspeed = yawspeed * p.at("MC_YAW_FF", t)
     rate_max = np.radians(p.per_axis("MC_{}RATE_MAX", t))
+    auto = auto_mode(log, t)
+    if p.has("MC_YAWRAUTO_MAX") and auto.any():
+        # before v1.11 mc_att_control limited yaw to MC_YAWRAUTO_MAX in auto modes
+        rate_max[:, 2] = np.where(auto, np.radians(p.at("MC_YAWRAUTO_MAX", t)), rate_max[:, 2])
+        law += "; yaw limited to MC_YAWRAUTO_MAX in auto modes"
     replayed = rates_setpoint(q, q_d, yawspeed, gains, weight, rate_max)
     logged = np.column_stack([np.asarray(rsp[a], dtype=np.float64) for a in AXES])
     air = log.in_air(t) & np.isfinite(q).all(axis=1) & np.isfinite(q_d).all(axis=1)
