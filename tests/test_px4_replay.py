@@ -240,3 +240,33 @@ def test_stage_figures_on_older_logs(real_logs, log):
         for channel, (nrmse, corr) in channels.items():
             assert stages[stage].channels[channel].nrmse == pytest.approx(nrmse, abs=2e-5), (stage, channel)
             assert stages[stage].channels[channel].correlation == pytest.approx(corr, abs=2e-5), (stage, channel)
+
+
+def test_raw_topics_same_from_either_parser(real_logs):
+    # the pyulog path (taken when the fast reader refuses a file) gives the same tables and changes
+    from flightlab.io.ulog.source import read_bytes
+    from flightlab.io.ulog.topics import _read_with_pyulog, read_topics
+
+    path = real_logs / "ulog" / "sample.ulg"
+    names = ["vehicle_rates_setpoint", "actuator_controls_0", "no_such_topic"]
+    fast, slow = read_topics(path, names), _read_with_pyulog(path, read_bytes(path), names)
+    assert sorted(fast.topics) == sorted(slow.topics) == ["actuator_controls_0", "vehicle_rates_setpoint"]
+    for name in fast.topics:
+        for field, values in fast.topics[name][0].items():
+            np.testing.assert_array_equal(values, slow.topics[name][0][field])
+    assert fast.changed_parameters == slow.changed_parameters and len(fast.changed_parameters) == 6
+    assert fast.parameters == slow.parameters
+
+
+@pytest.mark.parametrize("airmode", [1, 2])
+def test_airmode_raises_thrust_to_keep_roll(airmode):
+    # at low thrust a large roll torque would push a motor below 0: without airmode thrust is only
+    # ever reduced (roll is cut), with airmode thrust rises and the roll torque is kept whole
+    effect, mix = quad()
+    c = np.array([[0.4, 0, 0, 0, 0, -0.1]])
+    off = effect @ allocate(mix, c, 0, LO, HI)[0]
+    on_u = allocate(mix, c, airmode, LO, HI)[0]
+    on = effect @ on_u
+    asked = effect @ (c @ mix.T)[0]
+    assert off[0] < asked[0] and on[0] == pytest.approx(asked[0], rel=1e-9)
+    assert -on[5] > -asked[5] and on_u.min() == pytest.approx(0.0, abs=1e-12)
