@@ -270,3 +270,26 @@ def test_airmode_raises_thrust_to_keep_roll(airmode):
     asked = effect @ (c @ mix.T)[0]
     assert off[0] < asked[0] and on[0] == pytest.approx(asked[0], rel=1e-9)
     assert -on[5] > -asked[5] and on_u.min() == pytest.approx(0.0, abs=1e-12)
+
+
+def _status_log(tmp_path, vehicle_type: int):
+    from flightlab.io.ulog.writer import Topic, write_ulog
+
+    data = np.zeros(5, dtype=[("timestamp", "<u8"), ("vehicle_type", "u1")])
+    data["timestamp"] = np.arange(5) * 100_000 + 1_000_000
+    data["vehicle_type"] = vehicle_type
+    return write_ulog(tmp_path / f"type{vehicle_type}.ulg", [Topic("vehicle_status", data)], {}, {"MAV_TYPE": 1})
+
+
+def test_fixed_wing_log_is_refused(tmp_path):
+    from flightlab.errors import MissingDataError
+
+    path = _status_log(tmp_path, 2)
+    with pytest.raises(MissingDataError, match="never flew as a multicopter"):
+        replay_px4(path)
+
+
+def test_multicopter_log_without_cascade_topics_says_so_per_stage(tmp_path):
+    result = replay_px4(_status_log(tmp_path, 1))
+    assert [s.note.split(":")[0] for s in result.stages] == ["inputs not logged"] * 4
+    assert all(not s.channels for s in result.stages)

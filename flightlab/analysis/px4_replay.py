@@ -173,13 +173,28 @@ class LogView:
         return (np.asarray(t_us, dtype=np.int64) - self.t0_us) * 1e-6
 
     def in_air(self, t_us: np.ndarray) -> np.ndarray:
-        """Whether the land detector said airborne (``landed`` false) at each time; all true where
-        the log has no land detector."""
+        """Whether the land detector said airborne (``landed`` false) and the vehicle flew as a
+        multicopter at each time; the land detector's part is true where the log has none."""
         ld = self.table("vehicle_land_detected")
-        if ld is None:
+        airborne = np.ones(len(t_us), dtype=bool)
+        if ld is not None:
+            landed, idx = hold(stamps(ld), np.asarray(ld["landed"], dtype=np.float64), t_us)
+            airborne = (idx >= 0) & (landed == 0)
+        return airborne & self.rotary_wing(t_us)
+
+    def rotary_wing(self, t_us: np.ndarray) -> np.ndarray:
+        """Whether vehicle_status said rotary wing (a VTOL in multicopter mode) at each time; true
+        where the log has no vehicle_status."""
+        vs = self.table("vehicle_status")
+        field = next((f for f in ("vehicle_type", "is_rotary_wing") if vs is not None and f in vs), None)
+        if field is None:
             return np.ones(len(t_us), dtype=bool)
-        landed, idx = hold(stamps(ld), np.asarray(ld["landed"], dtype=np.float64), t_us)
-        return (idx >= 0) & (landed == 0)
+        state, idx = hold(stamps(vs), np.asarray(vs[field], dtype=np.float64), t_us)
+        return (idx < 0) | (state == 1)  # VEHICLE_TYPE_ROTARY_WING is 1, as is is_rotary_wing true
+
+    def is_vtol(self) -> bool:
+        vs = self.table("vehicle_status")
+        return vs is not None and "is_vtol" in vs and bool(np.any(vs["is_vtol"]))
 
     def landed_or_maybe(self, t_us: np.ndarray) -> np.ndarray:
         """Whether the rate controller held its integrator (landed or maybe landed) at each time."""
@@ -276,6 +291,9 @@ def rate_stage(log: LogView) -> Stage:
                      "is not logged")
     if log.table("control_allocator_status") is None:
         notes.append("integrator saturation stops not logged (taken as none)")
+    if legacy and log.is_vtol():
+        notes.append("VTOL: actuator_controls_0 is vtol_att_control's copy of mc_rate_control's "
+                     "actuator_controls_virtual_mc, which is not logged")
     stage.note = "; ".join(notes)
     return stage
 
@@ -418,6 +436,11 @@ def log_view(path: str | Path) -> LogView:
     raw = read_topics(path, TOPICS)
     if not raw.topics:
         raise MissingDataError(path, "no PX4 controller topics (" + ", ".join(TOPICS[:6]) + ", ...) in the log")
+    status = raw.table("vehicle_status")
+    field = next((f for f in ("vehicle_type", "is_rotary_wing") if status is not None and f in status), None)
+    if field is not None and not np.any(np.asarray(status[field]) == 1):
+        raise MissingDataError(path, "the vehicle never flew as a multicopter (vehicle_status): the PX4 replay "
+                                     "models the multicopter cascade")
     first = raw.topics.get("vehicle_attitude") or [t for tables in raw.topics.values() for t in tables]
     t0 = min(int(np.min(t["timestamp"])) for t in first if len(t["timestamp"]))
     return LogView(str(path), raw.topics, Px4Parameters(raw.parameters, raw.changed_parameters),
