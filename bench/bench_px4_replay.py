@@ -16,7 +16,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from timing import best_of  # noqa: E402
 
-from flightlab.analysis.px4_replay import TOPICS, replay_px4  # noqa: E402
+from flightlab.analysis.px4_log import TOPICS  # noqa: E402
+from flightlab.analysis.px4_replay import replay_px4  # noqa: E402
 from flightlab.io.ulog.topics import read_topics  # noqa: E402
 
 GOAL_S = 1.0

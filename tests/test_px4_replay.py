@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from flightlab.analysis.px4_replay import GOALS, firmware_version, replay_px4, version_text
+from flightlab.analysis.px4_log import firmware_version, version_text
+from flightlab.analysis.px4_replay import GOALS, replay_px4
 from flightlab.cli import app
 from flightlab.control.px4.allocation import allocate, effectiveness, mixing_matrix, rotor_geometry
 from flightlab.control.px4.attitude import rates_setpoint
