@@ -192,8 +192,11 @@ def test_older_logs_say_which_inputs_are_missing(real_logs):
     assert stages["rate"].compared_with == "actuator_controls_0" and list(stages["rate"].channels) == ["yaw"]
     assert "roll, pitch not compared: the D term's input (vehicle_angular_acceleration) is not logged" \
         in stages["rate"].note
-    assert stages["allocation"].note.startswith("inputs not logged: vehicle_torque_setpoint")
-    assert stages["output"].note == "inputs not logged: actuator_motors"
+    for stage in ("allocation", "output"):
+        assert stages[stage].note == ("not compared: mixer era (actuator_controls_0, no actuator_motors); the "
+                                      "geometry is the mixer file of SYS_AUTOSTART 13014, not a parameter")
+    failure = {s.name: s for s in replay_px4(real_logs / "ulog" / "motor_failure.ulg").stages}
+    assert failure["output"].note == "not compared (protocol): motors driven by UAVCAN"
 
 
 def test_cli_replay_px4_json(real_logs):

@@ -279,6 +279,9 @@ def allocation_stage(log: LogView) -> Stage:
     tq, th, am = log.table("vehicle_torque_setpoint"), log.table("vehicle_thrust_setpoint"), log.table("actuator_motors")
     missing = [n for n, t in (("vehicle_torque_setpoint", tq), ("vehicle_thrust_setpoint", th),
                               ("actuator_motors", am)) if t is None or "timestamp_sample" not in t]
+    if am is None and log.table("actuator_controls_0") is not None:
+        stage.note = mixer_era(log)
+        return stage
     if missing:
         stage.note = "inputs not logged: " + ", ".join(missing)
         return stage
@@ -330,13 +333,24 @@ def motor_channels(params: Px4Parameters, prefix: str, count: int) -> dict[int, 
 
 
 def protocol(params: Px4Parameters, pwm_motors: dict[int, int]) -> str | None:
-    """The motor output protocol where it is not PWM (``DShot``, ``UAVCAN``), else None."""
+    """The motor output protocol where it is not PWM (``DShot``, ``UAVCAN``), else None: DSHOT_CONFIG
+    or a DShot timer rate (PWM_MAIN_TIMn <= -2), UAVCAN_EC_FUNCn motors, or (mixer era) UAVCAN_ENABLE
+    3 (ESCs) without PWM motor functions."""
     timers = [v for k, v in params.initial.items() if k.startswith("PWM_MAIN_TIM") and k[12:].isdigit()]
     if params.has("DSHOT_CONFIG") and params.get("DSHOT_CONFIG") > 0 or any(v <= -2 for v in timers):
         return "DShot"
-    if not pwm_motors and motor_channels(params, "UAVCAN_EC_", 12):
+    if not pwm_motors and (motor_channels(params, "UAVCAN_EC_", 12) or
+                           params.has("UAVCAN_ENABLE") and params.get("UAVCAN_ENABLE") >= 3):
         return "UAVCAN"
     return None
+
+
+def mixer_era(log: LogView) -> str:
+    """Why a log of the mixer era (actuator_controls_0, no actuator_motors) is not replayed past the
+    rate stage: its geometry is a mixer file, not a parameter."""
+    autostart = int(log.params.get("SYS_AUTOSTART")) if log.params.has("SYS_AUTOSTART") else "unknown"
+    return (f"not compared: mixer era (actuator_controls_0, no actuator_motors); the geometry is the mixer "
+            f"file of SYS_AUTOSTART {autostart}, not a parameter")
 
 
 def output_stage(log: LogView) -> Stage:
@@ -347,12 +361,18 @@ def output_stage(log: LogView) -> Stage:
     stage = Stage("output", "actuator_outputs")
     am = log.table("actuator_motors")
     outputs = log.topics.get("actuator_outputs", [])
-    if am is None or not outputs:
-        stage.note = "inputs not logged: " + ("actuator_motors" if am is None else "actuator_outputs")
-        return stage
     n = motor_count(log)
     channels = motor_channels(log.params, "PWM_MAIN_", n)
     kind = protocol(log.params, channels)
+    if kind and outputs:
+        stage.note = f"not compared (protocol): motors driven by {kind}"
+        return stage
+    if am is None and outputs and log.table("actuator_controls_0") is not None:
+        stage.note = mixer_era(log)
+        return stage
+    if am is None or not outputs:
+        stage.note = "inputs not logged: " + ("actuator_motors" if am is None else "actuator_outputs")
+        return stage
     if kind:
         stage.note = f"not compared (protocol): motors driven by {kind}"
         return stage
