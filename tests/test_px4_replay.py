@@ -297,3 +297,83 @@ def test_multicopter_log_without_cascade_topics_says_so_per_stage(tmp_path):
     result = replay_px4(_status_log(tmp_path, 1))
     assert [s.note.split(":")[0] for s in result.stages] == ["inputs not logged"] * 4
     assert all(not s.channels for s in result.stages)
+
+
+def _cascade_log(tmp_path):
+    """A ULog written by the laws themselves at 1 kHz, logged as PX4's logger does: gyro, torque and
+    thrust about every 10th cycle, the integrator every 100th, motors and outputs every 20th."""
+    from flightlab.io.ulog.writer import Topic, write_ulog
+
+    params = {**QUAD_X, "MC_YAW_TQ_CUTOFF": 2.0, "MC_ROLLRATE_K": 1.2, "IMU_GYRO_RATEMAX": 1000,
+              **{f"PWM_MAIN_FUNC{i}": 100 + i for i in range(1, 5)},
+              **{f"PWM_MAIN_MIN{i}": 1100 for i in range(1, 5)}, **{f"PWM_MAIN_MAX{i}": 1900 for i in range(1, 5)}}
+    p = Px4Parameters(params)
+    n, dt = 4000, 0.001
+    t_us = 1_000_000 + np.arange(n) * 1000
+    s = np.arange(n) * dt
+    rate = np.column_stack([0.3 * np.sin(2 * s), 0.2 * np.sin(3 * s + 1), 0.1 * np.sin(s)])
+    accel = np.column_stack([0.6 * np.cos(2 * s), 0.6 * np.cos(3 * s + 1), 0.1 * np.cos(s)])
+    sp = np.column_stack([0.5 * np.sin(2 * s + 0.3), 0.4 * np.sin(3 * s + 1.2), 0.2 * np.sin(s + 0.5)])
+    sp = sp[(np.arange(n) // 4) * 4]  # the attitude controller publishes every 4th cycle
+    gains = RateGains.from_params(p, t_us)
+    integ, lpf = np.zeros(3), 0.0
+    torque, integ_after = np.zeros((n, 3)), np.zeros((n, 3))
+    none = np.zeros(3, bool)
+    a = lowpass_gain(2.0, dt, 1)
+    for k in range(n):
+        torque[k] = rate_torque(sp[k:k + 1], rate[k:k + 1], accel[k:k + 1], integ[None], gains)[0]
+        lpf = torque[k, 2] if k == 0 else lpf + a * (torque[k, 2] - lpf)
+        torque[k, 2] = lpf
+        integ = integrator_step(integ[None], (sp[k] - rate[k])[None], dt, gains.i[k], gains.i_limit[k], none, none,
+                                np.zeros(1, bool))[0]
+        integ_after[k] = integ
+    thrust = np.column_stack([np.zeros(n), np.zeros(n), -0.5 - 0.1 * np.sin(s)])
+    _, mix = quad()
+    motors = allocate(mix, np.hstack([torque, thrust]), 0, LO, HI)
+    pwm = motor_to_pwm(motors, np.full(4, 1100.0), np.full(4, 1900.0), np.full(4, 900.0))
+
+    def table(rows, fields):
+        dtype = [("timestamp", "<u8")] + [(name, "<f4" if np.ndim(v) == 1 else ("<f4", v.shape[1]))
+                                          if name != "timestamp_sample" else (name, "<u8") for name, v in fields]
+        out = np.zeros(len(rows), dtype=dtype)
+        out["timestamp"] = t_us[rows] + 50
+        for name, v in fields:
+            out[name] = v[rows]
+        return out
+
+    def every(m):  # as PX4's logger: mostly every m-th cycle, now and then two cycles running
+        return np.union1d(np.arange(0, n, m), [501, 1501, 2501])
+    twelve = np.zeros((n, 12))
+    twelve[:, :4] = motors
+    sixteen = np.zeros((n, 16))
+    sixteen[:, :4] = pwm
+    topics = [
+        Topic("vehicle_angular_velocity", table(every(10), [("timestamp_sample", t_us), ("xyz", rate),
+                                                            ("xyz_derivative", accel)])),
+        Topic("vehicle_torque_setpoint", table(every(10), [("timestamp_sample", t_us), ("xyz", torque)])),
+        Topic("vehicle_thrust_setpoint", table(every(10), [("timestamp_sample", t_us), ("xyz", thrust)])),
+        Topic("vehicle_rates_setpoint", table(np.arange(0, n, 4), [("roll", sp[:, 0]), ("pitch", sp[:, 1]), ("yaw", sp[:, 2])])),
+        Topic("rate_ctrl_status", table(every(100), [("rollspeed_integ", integ_after[:, 0]),
+                                                     ("pitchspeed_integ", integ_after[:, 1]),
+                                                     ("yawspeed_integ", integ_after[:, 2])])),
+        Topic("actuator_motors", table(every(20), [("timestamp_sample", t_us), ("control", twelve)])),
+        Topic("actuator_outputs", table(every(20), [("output", sixteen)])),
+    ]
+    for topic in topics:  # rate_ctrl_status is published before the torque of its cycle
+        if topic.name == "rate_ctrl_status":
+            topic.data["timestamp"] -= 10
+        if topic.name == "actuator_outputs":
+            topic.data["timestamp"] += 100
+    return write_ulog(tmp_path / "cascade.ulg", topics, {}, params)
+
+
+def test_replay_of_a_log_written_by_the_laws(tmp_path):
+    # the only losses: the unlogged cycles the integrator and the yaw low-pass are advanced over
+    stages = {s.name: s for s in replay_px4(_cascade_log(tmp_path)).stages}
+    rate = stages["rate"]
+    assert "100.0% of 403 vehicle_torque_setpoint samples matched" in rate.note and "gyro period 1000 us" in rate.note
+    for axis in ("roll", "pitch", "yaw"):
+        assert rate.channels[axis].nrmse < 0.002 and rate.channels[axis].correlation > 0.99999, axis
+    for stage in ("allocation", "output"):
+        for channel, figures in stages[stage].channels.items():
+            assert figures.nrmse < 1e-5, (stage, channel)  # float32 logging

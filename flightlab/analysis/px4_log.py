@@ -164,13 +164,10 @@ def quaternion_in_force(times: np.ndarray, q: np.ndarray, at: np.ndarray, period
     return values / np.linalg.norm(values, axis=1, keepdims=True), fresh
 
 
-def publication_period_us(log: LogView) -> float:
-    """Period [us] of the attitude controller, which publishes the rates setpoint once per
-    vehicle_attitude update."""
-    att = log.table("vehicle_attitude")
-    if att is None:
-        return 0.0
-    return gyro_period_us(stamps(att, "timestamp_sample" if "timestamp_sample" in att else "timestamp"))
+def publication_period_us(times: np.ndarray) -> float:
+    """Publication period [us] of a setpoint from its logged times: the shortest spacing, as
+    :func:`gyro_period_us` (the logger keeps every n-th publication)."""
+    return gyro_period_us(times) if len(times) > 1 else 0.0
 
 
 def battery_scale(log: LogView, t_us: np.ndarray) -> np.ndarray:

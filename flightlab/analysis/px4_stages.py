@@ -130,8 +130,8 @@ def attitude_stage(log: LogView) -> Stage:
         return stage
     t = stamps(rsp)
     att_t, asp_t = stamps(att), stamps(asp)
-    q, q_fresh = quaternion_in_force(att_t, quaternions(att, "q"), t, publication_period_us(log))
-    q_d, qd_fresh = quaternion_in_force(asp_t, quaternions(asp, "q_d"), t, gyro_period_us(asp_t))
+    q, q_fresh = quaternion_in_force(att_t, quaternions(att, "q"), t, publication_period_us(att_t))
+    q_d, qd_fresh = quaternion_in_force(asp_t, quaternions(asp, "q_d"), t, publication_period_us(asp_t))
     yawspeed, _ = hold(asp_t, np.asarray(asp.get("yaw_sp_move_rate", np.full(len(asp_t), np.nan)), dtype=np.float64), t)
     p = log.params
     gains = np.column_stack([p.at(n, t) for n in ("MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P")])
@@ -187,7 +187,7 @@ def rate_stage(log: LogView) -> Stage:
     accel = vec(av, "xyz_derivative")[gyro] if has_derivative else np.zeros_like(rate)
     compared = [i for i in range(3) if has_derivative or not np.any(gains.d[:, i])]
     rate_sp, fresh = setpoint_in_force(stamps(sp), np.column_stack([np.asarray(sp[a], dtype=np.float64) for a in AXES]),
-                                       k_pub, publication_period_us(log))
+                                       k_pub, publication_period_us(stamps(sp)))
     rate_sp = np.where(np.isfinite(rate_sp), rate_sp, rate)
     period_us = gyro_period_us(av_sample)
     integ = replay_integrator(log, st, k_sample, k_pub, rate_sp - rate, gains, period_us)
