@@ -377,3 +377,25 @@ def test_replay_of_a_log_written_by_the_laws(tmp_path):
     for stage in ("allocation", "output"):
         for channel, figures in stages[stage].channels.items():
             assert figures.nrmse < 1e-5, (stage, channel)  # float32 logging
+
+
+def _view(topics, params):
+    from flightlab.analysis.px4_log import LogView
+
+    return LogView("synthetic", topics, Px4Parameters(params), (1, 15, 0, 255), 0)
+
+
+def test_battery_scale_and_saturation_flags_as_the_rate_controller_reads_them():
+    from flightlab.analysis.px4_log import battery_scale
+
+    t = np.array([0, 100, 200, 300], dtype=np.int64)
+    battery = {"timestamp": np.array([150]), "scale": np.array([1.25]), "connected": np.array([1])}
+    on = _view({"battery_status": [battery]}, {"MC_BAT_SCALE_EN": 1})
+    np.testing.assert_array_equal(battery_scale(on, t), [1.0, 1.0, 1.25, 1.25])
+    off = _view({"battery_status": [battery]}, {})
+    np.testing.assert_array_equal(battery_scale(off, t), 1.0)
+    status = {"timestamp": np.array([50, 250]), "torque_setpoint_achieved": np.array([0, 1]),
+              **{f"unallocated_torque[{i}]": np.array([v, 0.3]) for i, v in enumerate((0.2, -0.1, 0.0))}}
+    pos, neg = _view({"control_allocator_status": [status]}, {}).saturation(t)
+    np.testing.assert_array_equal(pos, [[0, 0, 0], [1, 0, 0], [1, 0, 0], [0, 0, 0]])
+    np.testing.assert_array_equal(neg, [[0, 0, 0], [0, 1, 0], [0, 1, 0], [0, 0, 0]])
