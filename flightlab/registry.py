@@ -39,6 +39,22 @@ class KernelVector:
 
 
 @dataclass(frozen=True)
+class LogParameters:
+    """Parameters a log carries: PX4's own, read from the log (PX4's defaults where it lacks one).
+
+    Such a controller is not simulated; it is replayed stage by stage against what the
+    firmware logged (:mod:`flightlab.analysis.px4_replay`).
+
+    Attributes
+    ----------
+    layout : tuple of str
+        The parameter families it reads (PX4 parameter names, ``*`` for an axis or index).
+    """
+
+    layout: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class ControllerSpec:
     """One controller.
 
@@ -54,8 +70,8 @@ class ControllerSpec:
     gain_sections : tuple of str
         The sections of its gain-set TOML files (fields of
         :class:`~flightlab.control.gains.GainSet`).
-    default_gains : str
-        The gain-set preset used when none is given.
+    default_gains : str or None
+        The gain-set preset used when none is given (None: set by other means).
     free_gains : tuple of (str, tuple of str)
         The gains the tuner searches: a name and the gain-set fields it sets (several when
         tied).
@@ -67,7 +83,7 @@ class ControllerSpec:
     parameters: ParameterSource
     signals: tuple[str, ...]
     gain_sections: tuple[str, ...]
-    default_gains: str
+    default_gains: str | None
     free_gains: tuple[tuple[str, tuple[str, ...]], ...]
     phrase: str
 
@@ -75,6 +91,11 @@ class ControllerSpec:
     def kernel_id(self) -> int | None:
         """The compiled kernel's id, or None for a controller that is not a compiled kernel."""
         return getattr(self.parameters, "kernel_id", None)
+
+    @property
+    def simulated(self) -> bool:
+        """Whether the simulator can fly it (a compiled kernel)."""
+        return self.kernel_id is not None
 
 
 CHAIN_FIELDS = ("alpha1", "k1", "beta1", "k2", "beta2", "k3", "beta3")
@@ -96,6 +117,9 @@ PD_PARAMETERS = ("mass", "gravity", "ixx", "iyy", "izz", "kp_xy", "kd_xy", "kp_z
 
 _CHAIN_GAINS = ("alpha1", "k1", "alpha2", "k2", "alpha3", "k3")
 
+PX4_CASCADE = "px4"
+"""The controller replayed from a log's own PX4 parameters (:class:`LogParameters`)."""
+
 CONTROLLERS: tuple[ControllerSpec, ...] = (
     ControllerSpec(
         name="bs-smc", parameters=KernelVector(0, BS_SMC_PARAMETERS),
@@ -110,6 +134,14 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
         gain_sections=("pd",), default_gains="fair-pd",
         free_gains=tuple((f, (f"pd.{f}",)) for f in ("kp_xy", "kd_xy", "kp_z", "kd_z", "kp_att", "kd_att")),
         phrase="a PD controller"),
+    ControllerSpec(
+        name=PX4_CASCADE, parameters=LogParameters(
+            ("MC_*RATE_P", "MC_*RATE_I", "MC_*RATE_D", "MC_*RATE_FF", "MC_*RATE_K", "MC_*R_INT_LIM",
+             "MC_*_P", "MC_YAW_WEIGHT", "MC_*RATE_MAX", "MC_AIRMODE", "MC_BAT_SCALE_EN", "MC_YAW_TQ_CUTOFF",
+             "CA_ROTOR_COUNT", "CA_ROTOR*_P*", "CA_ROTOR*_CT", "CA_ROTOR*_KM", "THR_MDL_FAC",
+             "PWM_MAIN_FUNC*", "PWM_MAIN_MIN*", "PWM_MAIN_MAX*", "PWM_MAIN_DIS*")),
+        signals=(), gain_sections=(), default_gains=None, free_gains=(),
+        phrase="PX4's multicopter cascade"),
 )
 """The controllers, in display order. The x and y chains' tuned gains are tied (the vehicle is
 symmetric); yaw gains, limits, the SMC exponent, eps and the guards stay as in the starting set."""
@@ -117,15 +149,18 @@ symmetric); yaw gains, limits, the SMC exponent, eps and the guards stay as in t
 NAMES = tuple(c.name for c in CONTROLLERS)
 """Controller names in display order."""
 
-FALLBACK = NAMES[0]
+SIMULATED = tuple(c.name for c in CONTROLLERS if c.simulated)
+"""Names of the controllers the simulator flies (and the tuner tunes), in display order."""
+
+FALLBACK = SIMULATED[0]
 """The controller replayed for a log or group whose label names no known controller."""
 
 _BY_NAME = {c.name: c for c in CONTROLLERS}
 
 
-def names_text(joiner: str = " or ") -> str:
-    """The controller names joined for help texts and messages (``bs-smc or pd``)."""
-    return joiner.join(NAMES)
+def names_text(joiner: str = " or ", names: tuple[str, ...] = NAMES) -> str:
+    """Controller names joined for help texts and messages (``bs-smc or pd``)."""
+    return joiner.join(names)
 
 
 def controller(name: str) -> ControllerSpec:
@@ -135,9 +170,18 @@ def controller(name: str) -> ControllerSpec:
     return _BY_NAME[name]
 
 
+def simulated(name: str) -> ControllerSpec:
+    """The entry of controller ``name`` if the simulator flies it; ConfigError otherwise."""
+    spec = controller(name)
+    if not spec.simulated:
+        raise ConfigError(None, f"controller {name!r} is replayed from a log's parameters, not simulated "
+                                f"({names_text(names=SIMULATED)})")
+    return spec
+
+
 def controller_for(label: str | None) -> str:
-    """``label`` if it names a controller, else :data:`FALLBACK` (what a report replays)."""
-    return label if label in _BY_NAME else FALLBACK
+    """``label`` if it names a simulated controller, else :data:`FALLBACK` (what a report replays)."""
+    return label if label in SIMULATED else FALLBACK
 
 
 def ordered(labels) -> list[str]:

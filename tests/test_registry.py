@@ -8,12 +8,16 @@ from flightlab.control.controllers import KERNEL_PARAMETERS, KERNEL_STEPS, N_OUT
 from flightlab.control.gains import DEFAULT_GAINS, GAIN_SCHEMAS, load_gains
 from flightlab.errors import ConfigError
 from flightlab.paper import PAPER_CLAIM, PUBLISHED
-from flightlab.registry import CONTROLLERS, FALLBACK, NAMES, KernelVector, controller, controller_for, ordered
+from flightlab.registry import (CONTROLLERS, FALLBACK, NAMES, SIMULATED, KernelVector, LogParameters, controller,
+                                controller_for, ordered)
 from flightlab.tune.space import FREE_PARAMETERS, start_values
 from flightlab.vehicle import Vehicle
 
 
-@pytest.mark.parametrize("spec", CONTROLLERS, ids=NAMES)
+KERNELS = [controller(n) for n in SIMULATED]
+
+
+@pytest.mark.parametrize("spec", KERNELS, ids=SIMULATED)
 def test_an_entry_builds_its_controller(spec):
     ctrl = Controller.for_name(spec.name)
     assert isinstance(spec.parameters, KernelVector)
@@ -27,7 +31,7 @@ def test_an_entry_builds_its_controller(spec):
     assert len(start_values(ctrl.gains)) == len(FREE_PARAMETERS[spec.name]) == len(spec.free_gains)
 
 
-@pytest.mark.parametrize("spec", CONTROLLERS, ids=NAMES)
+@pytest.mark.parametrize("spec", KERNELS, ids=SIMULATED)
 def test_the_compiled_loop_runs_the_kernel_of_the_entry_id(spec):
     rng = np.random.default_rng(7)
     states = rng.normal(0.0, 0.3, (5, len(STATE_FIELDS)))
@@ -43,8 +47,9 @@ def test_the_compiled_loop_runs_the_kernel_of_the_entry_id(spec):
 
 
 def test_names_order_and_fallback():
-    assert NAMES == tuple(c.name for c in CONTROLLERS) and FALLBACK == NAMES[0]
-    assert [controller_for(n) for n in NAMES] == list(NAMES)
+    assert NAMES == tuple(c.name for c in CONTROLLERS) and FALLBACK == SIMULATED[0] == NAMES[0]
+    assert SIMULATED == tuple(c.name for c in CONTROLLERS if isinstance(c.parameters, KernelVector))
+    assert [controller_for(n) for n in SIMULATED] == list(SIMULATED)
     assert controller_for("outdoor-2") == controller_for(None) == FALLBACK
     assert ordered(["zeta", NAMES[-1], "alpha", NAMES[0]]) == [NAMES[0], NAMES[-1], "alpha", "zeta"]
     with pytest.raises(ConfigError, match="unknown controller 'lqr'"):
@@ -54,3 +59,12 @@ def test_names_order_and_fallback():
 def test_the_papers_groups_are_registry_controllers_in_display_order():
     assert set(PUBLISHED) <= set(NAMES)
     assert list(PAPER_CLAIM) == ordered(PAPER_CLAIM)
+
+
+def test_a_controller_set_by_a_logs_parameters_is_replayed_not_simulated():
+    replayed = [c for c in CONTROLLERS if isinstance(c.parameters, LogParameters)]
+    assert replayed and all(not c.simulated and c.kernel_id is None for c in replayed)
+    for spec in replayed:
+        assert controller_for(spec.name) == FALLBACK and spec.name not in GAIN_SCHEMAS
+        with pytest.raises(ConfigError, match="replayed from a log's parameters, not simulated"):
+            Controller.for_name(spec.name)

@@ -15,7 +15,7 @@ from flightlab.analysis.window import Window
 from flightlab.cli.app import (DatasetOption, EngineName, EngineOption, MappingOption, ReaderOption, SchedulerOption,
                                UlogReader, VerifyOption, WorkersOption, app, cache_folder, check_dataset, check_output,
                                engine_for, parsed_by, progress_bar, use_reader, user_errors)
-from flightlab.registry import FALLBACK, NAMES
+from flightlab.registry import FALLBACK, SIMULATED
 from flightlab.samples import SAMPLE_CAMPAIGN
 
 SAMPLE_FOLDER = Path("sample_logs")
@@ -34,7 +34,7 @@ def campaign_key() -> str:
     """Names the reference campaign: the flightlab version, the controllers and the sample campaign."""
     import flightlab
 
-    return hashlib.sha256(repr((flightlab.__version__, NAMES, SAMPLE_CAMPAIGN)).encode()).hexdigest()[:16]
+    return hashlib.sha256(repr((flightlab.__version__, SIMULATED, SAMPLE_CAMPAIGN)).encode()).hexdigest()[:16]
 
 
 def reference_campaign(cache_root: Path) -> Path:

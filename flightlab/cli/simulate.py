@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from flightlab.cli.app import app, check_output, number, progress_bar, user_errors
-from flightlab.registry import NAMES, names_text
+from flightlab.registry import SIMULATED, names_text
 from flightlab.samples import SAMPLE_CAMPAIGN
 
 
@@ -20,7 +20,7 @@ class LogFormat(str, Enum):
 @user_errors
 def simulate(
     controller: Annotated[Optional[list[str]], typer.Option(
-        "--controller", "-c", help=f"{names_text()}; repeat for both (default: both).")] = None,
+        "--controller", "-c", help=f"{names_text(names=SIMULATED)}; repeat for both (default: both).")] = None,
     runs: Annotated[int, typer.Option(min=1, max=1000, help="Runs per controller.")] = SAMPLE_CAMPAIGN.runs,
     seed: Annotated[int, typer.Option(min=0, help="Seed of run 0; run i uses seed + i.")] = SAMPLE_CAMPAIGN.seed,
     mission: Annotated[str, typer.Option(help="paper (as printed) or paper-smooth.")] = SAMPLE_CAMPAIGN.mission,
@@ -48,7 +48,7 @@ def simulate(
     from flightlab.mission import get_mission
     from flightlab.sim.runner import check_conditions
 
-    controllers = controller or list(NAMES)
+    controllers = controller or list(SIMULATED)
     get_mission(mission)
     explicit = {k: v for k, v in dict(wind=wind, mean_wind=mean_wind, noise=noise).items() if v is not None}
     conditions = dict(mission=mission, gains=gains, model=model, estimator=estimator,

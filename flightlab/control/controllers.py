@@ -21,7 +21,7 @@ from flightlab.control.backstepping import chain_law, lyapunov_weights, yaw_law
 from flightlab.control.gains import GainSet, load_gains
 from flightlab.control.sliding_mode import SURFACES, sliding_variable, smc_thrust
 from flightlab.errors import ConfigError
-from flightlab.registry import BS_SMC_PARAMETERS, CHAIN_FIELDS, PD_PARAMETERS, KernelVector, controller
+from flightlab.registry import BS_SMC_PARAMETERS, CHAIN_FIELDS, PD_PARAMETERS, KernelVector, controller, simulated
 from flightlab.vehicle import GRAVITY, Vehicle
 
 STATE_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r")
@@ -274,7 +274,7 @@ class Controller:
     def for_name(cls, name: str, gains: str | None = None, vehicle: Vehicle | None = None,
                  dt: float = CONTROL_PERIOD) -> Controller:
         """The controller named ``name`` with the named gains (or its default set)."""
-        obj = cls(gains or controller(name).default_gains, vehicle, dt)
+        obj = cls(gains or simulated(name).default_gains, vehicle, dt)
         if obj.name != name:
             raise ConfigError(obj.gains.source, f"gain set is for {obj.name}, not {name}")
         return obj

@@ -7,12 +7,12 @@ from pathlib import Path
 
 from flightlab.config import Field, Schema, build, check, parse_toml, read_text, schema_of
 from flightlab.errors import ConfigError
-from flightlab.registry import CONTROLLERS, NAMES, controller as controller_spec
+from flightlab.registry import SIMULATED, controller as controller_spec
 
 PRESETS = ("fair-bs-smc", "fair-pd", "paper", "tuned", "pd")
 """Shipped gain sets: ``fair-*`` from the tuning protocol (docs/tuning.md), ``paper`` (Table 1
 as printed), ``tuned`` (placed at chosen hover poles) and ``pd`` (tuned by step response)."""
-DEFAULT_GAINS = {c.name: c.default_gains for c in CONTROLLERS}
+DEFAULT_GAINS = {name: controller_spec(name).default_gains for name in SIMULATED}
 """Gain set used when none is given, per controller (the registry's ``default_gains``)."""
 
 
@@ -129,7 +129,7 @@ class GainSet:
 
 
 _CHAIN = schema_of(ChainGains)
-_COMMON: Schema = {"name": Field(str, required=False), "controller": Field(str, choices=NAMES),
+_COMMON: Schema = {"name": Field(str, required=False), "controller": Field(str, choices=SIMULATED),
                    "description": Field(str, required=False)}
 SECTION_SCHEMAS: dict[str, Schema] = {
     "backstepping": schema_of(BacksteppingGains, x=_CHAIN, y=_CHAIN, yaw_alpha=None, yaw_k=None,
@@ -140,8 +140,8 @@ SECTION_SCHEMAS: dict[str, Schema] = {
     "pd": schema_of(PDGains),
 }
 """The layout of each gain-set section (a field of :class:`GainSet`)."""
-GAIN_SCHEMAS: dict[str, Schema] = {c.name: {**_COMMON, **{s: SECTION_SCHEMAS[s] for s in c.gain_sections}}
-                                   for c in CONTROLLERS}
+GAIN_SCHEMAS: dict[str, Schema] = {
+    name: {**_COMMON, **{s: SECTION_SCHEMAS[s] for s in controller_spec(name).gain_sections}} for name in SIMULATED}
 """The layout of a gain-set TOML file, per controller: its registry ``gain_sections`` (see
 control/presets/*.toml)."""
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from flightlab.control.gains import GainSet
-from flightlab.registry import CONTROLLERS
+from flightlab.registry import SIMULATED, controller
 
 SEARCH_FACTOR = 10.0
 """Each gain is searched within [start / SEARCH_FACTOR, start * SEARCH_FACTOR]."""
@@ -21,7 +21,8 @@ class FreeParameter:
     paths: tuple[str, ...]
 
 
-FREE_PARAMETERS = {c.name: tuple(FreeParameter(name, paths) for name, paths in c.free_gains) for c in CONTROLLERS}
+FREE_PARAMETERS = {c: tuple(FreeParameter(name, paths) for name, paths in controller(c).free_gains)
+                   for c in SIMULATED}
 """Per controller: the registry's ``free_gains`` (x and y chains tied, the vehicle being
 symmetric; yaw gains, limits, the SMC exponent, eps and the guards stay as in the starting set)."""
 

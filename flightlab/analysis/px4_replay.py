@@ -1,0 +1,140 @@
+"""Replay PX4's multicopter cascade stage by stage against what the firmware logged.
+
+Each stage is fed the logged inputs of that stage and its output is compared with the logged
+output at the logged sample times (docs/px4-replay.md):
+
+=========================  ==========================================  ===============================
+stage                      inputs (logged)                             compared with
+=========================  ==========================================  ===============================
+attitude -> rates          vehicle_attitude, vehicle_attitude_setpoint  vehicle_rates_setpoint
+rates -> torque            vehicle_angular_velocity, rates setpoint,    vehicle_torque_setpoint
+                           rate_ctrl_status, control_allocator_status   (actuator_controls_0 before
+                                                                        v1.13)
+allocation -> motors       vehicle_torque/thrust_setpoint               actuator_motors
+motors -> outputs          actuator_motors                              actuator_outputs
+=========================  ==========================================  ===============================
+
+Figures are taken over the in-air span (``vehicle_land_detected.landed`` false).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from flightlab.analysis.px4_log import LogView, log_view, stamps, version_text
+from flightlab.analysis.px4_stages import (SEGMENT_S, Stage, allocation_stage, attitude_stage, output_stage,
+                                           rate_stage)
+from flightlab.registry import PX4_CASCADE
+
+
+GOALS = {"attitude": 0.10, "rate": {"roll": 0.05, "pitch": 0.05, "yaw": 0.10}, "allocation": 0.03, "output": 0.01}
+"""NRMSE goals per stage (v1.13 and later)."""
+
+
+FAILURE_FLAGS = ("fd_roll", "fd_pitch", "fd_alt", "fd_ext", "fd_arm_escs", "fd_battery", "fd_imbalanced_prop",
+                 "fd_motor")
+
+
+FAILURE_BITS = ("roll", "pitch", "alt", "ext", "arm_esc", "battery", "imbalanced_prop", "motor")
+"""Bits of vehicle_status.failure_detector_status (firmware before failure_detector_status had a topic)."""
+
+
+def causes(log: LogView, t0_s: float, t1_s: float) -> list[str]:
+    """What the log says about the span [t0, t1) [s]: failure detector flags, allocator saturation,
+    parameter changes."""
+    lo, hi = log.t0_us + int(t0_s * 1e6), log.t0_us + int(t1_s * 1e6)
+    found = []
+    fd = log.table("failure_detector_status")
+    if fd is not None:
+        rows = (stamps(fd) >= lo) & (stamps(fd) < hi)
+        flags = [f for f in FAILURE_FLAGS if f in fd and np.any(np.asarray(fd[f])[rows])]
+        mask = int(np.bitwise_or.reduce(np.asarray(fd["motor_failure_mask"], dtype=np.int64)[rows])) \
+            if "motor_failure_mask" in fd and rows.any() else 0
+        if flags or mask:
+            found.append("failure detector: " + ", ".join(flags) + (f" (motor mask {mask:#x})" if mask else ""))
+    vs = log.table("vehicle_status")
+    if vs is not None and "failure_detector_status" in vs:
+        rows = (stamps(vs) >= lo) & (stamps(vs) < hi)
+        bits = int(np.bitwise_or.reduce(np.asarray(vs["failure_detector_status"], dtype=np.int64)[rows])) \
+            if rows.any() else 0
+        named = [name for bit, name in enumerate(FAILURE_BITS) if bits & (1 << bit)]
+        if named:
+            found.append("vehicle_status failure detector: " + ", ".join(named))
+    cas = log.table("control_allocator_status")
+    if cas is not None and "torque_setpoint_achieved" in cas:
+        rows = (stamps(cas) >= lo) & (stamps(cas) < hi)
+        missed = np.asarray(cas["torque_setpoint_achieved"])[rows] == 0
+        if missed.any():
+            found.append(f"allocator saturated: torque not achieved in {missed.mean():.0%} of its samples")
+    for t, name, value in log.params.changed_between(lo, hi):
+        found.append(f"parameter {name} set to {value:g} at {(t - log.t0_us) * 1e-6:.1f} s")
+    return found
+
+
+def add_findings(log: LogView, stage: Stage, goal: float | dict) -> None:
+    """Name what the log shows in each channel's worst segment where it is more than twice the goal."""
+    for name, c in stage.channels.items():
+        limit = goal[name] if isinstance(goal, dict) else goal
+        if c.worst_nrmse > 2 * limit:
+            said = causes(log, c.worst_t, c.worst_t + SEGMENT_S)
+            stage.findings.append(f"{name} diverges at {c.worst_t:.1f}-{c.worst_t + SEGMENT_S:.1f} s "
+                                  f"(segment NRMSE {c.worst_nrmse:.1%}): " + ("; ".join(said) or "the log names no cause"))
+
+
+@dataclass
+class Px4Replay:
+    """Every stage's comparison for one log.
+
+    Attributes
+    ----------
+    source : str
+    version : str
+        Firmware version the log names (``v1.15.1``), or ``unknown``.
+    stages : list of Stage
+    """
+
+    source: str
+    version: str
+    stages: list[Stage]
+
+    def summary(self) -> dict:
+        """JSON-ready figures of every stage and channel."""
+        def channels(d):
+            return {k: vars(v) for k, v in d.items()}
+        return {"source": self.source, "controller": PX4_CASCADE, "firmware": self.version,
+                "goals": GOALS,
+                "stages": {s.name: {"compared_with": s.compared_with, "note": s.note, "findings": s.findings,
+                                    "channels": channels(s.channels), "all_samples": channels(s.all_samples)}
+                           for s in self.stages}}
+
+    def text(self) -> str:
+        """The stage table: one line per stage and channel, notes and findings below each stage."""
+        lines = [f"{self.source}: PX4 {self.version}, stage-by-stage replay (in-air samples with logged inputs)",
+                 f"{'stage':<11} {'channel':<8} {'samples':>7} {'NRMSE':>8} {'RMSE':>10} {'corr':>7} "
+                 f"{'worst at [s]':>12} {'worst NRMSE':>11}"]
+        for s in self.stages:
+            for name, c in s.channels.items():
+                lines.append(f"{s.name:<11} {name:<8} {c.samples:>7} {c.nrmse:>8.2%} {c.rmse:>10.4g} "
+                             f"{c.correlation:>7.4f} {c.worst_t:>12.1f} {c.worst_nrmse:>11.2%}")
+            lines.append(f"{s.name:<11} {'':<8} {s.note}")
+            lines.extend(f"{s.name:<11} {'':<8} finding: {f}" for f in s.findings)
+        return "\n".join(lines)
+
+
+def replay_px4(path: str | Path) -> Px4Replay:
+    """Replay PX4's cascade on a ULog file, stage by stage.
+
+    Raises
+    ------
+    LogFormatError, MissingDataError
+        As :func:`log_view`.
+    """
+    log = log_view(path)
+    stages = []
+    for func in (attitude_stage, rate_stage, allocation_stage, output_stage):
+        stage = func(log)
+        add_findings(log, stage, GOALS[stage.name])
+        stages.append(stage)
+    return Px4Replay(str(path), version_text(log.version), stages)
