@@ -13,11 +13,13 @@ import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from flightlab.analysis.run import label_of
 from flightlab.analysis.task import LogJob, LogResult, TaskSettings, analyse_log
 from flightlab.engine import Engine
 from flightlab.errors import FlightlabError
+from flightlab.flight import Flight
 from flightlab.io.source import check_regular
 from flightlab.sources import Listing, SourceEntry
 from flightlab.sources.index import SourceIndex
@@ -60,7 +62,8 @@ def known_hash(entry: SourceEntry, index: SourceIndex | None, verify: bool, loca
 
 
 def run_batch(listing: Listing, settings: TaskSettings, engine: Engine, index: SourceIndex | None = None,
-              stored: dict[tuple[str, str], dict] | None = None, verify: bool = False,
+              stored: dict[tuple[str, str], dict] | None = None,
+              extract: Callable[[Flight], Any] | None = None,
               progress: Callable[[str], None] | None = None,
               on_result: Callable[[LogResult], None] | None = None) -> Batch:
     """Analyse every entry of ``listing`` on ``engine``.
@@ -69,14 +72,15 @@ def run_batch(listing: Listing, settings: TaskSettings, engine: Engine, index: S
     ----------
     listing : Listing
     settings : TaskSettings
+        With ``settings.verify``, the index is ignored: every object is read and hashed.
     engine : Engine
     index : SourceIndex, optional
         Content hashes of remote objects; updated with every hash found.
     stored : dict, optional
         Rows of a run dataset by (content hash, settings key) (:func:`flightlab.analysis.dataset.read_runs`);
-        not used when ``settings.extract`` needs the flights.
-    verify : bool
-        Ignore the index: read and hash every object.
+        not used when ``extract`` needs the flights.
+    extract : callable, optional
+        ``extract(flight)`` on the worker: a small picklable value returned with each fresh row.
     progress : callable, optional
         Called with each log's path or URL when it is done.
     on_result : callable, optional
@@ -88,8 +92,8 @@ def run_batch(listing: Listing, settings: TaskSettings, engine: Engine, index: S
     jobs, reused = [], []
     for entry in listing.entries:
         labels = listing.labels_for(entry)
-        known = known_hash(entry, index, verify, local=bool(stored))
-        row = None if known is None or settings.extract is not None else (stored or {}).get((known, key))
+        known = known_hash(entry, index, settings.verify, local=bool(stored))
+        row = None if known is None or extract is not None else (stored or {}).get((known, key))
         if row is not None:
             outcomes[entry.name] = (True, relabelled(row, entry, labels))
             hashes[entry.name] = known
@@ -98,7 +102,7 @@ def run_batch(listing: Listing, settings: TaskSettings, engine: Engine, index: S
                 progress(entry.url)
             continue
         jobs.append(LogJob(entry, labels, known))
-    for outcome in engine.map(analyse_log, jobs, settings):
+    for outcome in engine.map(analyse_log, jobs, settings, extract):
         entry = jobs[outcome.index].entry
         if outcome.ok:
             result: LogResult = outcome.value

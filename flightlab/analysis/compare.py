@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -11,7 +12,7 @@ import pandas as pd
 
 from flightlab.analysis.batch import run_batch
 from flightlab.analysis.run import PAIR_KEYS, group_of  # noqa: F401 - public API
-from flightlab.analysis.task import LogResult, TaskSettings
+from flightlab.analysis.task import LogResult, TaskSettings, settings_and_engine
 from flightlab.analysis.window import Window
 from flightlab.engine import Engine
 from flightlab.errors import MissingDataError
@@ -88,67 +89,62 @@ class Analysis:
         return analysis_plot(self, metric)
 
 
-def analyse(folder: str | Path | Listing, manifest: str | Path | None = None, window: Window = Window(),
-            progress: Callable[[str], None] | None = None, cache_dir: Path | None = None,
-            jobs: int | None = None, mapping: str | Path | None = None, *, engine: Engine | None = None,
-            dataset: str | Path | None = None, verify: bool = False, reader: str | None = None,
-            extract: Callable[[Flight], Any] | None = None,
-            on_result: Callable[[LogResult], None] | None = None) -> Analysis:
+def analyse(source: str | Path | Listing, manifest: str | Path | None = None, *,
+            settings: TaskSettings | None = None, engine: Engine | str | None = None,
+            progress: Callable[[str], None] | None = None, extract: Callable[[Flight], Any] | None = None,
+            on_result: Callable[[LogResult], None] | None = None, **overrides: Any) -> Analysis:
     """Analyse every log of a SOURCE; bad files are skipped with the reason.
 
     Parameters
     ----------
-    folder : str, Path or Listing
+    source : str, Path or Listing
         A folder (searched recursively), a glob, a manifest or an fsspec URL
         (:func:`flightlab.sources.resolve_source`), or a listing resolved already.
     manifest : str or Path, optional
         CSV or TOML file -> label map (see :func:`read_manifest`).
-    window : Window
+    settings : TaskSettings, optional
+        The batch's settings (window, mapping, reader, cache_dir, engine, jobs, scheduler,
+        dataset, verify); default: :class:`~flightlab.analysis.task.TaskSettings`' defaults (no
+        cache, the local engine on every CPU).
+    engine : Engine or str, optional
+        A running engine to use (it is not closed), or the name of one to start for this
+        analysis (``settings.engine``); default: the one ``settings`` names.
     progress : callable, optional
         Called with each log's path or URL when it is done.
-    cache_dir : Path, optional
-        Parse cache folder (None: parse every file); it also holds the index of remote objects.
-    jobs : int, optional
-        Worker processes of the default local engine (default: the number of CPUs; 1 runs in
-        this process).
-    mapping : str or Path, optional
-        MCAP channel mapping for every MCAP file (default: each folder's ``flightlab-mapping.toml``).
-    engine : Engine, optional
-        Where the per-log tasks run (default: the local process pool, :mod:`flightlab.engine`).
-    dataset : str or Path, optional
-        Parquet run dataset (folder or URL): rows with the same content hash and settings are
-        reused, and the dataset is rewritten with this analysis' rows
-        (:mod:`flightlab.analysis.dataset`).
-    verify : bool
-        Download and hash every remote object instead of trusting the source index.
-    reader : str, optional
-        ULog parser of the workers (default: ``$FLIGHTLAB_ULOG_READER``, else ``fast``).
     extract : callable, optional
         Run on each flight on the worker; its result goes to ``on_result``.
     on_result : callable, optional
         Called with each freshly analysed run's :class:`~flightlab.analysis.task.LogResult`.
+    **overrides
+        Fields of ``settings`` to replace, e.g. ``window=Window("whole")``, ``cache_dir=path``,
+        ``jobs=2``, ``reader="pyulog"`` (:func:`~flightlab.analysis.task.settings_with`).
+
+    Raises
+    ------
+    ConfigError
+        Invalid settings, or a SOURCE that cannot be resolved.
     """
     from flightlab.analysis.dataset import read_runs, write_runs
-    from flightlab.engine.local import LocalEngine
     from flightlab.sources.index import SourceIndex
 
-    listing = folder if isinstance(folder, Listing) else resolve_source(folder, manifest)
-    settings = TaskSettings(window, cache_dir, Path(mapping) if mapping is not None else None, reader, extract)
-    remote = cache_dir is not None and any(not e.local for e in listing.entries)
-    index = SourceIndex(cache_dir) if remote else None
-    stored = read_runs(dataset) if dataset is not None else None
+    settings, engine = settings_and_engine(settings, engine, overrides)
+    listing = source if isinstance(source, Listing) else resolve_source(source, manifest)
+    remote = settings.cache_dir is not None and any(not e.local for e in listing.entries)
+    index = SourceIndex(settings.cache_dir) if remote else None
+    stored = read_runs(settings.dataset) if settings.dataset is not None else None
     try:
-        batch = run_batch(listing, settings, engine or LocalEngine(jobs), index, stored, verify, progress, on_result)
+        with settings.open_engine() if engine is None else nullcontext(engine) as running:
+            batch = run_batch(listing, settings, running, index, stored, extract, progress, on_result)
     finally:
         if index is not None:
             index.close()
-    if dataset is not None:
-        write_runs(dataset, batch.rows, batch.hashes, settings.key())
+    if settings.dataset is not None:
+        write_runs(settings.dataset, batch.rows, batch.hashes, settings.key())
     runs = pd.DataFrame(batch.rows)
     from flightlab.analysis.findings import compare_groups  # scipy: only once there is data
 
     comparison = compare_groups(runs)
-    return Analysis(runs, table2(runs), comparison.tests, batch.skipped, window, comparison.repeatability,
+    return Analysis(runs, table2(runs), comparison.tests, batch.skipped, settings.window, comparison.repeatability,
                     comparison.findings, batch.reused)
 
 

@@ -8,13 +8,16 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Callable
-from dataclasses import dataclass
+from contextlib import AbstractContextManager
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import flightlab
 from flightlab.analysis.run import flight_row
 from flightlab.analysis.window import Window
+from flightlab.engine import Engine
+from flightlab.errors import ConfigError
 from flightlab.flight import Flight
 from flightlab.io.cache import CACHE_FORMAT, load_cached
 from flightlab.sources import SourceEntry, read_entry
@@ -22,26 +25,66 @@ from flightlab.sources import SourceEntry, read_entry
 
 @dataclass(frozen=True)
 class TaskSettings:
-    """What is the same for every log of a batch.
+    """The settings of a batch: what is the same for every log of one analysis or report.
+
+    Built once (by the command line from its options, or by :func:`settings_with` from keyword
+    arguments) and passed whole: to the engine's workers, which read every log with it, and to
+    the report builders.
 
     Attributes
     ----------
     window : Window
-    cache_dir : Path or None
-        Parse cache of the worker (None: parse every log).
+        Evaluation window of the metrics.
     mapping : Path or None
-        MCAP channel mapping for every MCAP log (default: the folder's, for local files).
-    reader : str or None
-        ULog parser (default: ``$FLIGHTLAB_ULOG_READER`` of the worker, else ``fast``).
-    extract : callable, optional
-        ``extract(flight)`` -> a small picklable value returned with the row.
+        MCAP channel mapping for every MCAP log (default: each folder's ``flightlab-mapping.toml``,
+        for local files).
+    reader : {"fast", "pyulog"}
+        ULog parser of every worker (:data:`flightlab.io.ULOG_READERS`).
+    cache_dir : Path or None
+        Cache folder of parses, replays and the source index (None: parse every log).
+    engine : {"local", "dask"}
+        Where the per-log tasks run, unless a running engine is given (:func:`flightlab.engine.open_engine`).
+    jobs : int or None
+        Worker processes on this machine (default: the number of CPUs; 1 runs in this process).
+    scheduler : str or None
+        Dask scheduler address (``tcp://host:8786``) instead of a ``LocalCluster`` (engine ``dask``).
+    dataset : str or None
+        Parquet run dataset (folder or URL): rows with the same content hash and :meth:`key` are
+        reused, and it is rewritten with the batch's rows (:mod:`flightlab.analysis.dataset`).
+    verify : bool
+        Download and hash every remote object instead of trusting the source index.
+
+    Raises
+    ------
+    ConfigError
+        An unknown reader or engine, a scheduler without the dask engine, the dask engine without
+        the ``dask`` extra, or fewer than one job.
     """
 
     window: Window = Window()
-    cache_dir: Path | None = None
     mapping: Path | None = None
-    reader: str | None = None
-    extract: Callable[[Flight], Any] | None = None
+    reader: str = "fast"
+    cache_dir: Path | None = None
+    engine: str = "local"
+    jobs: int | None = None
+    scheduler: str | None = None
+    dataset: str | None = None
+    verify: bool = False
+
+    def __post_init__(self) -> None:
+        from flightlab.engine import check_engine
+        from flightlab.io import ULOG_READERS
+
+        for name in ("mapping", "cache_dir"):
+            if isinstance(value := getattr(self, name), str):
+                object.__setattr__(self, name, Path(value))
+        if isinstance(self.dataset, Path):
+            object.__setattr__(self, "dataset", str(self.dataset))
+        if self.reader not in ULOG_READERS:
+            raise ConfigError(None, f"unknown ULog reader {self.reader!r} (use {', '.join(ULOG_READERS)})")
+        check_engine(self.engine, self.scheduler)
+        if self.jobs is not None and self.jobs < 1:
+            raise ConfigError(None, f"jobs must be at least 1, got {self.jobs}")
 
     def key(self) -> str:
         """Names the analysis settings a row depends on: flightlab version, cache format, window,
@@ -50,6 +93,35 @@ class TaskSettings:
         if self.mapping is not None and self.mapping.is_file():
             digest.update(str(self.mapping.resolve()).encode() + b"\0" + self.mapping.read_bytes())
         return digest.hexdigest()[:32]
+
+    def open_engine(self) -> AbstractContextManager[Engine]:
+        """The engine these settings name, started and closed on exit (:func:`flightlab.engine.open_engine`)."""
+        from flightlab.engine import open_engine
+
+        return open_engine(self.engine, self.scheduler, self.jobs)
+
+
+def settings_with(settings: TaskSettings | None = None, **overrides: Any) -> TaskSettings:
+    """``settings`` (default: :class:`TaskSettings`' defaults) with some fields replaced.
+
+    Raises
+    ------
+    TypeError
+        An override that is not a field of :class:`TaskSettings`.
+    ConfigError
+        As for :class:`TaskSettings`.
+    """
+    settings = settings if settings is not None else TaskSettings()
+    return replace(settings, **overrides) if overrides else settings
+
+
+def settings_and_engine(settings: TaskSettings | None, engine: Engine | str | None,
+                        overrides: dict[str, Any]) -> tuple[TaskSettings, Engine | None]:
+    """The settings of a library call and its running engine: ``engine`` is a running engine
+    (returned as is) or the name of one (then ``settings.engine``, and no running engine)."""
+    if isinstance(engine, str):
+        return settings_with(settings, **overrides, engine=engine), None
+    return settings_with(settings, **overrides), engine
 
 
 @dataclass(frozen=True)
@@ -88,8 +160,9 @@ def load_entry(entry: SourceEntry, settings: TaskSettings, sha256: str | None = 
     return flight, digests[0] if digests else sha256
 
 
-def analyse_log(job: LogJob, settings: TaskSettings) -> LogResult:
-    """Read one log (the cache first, for a known hash), analyse it, extract what is asked.
+def analyse_log(job: LogJob, settings: TaskSettings, extract: Callable[[Flight], Any] | None = None) -> LogResult:
+    """Read one log (the cache first, for a known hash), analyse it, and ``extract(flight)`` (a small
+    picklable value returned with the row) if asked.
 
     Raises
     ------
@@ -98,4 +171,4 @@ def analyse_log(job: LogJob, settings: TaskSettings) -> LogResult:
     """
     flight, content_hash = load_entry(job.entry, settings, job.sha256)
     row = flight_row(flight, job.entry.name, job.labels, settings.window)
-    return LogResult(row, content_hash, settings.extract(flight) if settings.extract else None)
+    return LogResult(row, content_hash, extract(flight) if extract else None)

@@ -1,17 +1,16 @@
 """`flightlab analyse`: per-run metrics, Table 2 and the tests."""
 
 from enum import Enum
-from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from flightlab.analysis.window import Window
 from flightlab.analysis.thresholds import Threshold, parse_rule
-from flightlab.cli.app import (EXIT_THRESHOLD, DatasetOption, EngineName, EngineOption, JsonAlias, MappingOption,
-                               ReaderOption, SchedulerOption, UlogReader, VerifyOption, WorkersOption, app,
-                               cache_folder, check_dataset, chosen_format, echo_json, engine_for, parsed_by,
-                               progress_bar, use_reader, user_errors)
+from flightlab.cli.app import (EXIT_THRESHOLD, JsonAlias, MappingOption, ReaderOption, UlogReader, app, chosen_format,
+                               echo_json, parsed_by, progress_bar, user_errors)
+from flightlab.cli.batch_options import (CacheOption, DatasetOption, EngineName, EngineOption, JobsOption,
+                                         ManifestOption, SchedulerOption, VerifyOption, WindowOption, WorkersOption,
+                                         batch_settings)
 
 
 class AnalysisFormat(str, Enum):
@@ -24,19 +23,19 @@ class AnalysisFormat(str, Enum):
 @app.command()
 @user_errors
 def analyse(
+    ctx: typer.Context,
     source: Annotated[str, typer.Argument(
         help="Folder of logs (searched recursively), glob, manifest (.toml/.csv), or URL "
              "(s3://bucket/prefix/, gs://, memory://, file://).")] = "sample_logs",
-    manifest: Annotated[Optional[Path], typer.Option(help="CSV (file,label) or TOML [labels] file.")] = None,
-    window: Annotated[Window, typer.Option(parser=parsed_by(Window.parse), metavar="WINDOW",
-                                           help="whole, reference or START:END [s].")] = "reference",
+    manifest: ManifestOption = None,
+    window: WindowOption = "reference",
     fmt: Annotated[AnalysisFormat, typer.Option("--format", help="Output format.")] = AnalysisFormat.text,
     as_json: JsonAlias = False,
     fail_if: Annotated[Optional[list[Threshold]], typer.Option(
         "--fail-if", parser=parsed_by(parse_rule), metavar="RULE",
         help='Exit 1 if any group breaks a threshold, e.g. "iae_x > 1500" (repeatable).')] = None,
-    cache: Annotated[bool, typer.Option(help="Use the parse cache ($FLIGHTLAB_CACHE or ~/.cache/flightlab).")] = True,
-    jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
+    cache: CacheOption = True,
+    jobs: JobsOption = None,
     mapping: MappingOption = None,
     reader: ReaderOption = UlogReader.fast,
     engine: EngineOption = EngineName.local,
@@ -46,21 +45,17 @@ def analyse(
     verify: VerifyOption = False,
 ) -> None:
     """Metrics per run, Table 2 per controller (with the published values) and the statistical tests."""
-    use_reader(reader)
     from flightlab.analysis.compare import analyse as run_analyse
     from flightlab.analysis.compare import require_runs, table2_text
     from flightlab.analysis.thresholds import check_thresholds
     from flightlab.sources import resolve_source
 
     output = chosen_format(fmt, as_json)
-    engines = engine_for(engine, scheduler, workers, jobs)
-    check_dataset(out_dataset)
+    settings = batch_settings(ctx)
     listing = resolve_source(source, manifest)
-    with engines as running, progress_bar(counts=True) as progress:
+    with progress_bar(counts=True) as progress:
         task = progress.add_task("analysing", total=len(listing.entries))
-        result = run_analyse(listing, window=window, progress=lambda _: progress.advance(task),
-                             cache_dir=cache_folder(cache), mapping=mapping, engine=running,
-                             dataset=out_dataset, verify=verify, reader=reader.value)
+        result = run_analyse(listing, settings=settings, progress=lambda _: progress.advance(task))
     if out_dataset is not None:
         typer.echo(f"run dataset {out_dataset}: {len(result.runs)} rows, {len(result.reused)} reused", err=True)
     runs = result.runs

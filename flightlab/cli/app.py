@@ -92,13 +92,6 @@ ReaderOption = Annotated[UlogReader, typer.Option(
     "--reader", help="ULog parser: fast (falls back to pyulog on corrupt files) or pyulog.")]
 
 
-def use_reader(reader: UlogReader) -> None:
-    """Make ``reader`` the ULog parser of this process and of its worker processes."""
-    from flightlab.io import READER_ENV
-
-    os.environ[READER_ENV] = reader.value
-
-
 def fail(message: str) -> None:
     """Print one error line and stop with exit code 2."""
     typer.echo(_error_line(message), err=True)
@@ -248,43 +241,6 @@ JsonAlias = Annotated[bool, typer.Option("--json", help="Same as --format json."
 MappingOption = Annotated[Optional[Path], typer.Option(
     help="MCAP channel mapping (TOML); default: flightlab-mapping.toml beside each log.")]
 """The ``--mapping`` option of every command that reads logs."""
-
-
-class EngineName(str, Enum):
-    """``--engine``: where the per-log tasks run."""
-
-    local = "local"
-    dask = "dask"
-
-
-EngineOption = Annotated[EngineName, typer.Option(
-    "--engine", help="local: a process pool here; dask: a Dask cluster (a LocalCluster, or --scheduler).")]
-SchedulerOption = Annotated[Optional[str], typer.Option(
-    help="Dask scheduler address (tcp://host:8786) to run on instead of a LocalCluster (--engine dask).")]
-WorkersOption = Annotated[Optional[int], typer.Option(
-    min=1, help="Worker processes on this machine (default: --jobs, else CPUs).")]
-DatasetOption = Annotated[Optional[str], typer.Option(
-    "--out-dataset", metavar="DIR_OR_URL",
-    help="Parquet run dataset (one row per run, partitioned by group); rows of unchanged logs are reused.")]
-VerifyOption = Annotated[bool, typer.Option(
-    "--verify", help="Download and hash every remote object instead of trusting the source index.")]
-
-
-def engine_for(engine: EngineName, scheduler: str | None, workers: int | None, jobs: int | None):
-    """The engine context of ``--engine``/``--scheduler``/``--workers``; a usage error for a
-    scheduler without ``--engine dask``."""
-    from flightlab.engine import open_engine
-
-    if scheduler is not None and engine != EngineName.dask:
-        raise typer.BadParameter("--scheduler needs --engine dask")
-    return open_engine(engine.value, scheduler, workers or jobs)
-
-
-def check_dataset(target: str | None) -> str | None:
-    """``--out-dataset``: a local folder is checked like any output (:func:`check_output`) before the work."""
-    if target is not None and "://" not in target:
-        check_output(target, folder=True)
-    return target
 
 
 def chosen_format(fmt: Enum, as_json: bool) -> str:

@@ -12,10 +12,10 @@ from typing import Annotated, Optional
 
 import typer
 
-from flightlab.analysis.window import Window
-from flightlab.cli.app import (DatasetOption, EngineName, EngineOption, MappingOption, ReaderOption, SchedulerOption,
-                               UlogReader, VerifyOption, WorkersOption, app, cache_folder, check_dataset, check_output,
-                               engine_for, parsed_by, progress_bar, use_reader, user_errors)
+from flightlab.cli.app import MappingOption, ReaderOption, UlogReader, app, check_output, progress_bar, user_errors
+from flightlab.cli.batch_options import (CacheOption, DatasetOption, EngineName, EngineOption, JobsOption,
+                                         ManifestOption, SchedulerOption, VerifyOption, WindowOption, WorkersOption,
+                                         batch_settings, reject_folder_only)
 
 SAMPLE_FOLDER = Path("sample_logs")
 REPORT_SUFFIXES = (".html", ".htm")
@@ -65,6 +65,7 @@ def reference_campaign(cache_root: Path) -> Path:
 @app.command()
 @user_errors
 def report(
+    ctx: typer.Context,
     source: Annotated[Optional[str], typer.Argument(
         help="Folder of logs (searched recursively), glob, manifest (.toml/.csv) or URL (s3://, gs://, "
              "memory://, file://) for the comparison or fleet report, or one log file (.ulg, .ulg.gz, .mcap) "
@@ -72,14 +73,13 @@ def report(
              "once into the cache).")] = None,
     output: Annotated[Optional[Path], typer.Option(
         "-o", "--output", help="HTML file (default: reports/NAME-report.html in the current folder).")] = None,
-    manifest: Annotated[Optional[Path], typer.Option(help="CSV (file,label) or TOML [labels] file.")] = None,
-    window: Annotated[Window, typer.Option(parser=parsed_by(Window.parse), metavar="WINDOW",
-                                           help="whole, reference or START:END [s].")] = "reference",
+    manifest: ManifestOption = None,
+    window: WindowOption = "reference",
     controller: Annotated[Optional[str], typer.Option(
         "-c", "--controller", help="Flight report: controller to replay (default: the log's, else bs-smc).")] = None,
     static: Annotated[bool, typer.Option("--static", help="Static SVG figures and no script (print, papers).")] = False,
-    cache: Annotated[bool, typer.Option(help="Use the parse cache.")] = True,
-    jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
+    cache: CacheOption = True,
+    jobs: JobsOption = None,
     mapping: MappingOption = None,
     reader: ReaderOption = UlogReader.fast,
     mode: Annotated[ReportMode, typer.Option(
@@ -93,39 +93,38 @@ def report(
 ) -> None:
     """The comparison report (the paper's figures 2-13 and Table 2, and more), the fleet report, or one flight's
     report."""
-    use_reader(reader)
     from flightlab.io.cache import default_cache_dir
     from flightlab.report.build import default_report_path
     from flightlab.sources import is_url
     from flightlab.sources.manifest import MANIFEST_SUFFIXES
 
-    engines = engine_for(engine, scheduler, workers, jobs)
-    check_dataset(out_dataset)
-    cache_dir = cache_folder(cache)
+    one_log = source is not None and not is_url(source) and Path(source).is_file() \
+        and Path(source).suffix not in MANIFEST_SUFFIXES
+    if one_log:
+        reject_folder_only(ctx)
+    settings = batch_settings(ctx)
     if source is None:
         source = str(SAMPLE_FOLDER if SAMPLE_FOLDER.is_dir() else reference_campaign(default_cache_dir()))
     command_line = "flightlab " + " ".join(sys.argv[1:])
-    one_log = not is_url(source) and Path(source).is_file() and Path(source).suffix not in MANIFEST_SUFFIXES
     target = check_output(output or default_report_path(source), inputs=[source] if one_log else [],
                           suffixes=REPORT_SUFFIXES)
     if one_log:
         from flightlab.report.single import build_flight_report
 
-        path = build_flight_report(Path(source), target, controller, window, cache_dir, interactive=not static,
-                                   command_line=command_line, mapping=mapping)
+        path = build_flight_report(Path(source), target, controller, settings=settings, interactive=not static,
+                                   command_line=command_line)
         typer.echo(f"wrote {path}")
         return
     from flightlab.report.build import build_report
     from flightlab.sources import resolve_source
 
     listing = resolve_source(source, manifest)
-    with engines as running, progress_bar(counts=True) as progress:
+    with progress_bar(counts=True) as progress:
         task = progress.add_task("report", total=None)
 
         def advance(stage, done, total):
             progress.update(task, description=stage, completed=done, total=total)
 
-        path = build_report(listing, target, manifest, window, cache_dir, jobs, advance,
-                            command_line=command_line, interactive=not static, mapping=mapping, engine=running,
-                            mode=mode.value, dataset=out_dataset, verify=verify, reader=reader.value)
+        path = build_report(listing, target, settings=settings, mode=mode.value, progress=advance,
+                            command_line=command_line, interactive=not static)
     typer.echo(f"wrote {path}")

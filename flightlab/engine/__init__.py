@@ -10,6 +10,7 @@ or reached at a scheduler address (:mod:`flightlab.engine.dask`).
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -18,6 +19,9 @@ from flightlab.errors import ConfigError, FlightlabError
 
 ENGINES = ("local", "dask")
 """Engine names accepted by :func:`open_engine` and ``--engine``."""
+
+DASK_MODULES = ("dask", "distributed")
+"""What ``dask`` needs beyond the core install: the ``dask`` extra (``pip install 'flightlab[dask]'``)."""
 
 
 @dataclass(frozen=True)
@@ -63,6 +67,23 @@ def guarded(task: Callable[..., Any], item: Any, *shared: Any) -> tuple[bool, An
         return False, f"unexpected error ({type(exc).__name__}: {exc}); please report it"
 
 
+def check_engine(name: str, scheduler: str | None = None) -> None:
+    """Check that the engine ``name`` can run here, before any work.
+
+    Raises
+    ------
+    ConfigError
+        Unknown engine, a scheduler given to the local engine, or ``dask`` without the ``dask``
+        extra installed.
+    """
+    if name not in ENGINES:
+        raise ConfigError(None, f"unknown engine {name!r} (use {', '.join(ENGINES)})")
+    if name == "local" and scheduler is not None:
+        raise ConfigError(None, "--scheduler needs --engine dask")
+    if name == "dask" and not all(importlib.util.find_spec(module) for module in DASK_MODULES):
+        raise ConfigError(None, "--engine dask needs the dask extra: pip install 'flightlab[dask]'")
+
+
 @contextlib.contextmanager
 def open_engine(name: str = "local", scheduler: str | None = None, workers: int | None = None) -> Iterator[Engine]:
     """The engine ``name``, closed on exit.
@@ -79,13 +100,10 @@ def open_engine(name: str = "local", scheduler: str | None = None, workers: int 
     Raises
     ------
     ConfigError
-        Unknown engine, a scheduler given to the local engine, or a scheduler that cannot be reached.
+        As for :func:`check_engine`, or a scheduler that cannot be reached.
     """
-    if name not in ENGINES:
-        raise ConfigError(None, f"unknown engine {name!r} (use {', '.join(ENGINES)})")
+    check_engine(name, scheduler)
     if name == "local":
-        if scheduler is not None:
-            raise ConfigError(None, "--scheduler needs --engine dask")
         from flightlab.engine.local import LocalEngine
 
         engine: Engine = LocalEngine(workers)

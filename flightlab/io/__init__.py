@@ -1,7 +1,6 @@
 """Log readers and writers. :func:`load` picks the reader from the file's content."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 from flightlab.flight import Flight
@@ -12,12 +11,8 @@ LOG_SUFFIXES = (".ulg", ".ulg.gz", ".mcap")
 ULOG_READERS = ("fast", "pyulog")
 """ULog parsers: the vectorised reader (default) and pyulog."""
 
-READER_ENV = "FLIGHTLAB_ULOG_READER"
-"""Environment variable naming the ULog parser when ``load`` is not told (worker processes
-inherit it)."""
 
-
-def load(path: str | Path, mapping: str | Path | None = None, reader: str | None = None,
+def load(path: str | Path, mapping: str | Path | None = None, reader: str = "fast",
          data: bytes | None = None) -> Flight:
     """Read a ULog or MCAP file into a Flight.
 
@@ -29,8 +24,8 @@ def load(path: str | Path, mapping: str | Path | None = None, reader: str | None
     mapping : str or Path, optional
         For MCAP: a TOML file saying which channels hold the flight (docs/mcap-mapping.md);
         by default the ``flightlab-mapping.toml`` beside the file, if there is one.
-    reader : {"fast", "pyulog"}, optional
-        ULog parser; default ``$FLIGHTLAB_ULOG_READER``, else ``fast``. The fast reader
+    reader : {"fast", "pyulog"}
+        ULog parser (:data:`ULOG_READERS`; ignored for MCAP). The fast reader
         hands a file it cannot read exactly as pyulog would (corrupt messages) to pyulog,
         with a warning. The parser used is ``flight.meta.reader``.
     data : bytes, optional
@@ -45,7 +40,7 @@ def load(path: str | Path, mapping: str | Path | None = None, reader: str | None
         devices and sockets, which are never opened for a blocking read.
     """
     path = Path(path)
-    if path.suffix == ".mcap":
+    if parser_for(path, reader) == "mcap":
         from flightlab.io.mcap.reader import read_mcap
 
         flight = read_mcap(path, mapping_for(path, mapping), data=data)
@@ -53,7 +48,12 @@ def load(path: str | Path, mapping: str | Path | None = None, reader: str | None
         return flight
     from flightlab.io.ulog.select import read_ulog_with
 
-    return read_ulog_with(path, reader or os.environ.get(READER_ENV) or "fast", data=data)
+    return read_ulog_with(path, reader, data=data)
+
+
+def parser_for(path: str | Path, reader: str = "fast") -> str:
+    """The parser :func:`load` reads a log with: ``mcap`` for ``.mcap`` files, else the ULog parser ``reader``."""
+    return "mcap" if Path(path).suffix == ".mcap" else reader
 
 
 def mapping_for(path: str | Path, mapping: str | Path | None = None) -> Path | None:

@@ -32,7 +32,8 @@ from flightlab.io.source import read_regular_file
 T = TypeVar("T")
 
 CACHE_FORMAT = 5
-"""Bumped whenever the stored layout, the key or the readers' output changes."""
+"""Bumped whenever the stored layout or the key's layout changes (a change to the readers' code is
+in the key: :mod:`flightlab.io.parse_digest`)."""
 
 
 def default_cache_dir() -> Path:
@@ -43,28 +44,36 @@ def default_cache_dir() -> Path:
     return Path(base) / "flightlab"
 
 
-def digest_key(sha256: str, mapping: Path | None = None) -> str:
+def digest_key(sha256: str, mapping: Path | None = None, parser: str = "fast") -> str:
     """The cache key of a log whose bytes hash to ``sha256`` (hex): with the mapping's path and
-    bytes, the flightlab version and the cache format.
+    bytes, the parser that reads it (:func:`flightlab.io.parser_for`), the digest of the code and
+    libraries a parse runs on (:func:`flightlab.io.parse_digest.parse_digest`), the flightlab
+    version and the cache format.
 
     A key can so be computed from a content hash known without the bytes (the source index of
     remote objects, :mod:`flightlab.sources.index`).
     """
+    from flightlab.io.parse_digest import parse_digest
+
     digest = hashlib.sha256(sha256.encode())
     if mapping is not None:
         digest.update(b"mapping:" + str(mapping.resolve()).encode() + b"\0" + mapping.read_bytes())
+    digest.update(f"parser:{parser}\0code:{parse_digest()}\0".encode())
     digest.update(f"{flightlab.__version__}/{CACHE_FORMAT}".encode())
     return digest.hexdigest()
 
 
-def content_key(data: bytes, mapping: Path | None = None) -> str:
+def content_key(data: bytes, mapping: Path | None = None, parser: str = "fast") -> str:
     """:func:`digest_key` of a log's bytes."""
-    return digest_key(hashlib.sha256(data).hexdigest(), mapping)
+    return digest_key(hashlib.sha256(data).hexdigest(), mapping, parser)
 
 
-def cache_key(path: Path, mapping: Path | None = None) -> str:
-    """:func:`content_key` of a log file: the name of its entry in the cache."""
-    return content_key(read_regular_file(Path(path)), mapping)
+def cache_key(path: Path, mapping: Path | None = None, reader: str = "fast") -> str:
+    """:func:`content_key` of a log file read with ``reader``: the name of its entry in the cache."""
+    from flightlab.io import parser_for
+
+    path = Path(path)
+    return content_key(read_regular_file(path), mapping, parser_for(path, reader))
 
 
 class DamagedEntry(Exception):
@@ -197,7 +206,7 @@ def store_entry(save: Callable[[], object]) -> None:
 
 
 def load_cached(path: str | Path, cache_dir: Path | None, mapping: str | Path | None = None,
-                reader: str | None = None, read: Callable[[], bytes] | None = None,
+                reader: str = "fast", read: Callable[[], bytes] | None = None,
                 sha256: str | None = None) -> Flight:
     """:func:`flightlab.io.load` through the cache (``cache_dir=None`` disables it).
 
@@ -207,24 +216,25 @@ def load_cached(path: str | Path, cache_dir: Path | None, mapping: str | Path | 
         The log (its name picks the reader).
     cache_dir : Path or None
     mapping : str or Path, optional
-    reader : str, optional
-        ULog parser (default: ``$FLIGHTLAB_ULOG_READER``, else ``fast``).
+    reader : {"fast", "pyulog"}
+        ULog parser; part of the entry's key, so a parse by one reader is never served for the other.
     read : callable, optional
         Returns the log's bytes (default: read ``path``, a regular file); for remote objects.
     sha256 : str, optional
         The content hash of the bytes if it is known without reading them: a cache entry under
         that hash is used without calling ``read``.
     """
-    from flightlab.io import load, mapping_for
+    from flightlab.io import load, mapping_for, parser_for
 
     path = Path(path)
     mapping = mapping_for(path, mapping)
+    parser = parser_for(path, reader)
     if cache_dir is None or (mapping is not None and not mapping.is_file()):
         return load(path, mapping, reader, data=None if read is None else read())  # the reader raises its clear errors
-    if sha256 is not None and (flight := read_entry(Path(cache_dir) / f"{digest_key(sha256, mapping)}.parquet")):
+    if sha256 is not None and (flight := read_entry(Path(cache_dir) / f"{digest_key(sha256, mapping, parser)}.parquet")):
         return flight
     data = read() if read is not None else read_regular_file(path)
-    entry = Path(cache_dir) / f"{content_key(data, mapping)}.parquet"
+    entry = Path(cache_dir) / f"{content_key(data, mapping, parser)}.parquet"
     if flight := read_entry(entry):
         return flight
     flight = load(path, mapping, reader, data=data)

@@ -13,8 +13,7 @@ import pandas as pd
 
 import flightlab
 from flightlab.analysis.compare import Analysis, analyse, require_runs
-from flightlab.analysis.task import TaskSettings, load_entry
-from flightlab.analysis.window import Window
+from flightlab.analysis.task import TaskSettings, load_entry, settings_and_engine
 from flightlab.atomic import write_atomic
 from flightlab.engine import Engine
 from flightlab.errors import ConfigError
@@ -106,38 +105,32 @@ def default_report_path(folder: str | Path) -> Path:
     return Path("reports") / f"{source_name(folder)}-report.html"
 
 
-def build_report(folder: str | Path | Listing = "sample_logs", output: str | Path | None = None,
-                 manifest: str | Path | None = None, window: Window = Window(),
-                 cache_dir: Path | None = None, jobs: int | None = None,
-                 progress: Callable[[str, int, int], None] | None = None,
-                 command_line: str | None = None, interactive: bool = True,
-                 mapping: str | Path | None = None, *, engine: Engine | None = None, mode: str = "auto",
-                 dataset: str | Path | None = None, verify: bool = False, reader: str | None = None) -> Path:
+def build_report(source: str | Path | Listing = "sample_logs", output: str | Path | None = None,
+                 manifest: str | Path | None = None, *, settings: TaskSettings | None = None,
+                 engine: Engine | str | None = None, mode: str = "auto",
+                 progress: Callable[[str, int, int], None] | None = None, command_line: str | None = None,
+                 interactive: bool = True, **overrides: Any) -> Path:
     """Analyse a SOURCE and write the HTML report: the comparison report, or the fleet report for many logs.
 
     Parameters
     ----------
-    folder : str, Path or Listing
+    source : str, Path or Listing
         Logs to compare: a folder (searched recursively), glob, manifest or URL
         (:func:`flightlab.sources.resolve_source`).
     output : str or Path, optional
         HTML file (default :func:`default_report_path`).
-    manifest, window, cache_dir, jobs
-        As for :func:`flightlab.analysis.compare.analyse`.
+    manifest, settings, engine
+        As for :func:`flightlab.analysis.compare.analyse`; ``settings.mapping`` is named under provenance.
+    mode : {"auto", "comparison", "fleet"}
+        Report kind (:data:`REPORT_MODES`).
     progress : callable, optional
         ``progress(stage, done, total)`` as the work advances.
     command_line : str, optional
         Shown under provenance (default: this process's arguments).
     interactive : bool
         Bokeh figures (zoom, pan, hover); False: static SVG figures and no script at all.
-    mapping : str or Path, optional
-        MCAP channel mapping (default: each folder's ``flightlab-mapping.toml``); named under provenance.
-    engine : Engine, optional
-        Where the per-log tasks run (default: the local process pool).
-    mode : {"auto", "comparison", "fleet"}
-        Report kind (:data:`REPORT_MODES`).
-    dataset, verify, reader
-        As for :func:`flightlab.analysis.compare.analyse`.
+    **overrides
+        Fields of ``settings`` to replace (``cache_dir=path``, ``jobs=1``, ...), as for ``analyse``.
 
     Returns
     -------
@@ -149,26 +142,25 @@ def build_report(folder: str | Path | Listing = "sample_logs", output: str | Pat
     MissingDataError
         No log in the folder could be analysed.
     ConfigError
-        An unknown ``mode``, or a SOURCE that cannot be resolved.
+        An unknown ``mode``, invalid settings, or a SOURCE that cannot be resolved.
     """
     from flightlab.report.fleet_page import FLEET_THRESHOLD, build_fleet_report
     from flightlab.report.html import comparison_page
 
     if mode not in REPORT_MODES:
         raise ConfigError(None, f"unknown report mode {mode!r} (use {', '.join(REPORT_MODES)})")
-    listing = folder if isinstance(folder, Listing) else resolve_source(folder, manifest)
+    settings, engine = settings_and_engine(settings, engine, overrides)
+    listing = source if isinstance(source, Listing) else resolve_source(source, manifest)
     output = Path(output) if output else default_report_path(listing.root)
-    mapping = Path(mapping) if mapping is not None else None
     if mode == "fleet" or (mode == "auto" and len(listing.entries) > FLEET_THRESHOLD):
-        return build_fleet_report(listing, output, window, cache_dir, engine, progress, command_line, interactive,
-                                  mapping, dataset, verify, reader, jobs)
+        return build_fleet_report(listing, output, settings=settings, engine=engine, progress=progress,
+                                  command_line=command_line, interactive=interactive)
     step = progress or (lambda *_: None)
-    analysis = require_runs(analyse(listing, window=window, cache_dir=cache_dir, jobs=jobs, mapping=mapping,
-                                    engine=engine, dataset=dataset, verify=verify, reader=reader), listing.root)
+    analysis = require_runs(analyse(listing, settings=settings, engine=engine), listing.root)
     step("analysed", 1, 3)
     book = Book()
-    groups, replays, settings = collect_groups(analysis, listing, TaskSettings(window, cache_dir, mapping, reader),
-                                               book) if not analysis.runs.empty else ([], {}, {})
+    groups, replays, sim_settings = collect_groups(analysis, listing, settings, book) \
+        if not analysis.runs.empty else ([], {}, {})
     step("replayed", 2, 3)
     fill_book(book, groups)
     specs = figure_specs(book, groups, analysis.runs, replays)
@@ -177,7 +169,7 @@ def build_report(folder: str | Path | Listing = "sample_logs", output: str | Pat
         "generated_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "command_line": command_line if command_line is not None else " ".join(sys.argv),
         "folder": listing.root,
-        "settings": settings,
+        "settings": sim_settings,
         "mappings": mappings_used(analysis.runs),
     }
     data = ReportData(analysis, groups, specs, replays, provenance)

@@ -14,13 +14,14 @@ from collections.abc import Callable
 from datetime import datetime, timezone
 from html import escape
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 import flightlab
 from flightlab.analysis.compare import Analysis, analyse, require_runs
-from flightlab.analysis.window import Window
+from flightlab.analysis.task import TaskSettings, settings_and_engine
 from flightlab.atomic import write_atomic
 from flightlab.engine import Engine
 from flightlab.report.charts import REFERENCE_STYLE, SPREAD_COLOR, Book, Chart, Line, Panel, group_style
@@ -166,15 +167,13 @@ def fleet_page(analysis: Analysis, bands: FleetBands, labels: list[str], provena
     return page(f"flightlab fleet report: {p['folder']}", intro, sections, rendered)
 
 
-def build_fleet_report(listing: Listing, output: Path, window: Window = Window(), cache_dir: Path | None = None,
-                       engine: Engine | None = None, progress: Callable[[str, int, int], None] | None = None,
-                       command_line: str | None = None, interactive: bool = True,
-                       mapping: str | Path | None = None, dataset: str | Path | None = None,
-                       verify: bool = False, reader: str | None = None, jobs: int | None = None) -> Path:
+def build_fleet_report(listing: Listing, output: str | Path, *, settings: TaskSettings | None = None,
+                       engine: Engine | str | None = None, progress: Callable[[str, int, int], None] | None = None,
+                       command_line: str | None = None, interactive: bool = True, **overrides: Any) -> Path:
     """Analyse a listing, reducing each flight on its worker, and write the fleet report.
 
     Parameters are those of :func:`flightlab.report.build.build_report`; ``listing`` is the
-    resolved SOURCE.
+    resolved SOURCE, ``output`` the HTML file.
 
     Raises
     ------
@@ -184,6 +183,7 @@ def build_fleet_report(listing: Listing, output: Path, window: Window = Window()
     from flightlab.report.build import group_order
     from flightlab.report.fleet import BIN_S, RESERVOIR_RUNS
 
+    settings, engine = settings_and_engine(settings, engine, overrides)
     step = progress or (lambda *_: None)
     bands = FleetBands()
     total = len(listing.entries)
@@ -193,9 +193,7 @@ def build_fleet_report(listing: Listing, output: Path, window: Window = Window()
         done[0] += 1
         step("analysing", done[0], total)
 
-    analysis = require_runs(analyse(listing, window=window, progress=advance, cache_dir=cache_dir, jobs=jobs,
-                                    mapping=mapping, engine=engine, dataset=dataset, verify=verify, reader=reader,
-                                    extract=fleet_columns,
+    analysis = require_runs(analyse(listing, settings=settings, engine=engine, progress=advance, extract=fleet_columns,
                                     on_result=lambda result: bands.add(result.row["group"], result.extra)),
                             listing.root)
     labels = group_order(analysis.runs["group"].unique())
@@ -203,7 +201,7 @@ def build_fleet_report(listing: Listing, output: Path, window: Window = Window()
         "flightlab_version": flightlab.__version__,
         "generated_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "command_line": command_line if command_line is not None else " ".join(sys.argv),
-        "folder": listing.root, "logs": total, "engine": engine.name if engine is not None else "local",
+        "folder": listing.root, "logs": total, "engine": engine.name if engine is not None else settings.engine,
         "bin_s": BIN_S, "reservoir": RESERVOIR_RUNS,
     }
     html = fleet_page(analysis, bands, labels, provenance, interactive, lambda d, t: step("figures", d, t))

@@ -12,10 +12,12 @@ import sys
 from datetime import datetime, timezone
 from html import escape
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 import flightlab
+from flightlab.analysis.task import TaskSettings, settings_with
 from flightlab.analysis.window import Window
 from flightlab.atomic import write_atomic
 from flightlab.flight import Flight
@@ -304,9 +306,9 @@ def _summary(flight: Flight, controller: str, replay_summary: dict | None) -> st
     return f"<table id='summary'>{body}</table>"
 
 
-def build_flight_report(log: str | Path, output: str | Path | None = None, controller: str | None = None,
-                        window: Window = Window(), cache_dir: Path | None = None, interactive: bool = True,
-                        command_line: str | None = None, mapping: str | Path | None = None) -> Path:
+def build_flight_report(log: str | Path, output: str | Path | None = None, controller: str | None = None, *,
+                        settings: TaskSettings | None = None, interactive: bool = True,
+                        command_line: str | None = None, **overrides: Any) -> Path:
     """Write the single-flight report of one log.
 
     Parameters
@@ -317,16 +319,15 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
         HTML file (default ``reports/<log name>-report.html``).
     controller : str, optional
         Controller to replay (``bs-smc`` or ``pd``); default: the log's own, else ``bs-smc``.
-    window : Window
-        Evaluation window of the metrics.
-    cache_dir : Path, optional
-        Cache folder of parses and replays (None: parse the file and replay).
+    settings : TaskSettings, optional
+        Its ``window`` (of the metrics), ``cache_dir`` (of parses and replays; None: parse the file
+        and replay), ``mapping`` (default: the folder's ``flightlab-mapping.toml``) and ``reader``.
     interactive : bool
         Bokeh figures; False: static SVG and no script.
     command_line : str, optional
         Shown under provenance.
-    mapping : str or Path, optional
-        MCAP channel mapping (default: the folder's ``flightlab-mapping.toml``).
+    **overrides
+        Fields of ``settings`` to replace (:func:`flightlab.analysis.task.settings_with`).
 
     Returns
     -------
@@ -334,7 +335,9 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
         The report written.
     """
     log = Path(log)
-    flight = load_cached(log, cache_dir, mapping)
+    settings = settings_with(settings, **overrides)
+    cache_dir = settings.cache_dir
+    flight = load_cached(log, cache_dir, settings.mapping, settings.reader)
     controller = controller or (flight.meta.controller if flight.meta.controller in KNOWN_CONTROLLERS else "bs-smc")
     output = Path(output) if output else Path("reports") / f"{log.name}-report.html"
     s = _Sections(Book())
@@ -351,7 +354,7 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
     _vibration(s, flight)
     _modes(s, flight)
     _estimator(s, flight)
-    _metrics(s, flight, window)
+    _metrics(s, flight, settings.window)
     _parameters(s, flight)
     rendered = render_charts(s.charts(), s.book, interactive)
     provenance = (f"<h2>Provenance</h2><ul id='provenance'><li>flightlab {escape(flightlab.__version__)}, generated "
