@@ -370,9 +370,9 @@ def test_cache_hashes_and_parses_the_same_bytes(tmp_path, monkeypatch):
     other = write_flight(tmp_path / "other.ulg", flight_topics(seconds=5.0))
     original_key = cache.content_key
 
-    def key_then_replace(data, mapping=None):  # the log is replaced right after the cache has read it
+    def key_then_replace(data, *key_parts):  # the log is replaced right after the cache has read it
         os.replace(other, first)
-        return original_key(data, mapping)
+        return original_key(data, *key_parts)
 
     monkeypatch.setattr(cache, "content_key", key_then_replace)
     flight = cache.load_cached(first, tmp_path / "cache")
