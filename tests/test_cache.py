@@ -145,10 +145,10 @@ def test_code_digest_files_are_the_import_closure():
                     continue
                 pending.extend(f for depth in range(1, len(parts) + 1)
                                if (f := module_file(".".join(parts[:depth]))) is not None)
-    hashed = {p for p in parse_code_files(package) if p.suffix == ".py"}
-    assert hashed == closure
-    assert {package / "jit.py", package / "errors.py", package / "atomic.py"} <= hashed
-    assert package / "report" / "build.py" not in hashed
+    hashed = {name for name in parse_code_files(package) if name.endswith(".py")}
+    assert hashed == {p.relative_to(package).as_posix() for p in closure}
+    assert {"jit.py", "errors.py", "atomic.py", "io/mcap/reader.py"} <= hashed
+    assert "report/build.py" not in hashed and "notebook.py" not in hashed
 
 
 def test_an_edited_reader_is_a_cache_miss(tmp_path, monkeypatch):

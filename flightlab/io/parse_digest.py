@@ -35,15 +35,6 @@ _IMPORT = re.compile(rb"^[ \t]*(?:from[ \t]+(flightlab(?:\.\w+)*)[ \t]+import[ \
                      rb"|import[ \t]+(flightlab(?:\.\w+)*))", re.MULTILINE)
 
 
-def _module_file(package: Path, module: str) -> Path | None:
-    """The file of a flightlab module (``flightlab.io.cache`` -> ``io/cache.py``), None if there is none."""
-    base = os.path.join(package, *module.split(".")[1:])
-    for candidate in (base + ".py", os.path.join(base, "__init__.py")):
-        if os.path.isfile(candidate):
-            return Path(candidate)
-    return None
-
-
 def _imports(text: bytes) -> Iterator[tuple[str, list[str]]]:
     """The flightlab modules a module's source imports, each with the names taken from it
     (``from X import a, b``: X with a and b, which may be submodules of a package X)."""
@@ -55,36 +46,51 @@ def _imports(text: bytes) -> Iterator[tuple[str, list[str]]]:
         yield match.group(1).decode(), [name.split()[0] for name in names.split(",") if name.split()]
 
 
-def parse_code_files(package: Path) -> dict[Path, bytes]:
-    """The files a parse depends on, with their bytes: :data:`ROOTS` and every module they import,
-    with the packages above each (their ``__init__.py`` runs first)."""
-    files: dict[Path, bytes] = {}
-    pending = []
-    for root in ROOTS:
-        path = package / root
-        pending.extend(sorted(p for p in path.rglob("*") if p.is_file() and "__pycache__" not in p.parts)
-                       if path.is_dir() else [path])
-    found: dict[str, Path | None] = {}
+def _package_files(package: str) -> tuple[dict[str, str], list[str]]:
+    """Every module of the package (name -> relative path of its file) and every file below it
+    (relative POSIX paths), ``__pycache__`` left out: one walk of the folder."""
+    modules, files = {}, []
+    for folder, subfolders, names in os.walk(package):
+        subfolders[:] = sorted(d for d in subfolders if d != "__pycache__")
+        relative = os.path.relpath(folder, package).replace(os.sep, "/")
+        prefix = "" if relative == "." else relative + "/"
+        module = "flightlab" + ("" if relative == "." else "." + relative.replace("/", "."))
+        for name in sorted(names):
+            files.append(prefix + name)
+            if name == "__init__.py":
+                modules[module] = prefix + name
+            elif name.endswith(".py"):
+                modules[f"{module}.{name[:-3]}"] = prefix + name
+    return modules, files
 
-    def visit(module: str) -> Path | None:
-        if module not in found:
-            found[module] = None if module.startswith(NOT_FOLLOWED) else _module_file(package, module)
-            if found[module] is not None:
-                pending.append(found[module])
-        return found[module]
+
+def parse_code_files(package: Path) -> dict[str, bytes]:
+    """The files a parse depends on (relative POSIX paths) with their bytes: :data:`ROOTS` and every
+    module they import, with the packages above each (their ``__init__.py`` runs first)."""
+    modules, every_file = _package_files(str(package))
+    pending = [f for f in every_file if any(f == root or f.startswith(root + "/") for root in ROOTS)]
+    files: dict[str, bytes] = {}
+    visited: set[str] = set()
+
+    def visit(module: str) -> str | None:
+        if module not in visited:
+            visited.add(module)
+            if module in modules and not module.startswith(NOT_FOLLOWED):
+                pending.append(modules[module])
+        return modules.get(module)
 
     while pending:
-        path = pending.pop()
-        if path in files:
+        relative = pending.pop()
+        if relative in files:
             continue
-        files[path] = path.read_bytes()
-        if path.suffix != ".py":
+        files[relative] = (package / relative).read_bytes()
+        if not relative.endswith(".py"):
             continue
-        for module, names in _imports(files[path]):
+        for module, names in _imports(files[relative]):
             parts = module.split(".")
             for depth in range(1, len(parts) + 1):
                 origin = visit(".".join(parts[:depth]))
-            if origin is not None and origin.name == "__init__.py":
+            if origin is not None and origin.endswith("__init__.py"):
                 for name in names:
                     visit(f"{module}.{name}")
     return files
@@ -104,8 +110,8 @@ def library_version(name: str) -> str:
 def digest_of(package: Path) -> str:
     """SHA-256 (hex) over the relative path and bytes of :func:`parse_code_files` and the :data:`LIBRARIES` versions."""
     digest = hashlib.sha256()
-    for path, data in sorted(parse_code_files(package).items()):
-        digest.update(path.relative_to(package).as_posix().encode() + b"\0" + data + b"\0")
+    for relative, data in sorted(parse_code_files(package).items()):
+        digest.update(relative.encode() + b"\0" + data + b"\0")
     for name in LIBRARIES:
         digest.update(f"{name}=={library_version(name)}\0".encode())
     return digest.hexdigest()
