@@ -10,6 +10,7 @@ or reached at a scheduler address (:mod:`flightlab.engine.dask`).
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 from collections.abc import Iterator
 
 from flightlab.engine.base import Engine, Outcome, guarded  # noqa: F401 - public API
@@ -17,6 +18,26 @@ from flightlab.errors import ConfigError
 
 ENGINES = ("local", "dask")
 """Engine names accepted by :func:`open_engine` and ``--engine``."""
+
+DASK_MODULES = ("dask", "distributed")
+"""What ``dask`` needs beyond the core install: the ``dask`` extra (``pip install 'flightlab[dask]'``)."""
+
+
+def check_engine(name: str, scheduler: str | None = None) -> None:
+    """Check that the engine ``name`` can run here, before any work.
+
+    Raises
+    ------
+    ConfigError
+        Unknown engine, a scheduler given to the local engine, or ``dask`` without the ``dask``
+        extra installed.
+    """
+    if name not in ENGINES:
+        raise ConfigError(None, f"unknown engine {name!r} (use {', '.join(ENGINES)})")
+    if name == "local" and scheduler is not None:
+        raise ConfigError(None, "--scheduler needs --engine dask")
+    if name == "dask" and not all(importlib.util.find_spec(module) for module in DASK_MODULES):
+        raise ConfigError(None, "--engine dask needs the dask extra: pip install 'flightlab[dask]'")
 
 
 def open_engine(name: str = "local", scheduler: str | None = None,
@@ -35,12 +56,9 @@ def open_engine(name: str = "local", scheduler: str | None = None,
     Raises
     ------
     ConfigError
-        Unknown engine, a scheduler given to the local engine, or a scheduler that cannot be reached.
+        As for :func:`check_engine`, or a scheduler that cannot be reached.
     """
-    if name not in ENGINES:
-        raise ConfigError(None, f"unknown engine {name!r} (use {', '.join(ENGINES)})")
-    if name == "local" and scheduler is not None:
-        raise ConfigError(None, "--scheduler needs --engine dask")
+    check_engine(name, scheduler)
     return _opened(name, scheduler, workers)
 
 

@@ -10,10 +10,12 @@ from __future__ import annotations
 
 from html import escape
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 import flightlab
+from flightlab.analysis.task import TaskSettings, settings_with
 from flightlab.analysis.window import Window
 from flightlab.atomic import write_atomic
 from flightlab.flight import Flight
@@ -302,9 +304,9 @@ def _summary(flight: Flight, controller: str, replay_summary: dict | None) -> st
     return f"<table id='summary'>{body}</table>"
 
 
-def build_flight_report(log: str | Path, output: str | Path | None = None, controller: str | None = None,
-                        window: Window = Window(), cache_dir: Path | None = None, interactive: bool = True,
-                        command_line: str | None = None, mapping: str | Path | None = None) -> Path:
+def build_flight_report(log: str | Path, output: str | Path | None = None, controller: str | None = None, *,
+                        settings: TaskSettings | None = None, interactive: bool = True,
+                        command_line: str | None = None, **overrides: Any) -> Path:
     """Write the single-flight report of one log.
 
     Parameters
@@ -316,16 +318,15 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
     controller : str, optional
         Controller to replay (a name of :mod:`flightlab.registry`); default: the log's own,
         else the registry's fallback.
-    window : Window
-        Evaluation window of the metrics.
-    cache_dir : Path, optional
-        Cache folder of parses and replays (None: parse the file and replay).
+    settings : TaskSettings, optional
+        Its ``window`` (of the metrics), ``cache_dir`` (of parses and replays; None: parse the file
+        and replay), ``mapping`` (default: the folder's ``flightlab-mapping.toml``) and ``reader``.
     interactive : bool
         Bokeh figures; False: static SVG and no script.
     command_line : str, optional
         Shown under provenance.
-    mapping : str or Path, optional
-        MCAP channel mapping (default: the folder's ``flightlab-mapping.toml``).
+    **overrides
+        Fields of ``settings`` to replace (:func:`flightlab.analysis.task.settings_with`).
 
     Returns
     -------
@@ -333,7 +334,9 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
         The report written.
     """
     log = Path(log)
-    flight = load_cached(log, cache_dir, mapping)
+    settings = settings_with(settings, **overrides)
+    cache_dir = settings.cache_dir
+    flight = load_cached(log, cache_dir, settings.mapping, settings.reader)
     controller = controller or controller_for(flight.meta.controller)
     output = Path(output) if output else Path("reports") / f"{log.name}-report.html"
     s = _Sections(Book())
@@ -350,7 +353,7 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
     _vibration(s, flight)
     _modes(s, flight)
     _estimator(s, flight)
-    _metrics(s, flight, window)
+    _metrics(s, flight, settings.window)
     _parameters(s, flight)
     rendered = render_charts(s.charts(), s.book, interactive)
     made = provenance_html(provenance(command_line))
