@@ -40,7 +40,19 @@ Field = tuple[str, int, str]
 
 
 class ReaderRefused(LogFormatError):
-    """The fast reader does not handle this input exactly as pyulog does; pyulog reads it."""
+    """The fast reader does not handle this input exactly as pyulog does; pyulog reads it.
+
+    Attributes
+    ----------
+    without_damage : bytes or None
+        The file's bytes with the damaged regions the fast reader skipped cut out (what pyulog
+        is given), or None when none were skipped.
+    skipped : list of str
+        A warning for each skipped region.
+    """
+
+    without_damage: bytes | None = None
+    skipped: list[str] = []
 
 
 def text(raw: bytes) -> str:

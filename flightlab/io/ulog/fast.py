@@ -19,15 +19,16 @@ from typing import Any
 
 import numpy as np
 
+from flightlab.errors import LogFormatError
 from flightlab.flight import Flight
 from flightlab.io.assemble import assemble
 from flightlab.io.px4 import all_topics
 from flightlab.io.ulog import definitions as defs
 from flightlab.io.ulog.definitions import ReaderRefused, Subscription
 from flightlab.io.ulog.metadata import info_fields, truncation_warning
-from flightlab.io.ulog.source import check_header, read_bytes
+from flightlab.io.ulog.source import check_header, read_log
 from flightlab.io.ulog.gather import FILTERED, Events, Routed, byte_rows, route
-from flightlab.io.ulog.walk import walk
+from flightlab.io.ulog.damage import skipped_warning, walk_messages, without
 
 FILE_HEADER_BYTES = 16
 SYNC_BYTES = b"\x2F\x73\x13\x20\x25\x0C\xBB\x12"
@@ -96,6 +97,10 @@ class ULogContents:
         Byte offsets of appended data sections.
     subscribed : set of str
         Every topic the file subscribes, read or not (for error messages).
+    skipped : list of (int, int)
+        Byte spans [start, stop) of the damaged regions skipped (docs/ulog-reader.md).
+    damage : list of str
+        A warning for each skipped region.
     """
 
     topics: dict[str, list[dict[str, np.ndarray]]] = field(default_factory=dict)
@@ -109,13 +114,16 @@ class ULogContents:
     incomplete_bytes: int = 0
     appended_offsets: list[int] = field(default_factory=list)
     subscribed: set[str] = field(default_factory=set)
+    skipped: list[tuple[int, int]] = field(default_factory=list)
+    damage: list[str] = field(default_factory=list)
 
 
 class _Parser:
     """State of one parse: formats and subscriptions across the file's data sections."""
 
-    def __init__(self, path: Path, buf: np.ndarray, data: bytes, wanted: Collection[str]) -> None:
-        self.path, self.buf, self.data = path, buf, data
+    def __init__(self, path: Path, buf: np.ndarray, data: bytes, wanted: Collection[str],
+                 cut_tail: bool = False) -> None:
+        self.path, self.buf, self.data, self.cut_tail = path, buf, data, cut_tail
         self.wanted = frozenset(wanted)
         self.out = ULogContents()
         self.formats: dict[str, list[defs.Field]] = {}
@@ -262,11 +270,35 @@ class _Parser:
             if rows is not None:
                 self.finished.append((sub, rows.view(sub.dtype)))
 
+    def walk(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """The messages from ``start`` to ``stop``, damaged regions skipped and recorded."""
+        walked = walk_messages(self.data, self.buf, start, stop, self.cut_tail)
+        self.out.skipped.extend(s for s in walked.skipped if s not in self.out.skipped)
+        return walked.offsets, walked.types, walked.sizes, walked.end
+
     def parse(self) -> ULogContents:
+        try:
+            self._parse()
+        except ReaderRefused as exc:
+            if self.out.skipped:  # pyulog is handed the messages only, never the damaged regions
+                exc.without_damage = without(self.data, self.out.skipped)
+                exc.skipped = self.damage_warnings()
+            raise
+        self.out.damage = self.damage_warnings()
+        return self.out
+
+    def damage_warnings(self) -> list[str]:
         n = len(self.data)
-        offsets, types, sizes, end = walk(self.data, self.buf, FILE_HEADER_BYTES, n)
+        return [skipped_warning(lo, hi, hi == n) for lo, hi in sorted(self.out.skipped)]
+
+    def _parse(self) -> None:
+        n = len(self.data)
+        offsets, types, sizes, end = self.walk(FILE_HEADER_BYTES, n)
         self.out.incomplete_bytes = _incomplete(self.buf, end)
         first_data = self.definitions(offsets, types, sizes)
+        if first_data == len(offsets) and self.out.skipped:
+            lo, hi = self.out.skipped[-1]
+            raise LogFormatError(self.path, "corrupt ULog: no data section (" + skipped_warning(lo, hi, hi == n) + ")")
         if first_data == len(offsets) and end != n:
             raise self.refuse("the file ends inside the definitions section")
         section_start = int(offsets[first_data]) if first_data < len(offsets) else n
@@ -281,11 +313,10 @@ class _Parser:
             del offsets, types, sizes  # each section is walked again on its own
             starts, stops = [section_start, *bounds], [*bounds, n]
             for start, stop in zip(starts, stops):
-                self.keep_rows(*self.section(*walk(self.data, self.buf, start, stop)[:3]))
+                self.keep_rows(*self.section(*self.walk(start, stop)[:3]))
         ordered = sorted(self.finished, key=lambda item: (item[0].name, item[0].multi_id))
         for sub, table in ordered:
             self.out.topics.setdefault(sub.name, []).append({f: table[f] for f in table.dtype.names})
-        return self.out
 
 
 def _messages(chosen: np.ndarray, offsets: np.ndarray, types: np.ndarray, sizes: np.ndarray):
@@ -323,7 +354,8 @@ def _incomplete(buf: np.ndarray, end: int) -> int:
     return end + 3 + (int(buf[end]) | (int(buf[end + 1]) << 8)) - n
 
 
-def parse_ulog(path: Path, data: bytes, topics: Collection[str] | None = None) -> ULogContents:
+def parse_ulog(path: Path, data: bytes, topics: Collection[str] | None = None,
+               cut_tail: bool = False) -> ULogContents:
     """Parse a ULog file's bytes.
 
     Parameters
@@ -334,6 +366,9 @@ def parse_ulog(path: Path, data: bytes, topics: Collection[str] | None = None) -
         Its (decompressed) bytes, starting with the ULog header.
     topics : collection of str, optional
         Topics to read; default every topic flightlab maps.
+    cut_tail : bool
+        The bytes end where decompression stopped inside a damaged tail
+        (:class:`~flightlab.io.ulog.source.Decoded`).
 
     Raises
     ------
@@ -343,7 +378,7 @@ def parse_ulog(path: Path, data: bytes, topics: Collection[str] | None = None) -
         A format bomb (a layout larger than any ULog message).
     """
     buf = np.frombuffer(data, dtype=np.uint8)
-    return _Parser(path, buf, data, all_topics() if topics is None else topics).parse()
+    return _Parser(path, buf, data, all_topics() if topics is None else topics, cut_tail).parse()
 
 
 def read_ulog_fast(path: str | Path, data: bytes | None = None) -> Flight:
@@ -361,7 +396,7 @@ def read_ulog_fast(path: str | Path, data: bytes | None = None) -> Flight:
     path = Path(path)
     contents, sha256 = _parse_file(path, data)
     del data
-    warnings = []
+    warnings = list(contents.damage)
     if contents.incomplete_bytes:
         warnings.append(truncation_warning(contents.incomplete_bytes))
     return assemble(
@@ -374,10 +409,24 @@ def read_ulog_fast(path: str | Path, data: bytes | None = None) -> Flight:
 
 def _parse_file(path: Path, stored: bytes | None) -> tuple[ULogContents, str]:
     """The file's contents (which hold no reference to its bytes) and the SHA-256 of its bytes."""
-    data = read_bytes(path, data=stored)
+    decoded = read_log(path, data=stored)
+    data, stopped = decoded.data, decoded.warning()
+    del decoded
     check_header(path, data)
+    try:
+        contents, sha256 = _parse_hashed(path, data, stopped is not None)
+    except ReaderRefused as exc:
+        if stopped:
+            exc.skipped = [*exc.skipped, stopped]
+        raise
+    if stopped:
+        contents.damage.append(stopped)
+    return contents, sha256
+
+
+def _parse_hashed(path: Path, data: bytes, cut_tail: bool) -> tuple[ULogContents, str]:
     if len(data) < THREADED_HASH_BYTES:
-        return parse_ulog(path, data), hashlib.sha256(data).hexdigest()
+        return parse_ulog(path, data, cut_tail=cut_tail), hashlib.sha256(data).hexdigest()
     digests: list[str] = []
     hashing = threading.Thread(target=lambda: digests.append(hashlib.sha256(data).hexdigest()))
     try:
@@ -385,7 +434,7 @@ def _parse_file(path: Path, stored: bytes | None) -> tuple[ULogContents, str]:
     except RuntimeError:  # no thread to be had: hashed below
         pass
     try:
-        contents = parse_ulog(path, data)
+        contents = parse_ulog(path, data, cut_tail=cut_tail)
     finally:
         if hashing.ident is not None:
             hashing.join()

@@ -26,7 +26,7 @@ from flightlab.io.ulog.source import HEADER_SIZE, ULOG_MAGIC, check_header, read
 __all__ = ["ULOG_MAGIC", "parse_ulog", "parser_messages", "read_ulog", "reaches_data_section", "scan_messages"]
 
 
-def read_ulog(path: str | Path, data: bytes | None = None) -> Flight:
+def read_ulog(path: str | Path, data: bytes | None = None, decoded: bytes | None = None) -> Flight:
     """Read a PX4 ULog file.
 
     Parameters
@@ -35,6 +35,8 @@ def read_ulog(path: str | Path, data: bytes | None = None) -> Flight:
         ``.ulg`` or ``.ulg.gz`` file.
     data : bytes, optional
         The file's bytes if already read (compressed for ``.gz``).
+    decoded : bytes, optional
+        The ULog bytes to parse instead of the file's (decompressed, damaged regions cut out).
 
     Returns
     -------
@@ -49,7 +51,7 @@ def read_ulog(path: str | Path, data: bytes | None = None) -> Flight:
         No position or attitude data.
     """
     path = Path(path)
-    ulog, data, warnings = _parse(path, all_topics(), data)
+    ulog, data, warnings = _parse(path, all_topics(), data, decoded)
     cut, logged = scan_messages(data)
     if cut:
         warnings.append(truncation_warning(cut))
@@ -79,8 +81,9 @@ def parse_ulog(path: Path, topics: list[str] | None = None, data: bytes | None =
     return ulog, data
 
 
-def _parse(path: Path, topics: list[str] | None, data: bytes | None) -> tuple[ULog, bytes, list[str]]:
-    data = read_bytes(path, data=data)
+def _parse(path: Path, topics: list[str] | None, data: bytes | None,
+           decoded: bytes | None = None) -> tuple[ULog, bytes, list[str]]:
+    data = read_bytes(path, data=data) if decoded is None else decoded
     check_header(path, data)
     if not reaches_data_section(data):
         raise LogFormatError(path, "corrupt ULog: no data section (the definitions section runs to the "

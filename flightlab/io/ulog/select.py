@@ -14,7 +14,8 @@ def read_ulog_with(path: Path, reader: str, data: bytes | None = None) -> Flight
     The fast reader refuses files that need pyulog's corruption handling; those are read
     with pyulog and the Flight carries a warning saying why. Unless ``data`` is given, the
     file is then read (and decompressed) again: the fast reader keeps no bytes once it has
-    parsed them, and refusals are rare.
+    parsed them, and refusals are rare. Where the fast reader skipped damaged regions
+    (docs/ulog-reader.md), pyulog is given the bytes without them.
 
     Raises
     ------
@@ -23,21 +24,22 @@ def read_ulog_with(path: Path, reader: str, data: bytes | None = None) -> Flight
     """
     if reader not in ("fast", "pyulog"):
         raise ConfigError(None, f"unknown ULog reader {reader!r} (expected fast or pyulog)")
-    refusal = None
+    refusal, decoded, skipped = None, None, []
     if reader == "fast":
         from flightlab.io.ulog.fast import read_ulog_fast
 
         try:
             flight = read_ulog_fast(path, data)
         except ReaderRefused as exc:
-            refusal = exc.problem
+            refusal, decoded, skipped = exc.problem, exc.without_damage, exc.skipped
         else:
             flight.meta.reader = "fast"
             return flight
     from flightlab.io.ulog.reader import read_ulog
 
-    flight = read_ulog(path, data)
+    flight = read_ulog(path, data, decoded=decoded)
     flight.meta.reader = "pyulog"
+    flight.meta.warnings[:0] = skipped
     if refusal:
         flight.meta.warnings.append(f"{refusal}; read with pyulog instead")
     return flight

@@ -1,9 +1,11 @@
-"""A ULog file's bytes: read whole, ``.gz`` decompressed as a stream with a size limit."""
+"""A ULog file's bytes: read whole, ``.gz`` decompressed as a stream with a size limit, and
+stopped in a long damaged tail."""
 from __future__ import annotations
 
 import gzip
 import io
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 from flightlab.errors import LogFormatError
@@ -15,11 +17,48 @@ HEADER_SIZE = 16
 MAX_DECOMPRESSED_BYTES = 4 << 30
 """Largest decompressed ``.ulg.gz`` [bytes] (4 GiB); more is refused as a decompression bomb."""
 
+QUIET_BYTES = 64 << 20
+"""Decompressed output [bytes] without a valid message after which a ``.gz`` stream is not
+inflated further (a zero-filled or garbage tail, kept from costing its decompressed size)."""
+
 _CHUNK = 16 << 20
 
 
+@dataclass
+class Decoded:
+    """A ULog file's bytes, decompressed.
+
+    Attributes
+    ----------
+    data : bytes
+        The bytes (all of them, or those before a damaged tail).
+    cut_at : int or None
+        Decompressed offset [bytes] where inflation stopped inside a damaged tail, which
+        runs on for at least :data:`QUIET_BYTES`; None if the bytes are whole.
+    """
+
+    data: bytes
+    cut_at: int | None = None
+
+    def warning(self) -> str | None:
+        """The warning for a stopped inflation, if it was stopped."""
+        if self.cut_at is None:
+            return None
+        return (f"decompression stopped at byte {self.cut_at}: the next {QUIET_BYTES >> 20} MiB hold no "
+                "valid ULog message (zero-filled or garbage); the rest of the file is not read")
+
+
 def read_bytes(path: Path, limit: int | None = None, data: bytes | None = None) -> bytes:
+    """The file's bytes, gunzipped for ``.gz``; as :func:`read_log`, whose ``data`` it returns."""
+    return read_log(path, limit, data).data
+
+
+def read_log(path: Path, limit: int | None = None, data: bytes | None = None) -> Decoded:
     """The file's bytes, gunzipped for ``.gz``; clear errors for unreadable files.
+
+    A ``.gz`` file is inflated a chunk at a time and each chunk is searched for a valid
+    message (:func:`flightlab.io.ulog.damage.find_resume`); once :data:`QUIET_BYTES` of
+    output in a row hold none, inflation stops and the bytes before them are kept.
 
     Parameters
     ----------
@@ -41,17 +80,29 @@ def read_bytes(path: Path, limit: int | None = None, data: bytes | None = None) 
     if data is None:
         data = read_regular_file(path)
     if path.suffix != ".gz":
-        return data
+        return Decoded(data)
+    from flightlab.io.ulog.damage import holds_messages
+
     try:
-        parts, total = [], 0
+        parts, quiet, total, quiet_bytes, cut_at = [], [], 0, 0, None
         with gzip.GzipFile(fileobj=io.BytesIO(data), mode="rb") as stream:
             while chunk := stream.read(min(_CHUNK, limit + 1 - total)):
-                parts.append(chunk)
+                first = total == 0
                 total += len(chunk)
                 if total > limit:
                     raise LogFormatError(path, f"decompresses to more than {limit} bytes "
                                                "(a decompression bomb, not a flight log)")
-        return b"".join(parts)
+                if holds_messages(chunk, HEADER_SIZE if first else 0):
+                    parts += quiet
+                    parts.append(chunk)
+                    quiet, quiet_bytes = [], 0
+                    continue
+                quiet.append(chunk)
+                quiet_bytes += len(chunk)
+                if quiet_bytes >= QUIET_BYTES:
+                    cut_at, quiet = total - quiet_bytes, []
+                    break
+        return Decoded(b"".join(parts + quiet), cut_at)
     except (EOFError, zlib.error, gzip.BadGzipFile) as exc:
         raise LogFormatError(path, f"not a readable gzip file ({exc})") from None
 

@@ -9,7 +9,8 @@ numpy view (about 1 ns per byte), and importing numba and loading its compiled c
 about what the start-up costs (ski rental: never much more than twice the cheaper choice),
 and the rest compiled, or all of them compiled when numba is already loaded. The budget
 counts messages, not bytes, so a file of tiny messages bounds the Python walk's time and
-memory too. With ``FLIGHTLAB_NO_JIT`` set, every walk runs in Python.
+memory too. Both walks stop at a zero header (three zero bytes), so a zero-filled region is
+never walked three bytes at a time. With ``FLIGHTLAB_NO_JIT`` set, every walk runs in Python.
 """
 from __future__ import annotations
 
@@ -34,7 +35,7 @@ _python_budget = PYTHON_WALK_MESSAGES
 
 def _walk_python(data: bytes, start: int, stop: int, limit: int) -> tuple[array, int]:
     """Header offsets of the whole messages in ``data[start:stop]``, at most ``limit`` of them,
-    and where the walk stopped."""
+    and where the walk stopped (at a message that does not fit, or at a zero header)."""
     offsets = array("q")
     append = offsets.append
     pos = start
@@ -42,8 +43,11 @@ def _walk_python(data: bytes, start: int, stop: int, limit: int) -> tuple[array,
     for _ in range(limit):
         if pos > last_header:
             break
+        size = data[pos] | (data[pos + 1] << 8)
+        if not size and not data[pos + 2]:  # zero header: damage, see flightlab.io.ulog.damage
+            break
         append(pos)
-        pos += HEADER_BYTES + (data[pos] | (data[pos + 1] << 8))
+        pos += HEADER_BYTES + size
     if pos > stop:  # the last message runs past the end: the walk stops at its header
         pos = offsets.pop()
     return offsets, pos
@@ -54,7 +58,10 @@ def _walk_compiled_kernel(buf, start, stop):  # pragma: no cover - compiled
     count = 0
     pos = start
     while pos + HEADER_BYTES <= stop:
-        after = pos + HEADER_BYTES + (np.int64(buf[pos]) | (np.int64(buf[pos + 1]) << 8))
+        size = np.int64(buf[pos]) | (np.int64(buf[pos + 1]) << 8)
+        if size == 0 and buf[pos + 2] == 0:
+            break
+        after = pos + HEADER_BYTES + size
         if after > stop:
             break
         pos = after
@@ -81,7 +88,9 @@ def _compiled_walk():
 
 
 def walk(data: bytes, buf: np.ndarray, start: int, stop: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """Message boundaries from ``start``: every whole message that ends at or before ``stop``.
+    """Message boundaries from ``start``: every whole message that ends at or before ``stop``,
+    up to the first zero header (three zero bytes: a size-0 message of type 0, which only
+    damage writes; :mod:`flightlab.io.ulog.damage` decides what follows it).
 
     Parameters
     ----------
@@ -101,7 +110,8 @@ def walk(data: bytes, buf: np.ndarray, start: int, stop: int) -> tuple[np.ndarra
     sizes : ndarray of uint16
         Payload size of each message [bytes].
     end : int
-        Offset of the first message that does not fit (``stop`` if all do).
+        Offset of the first message that does not fit or the first zero header (``stop`` if
+        neither comes first).
     """
     global _python_budget
     stop = min(len(data), stop)

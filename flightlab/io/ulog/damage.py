@@ -1,0 +1,234 @@
+"""Damaged regions of a ULog file: found, measured and skipped at the cost of reading them.
+
+An SD card that loses power leaves zero-filled preallocated space after the last message, and
+a damaged card leaves garbage. The header walk (:mod:`flightlab.io.ulog.walk`) stops at a zero
+header; a header that pyulog's rules call corrupt (type 0, or an unknown type of size 0 or
+above 10000) marks damage too. From there :func:`find_resume` searches, with numpy a block at
+a time, for the next offset where :data:`CHAIN` valid message headers follow one another (or
+valid messages end exactly at the end of the file). A region longer than :data:`SKIP_BYTES`
+is skipped with a warning naming its byte span; a shorter one is walked as it always was, and
+the reader refuses the file, which pyulog then reads (docs/ulog-reader.md).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flightlab.io.ulog.walk import HEADER_BYTES, walk
+
+SKIP_BYTES = 1 << 20
+"""Damaged regions longer than this [bytes] are skipped by the fast reader and never handed to
+pyulog, which moves through them one byte at a time."""
+
+CHAIN = 16
+"""Valid headers in a row that mark where messages resume. A random byte passes as a header
+about once in 25, so 16 in a row happen by chance about once in 10^22 offsets."""
+
+SEARCH_BYTES = 1 << 22
+"""Bytes searched at a time (bounds the search's temporaries) ..."""
+
+FIRST_SEARCH_BYTES = 1 << 16
+"""... after a first block this long, each twice the last (messages that resume soon are found
+at once)."""
+
+CORRUPT_SIZE = 10000
+"""pyulog treats an unknown message type with a larger (or zero) size as corruption."""
+
+KNOWN_TYPES = np.frombuffer(b"ABCDFILMOPQRS", np.uint8)
+"""Every message type of the ULog format."""
+
+
+def _size_bounds() -> tuple[np.ndarray, np.ndarray]:
+    """Per message type, the smallest and largest payload [bytes] a real message can have
+    (0, -1 for a type that is not one of the format's)."""
+    low, high = np.zeros(256, np.int64), np.full(256, -1, np.int64)
+    for kind, smallest, largest in ((b"A", 4, 65535), (b"B", 40, 65535), (b"C", 11, 65535), (b"D", 2, 65535),
+                                    (b"F", 2, 65535), (b"I", 2, 65535), (b"L", 9, 65535), (b"M", 3, 65535),
+                                    (b"O", 2, 2), (b"P", 2, 65535), (b"Q", 3, 65535), (b"R", 2, 2),
+                                    (b"S", 8, 8)):
+        low[kind[0]], high[kind[0]] = smallest, largest
+    return low, high
+
+
+LOW_SIZE, HIGH_SIZE = _size_bounds()
+VALID_TYPE = HIGH_SIZE >= 0
+
+
+@dataclass
+class Walked:
+    """The messages of a walk, with the damaged regions it skipped.
+
+    Attributes
+    ----------
+    offsets, types, sizes : ndarray
+        As :func:`flightlab.io.ulog.walk.walk`, without the skipped regions.
+    end : int
+        Offset of a cut last message, else the walk's stop.
+    skipped : list of (int, int)
+        Byte span [start, stop) of each skipped region.
+    """
+
+    offsets: np.ndarray
+    types: np.ndarray
+    sizes: np.ndarray
+    end: int
+    skipped: list[tuple[int, int]] = field(default_factory=list)
+
+
+def corrupt_headers(types: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """Which headers pyulog's rules call corrupt: type 0, or a type the format does not define
+    with size 0 or above :data:`CORRUPT_SIZE`."""
+    unknown = ~VALID_TYPE[types]
+    return unknown & ((types == 0) | (sizes == 0) | (sizes > CORRUPT_SIZE))
+
+
+def find_resume(buf: np.ndarray, start: int, stop: int) -> int:
+    """The first offset at or after ``start`` where messages resume; ``stop`` if none does.
+
+    Messages resume where :data:`CHAIN` headers in a row are valid (a type of the format, a
+    payload size a real message of that type can have, each message inside ``stop``), or
+    where valid headers lead exactly to ``stop``. Blocks of zeros are passed over whole;
+    otherwise every offset whose type byte is plausible is followed, all at once, with numpy.
+
+    Parameters
+    ----------
+    buf : ndarray of uint8
+        The file's bytes.
+    start, stop : int
+        Where the search starts, and the end of the bytes that may hold messages.
+    """
+    lo, block = start, FIRST_SEARCH_BYTES
+    while lo + HEADER_BYTES <= stop:
+        hi = min(lo + block, stop - HEADER_BYTES + 1)  # candidate headers start in [lo, hi)
+        block = min(2 * block, SEARCH_BYTES)
+        types = buf[lo + 2:hi + 2]
+        if types.any():
+            candidates = lo + np.flatnonzero(VALID_TYPE[types])
+            found = _first_chain(buf, candidates, stop)
+            if found >= 0:
+                return found
+        lo = hi
+    return stop
+
+
+def _first_chain(buf: np.ndarray, candidates: np.ndarray, stop: int) -> int:
+    """The first of ``candidates`` (ascending) that starts a chain of valid headers; -1 if none."""
+    chained = np.ones(len(candidates), np.bool_)  # still in the running
+    ended = np.zeros(len(candidates), np.bool_)   # reached ``stop`` exactly, on valid headers
+    at = candidates.copy()
+    for hop in range(CHAIN):
+        live = np.flatnonzero(chained & ~ended)
+        if not len(live):
+            break
+        pos = at[live]
+        if hop:
+            finished = pos == stop
+            ended[live[finished]] = True
+            live, pos = live[~finished], pos[~finished]
+        fits = pos + HEADER_BYTES <= stop
+        chained[live[~fits]] = False
+        live, pos = live[fits], pos[fits]
+        kind = buf[pos + 2]
+        size = buf[pos].astype(np.int64) | (buf[pos + 1].astype(np.int64) << 8)
+        after = pos + HEADER_BYTES + size
+        good = VALID_TYPE[kind] & (size >= LOW_SIZE[kind]) & (size <= HIGH_SIZE[kind]) & (after <= stop)
+        chained[live[~good]] = False
+        at[live] = after
+    winners = np.flatnonzero(chained)
+    return int(candidates[winners[0]]) if len(winners) else -1
+
+
+def holds_messages(chunk: bytes, start: int = 0) -> bool:
+    """Whether valid messages start anywhere in ``chunk[start:]`` (:func:`find_resume`)."""
+    return find_resume(np.frombuffer(chunk, np.uint8), start, len(chunk)) < len(chunk)
+
+
+def _zero_triplets(buf: np.ndarray, pos: int, stop: int) -> int:
+    """Zero headers in a row from ``pos``, each 3 bytes after the last (as a walk that takes
+    them for empty messages goes)."""
+    lo = pos
+    while lo < stop:
+        hi = min(lo + SEARCH_BYTES, stop)
+        nonzero = np.flatnonzero(buf[lo:hi])
+        if len(nonzero):
+            return (lo + int(nonzero[0]) - pos) // HEADER_BYTES
+        lo = hi
+    return (stop - pos) // HEADER_BYTES
+
+
+def walk_messages(data: bytes, buf: np.ndarray, start: int, stop: int, cut_tail: bool = False) -> Walked:
+    """Every message from ``start`` to ``stop``, damaged regions over :data:`SKIP_BYTES` skipped.
+
+    Shorter damaged regions are walked as a walk that does not look for damage goes (a zero
+    header is an empty message, three bytes long), so that the reader refuses the file for
+    the damage pyulog's rules see.
+
+    Parameters
+    ----------
+    data : bytes
+        The file's bytes.
+    buf : ndarray of uint8
+        The same bytes as a numpy view.
+    start, stop : int
+        Offset of the first message header, and the offset no message may pass.
+    cut_tail : bool
+        The bytes end where decompression was stopped inside damage: a region that reaches
+        ``stop`` is skipped whatever its length.
+    """
+    stop = min(len(data), stop)
+    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    skipped: list[tuple[int, int]] = []
+    pos = trusted = start  # damage before ``trusted`` has been measured and walked
+    while True:
+        offsets, types, sizes, end = walk(data, buf, pos, stop)
+        at_zero = end + HEADER_BYTES <= stop and not buf[end:end + HEADER_BYTES].any()
+        bad = np.flatnonzero(corrupt_headers(types, sizes) & (offsets >= trusted))
+        if len(bad):
+            first = int(bad[0])
+            while first > 0 and not VALID_TYPE[types[first - 1]]:  # garbage the walk took for messages
+                first -= 1
+            damage = int(offsets[first])
+        elif at_zero:
+            first, damage = len(offsets), end
+        else:
+            pieces.append((offsets, types, sizes))
+            break
+        resume = find_resume(buf, damage, stop)
+        if resume - damage > SKIP_BYTES or (cut_tail and resume == stop):
+            pieces.append((offsets[:first], types[:first], sizes[:first]))
+            skipped.append((damage, resume))
+            pos = trusted = end = resume
+            if resume == stop:
+                break
+            continue
+        pieces.append((offsets, types, sizes))
+        trusted = max(trusted, resume)
+        if not at_zero:
+            break
+        count = _zero_triplets(buf, end, stop)
+        pieces.append((end + HEADER_BYTES * np.arange(count, dtype=np.int64),
+                       np.zeros(count, np.uint8), np.zeros(count, np.uint16)))
+        pos = end = end + HEADER_BYTES * count
+    if len(pieces) == 1:
+        offsets, types, sizes = pieces[0]
+    else:
+        offsets, types, sizes = (np.concatenate([p[k] for p in pieces]) for k in range(3))
+    return Walked(offsets, types, sizes, int(end), skipped)
+
+
+def without(data: bytes, skipped: list[tuple[int, int]]) -> bytes:
+    """``data`` with the ``skipped`` regions cut out (the messages on either side joined)."""
+    kept, pos = [], 0
+    for lo, hi in sorted(set(skipped)):
+        kept.append(data[pos:lo])
+        pos = hi
+    kept.append(data[pos:])
+    return b"".join(kept)
+
+
+def skipped_warning(lo: int, hi: int, at_end: bool) -> str:
+    """The warning for a skipped region."""
+    where = "to the end of the file" if at_end else "before the next valid message"
+    return (f"bytes {lo}-{hi} ({(hi - lo) / 2**20:.1f} MiB) hold no valid ULog messages "
+            f"(zero-filled or garbage) and were skipped {where}")
