@@ -21,9 +21,9 @@ SKIP_BYTES = 1 << 20
 """Damaged regions longer than this [bytes] are skipped by the fast reader and never handed to
 pyulog, which moves through them one byte at a time."""
 
-CHAIN = 16
-"""Valid headers in a row that mark where messages resume. A random byte passes as a header
-about once in 25, so 16 in a row happen by chance about once in 10^22 offsets."""
+CHAIN = 32
+"""Valid headers in a row that mark where messages resume (a random byte passes as a header
+about once in 25)."""
 
 SEARCH_BYTES = 1 << 22
 """Bytes searched at a time (bounds the search's temporaries) ..."""
@@ -53,6 +53,9 @@ def _size_bounds() -> tuple[np.ndarray, np.ndarray]:
 
 LOW_SIZE, HIGH_SIZE = _size_bounds()
 VALID_TYPE = HIGH_SIZE >= 0
+DATA = ord("D")
+ROW_HEADER = HEADER_BYTES + 2
+"""Bytes of a data message before its row: header and subscription id."""
 
 
 @dataclass
@@ -86,10 +89,13 @@ def corrupt_headers(types: np.ndarray, sizes: np.ndarray) -> np.ndarray:
 def find_resume(buf: np.ndarray, start: int, stop: int) -> int:
     """The first offset at or after ``start`` where messages resume; ``stop`` if none does.
 
-    Messages resume where :data:`CHAIN` headers in a row are valid (a type of the format, a
-    payload size a real message of that type can have, each message inside ``stop``), or
-    where valid headers lead exactly to ``stop``. Blocks of zeros are passed over whole;
-    otherwise every offset whose type byte is plausible is followed, all at once, with numpy.
+    Messages resume at a data message that starts a chain of :data:`CHAIN` valid headers (a
+    type of the format, a payload size a real message of that type can have, each message
+    inside ``stop``; or valid headers leading exactly to ``stop``) in which another data
+    message has its subscription id and size. A chain must start at a data message because a
+    random header that jumps into real messages would start a valid chain about once in a
+    thousand offsets; its id and size do not recur. Blocks of zeros are passed over whole;
+    in other blocks every offset holding the data type is followed, all at once, with numpy.
 
     Parameters
     ----------
@@ -104,8 +110,11 @@ def find_resume(buf: np.ndarray, start: int, stop: int) -> int:
         block = min(2 * block, SEARCH_BYTES)
         types = buf[lo + 2:hi + 2]
         if types.any():
-            candidates = lo + np.flatnonzero(VALID_TYPE[types])
-            found = _first_chain(buf, candidates, stop)
+            lead = int(np.argmax(types != 0)) if hi - lo > FIRST_SEARCH_BYTES else 0
+            if lead >= FIRST_SEARCH_BYTES:  # zeros, then bytes: search those from a short block again
+                lo, block = lo + lead, FIRST_SEARCH_BYTES
+                continue
+            found = _first_chain(buf, lo + np.flatnonzero(types == DATA), stop)
             if found >= 0:
                 return found
         lo = hi
@@ -113,35 +122,49 @@ def find_resume(buf: np.ndarray, start: int, stop: int) -> int:
 
 
 def _first_chain(buf: np.ndarray, candidates: np.ndarray, stop: int) -> int:
-    """The first of ``candidates`` (ascending) that starts a chain of valid headers; -1 if none."""
-    chained = np.ones(len(candidates), np.bool_)  # still in the running
-    ended = np.zeros(len(candidates), np.bool_)   # reached ``stop`` exactly, on valid headers
-    at = candidates.copy()
+    """The first of ``candidates`` (ascending offsets of data-message headers) that starts a
+    chain of valid headers in which its id and size recur; -1 if none.
+
+    The chains are followed all at once, a hop at a time, keeping only those still valid."""
+    alive, at, ended = np.arange(len(candidates)), candidates, []
+    first_id = first_size = recurred = None
     for hop in range(CHAIN):
-        live = np.flatnonzero(chained & ~ended)
-        if not len(live):
-            break
-        pos = at[live]
         if hop:
-            finished = pos == stop
-            ended[live[finished]] = True
-            live, pos = live[~finished], pos[~finished]
-        fits = pos + HEADER_BYTES <= stop
-        chained[live[~fits]] = False
-        live, pos = live[fits], pos[fits]
-        kind = buf[pos + 2]
-        size = buf[pos].astype(np.int64) | (buf[pos + 1].astype(np.int64) << 8)
-        after = pos + HEADER_BYTES + size
+            finished = at == stop
+            if finished.any():
+                ended.append(alive[finished & recurred])
+                keep = ~finished
+                alive, at, first_id, first_size, recurred = (
+                    alive[keep], at[keep], first_id[keep], first_size[keep], recurred[keep])
+        fits = at + ROW_HEADER <= stop
+        alive, at = alive[fits], at[fits]
+        kind = buf[at + 2]
+        size = buf[at].astype(np.int64) | (buf[at + 1].astype(np.int64) << 8)
+        msg_id = buf[at + 3].astype(np.int64) | (buf[at + 4].astype(np.int64) << 8)
+        after = at + HEADER_BYTES + size
         good = VALID_TYPE[kind] & (size >= LOW_SIZE[kind]) & (size <= HIGH_SIZE[kind]) & (after <= stop)
-        chained[live[~good]] = False
-        at[live] = after
-    winners = np.flatnonzero(chained)
-    return int(candidates[winners[0]]) if len(winners) else -1
+        if hop == 0:
+            first_id, first_size, recurred = msg_id[fits], size, np.zeros(len(at), np.bool_)
+        else:
+            first_id, first_size, recurred = first_id[fits], first_size[fits], recurred[fits]
+            recurred |= (kind == DATA) & (msg_id == first_id) & (size == first_size)
+        alive, at = alive[good], after[good]
+        first_id, first_size, recurred = first_id[good], first_size[good], recurred[good]
+        if not len(alive):
+            break
+    winners = [alive[recurred], *ended]
+    first = min((int(w[0]) for w in winners if len(w)), default=-1)
+    return int(candidates[first]) if first >= 0 else -1
 
 
 def holds_messages(chunk: bytes, start: int = 0) -> bool:
     """Whether valid messages start anywhere in ``chunk[start:]`` (:func:`find_resume`)."""
     return find_resume(np.frombuffer(chunk, np.uint8), start, len(chunk)) < len(chunk)
+
+
+def all_zero(chunk: bytes) -> bool:
+    """Whether every byte of ``chunk`` is zero."""
+    return not np.frombuffer(chunk, np.uint8).any()
 
 
 def _zero_triplets(buf: np.ndarray, pos: int, stop: int) -> int:
@@ -206,6 +229,9 @@ def walk_messages(data: bytes, buf: np.ndarray, start: int, stop: int, cut_tail:
         trusted = max(trusted, resume)
         if not at_zero:
             break
+        if len(bad):  # the zero header the walk stopped at is measured on its own
+            pos = end
+            continue
         count = _zero_triplets(buf, end, stop)
         pieces.append((end + HEADER_BYTES * np.arange(count, dtype=np.int64),
                        np.zeros(count, np.uint8), np.zeros(count, np.uint16)))

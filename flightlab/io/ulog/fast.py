@@ -122,8 +122,8 @@ class _Parser:
     """State of one parse: formats and subscriptions across the file's data sections."""
 
     def __init__(self, path: Path, buf: np.ndarray, data: bytes, wanted: Collection[str],
-                 cut_tail: bool = False) -> None:
-        self.path, self.buf, self.data, self.cut_tail = path, buf, data, cut_tail
+                 stopped: str | None = None) -> None:
+        self.path, self.buf, self.data, self.stopped = path, buf, data, stopped
         self.wanted = frozenset(wanted)
         self.out = ULogContents()
         self.formats: dict[str, list[defs.Field]] = {}
@@ -272,7 +272,7 @@ class _Parser:
 
     def walk(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
         """The messages from ``start`` to ``stop``, damaged regions skipped and recorded."""
-        walked = walk_messages(self.data, self.buf, start, stop, self.cut_tail)
+        walked = walk_messages(self.data, self.buf, start, stop, self.stopped is not None)
         self.out.skipped.extend(s for s in walked.skipped if s not in self.out.skipped)
         return walked.offsets, walked.types, walked.sizes, walked.end
 
@@ -282,23 +282,24 @@ class _Parser:
         except ReaderRefused as exc:
             if self.out.skipped:  # pyulog is handed the messages only, never the damaged regions
                 exc.without_damage = without(self.data, self.out.skipped)
-                exc.skipped = self.damage_warnings()
+            exc.skipped = self.damage_warnings()
             raise
         self.out.damage = self.damage_warnings()
         return self.out
 
     def damage_warnings(self) -> list[str]:
+        """A warning for each skipped region, and for a stopped decompression."""
         n = len(self.data)
-        return [skipped_warning(lo, hi, hi == n) for lo, hi in sorted(self.out.skipped)]
+        said = [skipped_warning(lo, hi, hi == n) for lo, hi in sorted(self.out.skipped)]
+        return said + [self.stopped] if self.stopped else said
 
     def _parse(self) -> None:
         n = len(self.data)
         offsets, types, sizes, end = self.walk(FILE_HEADER_BYTES, n)
         self.out.incomplete_bytes = _incomplete(self.buf, end)
         first_data = self.definitions(offsets, types, sizes)
-        if first_data == len(offsets) and self.out.skipped:
-            lo, hi = self.out.skipped[-1]
-            raise LogFormatError(self.path, "corrupt ULog: no data section (" + skipped_warning(lo, hi, hi == n) + ")")
+        if first_data == len(offsets) and (self.out.skipped or self.stopped):
+            raise LogFormatError(self.path, "corrupt ULog: no data section; " + "; ".join(self.damage_warnings()))
         if first_data == len(offsets) and end != n:
             raise self.refuse("the file ends inside the definitions section")
         section_start = int(offsets[first_data]) if first_data < len(offsets) else n
@@ -355,7 +356,7 @@ def _incomplete(buf: np.ndarray, end: int) -> int:
 
 
 def parse_ulog(path: Path, data: bytes, topics: Collection[str] | None = None,
-               cut_tail: bool = False) -> ULogContents:
+               stopped: str | None = None) -> ULogContents:
     """Parse a ULog file's bytes.
 
     Parameters
@@ -366,8 +367,8 @@ def parse_ulog(path: Path, data: bytes, topics: Collection[str] | None = None,
         Its (decompressed) bytes, starting with the ULog header.
     topics : collection of str, optional
         Topics to read; default every topic flightlab maps.
-    cut_tail : bool
-        The bytes end where decompression stopped inside a damaged tail
+    stopped : str, optional
+        The warning of a decompression stopped inside a damaged tail, where the bytes end
         (:class:`~flightlab.io.ulog.source.Decoded`).
 
     Raises
@@ -378,7 +379,7 @@ def parse_ulog(path: Path, data: bytes, topics: Collection[str] | None = None,
         A format bomb (a layout larger than any ULog message).
     """
     buf = np.frombuffer(data, dtype=np.uint8)
-    return _Parser(path, buf, data, all_topics() if topics is None else topics, cut_tail).parse()
+    return _Parser(path, buf, data, all_topics() if topics is None else topics, stopped).parse()
 
 
 def read_ulog_fast(path: str | Path, data: bytes | None = None) -> Flight:
@@ -413,20 +414,8 @@ def _parse_file(path: Path, stored: bytes | None) -> tuple[ULogContents, str]:
     data, stopped = decoded.data, decoded.warning()
     del decoded
     check_header(path, data)
-    try:
-        contents, sha256 = _parse_hashed(path, data, stopped is not None)
-    except ReaderRefused as exc:
-        if stopped:
-            exc.skipped = [*exc.skipped, stopped]
-        raise
-    if stopped:
-        contents.damage.append(stopped)
-    return contents, sha256
-
-
-def _parse_hashed(path: Path, data: bytes, cut_tail: bool) -> tuple[ULogContents, str]:
     if len(data) < THREADED_HASH_BYTES:
-        return parse_ulog(path, data, cut_tail=cut_tail), hashlib.sha256(data).hexdigest()
+        return parse_ulog(path, data, stopped=stopped), hashlib.sha256(data).hexdigest()
     digests: list[str] = []
     hashing = threading.Thread(target=lambda: digests.append(hashlib.sha256(data).hexdigest()))
     try:
@@ -434,7 +423,7 @@ def _parse_hashed(path: Path, data: bytes, cut_tail: bool) -> tuple[ULogContents
     except RuntimeError:  # no thread to be had: hashed below
         pass
     try:
-        contents = parse_ulog(path, data, cut_tail=cut_tail)
+        contents = parse_ulog(path, data, stopped=stopped)
     finally:
         if hashing.ident is not None:
             hashing.join()

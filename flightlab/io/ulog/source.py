@@ -81,7 +81,7 @@ def read_log(path: Path, limit: int | None = None, data: bytes | None = None) ->
         data = read_regular_file(path)
     if path.suffix != ".gz":
         return Decoded(data)
-    from flightlab.io.ulog.damage import holds_messages
+    from flightlab.io.ulog.damage import all_zero, holds_messages
 
     try:
         parts, quiet, total, quiet_bytes, cut_at = [], [], 0, 0, None
@@ -93,16 +93,19 @@ def read_log(path: Path, limit: int | None = None, data: bytes | None = None) ->
                     raise LogFormatError(path, f"decompresses to more than {limit} bytes "
                                                "(a decompression bomb, not a flight log)")
                 if holds_messages(chunk, HEADER_SIZE if first else 0):
-                    parts += quiet
+                    parts += [bytes(q) if isinstance(q, int) else q for q in quiet]
                     parts.append(chunk)
                     quiet, quiet_bytes = [], 0
                     continue
-                quiet.append(chunk)
+                if first:  # the file header is kept whatever follows it
+                    parts.append(chunk[:HEADER_SIZE])
+                    chunk = chunk[HEADER_SIZE:]
+                quiet.append(len(chunk) if all_zero(chunk) else chunk)  # zeros kept as their count
                 quiet_bytes += len(chunk)
                 if quiet_bytes >= QUIET_BYTES:
                     cut_at, quiet = total - quiet_bytes, []
                     break
-        return Decoded(b"".join(parts + quiet), cut_at)
+        return Decoded(b"".join(parts + [bytes(q) if isinstance(q, int) else q for q in quiet]), cut_at)
     except (EOFError, zlib.error, gzip.BadGzipFile) as exc:
         raise LogFormatError(path, f"not a readable gzip file ({exc})") from None
 

@@ -1,0 +1,217 @@
+"""Damaged ULogs cost what reading them costs: zero-filled and garbage regions are skipped by a
+numpy search with their byte span in a warning, a gzipped zero tail stops inflating, pyulog is
+never handed a skipped region, and a child process running `flightlab info` stays within its
+memory bound (docs/ulog-reader.md, bench/bench_damage.py at full size)."""
+from __future__ import annotations
+
+import gzip
+import os
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import flightlab
+from flightlab.errors import LogFormatError
+from flightlab.io.ulog.damage import SKIP_BYTES, find_resume, skipped_warning
+from flightlab.io.ulog.source import QUIET_BYTES, read_log
+from flightlab.io.ulog.walk import walk
+
+REPO = Path(__file__).resolve().parent.parent
+SAMPLE = REPO / "sample_logs" / "pd_paper-outdoor_run00.ulg.gz"
+MIB = 1 << 20
+
+
+@pytest.fixture(scope="module")
+def clean(tmp_path_factory) -> tuple[bytes, int, flightlab.Flight]:
+    """A sample log's bytes, the offset of a data message halfway through, and its Flight."""
+    data = gzip.decompress(SAMPLE.read_bytes())
+    offsets, types, _, _ = walk(data, np.frombuffer(data, np.uint8), 16, len(data))
+    middle = len(offsets) // 2
+    middle += int(np.argmax(types[middle:] == ord("D")))
+    path = tmp_path_factory.mktemp("clean") / "clean.ulg"
+    path.write_bytes(data)
+    return data, int(offsets[middle]), flightlab.load(path)
+
+
+def assert_same_data(flight: flightlab.Flight, reference: flightlab.Flight) -> None:
+    """Every stream and the aligned table identical, and the metadata but for source, hash
+    and warnings."""
+    ignored = dict(source="", sha256="", warnings=[], reader="")
+    assert replace(flight.meta, **ignored) == replace(reference.meta, **ignored)
+    assert list(flight.streams) == list(reference.streams)
+    for name in reference.streams:
+        pd.testing.assert_frame_equal(flight.streams[name], reference.streams[name], check_exact=True)
+    pd.testing.assert_frame_equal(flight.table(), reference.table(), check_exact=True)
+
+
+def garbage(size: int, seed: int = 3) -> bytes:
+    return np.random.default_rng(seed).integers(0, 256, size, np.uint8).tobytes()
+
+
+def write_gzip(path: Path, head: bytes, zeros: int) -> Path:
+    """A .gz of ``head`` and ``zeros`` zero bytes, compressed as a stream."""
+    block = bytes(16 * MIB)
+    with gzip.open(path, "wb", compresslevel=1) as out:
+        out.write(head)
+        for lo in range(0, zeros, len(block)):
+            out.write(block[:min(len(block), zeros - lo)])
+    return path
+
+
+@pytest.mark.parametrize("where", ["tail", "inside"])
+@pytest.mark.parametrize("fill", ["zeros", "garbage"])
+def test_a_damaged_region_is_skipped_with_its_span_and_nothing_else_is_lost(tmp_path, clean, where, fill):
+    data, cut, reference = clean
+    size = 8 * MIB
+    region = bytes(size) if fill == "zeros" else garbage(size)
+    at = len(data) if where == "tail" else cut
+    path = tmp_path / "damaged.ulg"
+    path.write_bytes(data[:at] + region + data[at:])
+    start = time.perf_counter()
+    flight = flightlab.load(path)
+    assert time.perf_counter() - start < 3.0  # pyulog moves through 8 MiB one byte at a time: minutes
+    assert flight.meta.reader == "fast"
+    assert flight.meta.warnings[0] == skipped_warning(at, at + size, where == "tail")
+    assert "8.0 MiB" in flight.meta.warnings[0]
+    assert flight.meta.warnings[1:] == reference.meta.warnings
+    assert_same_data(flight, reference)
+
+
+def test_two_regions_and_a_gzipped_file_are_skipped_alike(tmp_path, clean):
+    data, cut, reference = clean
+    path = tmp_path / "twice.ulg.gz"
+    path.write_bytes(gzip.compress(data[:cut] + garbage(2 * MIB) + data[cut:] + bytes(3 * MIB), 1))
+    flight = flightlab.load(path)
+    assert flight.meta.reader == "fast"
+    assert flight.meta.warnings[:2] == [skipped_warning(cut, cut + 2 * MIB, False),
+                                        skipped_warning(len(data) + 2 * MIB, len(data) + 5 * MIB, True)]
+    assert_same_data(flight, reference)
+
+
+def test_a_gzipped_zero_tail_stops_inflating_and_keeps_the_log(tmp_path, clean):
+    data, _, reference = clean
+    path = write_gzip(tmp_path / "tail.ulg.gz", data, 6 * QUIET_BYTES)
+    start = time.perf_counter()
+    flight = flightlab.load(path)
+    assert time.perf_counter() - start < 5.0
+    assert flight.meta.reader == "fast"
+    kept = 16 * MIB  # the first 16 MiB inflated hold the log; the next 64 MiB none
+    assert flight.meta.warnings[:2] == [
+        skipped_warning(len(data), kept, True),
+        f"decompression stopped at byte {kept}: the next 64 MiB hold no valid ULog message "
+        "(zero-filled or garbage); the rest of the file is not read"]
+    assert_same_data(flight, reference)
+
+
+def test_a_gzip_of_zeros_after_the_header_fails_at_once(tmp_path, clean):
+    path = write_gzip(tmp_path / "zeros.ulg.gz", clean[0][:16], 8 * QUIET_BYTES)
+    start = time.perf_counter()
+    with pytest.raises(LogFormatError, match="no data section; decompression stopped at byte 16: ") as caught:
+        flightlab.load(path)
+    assert time.perf_counter() - start < 5.0
+    assert "\n" not in str(caught.value)
+
+
+def test_a_short_damaged_region_still_goes_to_pyulog(tmp_path, clean):
+    """Damage up to SKIP_BYTES is a corruption class pyulog handles (docs/ulog-reader.md)."""
+    data, cut, _ = clean
+    path = tmp_path / "short.ulg"
+    path.write_bytes(data[:cut] + bytes(SKIP_BYTES // 16) + data[cut:])
+    flight = flightlab.load(path)
+    assert flight.meta.reader == "pyulog"
+    assert f"fast ULog reader: corrupt message header at byte {cut}; read with pyulog instead" in flight.meta.warnings
+
+
+def test_pyulog_is_not_handed_a_skipped_region(tmp_path, clean):
+    """Short damage sends the file to pyulog; the long zero tail is cut out first."""
+    data, cut, _ = clean
+    short = data[:cut] + bytes(4096) + data[cut:]
+    (tmp_path / "short.ulg").write_bytes(short)
+    reference = flightlab.load(tmp_path / "short.ulg", reader="pyulog")
+    path = tmp_path / "both.ulg"
+    path.write_bytes(short + bytes(16 * MIB))
+    start = time.perf_counter()
+    flight = flightlab.load(path)
+    assert time.perf_counter() - start < 5.0  # pyulog on the zeros: minutes
+    assert flight.meta.reader == "pyulog"
+    assert flight.meta.warnings[0] == skipped_warning(len(short), len(short) + 16 * MIB, True)
+    assert flight.meta.warnings[-1] == (f"fast ULog reader: corrupt message header at byte {cut}; "
+                                        "read with pyulog instead")
+    assert_same_data(flight, reference)
+
+
+def test_the_search_finds_nothing_in_zeros_or_random_bytes():
+    for region in (np.zeros(64 * MIB, np.uint8), np.frombuffer(garbage(64 * MIB, seed=11), np.uint8)):
+        start = time.perf_counter()
+        assert find_resume(region, 0, len(region)) == len(region)
+        assert time.perf_counter() - start < 64 * MIB / 200e6  # >= 200 MB/s here, about 800 unloaded
+
+
+def test_messages_resume_on_a_message_boundary_in_every_real_log(real_logs):
+    rng = np.random.default_rng(5)
+    for path in sorted((real_logs / "ulog").glob("*.ulg")):
+        data = path.read_bytes()
+        buf = np.frombuffer(data, np.uint8)
+        offsets, types, _, _ = walk(data, buf, 16, len(data))
+        first_data = int(offsets[np.argmax(types == ord("D"))])
+        for start in rng.integers(first_data, len(data) - 1, 50).tolist():
+            resume = find_resume(buf, start, len(data))
+            index = int(np.searchsorted(offsets, resume))
+            assert resume == len(data) or offsets[index] == resume, (path.name, start)
+            assert index - np.searchsorted(offsets, start) < 64, (path.name, start)  # few messages passed over
+
+
+PEAK = """
+import resource, subprocess, sys
+code = "import sys; from flightlab.cli import run; sys.argv = ['flightlab', 'info', sys.argv[1]]; run()"
+done = subprocess.run([sys.executable, "-c", code, sys.argv[1]], capture_output=True, text=True, timeout=60)
+print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024, done.returncode)
+print(done.stdout.strip().splitlines()[-1] if done.returncode == 0 else done.stderr.strip())
+"""
+
+
+def info_peak(path: Path) -> tuple[int, int, str]:
+    """Peak resident set [bytes] and exit code of `flightlab info` in a child, and its last line."""
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    out = subprocess.run([sys.executable, "-c", PEAK, str(path)], capture_output=True, text=True, env=env,
+                         timeout=120).stdout.splitlines()
+    peak, code = out[0].split()
+    return int(peak), int(code), out[1]
+
+
+@pytest.mark.parametrize("case", ["zero tail", "gzip of zeros"])
+def test_info_on_a_damaged_log_stays_within_its_memory_bound(tmp_path, clean, case):
+    """ru_maxrss of a child running `flightlab info` <= 2 x the bytes of valid messages + 150 MiB."""
+    data = clean[0]
+    if case == "zero tail":
+        path = tmp_path / "tail.ulg"
+        with open(path, "wb") as out:
+            out.write(data)
+            out.truncate(len(data) + 64 * MIB)  # a sparse file
+        valid, expected = len(data), 0
+    else:
+        path = write_gzip(tmp_path / "zeros.ulg.gz", data[:16], 16 * QUIET_BYTES)
+        valid, expected = 16, 2
+    start = time.perf_counter()
+    peak, code, last = info_peak(path)
+    assert time.perf_counter() - start < 30
+    assert code == expected, last
+    assert peak <= 2 * valid + 150 * MIB, f"{peak / MIB:.0f} MiB"
+    if expected:
+        assert last.startswith("flightlab: error: ") and "no data section" in last
+
+
+def test_inflation_keeps_the_chunks_before_a_quiet_run(tmp_path, clean):
+    data, _, _ = clean
+    path = write_gzip(tmp_path / "tail.ulg.gz", data, 2 * QUIET_BYTES)
+    decoded = read_log(path)
+    assert decoded.cut_at == 16 * MIB and decoded.data == data + bytes(16 * MIB - len(data))
+    short = write_gzip(tmp_path / "short.ulg.gz", data, QUIET_BYTES - 16 * MIB)  # the stream ends first
+    decoded = read_log(short)
+    assert decoded.cut_at is None and decoded.data == data + bytes(QUIET_BYTES - 16 * MIB)
