@@ -9,6 +9,7 @@ import os
 import subprocess
 import sys
 import time
+import tracemalloc
 from dataclasses import replace
 from pathlib import Path
 
@@ -185,15 +186,18 @@ def info_peak(path: Path) -> tuple[int, int, str]:
     return int(peak), int(code), out[1]
 
 
-@pytest.mark.parametrize("case", ["zero tail", "gzip of zeros"])
+@pytest.mark.parametrize("case", ["zero tail", "zero region inside", "gzip of zeros"])
 def test_info_on_a_damaged_log_stays_within_its_memory_bound(tmp_path, clean, case):
     """ru_maxrss of a child running `flightlab info` <= 2 x the bytes of valid messages + 150 MiB."""
-    data = clean[0]
-    if case == "zero tail":
-        path = tmp_path / "tail.ulg"
-        with open(path, "wb") as out:
-            out.write(data)
-            out.truncate(len(data) + 64 * MIB)  # a sparse file
+    data, cut, _ = clean
+    if case != "gzip of zeros":
+        path = tmp_path / "damaged.ulg"
+        at = len(data) if case == "zero tail" else cut
+        with open(path, "wb") as out:  # a sparse file
+            out.write(data[:at])
+            out.seek(128 * MIB, os.SEEK_CUR)
+            out.write(data[at:])
+            out.truncate()
         valid, expected = len(data), 0
     else:
         path = write_gzip(tmp_path / "zeros.ulg.gz", data[:16], 16 * QUIET_BYTES)
@@ -215,3 +219,24 @@ def test_inflation_keeps_the_chunks_before_a_quiet_run(tmp_path, clean):
     short = write_gzip(tmp_path / "short.ulg.gz", data, QUIET_BYTES - 16 * MIB)  # the stream ends first
     decoded = read_log(short)
     assert decoded.cut_at is None and decoded.data == data + bytes(QUIET_BYTES - 16 * MIB)
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4", ""])
+def test_an_mcap_chunk_declaring_more_than_its_bytes_can_hold_is_refused_before_inflating(compression):
+    import lz4.frame
+    import zstandard
+
+    from flightlab.io.mcap.decompress import ChunkDataError, decompress, most_output
+
+    raw = bytes(MIB)
+    data = {"zstd": lambda: zstandard.ZstdCompressor().compress(raw), "lz4": lambda: lz4.frame.compress(raw),
+            "": lambda: raw}[compression]()
+    assert decompress(compression, data, len(raw)) == raw  # an honest chunk
+    declared = 200 * MIB  # inside a small file's expansion budget (EXPANSION_FLOOR)
+    assert most_output(compression, len(data)) < declared
+    tracemalloc.start()
+    with pytest.raises(ChunkDataError, match=f"declares {declared} bytes uncompressed, more than {len(data)} bytes"):
+        decompress(compression, data, declared)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 4 * MIB

@@ -3,9 +3,12 @@
 FIFOs, character devices (``/dev/zero``, ``/dev/urandom``) and sockets would block
 or never end; they are rejected by ``stat`` before any read, and the descriptor is
 opened non-blocking and checked again so that a file swapped in between cannot hang.
+A large file can be mapped instead of read (:func:`map_regular_file`), so that the pages of
+a region that is only searched once leave memory again (:func:`release_pages`).
 """
 from __future__ import annotations
 
+import mmap
 import os
 import stat
 from pathlib import Path
@@ -42,6 +45,33 @@ def read_regular_file(path: Path) -> bytes:
     LogFormatError
         The path is missing, a folder, a FIFO, a device or a socket, or unreadable.
     """
+    return _read(path, None)
+
+
+def map_regular_file(path: Path, smallest: int) -> bytes | mmap.mmap:
+    """A regular file's bytes: mapped read-only if it holds at least ``smallest`` bytes (and
+    the file system maps files), otherwise read.
+
+    Raises
+    ------
+    LogFormatError
+        As :func:`read_regular_file`.
+    """
+    return _read(path, smallest)
+
+
+def release_pages(data: bytes | mmap.mmap, lo: int, hi: int) -> None:
+    """Let the whole pages of ``data[lo:hi]`` leave the process's memory, if ``data`` is a
+    mapping (they are read from the file again when touched); nothing for ``bytes``."""
+    if not isinstance(data, mmap.mmap):
+        return
+    first = -(-lo // mmap.PAGESIZE) * mmap.PAGESIZE
+    last = hi // mmap.PAGESIZE * mmap.PAGESIZE
+    if last > first:
+        data.madvise(mmap.MADV_DONTNEED, first, last - first)
+
+
+def _read(path: Path, map_from: int | None) -> bytes | mmap.mmap:
     check_regular(path)
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
@@ -51,6 +81,11 @@ def read_regular_file(path: Path) -> bytes:
         mode = os.fstat(fh.fileno()).st_mode
         if not stat.S_ISREG(mode):
             raise LogFormatError(path, f"not a regular file ({_kind(mode)})")
+        if map_from is not None and os.fstat(fh.fileno()).st_size >= max(map_from, 1):
+            try:
+                return mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+            except (OSError, ValueError):  # a file system that does not map files: read
+                pass
         try:
             return fh.read()
         except OSError as exc:

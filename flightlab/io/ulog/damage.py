@@ -11,6 +11,7 @@ the reader refuses the file, which pyulog then reads (docs/ulog-reader.md).
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -86,7 +87,7 @@ def corrupt_headers(types: np.ndarray, sizes: np.ndarray) -> np.ndarray:
     return unknown & ((types == 0) | (sizes == 0) | (sizes > CORRUPT_SIZE))
 
 
-def find_resume(buf: np.ndarray, start: int, stop: int) -> int:
+def find_resume(buf: np.ndarray, start: int, stop: int, release: Callable[[int, int], None] | None = None) -> int:
     """The first offset at or after ``start`` where messages resume; ``stop`` if none does.
 
     Messages resume at a data message that starts a chain of :data:`CHAIN` valid headers (a
@@ -103,6 +104,8 @@ def find_resume(buf: np.ndarray, start: int, stop: int) -> int:
         The file's bytes.
     start, stop : int
         Where the search starts, and the end of the bytes that may hold messages.
+    release : callable, optional
+        Called with each searched span [lo, hi) that holds no start (its pages may go).
     """
     lo, block = start, FIRST_SEARCH_BYTES
     while lo + HEADER_BYTES <= stop:
@@ -117,6 +120,8 @@ def find_resume(buf: np.ndarray, start: int, stop: int) -> int:
             found = _first_chain(buf, lo + np.flatnonzero(types == DATA), stop)
             if found >= 0:
                 return found
+        if release is not None:
+            release(lo, hi)
         lo = hi
     return stop
 
@@ -180,7 +185,8 @@ def _zero_triplets(buf: np.ndarray, pos: int, stop: int) -> int:
     return (stop - pos) // HEADER_BYTES
 
 
-def walk_messages(data: bytes, buf: np.ndarray, start: int, stop: int, cut_tail: bool = False) -> Walked:
+def walk_messages(data: bytes, buf: np.ndarray, start: int, stop: int, cut_tail: bool = False,
+                  release: Callable[[int, int], None] | None = None) -> Walked:
     """Every message from ``start`` to ``stop``, damaged regions over :data:`SKIP_BYTES` skipped.
 
     Shorter damaged regions are walked as a walk that does not look for damage goes (a zero
@@ -198,6 +204,8 @@ def walk_messages(data: bytes, buf: np.ndarray, start: int, stop: int, cut_tail:
     cut_tail : bool
         The bytes end where decompression was stopped inside damage: a region that reaches
         ``stop`` is skipped whatever its length.
+    release : callable, optional
+        As :func:`find_resume`.
     """
     stop = min(len(data), stop)
     pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
@@ -217,7 +225,7 @@ def walk_messages(data: bytes, buf: np.ndarray, start: int, stop: int, cut_tail:
         else:
             pieces.append((offsets, types, sizes))
             break
-        resume = find_resume(buf, damage, stop)
+        resume = find_resume(buf, damage, stop, release)
         if resume - damage > SKIP_BYTES or (cut_tail and resume == stop):
             pieces.append((offsets[:first], types[:first], sizes[:first]))
             skipped.append((damage, resume))

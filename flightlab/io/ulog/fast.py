@@ -11,9 +11,11 @@ file with pyulog.
 from __future__ import annotations
 
 import hashlib
+import mmap
 import threading
 from collections.abc import Collection
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +25,7 @@ from flightlab.errors import LogFormatError
 from flightlab.flight import Flight
 from flightlab.io.assemble import assemble
 from flightlab.io.px4 import all_topics
+from flightlab.io.source import release_pages
 from flightlab.io.ulog import definitions as defs
 from flightlab.io.ulog.definitions import ReaderRefused, Subscription
 from flightlab.io.ulog.metadata import info_fields, truncation_warning
@@ -37,6 +40,9 @@ SYNC_WORD = np.frombuffer(SYNC_BYTES, "<u8")[0]
 THREADED_HASH_BYTES = 1 << 20
 """Files at least this large [bytes] are hashed in a thread while they are parsed (hashing
 1 MiB takes about 0.65 ms here, starting and joining a thread 0.1 ms)."""
+
+HASH_BLOCK_BYTES = 16 << 20
+"""A mapped file is hashed this many bytes at a time, each block's pages released after it."""
 
 SUBSCRIBE = ord("A")
 FLAG_BITS = ord("B")
@@ -272,7 +278,8 @@ class _Parser:
 
     def walk(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
         """The messages from ``start`` to ``stop``, damaged regions skipped and recorded."""
-        walked = walk_messages(self.data, self.buf, start, stop, self.stopped is not None)
+        walked = walk_messages(self.data, self.buf, start, stop, self.stopped is not None,
+                               partial(release_pages, self.data))
         self.out.skipped.extend(s for s in walked.skipped if s not in self.out.skipped)
         return walked.offsets, walked.types, walked.sizes, walked.end
 
@@ -415,9 +422,9 @@ def _parse_file(path: Path, stored: bytes | None) -> tuple[ULogContents, str]:
     del decoded
     check_header(path, data)
     if len(data) < THREADED_HASH_BYTES:
-        return parse_ulog(path, data, stopped=stopped), hashlib.sha256(data).hexdigest()
+        return parse_ulog(path, data, stopped=stopped), _sha256(data)
     digests: list[str] = []
-    hashing = threading.Thread(target=lambda: digests.append(hashlib.sha256(data).hexdigest()))
+    hashing = threading.Thread(target=lambda: digests.append(_sha256(data)))
     try:
         hashing.start()  # hashlib releases the GIL
     except RuntimeError:  # no thread to be had: hashed below
@@ -427,4 +434,16 @@ def _parse_file(path: Path, stored: bytes | None) -> tuple[ULogContents, str]:
     finally:
         if hashing.ident is not None:
             hashing.join()
-    return contents, digests[0] if digests else hashlib.sha256(data).hexdigest()
+    return contents, digests[0] if digests else _sha256(data)
+
+
+def _sha256(data: bytes | mmap.mmap) -> str:
+    """Hex SHA-256 of ``data``; a mapping a block at a time, its pages released behind."""
+    if not isinstance(data, mmap.mmap):
+        return hashlib.sha256(data).hexdigest()
+    digest = hashlib.sha256()
+    with memoryview(data) as view:
+        for lo in range(0, len(data), HASH_BLOCK_BYTES):
+            digest.update(view[lo:lo + HASH_BLOCK_BYTES])
+            release_pages(data, lo, lo + HASH_BLOCK_BYTES)
+    return digest.hexdigest()

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import gzip
 import io
+import mmap
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 from flightlab.errors import LogFormatError
-from flightlab.io.source import read_regular_file
+from flightlab.io.source import map_regular_file, read_regular_file
 
 ULOG_MAGIC = b"ULog\x01\x12\x35"
 HEADER_SIZE = 16
@@ -21,6 +22,10 @@ QUIET_BYTES = 64 << 20
 """Decompressed output [bytes] without a valid message after which a ``.gz`` stream is not
 inflated further (a zero-filled or garbage tail, kept from costing its decompressed size)."""
 
+MAP_BYTES = 64 << 20
+"""Uncompressed files of at least this many bytes are mapped rather than read, so that the
+pages of a damaged region searched once leave memory again (flightlab.io.source)."""
+
 _CHUNK = 16 << 20
 
 
@@ -30,14 +35,15 @@ class Decoded:
 
     Attributes
     ----------
-    data : bytes
-        The bytes (all of them, or those before a damaged tail).
+    data : bytes or mmap.mmap
+        The bytes (all of them, or those before a damaged tail); a read-only mapping of
+        an uncompressed file of :data:`MAP_BYTES` or more read from its path.
     cut_at : int or None
         Decompressed offset [bytes] where inflation stopped inside a damaged tail, which
         runs on for at least :data:`QUIET_BYTES`; None if the bytes are whole.
     """
 
-    data: bytes
+    data: bytes | mmap.mmap
     cut_at: int | None = None
 
     def warning(self) -> str | None:
@@ -49,7 +55,10 @@ class Decoded:
 
 
 def read_bytes(path: Path, limit: int | None = None, data: bytes | None = None) -> bytes:
-    """The file's bytes, gunzipped for ``.gz``; as :func:`read_log`, whose ``data`` it returns."""
+    """The file's bytes, gunzipped for ``.gz``; as :func:`read_log`, whose ``data`` it returns
+    as ``bytes``."""
+    if data is None and path.suffix != ".gz":
+        return read_regular_file(path)
     return read_log(path, limit, data).data
 
 
@@ -78,7 +87,7 @@ def read_log(path: Path, limit: int | None = None, data: bytes | None = None) ->
     """
     limit = MAX_DECOMPRESSED_BYTES if limit is None else limit
     if data is None:
-        data = read_regular_file(path)
+        data = read_regular_file(path) if path.suffix == ".gz" else map_regular_file(path, MAP_BYTES)
     if path.suffix != ".gz":
         return Decoded(data)
     from flightlab.io.ulog.damage import all_zero, holds_messages
@@ -110,11 +119,11 @@ def read_log(path: Path, limit: int | None = None, data: bytes | None = None) ->
         raise LogFormatError(path, f"not a readable gzip file ({exc})") from None
 
 
-def check_header(path: Path, data: bytes) -> None:
+def check_header(path: Path, data: bytes | mmap.mmap) -> None:
     """Raise :class:`LogFormatError` unless ``data`` starts with a whole ULog file header."""
     if len(data) == 0:
         raise LogFormatError(path, "empty file")
-    if not data.startswith(ULOG_MAGIC):
+    if data[:len(ULOG_MAGIC)] != ULOG_MAGIC:
         raise LogFormatError(path, "not a ULog file (the header does not start with the ULog magic bytes)")
     if len(data) < HEADER_SIZE:
         raise LogFormatError(path, f"truncated inside the ULog header ({len(data)} bytes)")
