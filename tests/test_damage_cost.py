@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import gzip
 import os
+import struct
 import subprocess
 import sys
 import time
@@ -18,6 +19,7 @@ import pandas as pd
 import pytest
 
 import flightlab
+import flightlab.io.ulog.reader
 from flightlab.errors import LogFormatError
 from flightlab.io.ulog.damage import SKIP_BYTES, find_resume, skipped_warning
 from flightlab.io.ulog.source import QUIET_BYTES, read_log
@@ -240,3 +242,47 @@ def test_an_mcap_chunk_declaring_more_than_its_bytes_can_hold_is_refused_before_
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     assert peak < 4 * MIB
+
+
+def _edit(data: bytes, at: int, new: bytes) -> bytes:
+    return data[:at] + new + data[at + len(new):]
+
+
+def _definition_classes(data: bytes) -> dict[str, bytes]:
+    """A file of each corruption class of the definitions section that goes to pyulog."""
+    offsets, types, _, _ = walk(data, np.frombuffer(data, np.uint8), 16, len(data))
+    flags = int(offsets[np.argmax(types == ord("B"))]) + 3  # payload: compat[8], incompat[8], offsets[3]
+    info = int(offsets[np.argmax(types == ord("I"))]) + 3
+    last_format = int(offsets[len(types) - 1 - np.argmax(types[::-1] == ord("F"))])
+    return {
+        "malformed info or parameter message": _edit(data, info, b"\x01"),  # a key without its type
+        "unknown incompatible flag": _edit(data, flags + 9, b"\x01"),
+        "appended-data offsets outside the data section": _edit(
+            _edit(data, flags + 8, b"\x01"), flags + 16, struct.pack("<Q", len(data) + 100)),
+        "the file ends inside the definitions section": data[:last_format + 5],
+    }
+
+
+@pytest.mark.parametrize("what", ["malformed info or parameter message", "unknown incompatible flag",
+                                  "appended-data offsets outside the data section",
+                                  "the file ends inside the definitions section"])
+def test_each_definitions_class_of_docs_goes_to_pyulog(tmp_path, clean, what, monkeypatch):
+    """The corruption classes docs/ulog-reader.md lists for the definitions section: refused by
+    the fast reader with their reason, then read (or refused in one line) by pyulog."""
+    path = tmp_path / "class.ulg"
+    path.write_bytes(_definition_classes(clean[0])[what])
+    from flightlab.io.ulog import fast
+
+    with pytest.raises(fast.ReaderRefused, match=what):
+        fast.read_ulog_fast(path)
+    seen = []
+    real_read = flightlab.io.ulog.reader.read_ulog
+    monkeypatch.setattr(flightlab.io.ulog.reader, "read_ulog", lambda *a, **k: seen.append(a) or real_read(*a, **k))
+    try:
+        flight = flightlab.load(path)
+    except LogFormatError as exc:  # pyulog's own one-line refusal
+        assert "\n" not in str(exc)
+    else:
+        assert flight.meta.reader == "pyulog"
+        assert f"fast ULog reader: {what}; read with pyulog instead" in flight.meta.warnings
+    assert len(seen) == 1
