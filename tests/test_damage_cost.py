@@ -188,16 +188,20 @@ def info_peak(path: Path) -> tuple[int, int, str]:
     return int(peak), int(code), out[1]
 
 
-@pytest.mark.parametrize("case", ["zero tail", "zero region inside", "gzip of zeros"])
+@pytest.mark.parametrize("case", ["zero tail", "zero region inside", "garbage inside", "gzip of zeros"])
 def test_info_on_a_damaged_log_stays_within_its_memory_bound(tmp_path, clean, case):
     """ru_maxrss of a child running `flightlab info` <= 2 x the bytes of valid messages + 150 MiB."""
     data, cut, _ = clean
     if case != "gzip of zeros":
         path = tmp_path / "damaged.ulg"
         at = len(data) if case == "zero tail" else cut
-        with open(path, "wb") as out:  # a sparse file
+        with open(path, "wb") as out:  # zeros as a sparse file
             out.write(data[:at])
-            out.seek(128 * MIB, os.SEEK_CUR)
+            if case == "garbage inside":
+                for _ in range(8):
+                    out.write(garbage(16 * MIB, seed=len(data) + out.tell()))
+            else:
+                out.seek(128 * MIB, os.SEEK_CUR)
             out.write(data[at:])
             out.truncate()
         valid, expected = len(data), 0

@@ -33,6 +33,10 @@ FIRST_SEARCH_BYTES = 1 << 16
 """... after a first block this long, each twice the last (messages that resume soon are found
 at once)."""
 
+WALK_WINDOW_BYTES = 16 << 20
+"""Bytes walked before the walk's headers are checked for damage (the walk does not stop at a
+garbage header, so this bounds what of a garbage region it touches) [bytes]."""
+
 CORRUPT_SIZE = 10000
 """pyulog treats an unknown message type with a larger (or zero) size as corruption."""
 
@@ -212,8 +216,9 @@ def walk_messages(data: bytes, buf: np.ndarray, start: int, stop: int, cut_tail:
     skipped: list[tuple[int, int]] = []
     pos = trusted = start  # damage before ``trusted`` has been measured and walked
     while True:
-        offsets, types, sizes, end = walk(data, buf, pos, stop)
-        at_zero = end + HEADER_BYTES <= stop and not buf[end:end + HEADER_BYTES].any()
+        limit = min(stop, pos + WALK_WINDOW_BYTES)
+        offsets, types, sizes, end = walk(data, buf, pos, limit)
+        at_zero = end + HEADER_BYTES <= limit and not buf[end:end + HEADER_BYTES].any()
         bad = np.flatnonzero(corrupt_headers(types, sizes) & (offsets >= trusted))
         if len(bad):
             first = int(bad[0])
@@ -224,20 +229,25 @@ def walk_messages(data: bytes, buf: np.ndarray, start: int, stop: int, cut_tail:
             first, damage = len(offsets), end
         else:
             pieces.append((offsets, types, sizes))
-            break
+            if limit == stop:
+                break
+            pos = end
+            continue
         resume = find_resume(buf, damage, stop, release)
         if resume - damage > SKIP_BYTES or (cut_tail and resume == stop):
             pieces.append((offsets[:first], types[:first], sizes[:first]))
             skipped.append((damage, resume))
+            if release is not None:  # what the walk touched of it
+                release(damage, min(resume, limit))
             pos = trusted = end = resume
             if resume == stop:
                 break
             continue
         pieces.append((offsets, types, sizes))
         trusted = max(trusted, resume)
-        if not at_zero:
+        if limit == stop and not at_zero:
             break
-        if len(bad):  # the zero header the walk stopped at is measured on its own
+        if len(bad) or not at_zero:  # a zero header the walk stopped at is measured on its own
             pos = end
             continue
         count = _zero_triplets(buf, end, stop)
