@@ -290,3 +290,15 @@ def test_each_definitions_class_of_docs_goes_to_pyulog(tmp_path, clean, what, mo
         assert flight.meta.reader == "pyulog"
         assert f"fast ULog reader: {what}; read with pyulog instead" in flight.meta.warnings
     assert len(seen) == 1
+
+
+def test_the_search_near_the_end_of_the_bytes(clean):
+    """Chains that reach the end, and data-type headers too close to it to hold an id."""
+    data = clean[0]
+    offsets = walk(data, np.frombuffer(data, np.uint8), 16, len(data))[0]
+    for k in (1, 2, 40):
+        end = int(offsets[-k])
+        for tail in (b"", b"D", b"\x02D", b"\x02\x00D", b"\x02\x00D\x00"):
+            buf = np.frombuffer(data[:end] + tail, np.uint8)
+            for start in range(end - 200, end + 1, 7):
+                assert find_resume(buf, start, len(buf)) in (len(buf), *offsets.tolist())

@@ -153,7 +153,7 @@ def _first_chain(buf: np.ndarray, candidates: np.ndarray, stop: int) -> int:
         after = at + HEADER_BYTES + size
         good = VALID_TYPE[kind] & (size >= LOW_SIZE[kind]) & (size <= HIGH_SIZE[kind]) & (after <= stop)
         if hop == 0:
-            first_id, first_size, recurred = msg_id[fits], size, np.zeros(len(at), np.bool_)
+            first_id, first_size, recurred = msg_id, size, np.zeros(len(at), np.bool_)
         else:
             first_id, first_size, recurred = first_id[fits], first_size[fits], recurred[fits]
             recurred |= (kind == DATA) & (msg_id == first_id) & (size == first_size)
