@@ -6,7 +6,8 @@ topics, nested types, arrays, padding, appended data sections, dropouts, logging
 messages, multi-info, default parameters, incompat flags, a cut last message). Where
 pyulog would report corruption or recover by searching for sync bytes, it raises
 :class:`~flightlab.io.ulog.definitions.ReaderRefused` instead and the caller reads the
-file with pyulog.
+file with pyulog; zero-filled or garbage regions over 1 MiB are skipped instead, with a
+warning (:mod:`flightlab.io.ulog.damage`).
 """
 from __future__ import annotations
 
@@ -106,7 +107,7 @@ class ULogContents:
     skipped : list of (int, int)
         Byte spans [start, stop) of the damaged regions skipped (docs/ulog-reader.md).
     damage : list of str
-        A warning for each skipped region.
+        A warning for each skipped region, and for a decompression stopped in a damaged tail.
     """
 
     topics: dict[str, list[dict[str, np.ndarray]]] = field(default_factory=dict)
