@@ -13,9 +13,10 @@ writes, so the big ones take little disk and no memory to build):
 4. garbage inside: 256 MiB of random bytes between two messages, the rest after it.
 
 Each case runs ``flightlab info`` in a fresh process; printed: wall time, the rate [MB/s] over
-the damaged bytes, the child's peak resident set (ru_maxrss) and whether the load stayed
+the damaged bytes (of the whole process, and of the time beyond ``info`` on the undamaged log:
+what the damage costs), the child's peak resident set (ru_maxrss) and whether the load stayed
 within the goal: <= 10 s and <= 2 x the decompressed size + 150 MiB (the stricter 2 x the
-bytes of valid messages + 150 MiB is printed beside it).
+bytes of valid messages + 150 MiB is printed beside it, "strict").
 """
 from __future__ import annotations
 
@@ -124,8 +125,10 @@ def main() -> None:
         folder.mkdir(parents=True, exist_ok=True)
         print(f"source log: {logs[-1].name} ({logs[-1].stat().st_size / MIB:.1f} MiB); building inputs in {folder}")
         cases = build(folder, logs[-1], args.scale)
-        header = (f"{'case':20} {'file MiB':>9} {'decomp. MiB':>11} {'time s':>7} {'MB/s':>7} {'peak MiB':>9} "
-                  f"{'goal MiB':>9} {'strict':>7} {'ok':>3}  outcome")
+        base = min(run_info(logs[-1], Path(tmp) / "cache")[0] for _ in range(3))
+        print(f"flightlab info on the undamaged log: {base:.2f} s")
+        header = (f"{'case':20} {'file MiB':>9} {'decomp. MiB':>11} {'time s':>7} {'MB/s':>7} {'beyond':>7} "
+                  f"{'peak MiB':>9} {'goal MiB':>9} {'strict':>7} {'ok':>3}  outcome")
         print(header)
         for name, path, decompressed, valid, damaged in cases:
             seconds, peak, code, said = run_info(path, Path(tmp) / "cache")
@@ -133,7 +136,8 @@ def main() -> None:
             strict = 2 * valid + GOAL_SLACK
             ok = seconds <= GOAL_SECONDS and peak <= goal
             print(f"{name:20} {path.stat().st_size / MIB:9.1f} {decompressed / MIB:11.1f} {seconds:7.2f} "
-                  f"{damaged / 1e6 / seconds:7.0f} {peak / MIB:9.0f} {goal / MIB:9.0f} "
+                  f"{damaged / 1e6 / seconds:7.0f} {damaged / 1e6 / max(seconds - base, 1e-3):7.0f} "
+                  f"{peak / MIB:9.0f} {goal / MIB:9.0f} "
                   f"{'yes' if peak <= strict else 'no':>7} {'yes' if ok else 'NO':>3}  exit {code}: {said[:110]}")
 
 
