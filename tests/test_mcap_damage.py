@@ -13,6 +13,7 @@ import lz4.frame
 import numpy as np
 import pytest
 import zstandard
+from mcap.opcode import Opcode
 from mcap.writer import CompressionType, Writer
 from typer.testing import CliRunner
 
@@ -24,7 +25,6 @@ from flightlab.io.mcap.writer import encode_mcap
 from flightlab.io.simlog import ulog_metadata, ulog_topics
 from flightlab.sim.runner import simulate
 
-CHUNK, MESSAGE_INDEX, FOOTER, CHANNEL, MESSAGE = 0x06, 0x07, 0x02, 0x04, 0x05
 SECONDS = 10.0
 """Longest a damaged read may take [s]."""
 
@@ -51,13 +51,13 @@ def records(data: bytes) -> list[tuple[int, int, int]]:
         opcode, length = struct.unpack_from("<BQ", data, pos)
         out.append((opcode, pos, length))
         pos += 9 + length
-        if opcode == FOOTER:
+        if opcode == Opcode.FOOTER:
             break
     return out
 
 
 def chunks(data: bytes) -> list[tuple[int, int]]:
-    return [(pos, length) for opcode, pos, length in records(data) if opcode == CHUNK]
+    return [(pos, length) for opcode, pos, length in records(data) if opcode == Opcode.CHUNK]
 
 
 def chunk_fields(data: bytes, pos: int) -> dict:
@@ -82,7 +82,7 @@ def chunk_record(raw: bytes, start: int, end: int, compression: str = "zstd", *,
     content = struct.pack("<QQQII", start, end, len(raw) if size is None else size,
                           zlib.crc32(raw) if crc is None else crc, len(name)) + name + \
         struct.pack("<Q", len(compressed)) + compressed
-    return struct.pack("<BQ", CHUNK, len(content)) + content
+    return struct.pack("<BQ", Opcode.CHUNK, len(content)) + content
 
 
 def replace_chunk(data: bytes, k: int, record: bytes) -> bytes:
@@ -97,7 +97,7 @@ def inner_records(raw: bytes) -> list[tuple[int, int, int]]:
 
 def chunk_messages(data: bytes, k: int) -> int:
     """Message records in chunk ``k``."""
-    return sum(opcode == MESSAGE for opcode, _, _ in inner_records(chunk_raw(data, chunks(data)[k][0])))
+    return sum(opcode == Opcode.MESSAGE for opcode, _, _ in inner_records(chunk_raw(data, chunks(data)[k][0])))
 
 
 def read(path: Path):
@@ -296,7 +296,7 @@ def test_damaged_channel_record_inside_a_chunk(seed, tmp_path):
     data, full = seed
     pos, _ = chunks(data)[0]
     raw = bytearray(chunk_raw(data, pos))
-    channel = next(p for op, p, _ in inner_records(bytes(raw)) if op == CHANNEL)
+    channel = next(p for op, p, _ in inner_records(bytes(raw)) if op == Opcode.CHANNEL)
     raw[channel + 9 + 4:channel + 9 + 8] = struct.pack("<I", 10**6)  # topic length past the record
     f = chunk_fields(data, pos)
     bad = replace_chunk(data, 0, chunk_record(bytes(raw), f["start"], f["end"]))
@@ -310,7 +310,7 @@ def test_damaged_channel_record_inside_a_chunk(seed, tmp_path):
 
 def test_message_index_pointing_elsewhere_falls_back_to_the_walk(seed, tmp_path):
     data, full = seed
-    index = next(p for op, p, _ in records(data) if op == MESSAGE_INDEX)
+    index = next(p for op, p, _ in records(data) if op == Opcode.MESSAGE_INDEX)
     entry = index + 9 + 6 + 8  # offset of the first entry
     bad = data[:entry] + struct.pack("<Q", struct.unpack_from("<Q", data, entry)[0] + 3) + data[entry + 8:]
     warnings = check(write(tmp_path, bad), full, 0)
@@ -320,7 +320,7 @@ def test_message_index_pointing_elsewhere_falls_back_to_the_walk(seed, tmp_path)
 
 def test_message_index_with_a_broken_entry_list(seed, tmp_path):
     data, full = seed
-    index = next(p for op, p, _ in records(data) if op == MESSAGE_INDEX)
+    index = next(p for op, p, _ in records(data) if op == Opcode.MESSAGE_INDEX)
     at = index + 9 + 2
     bad = data[:at] + struct.pack("<I", 2**32 - 1) + data[at + 4:]
     check(write(tmp_path, bad), full, 0)

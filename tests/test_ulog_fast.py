@@ -18,6 +18,7 @@ from flightlab.errors import LogFormatError
 from flightlab.io.px4 import all_topics
 from flightlab.io.ulog import fast, source
 from flightlab.io.ulog.fast import parse_ulog, read_ulog_fast
+from flightlab.io.ulog.format import SYNC_BYTES
 from flightlab.io.ulog.reader import read_ulog
 from flightlab.io.ulog.source import read_bytes
 from flightlab.io.ulog.walk import walk
@@ -211,13 +212,11 @@ def test_corrupt_messages_fall_back_to_pyulog_with_a_warning(tmp_path):
     assert flight.meta.duration_s == pytest.approx(2.99)
 
 
-SYNC = b"\x2F\x73\x13\x20\x25\x0C\xBB\x12"
-
 
 @pytest.mark.parametrize("extra, refused", [
     (_message(b"X", b"any payload"), False),  # unknown types are skipped, as pyulog skips them
-    (_message(b"S", SYNC), False),  # sync messages carry the sync bytes
-    (_message(b"X", b"ab" + SYNC + b"cd"), True),  # pyulog resynchronises here
+    (_message(b"S", SYNC_BYTES), False),  # sync messages carry the sync bytes
+    (_message(b"X", b"ab" + SYNC_BYTES + b"cd"), True),  # pyulog resynchronises here
     (b"\x00\x00X", True),  # an unknown message of size 0 is corruption to pyulog
 ])
 def test_unknown_messages_in_a_data_section(tmp_path, extra, refused):
@@ -233,7 +232,7 @@ def test_skipped_and_unknown_messages_never_reach_the_python_loop(tmp_path, monk
     """A million sync and unknown messages are checked in numpy passes: only the messages that
     carry definitions, subscriptions or log lines become Python values."""
     head = _basic()
-    data = head + (_message(b"S", SYNC) + _message(b"X", b"?")) * 500_000
+    data = head + (_message(b"S", SYNC_BYTES) + _message(b"X", b"?")) * 500_000
     path = _log(tmp_path, "tiny.ulg", data)
     seen = []
     messages = fast._messages

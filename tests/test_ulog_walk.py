@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from flightlab.io.ulog import walk as ulog_walk
+from flightlab.io.ulog.format import FILE_HEADER_BYTES
 from flightlab.io.ulog.source import read_bytes
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
-FILE_HEADER_BYTES = 16
 
 
 def _both(data: bytes, start: int, stop: int) -> None:

@@ -24,7 +24,7 @@ from flightlab.convert.to_mcap import LOG_TOPIC
 from flightlab.io.mcap.cdr import decode_fixed
 from flightlab.io.mcap.reader import scan_mcap
 from flightlab.io.px4 import canonical_topic
-from flightlab.io.ulog.reader import ULOG_MAGIC
+from flightlab.io.ulog.format import MAGIC
 from flightlab.io.ulog.writer import Topic, data_records, interleave, typed_key_value, ulog_message
 
 ROS_TO_ULOG_LEVEL = {10: 7, 20: 6, 30: 4, 40: 3, 50: 0}
@@ -133,7 +133,7 @@ def encode(metadata: dict[str, dict[str, str]], formats: Formats, topics, logs) 
     parameter_types = json.loads(ulog.get("parameter_types", "{}"))
     stamps = [int(t["timestamp"][0]) for _, _, t in topics if len(t)]
     start = int(ulog.get("start_timestamp", min(stamps, default=0)))
-    out = [ULOG_MAGIC + b"\x01" + struct.pack("<Q", start), ulog_message(b"B", bytes(40))]
+    out = [MAGIC + b"\x01" + struct.pack("<Q", start), ulog_message(b"B", bytes(40))]
     for name in formats:
         out.append(ulog_message(b"F", ulog_format_text(name, formats).encode()))
     info = {f"flightlab_{k}": v for k, v in metadata.get("flightlab", {}).items()} | metadata.get("info", {})

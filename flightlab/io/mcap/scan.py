@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.records import Channel, Metadata, Schema
 
 from flightlab.errors import LogFormatError
@@ -33,8 +34,7 @@ from flightlab.io.mcap.walk import HEADER_SIZE, RecordTable, Walker
 from flightlab.io.source import read_regular_file
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
-FOOTER, SCHEMA, CHANNEL, MESSAGE, CHUNK, MESSAGE_INDEX, CHUNK_INDEX, METADATA = 2, 3, 4, 5, 6, 7, 8, 12
-KNOWN_OPCODES = set(range(0x01, 0x10))
+KNOWN_OPCODES = frozenset(int(opcode) for opcode in Opcode)
 """Opcodes the MCAP specification defines; others are skipped with a warning."""
 MESSAGE_HEADER = 22
 """Bytes of a message record's content before the payload: channel id, sequence, log and publish time."""
@@ -179,7 +179,7 @@ class _Scan:
         self.index = _index_entries(self.view, table)
         opcodes, offsets, lengths = (a.tolist() for a in (table.opcodes, table.offsets, table.lengths))
         previous = -1
-        for row in [*np.flatnonzero(table.opcodes != MESSAGE).tolist(), len(opcodes)]:
+        for row in [*np.flatnonzero(table.opcodes != Opcode.MESSAGE).tolist(), len(opcodes)]:
             if row > previous + 1:  # a run of top-level message records
                 self.flush()
                 rows = np.arange(previous + 1, row)
@@ -189,17 +189,17 @@ class _Scan:
             if row == len(opcodes):
                 break
             opcode, offset, length = opcodes[row], offsets[row], lengths[row]
-            if opcode == CHUNK:
+            if opcode == Opcode.CHUNK:
                 last = row + 1
-                while last < len(opcodes) and opcodes[last] == MESSAGE_INDEX:
+                while last < len(opcodes) and opcodes[last] == Opcode.MESSAGE_INDEX:
                     last += 1
                 try:
                     self.chunk(offset, length, self.index.between(row + 1, last) if last > row + 1 else None, row)
                 except RecordDamage as exc:
                     self.warnings.append(f"chunk at byte {offset - HEADER_SIZE}: {exc}; its messages are skipped")
-            elif opcode != MESSAGE_INDEX:
+            elif opcode != Opcode.MESSAGE_INDEX:
                 self.flush()  # the records of earlier chunks come first
-                if opcode == FOOTER:
+                if opcode == Opcode.FOOTER:
                     self.check_footer(table, offset, length)
                 else:
                     self.record(self.data, opcode, offset, length, row, 0, offset - HEADER_SIZE)
@@ -222,9 +222,9 @@ class _Scan:
         size = len(self.data)
         tables, pos, cut, chunk_starts = [], len(MCAP_MAGIC), None, None
         while True:
-            table = self.walker.walk(self.data, pos, size, FOOTER)
+            table = self.walker.walk(self.data, pos, size, int(Opcode.FOOTER))
             tables.append(table)
-            if len(table.opcodes) and table.opcodes[-1] == FOOTER:
+            if len(table.opcodes) and table.opcodes[-1] == Opcode.FOOTER:
                 break
             reason = ("a record header is cut" if table.stop + HEADER_SIZE > size
                       else "a record length runs past the end of the file")
@@ -247,16 +247,16 @@ class _Scan:
         of the indexed length (empty without a readable summary)."""
         data, size = self.data, len(self.data)
         footer = size - len(MCAP_MAGIC) - FOOTER_SIZE
-        if footer < len(MCAP_MAGIC) or not data.endswith(MCAP_MAGIC) or data[footer] != FOOTER:
+        if footer < len(MCAP_MAGIC) or not data.endswith(MCAP_MAGIC) or data[footer] != Opcode.FOOTER:
             return np.zeros(0, np.int64)
         (summary,) = struct.unpack_from("<Q", data, footer + HEADER_SIZE)
         if not len(MCAP_MAGIC) <= summary < footer:
             return np.zeros(0, np.int64)
         table = Walker().walk(data, summary, footer)
         starts = []
-        for offset in table.offsets[(table.opcodes == CHUNK_INDEX) & (table.lengths >= 32)].tolist():
+        for offset in table.offsets[(table.opcodes == Opcode.CHUNK_INDEX) & (table.lengths >= 32)].tolist():
             start, length = struct.unpack_from("<QQ", data, offset + 16)
-            if start + HEADER_SIZE <= size and data[start] == CHUNK and \
+            if start + HEADER_SIZE <= size and data[start] == Opcode.CHUNK and \
                     struct.unpack_from("<Q", data, start + 1)[0] + HEADER_SIZE == length:
                 starts.append(start)
         return np.sort(np.array(starts, np.int64))
@@ -278,20 +278,20 @@ class _Scan:
 
     def record(self, buf: bytes, opcode: int, offset: int, length: int, top: int, inner: int, where: int) -> None:
         """Take a schema, channel or metadata record; skip the other record types."""
-        if opcode not in (SCHEMA, CHANNEL, METADATA):
+        if opcode not in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.METADATA):
             if opcode not in KNOWN_OPCODES:
                 self.unknown.append(where)
             return
         stream = ReadDataStream(io.BytesIO(buf[offset:offset + length]))
         try:
-            parsed = {SCHEMA: Schema, CHANNEL: Channel, METADATA: Metadata}[opcode].read(stream)
+            parsed = {Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel, Opcode.METADATA: Metadata}[opcode].read(stream)
         except (McapError, struct.error, UnicodeDecodeError) as exc:
-            kind = {SCHEMA: "schema", CHANNEL: "channel", METADATA: "metadata"}[opcode]
+            kind = {Opcode.SCHEMA: "schema", Opcode.CHANNEL: "channel", Opcode.METADATA: "metadata"}[opcode]
             self.warnings.append(f"{kind} record at byte {where} is damaged ({type(exc).__name__}), skipped")
             return
-        if opcode == SCHEMA:
+        if opcode == Opcode.SCHEMA:
             self.schemas.setdefault(parsed.id, parsed)
-        elif opcode == CHANNEL:
+        elif opcode == Opcode.CHANNEL:
             if parsed.id not in self.channels:  # the summary section repeats channels: keep the first
                 self.channels[parsed.id] = parsed
                 self.keep[parsed.id] = self.wanted is None or self.wanted(parsed)
@@ -354,7 +354,7 @@ class _Scan:
         opcodes, offsets, lengths, owner = opcodes[order], offsets[order], lengths[order], owner[order]
         top = np.array([c.top for c in chunks], np.int64)[owner]
         inner = offsets - base[owner]
-        is_message = opcodes == MESSAGE
+        is_message = opcodes == Opcode.MESSAGE
         for k in np.flatnonzero(~is_message):
             self.record(joined, int(opcodes[k]), int(offsets[k]), int(lengths[k]), int(top[k]), int(inner[k]),
                         chunks[owner[k]].where)
@@ -384,7 +384,7 @@ class _Scan:
         order = np.argsort(start, kind="stable")
         start, owner, channels = start[order], owner[keep][order], channels[keep][order]
         lengths = _u64(view, start + 1)
-        good = (view[start] == MESSAGE) & (lengths <= sizes[owner].astype(np.uint64))
+        good = (view[start] == Opcode.MESSAGE) & (lengths <= sizes[owner].astype(np.uint64))
         lengths = np.where(good, lengths, 0).astype(np.int64)
         ends = start + HEADER_SIZE + lengths
         chunk_end = base[owner] + sizes[owner]
@@ -404,7 +404,7 @@ class _Scan:
         gap_owner = np.concatenate([owner, owner[last], empty])
         gap_start = np.concatenate([previous_end, ends[last], base[empty]])
         gap_end = np.concatenate([start, chunk_end[keep][last], base[empty] + sizes[empty]])
-        pieces = [(np.full(len(start), MESSAGE, np.uint8), start + HEADER_SIZE, lengths, owner)]
+        pieces = [(np.full(len(start), Opcode.MESSAGE, np.uint8), start + HEADER_SIZE, lengths, owner)]
         open_gaps = gap_end > gap_start
         for k, a, b in zip(*(g[open_gaps].tolist() for g in (gap_owner, gap_start, gap_end))):
             gap = self.walker.walk(joined, a, b)
@@ -472,7 +472,7 @@ class _IndexEntries:
 
 
 def _index_entries(view: np.ndarray, table: RecordTable) -> _IndexEntries:
-    is_index = table.opcodes == MESSAGE_INDEX
+    is_index = table.opcodes == Opcode.MESSAGE_INDEX
     rows = np.flatnonzero(is_index & (table.lengths >= 6))
     offsets = table.offsets[rows]
     entry_bytes = _gather(view, offsets + 2, np.full(len(rows), 4, np.int64)).view("<u4").astype(np.int64)

@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flightlab.io.ulog.walk import HEADER_BYTES, walk
+from flightlab.io.ulog.format import CORRUPT_SIZE, DATA, DATA_ROW_OFFSET, MESSAGE_HEADER_BYTES
+from flightlab.io.ulog.walk import walk
 
 SKIP_BYTES = 1 << 20
 """Damaged regions longer than this [bytes] are skipped by the fast reader and never handed to
@@ -37,12 +38,6 @@ WALK_WINDOW_BYTES = 16 << 20
 """Bytes walked before the walk's headers are checked for damage (the walk does not stop at a
 garbage header, so this bounds what of a garbage region it touches) [bytes]."""
 
-CORRUPT_SIZE = 10000
-"""pyulog treats an unknown message type with a larger (or zero) size as corruption."""
-
-KNOWN_TYPES = np.frombuffer(b"ABCDFILMOPQRS", np.uint8)
-"""Every message type of the ULog format."""
-
 
 def _size_bounds() -> tuple[np.ndarray, np.ndarray]:
     """Per message type, the smallest and largest payload [bytes] a real message can have
@@ -58,9 +53,6 @@ def _size_bounds() -> tuple[np.ndarray, np.ndarray]:
 
 LOW_SIZE, HIGH_SIZE = _size_bounds()
 VALID_TYPE = HIGH_SIZE >= 0
-DATA = ord("D")
-ROW_HEADER = HEADER_BYTES + 2
-"""Bytes of a data message before its row: header and subscription id."""
 
 
 @dataclass
@@ -112,8 +104,8 @@ def find_resume(buf: np.ndarray, start: int, stop: int, release: Callable[[int, 
         Called with each searched span [lo, hi) that holds no start (its pages may go).
     """
     lo, block = start, FIRST_SEARCH_BYTES
-    while lo + HEADER_BYTES <= stop:
-        hi = min(lo + block, stop - HEADER_BYTES + 1)  # candidate headers start in [lo, hi)
+    while lo + MESSAGE_HEADER_BYTES <= stop:
+        hi = min(lo + block, stop - MESSAGE_HEADER_BYTES + 1)  # candidate headers start in [lo, hi)
         block = min(2 * block, SEARCH_BYTES)
         types = buf[lo + 2:hi + 2]
         if types.any():
@@ -145,12 +137,12 @@ def _first_chain(buf: np.ndarray, candidates: np.ndarray, stop: int) -> int:
                 keep = ~finished
                 alive, at, first_id, first_size, recurred = (
                     alive[keep], at[keep], first_id[keep], first_size[keep], recurred[keep])
-        fits = at + ROW_HEADER <= stop
+        fits = at + DATA_ROW_OFFSET <= stop
         alive, at = alive[fits], at[fits]
         kind = buf[at + 2]
         size = buf[at].astype(np.int64) | (buf[at + 1].astype(np.int64) << 8)
         msg_id = buf[at + 3].astype(np.int64) | (buf[at + 4].astype(np.int64) << 8)
-        after = at + HEADER_BYTES + size
+        after = at + MESSAGE_HEADER_BYTES + size
         good = VALID_TYPE[kind] & (size >= LOW_SIZE[kind]) & (size <= HIGH_SIZE[kind]) & (after <= stop)
         if hop == 0:
             first_id, first_size, recurred = msg_id, size, np.zeros(len(at), np.bool_)
@@ -184,9 +176,9 @@ def _zero_triplets(buf: np.ndarray, pos: int, stop: int) -> int:
         hi = min(lo + SEARCH_BYTES, stop)
         nonzero = np.flatnonzero(buf[lo:hi])
         if len(nonzero):
-            return (lo + int(nonzero[0]) - pos) // HEADER_BYTES
+            return (lo + int(nonzero[0]) - pos) // MESSAGE_HEADER_BYTES
         lo = hi
-    return (stop - pos) // HEADER_BYTES
+    return (stop - pos) // MESSAGE_HEADER_BYTES
 
 
 def walk_messages(data: bytes, buf: np.ndarray, start: int, stop: int, cut_tail: bool = False,
@@ -218,7 +210,7 @@ def walk_messages(data: bytes, buf: np.ndarray, start: int, stop: int, cut_tail:
     while True:
         limit = min(stop, pos + WALK_WINDOW_BYTES)
         offsets, types, sizes, end = walk(data, buf, pos, limit)
-        at_zero = end + HEADER_BYTES <= limit and not buf[end:end + HEADER_BYTES].any()
+        at_zero = end + MESSAGE_HEADER_BYTES <= limit and not buf[end:end + MESSAGE_HEADER_BYTES].any()
         bad = np.flatnonzero(corrupt_headers(types, sizes) & (offsets >= trusted))
         if len(bad):
             first = int(bad[0])
@@ -251,9 +243,9 @@ def walk_messages(data: bytes, buf: np.ndarray, start: int, stop: int, cut_tail:
             pos = end
             continue
         count = _zero_triplets(buf, end, stop)
-        pieces.append((end + HEADER_BYTES * np.arange(count, dtype=np.int64),
+        pieces.append((end + MESSAGE_HEADER_BYTES * np.arange(count, dtype=np.int64),
                        np.zeros(count, np.uint8), np.zeros(count, np.uint16)))
-        pos = end = end + HEADER_BYTES * count
+        pos = end = end + MESSAGE_HEADER_BYTES * count
     if len(pieces) == 1:
         offsets, types, sizes = pieces[0]
     else:

@@ -16,24 +16,9 @@ from typing import Any
 import numpy as np
 
 from flightlab.errors import LogFormatError
-
-SCALAR_TYPES: dict[str, tuple[str, int, type]] = {
-    "int8_t": ("b", 1, np.int8), "uint8_t": ("B", 1, np.uint8),
-    "int16_t": ("h", 2, np.int16), "uint16_t": ("H", 2, np.uint16),
-    "int32_t": ("i", 4, np.int32), "uint32_t": ("I", 4, np.uint32),
-    "int64_t": ("q", 8, np.int64), "uint64_t": ("Q", 8, np.uint64),
-    "float": ("f", 4, np.float32), "double": ("d", 8, np.float64),
-    "bool": ("?", 1, np.int8), "char": ("c", 1, np.int8),
-}
-"""ULog scalar type -> (struct code, bytes, numpy type), as pyulog maps them."""
+from flightlab.io.ulog.format import MAX_ARRAY_SIZE, MAX_ROW_BYTES, SCALAR_TYPES
 
 _UNPACKERS = {name: struct.Struct("<" + code).unpack for name, (code, _, _) in SCALAR_TYPES.items()}
-
-MAX_ARRAY_SIZE = 0xFFFF
-"""Largest array length in a format field (pyulog's bound)."""
-
-MAX_ROW_BYTES = 0xFFFF - 2
-"""Largest data row [bytes]: a message payload is at most 65535 bytes, 2 of them the id."""
 
 Field = tuple[str, int, str]
 """One format field: (type name, array size or 0, field name)."""

@@ -33,9 +33,10 @@ from flightlab.io.ulog.metadata import info_fields, truncation_warning
 from flightlab.io.ulog.source import check_header, read_log
 from flightlab.io.ulog.gather import FILTERED, Events, Routed, byte_rows, route
 from flightlab.io.ulog.damage import skipped_warning, walk_messages, without
+from flightlab.io.ulog.format import (CORRUPT_SIZE, DATA, DATA_SECTION_TYPES, DEFINITION_TYPES, DROPOUT,
+                                      FILE_HEADER_BYTES, FLAG_BITS, FORMAT, INFO, INFO_MULTIPLE, LOGGING,
+                                      LOGGING_TAGGED, PARAMETER, PARAMETER_DEFAULT, SUBSCRIBE, SYNC, SYNC_BYTES)
 
-FILE_HEADER_BYTES = 16
-SYNC_BYTES = b"\x2F\x73\x13\x20\x25\x0C\xBB\x12"
 SYNC_WORD = np.frombuffer(SYNC_BYTES, "<u8")[0]
 
 THREADED_HASH_BYTES = 1 << 20
@@ -45,26 +46,10 @@ THREADED_HASH_BYTES = 1 << 20
 HASH_BLOCK_BYTES = 16 << 20
 """A mapped file is hashed this many bytes at a time, each block's pages released after it."""
 
-SUBSCRIBE = ord("A")
-FLAG_BITS = ord("B")
-LOGGING_TAGGED = ord("C")
-DATA = ord("D")
-FORMAT = ord("F")
-INFO = ord("I")
-LOGGING = ord("L")
-INFO_MULTIPLE = ord("M")
-DROPOUT = ord("O")
-PARAMETER = ord("P")
-PARAMETER_DEFAULT = ord("Q")
-SYNC = ord("S")
-
-CORRUPT_SIZE = 10000
-"""pyulog treats an unknown message type with a larger (or zero) size as corruption."""
-
-DEFINITION_TYPES = np.frombuffer(b"IMFPQB", np.uint8)
+DECODED_IN_DEFINITIONS = np.frombuffer(DEFINITION_TYPES, np.uint8)
 """Message types decoded in the definitions section; any other is checked as unknown."""
 
-SECTION_TYPES = np.frombuffer(b"AIMPQLCO", np.uint8)
+DECODED_IN_DATA = np.frombuffer(DATA_SECTION_TYPES, np.uint8)
 """Message types decoded in a data section; data and sync messages are skipped, any other is
 checked as unknown."""
 
@@ -184,7 +169,7 @@ class _Parser:
         starts = (types == SUBSCRIBE) | (types == LOGGING) | (types == LOGGING_TAGGED)
         first_data = int(starts.argmax()) if starts.any() else len(offsets)
         offsets, types, sizes = offsets[:first_data], types[:first_data], sizes[:first_data]
-        known = np.isin(types, DEFINITION_TYPES)
+        known = np.isin(types, DECODED_IN_DEFINITIONS)
         self.check_unknown(offsets[~known], types[~known], sizes[~known], in_data=False)
         data = self.data
         for _, pos, msg_type, size in _messages(np.flatnonzero(known), offsets, types, sizes):
@@ -217,7 +202,7 @@ class _Parser:
         subs: list[Subscription] = []
         changed: list[tuple[int, tuple[str, Any]]] = []
         dropouts: list[tuple[int, int]] = []
-        known = np.isin(types, SECTION_TYPES)
+        known = np.isin(types, DECODED_IN_DATA)
         data = self.data
         for index, pos, msg_type, size in _messages(np.flatnonzero(known), offsets, types, sizes):
             payload = data[pos + 3:pos + 3 + size]

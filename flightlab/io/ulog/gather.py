@@ -13,10 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-DATA = ord("D")
+from flightlab.io.ulog.format import DATA, DATA_ROW_OFFSET
 
-ROW_START = 5
-"""Bytes from a data message's header to its row: header (3) and subscription id (2)."""
 
 FILTERED = -2
 """Subscription event marker: the message id belongs to a topic that is not read."""
@@ -153,7 +151,7 @@ def route(buf: np.ndarray, offsets: np.ndarray, types: np.ndarray, sizes: np.nda
     del sub
     row_starts = starts[order]
     del starts, order
-    row_starts += ROW_START
+    row_starts += DATA_ROW_OFFSET
     return Routed(row_starts, first.tolist(), counts.tolist(), row_bytes, 0, 0, stamps, last)
 
 
@@ -183,7 +181,7 @@ def _running_stamps(buf: np.ndarray, data_index: np.ndarray, starts: np.ndarray,
                     stamp_at: list[int], last_timestamp: int, stamped: np.ndarray) -> tuple[np.ndarray, int]:
     """The largest data timestamp so far at each message of ``stamped``, and at the end."""
     routed = np.flatnonzero(sub >= 0)
-    at = starts[routed] + ROW_START + np.asarray(stamp_at, np.int64)[sub[routed]]
+    at = starts[routed] + DATA_ROW_OFFSET + np.asarray(stamp_at, np.int64)[sub[routed]]
     stamps = byte_rows(buf, at, 8).view("<u8")
     running = np.maximum.accumulate(np.maximum(stamps, np.uint64(last_timestamp)))
     before = np.searchsorted(data_index[routed], stamped)

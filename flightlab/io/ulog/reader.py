@@ -21,9 +21,10 @@ from flightlab.flight import Flight
 from flightlab.io.assemble import assemble
 from flightlab.io.px4 import all_topics
 from flightlab.io.ulog.metadata import info_fields, truncation_warning
-from flightlab.io.ulog.source import HEADER_SIZE, ULOG_MAGIC, check_header, read_bytes
+from flightlab.io.ulog.format import CORRUPT_SIZE, DEFINITION_TYPES, FILE_HEADER_BYTES, SECTION_END_TYPES, SUBSCRIBE
+from flightlab.io.ulog.source import check_header, read_bytes
 
-__all__ = ["ULOG_MAGIC", "parse_ulog", "parser_messages", "read_ulog", "reaches_data_section", "scan_messages"]
+__all__ = ["parse_ulog", "parser_messages", "read_ulog", "reaches_data_section", "scan_messages"]
 
 
 def read_ulog(path: str | Path, data: bytes | None = None, decoded: bytes | None = None) -> Flight:
@@ -103,18 +104,6 @@ def parser_messages(printed: str) -> list[str]:
     return [f"ULog parser: {line}" + (f" ({n} times)" if n > 1 else "") for line, n in counts.items()]
 
 
-ADD_LOGGED_TYPE = ord("A")
-"""ULog message type that subscribes a topic: uint8 multi_id, uint16 msg_id, char[] name."""
-
-SECTION_END_TYPES = frozenset(b"ALC")
-"""Message types that end the definitions section (subscription, logged string)."""
-
-DEFINITION_TYPES = frozenset(b"BFIMPQ")
-"""Message types of the definitions section."""
-
-RESYNC_SIZE = 10000
-"""pyulog takes a header with a larger size (or size 0, or type 0) as corrupt and moves one byte on."""
-
 TOPIC_NAME = re.compile(r"[A-Za-z0-9_]{1,64}")
 
 
@@ -126,12 +115,12 @@ def reaches_data_section(data: bytes) -> bool:
     read, and pyulog can loop forever there: a corrupt header whose size runs past the
     end sends it backwards.
     """
-    pos, n = HEADER_SIZE, len(data)
+    pos, n = FILE_HEADER_BYTES, len(data)
     while pos + 3 <= n:
         size, kind = data[pos] | (data[pos + 1] << 8), data[pos + 2]
         if kind in SECTION_END_TYPES:
             return True
-        corrupt = kind not in DEFINITION_TYPES and (kind == 0 or size == 0 or size > RESYNC_SIZE)
+        corrupt = kind not in DEFINITION_TYPES and (kind == 0 or size == 0 or size > CORRUPT_SIZE)
         if corrupt and pos + 3 + size > n:
             return False
         pos = pos + 1 if corrupt else pos + 3 + size
@@ -148,11 +137,11 @@ def scan_messages(data: bytes) -> tuple[int, list[str]]:
     logged : list of str
         Names of every topic the file subscribes (sorted, unique), PX4 or not.
     """
-    pos, n = HEADER_SIZE, len(data)
+    pos, n = FILE_HEADER_BYTES, len(data)
     names = set()
     while pos + 3 <= n:
         size = data[pos] | (data[pos + 1] << 8)
-        if data[pos + 2] == ADD_LOGGED_TYPE and size > 3 and pos + 3 + size <= n:
+        if data[pos + 2] == SUBSCRIBE and size > 3 and pos + 3 + size <= n:
             name = data[pos + 6:pos + 3 + size].decode("ascii", errors="replace")
             if TOPIC_NAME.fullmatch(name):  # a damaged file must not put garbage into messages
                 names.add(name)

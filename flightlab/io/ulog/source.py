@@ -11,9 +11,7 @@ from pathlib import Path
 
 from flightlab.errors import LogFormatError
 from flightlab.io.source import map_regular_file, read_regular_file
-
-ULOG_MAGIC = b"ULog\x01\x12\x35"
-HEADER_SIZE = 16
+from flightlab.io.ulog.format import FILE_HEADER_BYTES, MAGIC
 
 MAX_DECOMPRESSED_BYTES = 4 << 30
 """Largest decompressed ``.ulg.gz`` [bytes] (4 GiB); more is refused as a decompression bomb."""
@@ -101,14 +99,14 @@ def read_log(path: Path, limit: int | None = None, data: bytes | None = None) ->
                 if total > limit:
                     raise LogFormatError(path, f"decompresses to more than {limit} bytes "
                                                "(a decompression bomb, not a flight log)")
-                if holds_messages(chunk, HEADER_SIZE if first else 0):
+                if holds_messages(chunk, FILE_HEADER_BYTES if first else 0):
                     parts += [bytes(q) if isinstance(q, int) else q for q in quiet]
                     parts.append(chunk)
                     quiet, quiet_bytes = [], 0
                     continue
                 if first:  # the file header is kept whatever follows it
-                    parts.append(chunk[:HEADER_SIZE])
-                    chunk = chunk[HEADER_SIZE:]
+                    parts.append(chunk[:FILE_HEADER_BYTES])
+                    chunk = chunk[FILE_HEADER_BYTES:]
                 quiet.append(len(chunk) if all_zero(chunk) else chunk)  # zeros kept as their count
                 quiet_bytes += len(chunk)
                 if quiet_bytes >= QUIET_BYTES:
@@ -123,7 +121,7 @@ def check_header(path: Path, data: bytes | mmap.mmap) -> None:
     """Raise :class:`LogFormatError` unless ``data`` starts with a whole ULog file header."""
     if len(data) == 0:
         raise LogFormatError(path, "empty file")
-    if data[:len(ULOG_MAGIC)] != ULOG_MAGIC:
+    if data[:len(MAGIC)] != MAGIC:
         raise LogFormatError(path, "not a ULog file (the header does not start with the ULog magic bytes)")
-    if len(data) < HEADER_SIZE:
+    if len(data) < FILE_HEADER_BYTES:
         raise LogFormatError(path, f"truncated inside the ULog header ({len(data)} bytes)")

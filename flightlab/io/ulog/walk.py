@@ -21,10 +21,8 @@ from contextlib import contextmanager
 import numpy as np
 
 from flightlab.jit import JIT_ENABLED, jit
+from flightlab.io.ulog.format import MESSAGE_HEADER_BYTES
 from flightlab.io.ulog.gather import byte_rows
-
-HEADER_BYTES = 3
-"""Bytes of a message header before the payload."""
 
 PYTHON_WALK_MESSAGES = 2_500_000
 """Messages a process walks in Python before it switches to the compiled walk: at 0.17 us a
@@ -39,7 +37,7 @@ def _walk_python(data: bytes, start: int, stop: int, limit: int) -> tuple[array,
     offsets = array("q")
     append = offsets.append
     pos = start
-    last_header = stop - HEADER_BYTES
+    last_header = stop - MESSAGE_HEADER_BYTES
     for _ in range(limit):
         if pos > last_header:
             break
@@ -47,7 +45,7 @@ def _walk_python(data: bytes, start: int, stop: int, limit: int) -> tuple[array,
         if not size and not data[pos + 2]:  # zero header: damage, see flightlab.io.ulog.damage
             break
         append(pos)
-        pos += HEADER_BYTES + size
+        pos += MESSAGE_HEADER_BYTES + size
     if pos > stop:  # the last message runs past the end: the walk stops at its header
         pos = offsets.pop()
     return offsets, pos
@@ -57,11 +55,11 @@ def _walk_compiled_kernel(buf, start, stop):  # pragma: no cover - compiled
     """As :func:`_walk_python`, over a uint8 array: counts first, then fills an int64 array."""
     count = 0
     pos = start
-    while pos + HEADER_BYTES <= stop:
+    while pos + MESSAGE_HEADER_BYTES <= stop:
         size = np.int64(buf[pos]) | (np.int64(buf[pos + 1]) << 8)
         if size == 0 and buf[pos + 2] == 0:
             break
-        after = pos + HEADER_BYTES + size
+        after = pos + MESSAGE_HEADER_BYTES + size
         if after > stop:
             break
         pos = after
@@ -70,7 +68,7 @@ def _walk_compiled_kernel(buf, start, stop):  # pragma: no cover - compiled
     pos = start
     for i in range(count):
         offsets[i] = pos
-        pos += HEADER_BYTES + (np.int64(buf[pos]) | (np.int64(buf[pos + 1]) << 8))
+        pos += MESSAGE_HEADER_BYTES + (np.int64(buf[pos]) | (np.int64(buf[pos + 1]) << 8))
     return offsets, pos
 
 
@@ -121,12 +119,12 @@ def walk(data: bytes, buf: np.ndarray, start: int, stop: int) -> tuple[np.ndarra
         found, pos = _walk_python(data, start, stop, _python_budget if JIT_ENABLED else stop)
         _python_budget -= len(found)
         pieces.append(np.frombuffer(found, np.int64))
-        compiled = JIT_ENABLED and _python_budget <= 0 and pos + HEADER_BYTES <= stop  # stopped by the budget
+        compiled = JIT_ENABLED and _python_budget <= 0 and pos + MESSAGE_HEADER_BYTES <= stop  # stopped by the budget
     if compiled:
         rest, pos = _compiled_walk()(buf, pos, stop)
         pieces.append(rest)
     offsets, end = (pieces[0] if len(pieces) == 1 else np.concatenate(pieces)), pos
-    headers = byte_rows(buf, offsets, HEADER_BYTES).view(np.uint8).reshape(-1, HEADER_BYTES)
+    headers = byte_rows(buf, offsets, MESSAGE_HEADER_BYTES).view(np.uint8).reshape(-1, MESSAGE_HEADER_BYTES)
     sizes = headers[:, :2].copy().view("<u2")[:, 0]
     return offsets, headers[:, 2].copy(), sizes, int(end)
 

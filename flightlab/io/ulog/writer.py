@@ -15,14 +15,11 @@ from typing import Any
 import numpy as np
 
 from flightlab.atomic import write_atomic
-from flightlab.io.ulog.source import ULOG_MAGIC
+from flightlab.io.ulog.format import MAGIC, SCALAR_TYPES
 
-_ULOG_TYPES = {
-    np.dtype("int8"): "int8_t", np.dtype("uint8"): "uint8_t", np.dtype("int16"): "int16_t",
-    np.dtype("uint16"): "uint16_t", np.dtype("int32"): "int32_t", np.dtype("uint32"): "uint32_t",
-    np.dtype("int64"): "int64_t", np.dtype("uint64"): "uint64_t", np.dtype("float32"): "float",
-    np.dtype("float64"): "double", np.dtype("bool"): "bool",
-}
+_ULOG_TYPES = {np.dtype(numpy_type): name for name, (_, _, numpy_type) in SCALAR_TYPES.items()
+               if name not in ("bool", "char")} | {np.dtype(bool): "bool"}
+"""numpy dtype of a column -> the ULog type it is written as."""
 
 
 @dataclass
@@ -64,9 +61,7 @@ def ulog_message(msg_type: bytes, payload: bytes) -> bytes:
     return struct.pack("<HB", len(payload), msg_type[0]) + payload
 
 
-VALUE_FORMATS = {"int8_t": "<b", "uint8_t": "<B", "int16_t": "<h", "uint16_t": "<H", "int32_t": "<i",
-                 "uint32_t": "<I", "int64_t": "<q", "uint64_t": "<Q", "float": "<f", "double": "<d",
-                 "bool": "<?"}
+VALUE_FORMATS = {name: "<" + code for name, (code, _, _) in SCALAR_TYPES.items() if name != "char"}
 """ULog primitive -> struct format of one value."""
 
 
@@ -113,7 +108,7 @@ def encode_ulog(topics: list[Topic], info: dict[str, Any], parameters: dict[str,
     start_us : int
         File header timestamp [us].
     """
-    out = [ULOG_MAGIC + b"\x01" + struct.pack("<Q", start_us)]
+    out = [MAGIC + b"\x01" + struct.pack("<Q", start_us)]
     out.append(ulog_message(b"B", bytes(16) + bytes(24)))
     formats: dict[str, np.dtype] = {}
     for topic in topics:
