@@ -5,7 +5,8 @@ knows has a known content hash (a local file is hashed where there are rows to r
 known hash whose row is in the run dataset with the same settings key is reused without
 reading the object. Every other log becomes one task
 (:func:`flightlab.analysis.task.analyse_log`) on the engine. Results are consumed as they
-complete, so the caller holds rows and small extracts, never flights.
+complete, so the caller holds rows and small extracts, never flights; fresh rows are committed
+to the run dataset as they arrive (:class:`flightlab.analysis.dataset.RunDataset`).
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from flightlab.analysis.dataset import RunDataset
 from flightlab.analysis.run import label_of
 from flightlab.analysis.task import LogJob, LogResult, TaskSettings, analyse_log
 from flightlab.engine import Engine
@@ -60,7 +62,7 @@ def known_hash(entry: SourceEntry, index: SourceIndex | None, verify: bool, loca
 
 
 def run_batch(listing: Listing, settings: TaskSettings, engine: Engine, index: SourceIndex | None = None,
-              stored: dict[tuple[str, str], dict] | None = None, verify: bool = False,
+              dataset: RunDataset | None = None, verify: bool = False,
               progress: Callable[[str], None] | None = None,
               on_result: Callable[[LogResult], None] | None = None) -> Batch:
     """Analyse every entry of ``listing`` on ``engine``.
@@ -72,9 +74,9 @@ def run_batch(listing: Listing, settings: TaskSettings, engine: Engine, index: S
     engine : Engine
     index : SourceIndex, optional
         Content hashes of remote objects; updated with every hash found.
-    stored : dict, optional
-        Rows of a run dataset by (content hash, settings key) (:func:`flightlab.analysis.dataset.read_runs`);
-        not used when ``settings.extract`` needs the flights.
+    dataset : RunDataset, optional
+        The run dataset: its rows are reused (not when ``settings.extract`` needs the flights),
+        fresh rows are committed to it as they arrive.
     verify : bool
         Ignore the index: read and hash every object.
     progress : callable, optional
@@ -83,6 +85,7 @@ def run_batch(listing: Listing, settings: TaskSettings, engine: Engine, index: S
         Called with each fresh :class:`LogResult` as it arrives (the extracts are not kept).
     """
     key = settings.key()
+    stored = dataset.stored if dataset is not None else None
     outcomes: dict[str, tuple[bool, object]] = {}
     hashes: dict[str, str] = {}
     jobs, reused = [], []
@@ -98,20 +101,26 @@ def run_batch(listing: Listing, settings: TaskSettings, engine: Engine, index: S
                 progress(entry.url)
             continue
         jobs.append(LogJob(entry, labels, known))
-    for outcome in engine.map(analyse_log, jobs, settings):
-        entry = jobs[outcome.index].entry
-        if outcome.ok:
-            result: LogResult = outcome.value
-            outcomes[entry.name] = (True, result.row)
-            hashes[entry.name] = result.content_hash
-            if index is not None:
-                index.record(entry, result.content_hash)
-            if on_result:
-                on_result(result)
-        else:
-            outcomes[entry.name] = (False, outcome.value)
-        if progress:
-            progress(entry.url)
+    try:
+        for outcome in engine.map(analyse_log, jobs, settings):
+            entry = jobs[outcome.index].entry
+            if outcome.ok:
+                result: LogResult = outcome.value
+                outcomes[entry.name] = (True, result.row)
+                hashes[entry.name] = result.content_hash
+                if index is not None:
+                    index.record(entry, result.content_hash)
+                if dataset is not None:
+                    dataset.add(result.row, result.content_hash)
+                if on_result:
+                    on_result(result)
+            else:
+                outcomes[entry.name] = (False, outcome.value)
+            if progress:
+                progress(entry.url)
+    finally:
+        if dataset is not None:
+            dataset.flush()  # what was analysed is kept even if the batch stops here
     names = [e.name for e in listing.entries]
     done = [n for n in names if outcomes[n][0]]
     return Batch([outcomes[n][1] for n in done], [hashes[n] for n in done],

@@ -117,8 +117,8 @@ def analyse(folder: str | Path | Listing, manifest: str | Path | None = None, wi
         Where the per-log tasks run (default: the local process pool, :mod:`flightlab.engine`).
     dataset : str or Path, optional
         Parquet run dataset (folder or URL): rows with the same content hash and settings are
-        reused, and the dataset is rewritten with this analysis' rows
-        (:mod:`flightlab.analysis.dataset`).
+        reused, fresh rows are committed as they arrive, and at the end the dataset holds this
+        analysis' rows (:mod:`flightlab.analysis.dataset`).
     verify : bool
         Download and hash every remote object instead of trusting the source index.
     reader : str, optional
@@ -128,7 +128,7 @@ def analyse(folder: str | Path | Listing, manifest: str | Path | None = None, wi
     on_result : callable, optional
         Called with each freshly analysed run's :class:`~flightlab.analysis.task.LogResult`.
     """
-    from flightlab.analysis.dataset import read_runs, write_runs
+    from flightlab.analysis.dataset import RunDataset
     from flightlab.engine.local import LocalEngine
     from flightlab.sources.index import SourceIndex
 
@@ -136,14 +136,15 @@ def analyse(folder: str | Path | Listing, manifest: str | Path | None = None, wi
     settings = TaskSettings(window, cache_dir, Path(mapping) if mapping is not None else None, reader, extract)
     remote = cache_dir is not None and any(not e.local for e in listing.entries)
     index = SourceIndex(cache_dir) if remote else None
-    stored = read_runs(dataset) if dataset is not None else None
+    runs_dataset = RunDataset(dataset, settings.key()) if dataset is not None else None
     try:
-        batch = run_batch(listing, settings, engine or LocalEngine(jobs), index, stored, verify, progress, on_result)
+        batch = run_batch(listing, settings, engine or LocalEngine(jobs), index, runs_dataset, verify, progress,
+                          on_result)
     finally:
         if index is not None:
             index.close()
-    if dataset is not None:
-        write_runs(dataset, batch.rows, batch.hashes, settings.key())
+    if runs_dataset is not None:
+        runs_dataset.finish(batch.rows, batch.hashes)
     runs = pd.DataFrame(batch.rows)
     from flightlab.analysis.findings import compare_groups  # scipy: only once there is data
 
