@@ -9,13 +9,21 @@ both are verified on read, and an entry that fails any check is a miss: it is re
 replaced by a fresh parse. The key and the parse come from the same bytes (the log is read
 once), so a log replaced while it is being read cannot store one file's data under the
 other's key.
+
+Entries are written under a temporary name and renamed into place, so no reader sees a torn
+entry. Processes sharing the folder (two runs at once, the workers of one run) parse a log
+under a lock on its entry (:func:`entry_lock`): the second waits for the first and reads its
+entry instead of parsing the log again, and a damaged entry is removed only if it is still the
+file that was found damaged.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Iterator
 from dataclasses import asdict
 from pathlib import Path
 from typing import TypeVar
@@ -33,6 +41,9 @@ T = TypeVar("T")
 
 CACHE_FORMAT = 5
 """Bumped whenever the stored layout, the key or the readers' output changes."""
+
+LOCK_WAIT_S = 300.0
+"""Longest wait for another process computing the same entry; then it is computed here too."""
 
 
 def default_cache_dir() -> Path:
@@ -176,15 +187,65 @@ def read_flight(source: Path) -> Flight:
     return Flight(FlightMeta(**meta), streams)
 
 
+def _identity(path: Path | int) -> tuple[int, int, int, int] | None:
+    """Device, inode, size and modification time of a file (a path or an open descriptor)."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+
+
 def read_entry(entry: Path, read: Callable[[Path], T] = read_flight) -> T | None:
-    """``read(entry)`` of a cache entry; None if there is none or it is damaged (then removed)."""
-    if not entry.is_file():
+    """``read(entry)`` of a cache entry; None if there is none or it is damaged (then removed,
+    unless another process has replaced it meanwhile)."""
+    found = _identity(entry) if entry.is_file() else None
+    if found is None:
         return None
     try:
         return read(entry)
     except Exception:  # noqa: BLE001 - any damage to an entry (even a TypeError from edited JSON) is a miss
-        entry.unlink(missing_ok=True)  # never trusted: computed again and replaced
+        if _identity(entry) == found:
+            entry.unlink(missing_ok=True)  # never trusted: computed again and replaced
         return None
+
+
+@contextlib.contextmanager
+def entry_lock(entry: Path, wait_s: float = LOCK_WAIT_S) -> Iterator[bool]:
+    """Hold an exclusive lock on a cache entry while it is computed; yields whether it was taken.
+
+    The lock is ``flock`` on ``<entry>.lock`` (released by the kernel if the process dies), and
+    the file is removed on release. Without it (a folder that cannot be written, or a holder
+    busy for longer than ``wait_s`` seconds) the work goes on unlocked: entries are written
+    atomically either way, the lock only saves computing one entry twice.
+    """
+    import fcntl
+
+    lock = entry.with_name(entry.name + ".lock")
+    deadline = time.monotonic() + wait_s
+    fd = None
+    while fd is None and time.monotonic() < deadline:
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError:
+            break
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            fd = None
+            time.sleep(0.05)
+            continue
+        if _identity(fd)[:2] != (_identity(lock) or (None, None))[:2]:  # removed by its last holder meanwhile
+            os.close(fd)
+            fd = None
+    try:
+        yield fd is not None
+    finally:
+        if fd is not None:
+            with contextlib.suppress(OSError):
+                lock.unlink()
+            os.close(fd)
 
 
 def store_entry(save: Callable[[], object]) -> None:
@@ -227,6 +288,9 @@ def load_cached(path: str | Path, cache_dir: Path | None, mapping: str | Path | 
     entry = Path(cache_dir) / f"{content_key(data, mapping)}.parquet"
     if flight := read_entry(entry):
         return flight
-    flight = load(path, mapping, reader, data=data)
-    store_entry(lambda: save_flight(flight, entry))
+    with entry_lock(entry):
+        if flight := read_entry(entry):  # parsed by another process while this one waited
+            return flight
+        flight = load(path, mapping, reader, data=data)
+        store_entry(lambda: save_flight(flight, entry))
     return flight

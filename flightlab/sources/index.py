@@ -4,7 +4,9 @@ An incremental run over object storage lists the objects (cheap) and looks each 
 here; a known object's hash names its parse-cache entry and its row in a run dataset, so it
 is not downloaded again. ``--verify`` ignores the index, downloads and hashes every object,
 and records what it found. The index is a SQLite file in the cache folder, written only by
-the process that runs the batch (never by workers).
+the process that runs the batch (never by workers). Several runs may share it at once: it is
+in WAL mode (readers never wait for a writer), each record is its own short transaction, and a
+writer waits up to :data:`BUSY_TIMEOUT_MS` for another one's.
 """
 from __future__ import annotations
 
@@ -15,6 +17,9 @@ from flightlab.sources import SourceEntry
 
 INDEX_NAME = "source-index.sqlite"
 """File name of the index inside the cache folder."""
+
+BUSY_TIMEOUT_MS = 60_000
+"""How long a writer waits for another process's transaction."""
 
 
 class SourceIndex:
@@ -29,7 +34,10 @@ class SourceIndex:
     def __init__(self, folder: Path) -> None:
         Path(folder).mkdir(parents=True, exist_ok=True)
         self.path = Path(folder) / INDEX_NAME
-        self.db = sqlite3.connect(self.path, timeout=30)
+        self.db = sqlite3.connect(self.path, timeout=BUSY_TIMEOUT_MS / 1000, isolation_level=None)  # autocommit
+        self.db.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
+        self.db.execute("PRAGMA journal_mode = WAL")
+        self.db.execute("PRAGMA synchronous = NORMAL")  # WAL stays consistent; a power cut may drop the last records
         self.db.execute("CREATE TABLE IF NOT EXISTS objects (url TEXT NOT NULL, size INTEGER NOT NULL, "
                         "version TEXT NOT NULL, sha256 TEXT NOT NULL, PRIMARY KEY (url, size, version))")
 
@@ -47,12 +55,11 @@ class SourceIndex:
         return row[0] if row else None
 
     def record(self, entry: SourceEntry, sha256: str) -> None:
-        """Remember the content hash of this version of the object."""
+        """Remember the content hash of this version of the object (committed at once)."""
         if self.indexable(entry):
             self.db.execute("INSERT OR REPLACE INTO objects VALUES (?, ?, ?, ?)",
                             (entry.url, entry.size, entry.version, sha256))
 
     def close(self) -> None:
-        """Write what was recorded and close the file."""
-        self.db.commit()
+        """Close the file (every record is written already)."""
         self.db.close()
