@@ -8,11 +8,20 @@ version of an object without reading it: its size and its ETag, version id or mo
 time (:func:`version_token`), which the source index (:mod:`flightlab.sources.index`) maps to
 the content hash. Local files are read as before (regular files only, never a blocking read);
 remote objects through fsspec (``s3://`` needs the ``s3`` extra: ``pip install 'flightlab[s3]'``).
+
+The bytes of a remote object are used only if they are those of the version the listing named
+(:func:`check_listed`): same size, and the MD5 of the bytes equal to an MD5 ETag, or else the
+object's version unchanged when asked again after the read. An object replaced during the run is
+skipped with one line ("changed during the run"); the next run lists and analyses its new
+version. Throttling (``503 SlowDown``) and reset connections are retried with backoff by the
+fsspec backend (s3fs and botocore); other errors are not retried and skip the object.
 """
 from __future__ import annotations
 
 import glob as globbing
+import hashlib
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
@@ -73,8 +82,13 @@ def is_url(source: str) -> bool:
 
 
 def version_token(info: dict) -> str | None:
-    """The first of :data:`VERSION_FIELDS` an fsspec listing entry carries, as text."""
-    return next((str(info[k]) for k in VERSION_FIELDS if info.get(k) is not None), None)
+    """The first of :data:`VERSION_FIELDS` an fsspec listing or info entry carries, as text (a
+    time as seconds since the epoch: some backends list a number and answer ``info`` with a
+    datetime)."""
+    value = next((info[k] for k in VERSION_FIELDS if info.get(k) is not None), None)
+    if value is None:
+        return None
+    return str(value.timestamp() if hasattr(value, "timestamp") else value)
 
 
 def _local_entry(path: Path, root: Path) -> SourceEntry:
@@ -199,11 +213,46 @@ def read_entry(entry: SourceEntry) -> bytes:
         return read_regular_file(Path(entry.url))
     fs, path = filesystem(entry.url)
     try:
-        return fs.cat_file(path)
+        data = fs.cat_file(path)
     except FileNotFoundError:
         raise LogFormatError(entry.url, "no such object") from None
     except Exception as exc:  # noqa: BLE001 - network and service errors of any fsspec backend
         raise LogFormatError(entry.url, f"cannot read ({type(exc).__name__}: {exc})") from None
+    check_listed(entry, data, fs, path)
+    return data
+
+
+MD5_ETAG = re.compile(r'"?([0-9a-f]{32})"?')
+"""An ETag that is the MD5 of the object's bytes (S3 and compatible services, single-part uploads)."""
+
+
+def check_listed(entry: SourceEntry, data: bytes, fs, path: str) -> None:
+    """Check that ``data`` are the bytes of the version of the object that the listing named.
+
+    Raises
+    ------
+    LogFormatError
+        The object changed between the listing and the read (or is gone).
+    """
+    def changed(found: str) -> LogFormatError:
+        return LogFormatError(entry.url, f"changed during the run (listed as {entry.size} bytes, version "
+                                         f"{entry.version}; read {found}); run again to analyse the new version")
+
+    if entry.size is not None and len(data) != entry.size:
+        raise changed(f"{len(data)} bytes")
+    if entry.version is None:
+        return
+    if match := MD5_ETAG.fullmatch(entry.version):
+        if (digest := hashlib.md5(data, usedforsecurity=False).hexdigest()) != match.group(1):
+            raise changed(f"bytes with MD5 {digest}")
+        return
+    fs.invalidate_cache(path)
+    try:
+        info = fs.info(path)
+    except Exception:  # noqa: BLE001 - gone, or cannot be asked: the bytes cannot be vouched for
+        raise changed("an object that cannot be found again") from None
+    if version_token(info) != entry.version:
+        raise changed(f"while it became version {version_token(info)}")
 
 
 def source_name(source: str | Path) -> str:
