@@ -101,22 +101,27 @@ RECORDER = textwrap.dedent("""
 
     cache, name = sys.argv[1:3]
     index = SourceIndex(Path(cache))  # held open for the whole batch, as a run holds it
+    slowest = 0.0
     for i in range(100):
         entry = SourceEntry(f"s3://fleet/{name}/{i}.ulg", f"{i}.ulg", 1000 + i, f"etag-{i}", local=False)
+        start = time.monotonic()
         index.record(entry, f"{name}-{i:060d}")
         assert index.lookup(entry) == f"{name}-{i:060d}"
-        time.sleep(0.01)
+        slowest = max(slowest, time.monotonic() - start)
+        time.sleep(0.05)
     index.close()
+    print(slowest)
 """)
 
 
 def test_two_batches_record_into_one_source_index_at_once(tmp_path):
+    """Two batches of 5 s each: neither waits for the other's end to record."""
     from flightlab.sources import SourceEntry
     from flightlab.sources.index import SourceIndex
 
     procs = [start([str(tmp_path), name], tmp_path, RECORDER) for name in ("a", "b")]
-    for proc in procs:
-        finish(proc, 20)  # a writer holding its transaction for the whole batch would stall the other
+    slowest = [float(finish(proc, 60)[0]) for proc in procs]
+    assert max(slowest) < 1.0
     index = SourceIndex(tmp_path)
     for name in ("a", "b"):
         for i in range(100):

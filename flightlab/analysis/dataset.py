@@ -242,8 +242,12 @@ class RowStore:
     def _read(self, ids_only: bool) -> tuple[dict, list[dict]]:
         import pyarrow as pa
 
+        previous = None
         for _ in range(READ_ATTEMPTS):
             record = self.record()
+            if previous is not None and record["parts"] == previous["parts"]:
+                raise self._error(f"{missing} is listed in {RECORD} but missing")
+            previous = record
             try:
                 if ids_only:
                     for part in record["parts"]:
@@ -251,7 +255,8 @@ class RowStore:
                             self._ids[part["path"]] = self._table(part, [ID_COLUMN]).column(ID_COLUMN).to_pylist()
                     return record, []
                 tables = [self._table(part) for part in record["parts"]]
-            except FileNotFoundError:
+            except FileNotFoundError as exc:
+                missing = Path(exc.filename or "a part").name
                 continue  # replaced by a newer commit meanwhile: read that one
             except (OSError, pa.ArrowException, KeyError) as exc:
                 raise self._error("cannot read the dataset", exc) from None
@@ -357,17 +362,6 @@ def run_id(row: dict, content_hash: str, settings_key: str) -> str:
     """The id of a run-table row: its log's content hash, the settings, its name and its group."""
     key = json.dumps([content_hash, settings_key, row["file"], row["group"], row["label_source"]])
     return hashlib.sha256(key.encode()).hexdigest()[:32]
-
-
-def read_runs(target: str | Path) -> dict[tuple[str, str], dict]:
-    """Rows of a run dataset by (content hash, settings key); empty if there is none yet.
-
-    Raises
-    ------
-    ConfigError
-        The target exists but is not a run dataset written by this flightlab.
-    """
-    return RunDataset(target, "").stored
 
 
 class RunDataset:
