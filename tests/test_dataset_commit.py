@@ -152,8 +152,8 @@ def test_store_api_appends_once_reads_committed_rows_and_replaces(tmp_path):
     assert store.append({"b": {"x": 99.0}, "c": {"x": 3.0}}) == 1
     assert RowStore(tmp_path / "cells").read() == {"a": {"x": 1.0, "note": None}, "b": {"x": 2.0, "note": "two"},
                                                    "c": {"x": 3.0, "note": None}}
-    (tmp_path / "cells" / "part-ffff.parquet").write_bytes(b"left by a dead writer")
-    (tmp_path / "cells" / ".flightlab-tmp-0").write_bytes(b"partial")
+    (tmp_path / "cells" / f"part-{'f' * 32}.parquet").write_bytes(b"left by a dead writer")
+    (tmp_path / "cells" / f".flightlab-tmp-{'0' * 32}").write_bytes(b"partial")
     assert RowStore(tmp_path / "cells").ids() == {"a", "b", "c"}
     fresh = RowStore(tmp_path / "cells")
     assert fresh.replace({"c": {"x": 3.0}, "d": {"x": 4.0}}) is True
@@ -163,10 +163,12 @@ def test_store_api_appends_once_reads_committed_rows_and_replaces(tmp_path):
         [RECORD, LOCK, *(part["path"] for part in fresh.record()["parts"])])
 
 
-def test_a_folder_that_is_not_a_dataset_is_refused(tmp_path):
+@pytest.mark.parametrize("name", ["notes.txt", "group=pd/part-0.parquet"])
+def test_a_folder_that_is_not_a_dataset_is_refused_and_kept(name, tmp_path):
     from flightlab.errors import ConfigError
 
-    (tmp_path / "notes.txt").write_text("mine")
-    with pytest.raises(ConfigError, match="not a flightlab dataset .*notes.txt"):
-        RowStore(tmp_path).append({"a": {"x": 1}})
-    assert (tmp_path / "notes.txt").read_text() == "mine"
+    (tmp_path / name).parent.mkdir(exist_ok=True)
+    (tmp_path / name).write_text("mine")
+    with pytest.raises(ConfigError, match=f"not a flightlab dataset .*{Path(name).name}"):
+        RowStore(tmp_path, "group").append({"a": {"group": "pd", "x": 1}})
+    assert (tmp_path / name).read_text() == "mine"

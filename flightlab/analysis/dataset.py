@@ -32,6 +32,7 @@ import hashlib
 import io
 import json
 import os
+import re
 import signal
 import time
 import uuid
@@ -87,7 +88,9 @@ class _LocalFolder:
 
     def put(self, name: str, data: bytes, kind: str) -> None:
         target = self.root / name
-        target.parent.mkdir(parents=True, exist_ok=True)
+        if not target.parent.is_dir():
+            target.parent.mkdir(parents=True, exist_ok=True)
+            self._sync_dir(target.parent.parent)  # the new folder's entry
         tmp = target.with_name(f"{TMP_PREFIX}{uuid.uuid4().hex}")
         with open(tmp, "wb") as fh:
             fh.write(data[: len(data) // 2])
@@ -173,11 +176,14 @@ def _folder(target: str | Path) -> _LocalFolder | _RemoteFolder:
     return _RemoteFolder(text)
 
 
+OWN_FILE = re.compile(rf"{re.escape(LOCK)}|{re.escape(RECORD)}|{re.escape(TMP_PREFIX)}[0-9a-f]{{32}}"
+                      r"|part-[0-9a-f]{32}\.parquet")
+"""Names of the files a writer of a store makes (other tools' part names never match)."""
+
+
 def _own_file(name: str) -> bool:
-    """A file a writer of this store may leave behind: the lock, a temporary file, a part."""
-    base = name.rsplit("/", 1)[-1]
-    return base in (LOCK, RECORD) or base.startswith(TMP_PREFIX) or (
-        base.startswith("part-") and base.endswith(".parquet"))
+    """A file a writer of this store may leave behind: the lock, the record, a temporary file, a part."""
+    return OWN_FILE.fullmatch(name.rsplit("/", 1)[-1]) is not None
 
 
 class RowStore:
