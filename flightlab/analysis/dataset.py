@@ -295,6 +295,7 @@ class RowStore:
         folder = f"{self.partition}={quote(value, safe='')}/" if self.partition is not None else ""
         path = f"{folder}part-{uuid.uuid4().hex}.parquet"
         self.folder.put(path, sink.getvalue(), "part")
+        self._ids[path] = list(rows)
         return {"path": path, "rows": len(rows), "value": value}
 
     def _parts(self, rows: Mapping[str, dict], columns: list[str]) -> list[dict]:
@@ -374,8 +375,9 @@ class RunDataset:
     """The run dataset of one analysis: the committed rows to reuse, fresh rows committed while
     the batch runs, the batch's rows committed as the whole dataset at the end.
 
-    Fresh rows are committed at most every ``max(0.5 s, 5 % of the time since the start)``, at
-    most 30 s apart, so a killed run loses little work and a long run writes few parts.
+    Fresh rows are committed at most every ``max(2 s, 5 % of the time since the start)``, and
+    at least every 30 s while they arrive, so a killed run loses little work and a long run
+    writes few parts (a commit costs four ``fsync``, some 20 ms on a local disk).
 
     Parameters
     ----------
@@ -385,7 +387,7 @@ class RunDataset:
         :meth:`flightlab.analysis.task.TaskSettings.key` of the analysis.
     """
 
-    MIN_INTERVAL_S = 0.5
+    MIN_INTERVAL_S = 2.0
     MAX_INTERVAL_S = 30.0
 
     def __init__(self, target: str | Path, settings_key: str) -> None:
