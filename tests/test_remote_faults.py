@@ -134,7 +134,7 @@ def test_a_memory_object_rewritten_after_the_listing_is_refused(tmp_path):
         with pytest.raises(LogFormatError, match="changing/a.ulg: changed during the run"):
             read_entry(entry)
         assert read_entry(resolve_source("memory://changing").entries[0]) == b"other version"
-        with pytest.raises(LogFormatError, match="changed during the run .* 3 bytes"):
+        with pytest.raises(LogFormatError, match="changed during the run .*; read 13 bytes"):
             read_entry(SourceEntry(entry.url, entry.name, 3, entry.version, local=False))
     finally:
         fs.rm("/changing", recursive=True)
@@ -155,3 +155,28 @@ def test_a_dataset_on_object_storage_survives_throttled_and_reset_writes(storage
     before = len(proxy.requests("GET", "/fleet/logs/"))
     second = analyse("s3://fleet/logs/", cache_dir=cache, jobs=1, dataset="s3://fleet/runs")
     assert len(second.reused) == SMALL and len(proxy.requests("GET", "/fleet/logs/")) == before
+
+
+class Backend:
+    """An object store that answers ``info`` with one ETag (as S3 does for an SSE-KMS object,
+    whose ETag is not the MD5 of its bytes)."""
+
+    def __init__(self, etag: str) -> None:
+        self.etag = etag
+
+    def invalidate_cache(self, path: str) -> None:
+        pass
+
+    def info(self, path: str) -> dict:
+        return {"size": 4, "ETag": self.etag}
+
+
+def test_an_etag_that_is_not_the_md5_of_the_bytes_is_checked_by_asking_again():
+    from flightlab.errors import LogFormatError
+    from flightlab.sources import check_listed
+
+    listed = '"' + "ab" * 16 + '"'
+    entry = SourceEntry("s3://fleet/kms.ulg", "kms.ulg", 4, listed, local=False)
+    check_listed(entry, b"data", Backend(listed), "fleet/kms.ulg")  # unchanged: accepted
+    with pytest.raises(LogFormatError, match="kms.ulg: changed during the run .*now version \"cd"):
+        check_listed(entry, b"data", Backend('"' + "cd" * 16 + '"'), "fleet/kms.ulg")

@@ -10,8 +10,8 @@ the content hash. Local files are read as before (regular files only, never a bl
 remote objects through fsspec (``s3://`` needs the ``s3`` extra: ``pip install 'flightlab[s3]'``).
 
 The bytes of a remote object are used only if they are those of the version the listing named
-(:func:`check_listed`): same size, and the MD5 of the bytes equal to an MD5 ETag, or else the
-object's version unchanged when asked again after the read. An object replaced during the run is
+(:func:`check_listed`): the same size, and the MD5 of the bytes equal to the listed ETag, or
+else the object's version unchanged when asked again after the read. An object replaced during the run is
 skipped with one line ("changed during the run"); the next run lists and analyses its new
 version. Throttling (``503 SlowDown``) and reset connections are retried with backoff by the
 fsspec backend (s3fs and botocore); other errors are not retried and skip the object.
@@ -236,23 +236,22 @@ def check_listed(entry: SourceEntry, data: bytes, fs, path: str) -> None:
     """
     def changed(found: str) -> LogFormatError:
         return LogFormatError(entry.url, f"changed during the run (listed as {entry.size} bytes, version "
-                                         f"{entry.version}; read {found}); run again to analyse the new version")
+                                         f"{entry.version}; {found}); run again to analyse the new version")
 
     if entry.size is not None and len(data) != entry.size:
-        raise changed(f"{len(data)} bytes")
+        raise changed(f"read {len(data)} bytes")
     if entry.version is None:
         return
-    if match := MD5_ETAG.fullmatch(entry.version):
-        if (digest := hashlib.md5(data, usedforsecurity=False).hexdigest()) != match.group(1):
-            raise changed(f"bytes with MD5 {digest}")
-        return
-    fs.invalidate_cache(path)
+    if (match := MD5_ETAG.fullmatch(entry.version)) and hashlib.md5(
+            data, usedforsecurity=False).hexdigest() == match.group(1):
+        return  # the bytes are the listed object's
+    fs.invalidate_cache(path)  # other versions, and ETags that are not the MD5 of the bytes (SSE-KMS, SSE-C)
     try:
         info = fs.info(path)
     except Exception:  # noqa: BLE001 - gone, or cannot be asked: the bytes cannot be vouched for
-        raise changed("an object that cannot be found again") from None
+        raise changed("gone after the read") from None
     if version_token(info) != entry.version:
-        raise changed(f"while it became version {version_token(info)}")
+        raise changed(f"now version {version_token(info)}")
 
 
 def source_name(source: str | Path) -> str:
