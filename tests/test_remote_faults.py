@@ -50,7 +50,8 @@ def storage(s3_server, fleet, monkeypatch):
     yield direct, through
     for proxy in proxies:
         proxy.stop()
-    urllib.request.urlopen(urllib.request.Request(f"{upstream}/moto-api/reset", method="POST"))  # moto's state is global
+    reset = urllib.request.Request(f"{upstream}/moto-api/reset", method="POST")
+    urllib.request.urlopen(reset)  # moto's state is global: the next test starts with no bucket
 
 
 def names(fleet: Path) -> list[str]:

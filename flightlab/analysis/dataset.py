@@ -39,7 +39,7 @@ import uuid
 from collections import Counter
 from collections.abc import Iterator, Mapping
 from pathlib import Path
-from urllib.parse import quote, unquote
+from urllib.parse import quote
 
 from flightlab.errors import ConfigError
 from flightlab.sources import filesystem, is_url
@@ -107,9 +107,6 @@ class _LocalFolder:
     def get(self, name: str) -> bytes:
         return (self.root / name).read_bytes()
 
-    def exists(self) -> bool:
-        return self.root.exists()
-
     def files(self) -> list[str]:
         """Every file below the folder (POSIX paths relative to it)."""
         if not self.root.is_dir():
@@ -151,9 +148,6 @@ class _RemoteFolder:
 
     def get(self, name: str) -> bytes:
         return self.fs.cat_file(f"{self.root}/{name}")
-
-    def exists(self) -> bool:
-        return self.fs.exists(self.root)
 
     def files(self) -> list[str]:
         if not self.fs.exists(self.root):
@@ -248,7 +242,7 @@ class RowStore:
     def _read(self, ids_only: bool) -> tuple[dict, list[dict]]:
         import pyarrow as pa
 
-        previous = None
+        previous, missing = None, "a part"
         for _ in range(READ_ATTEMPTS):
             record = self.record()
             if previous is not None and record["parts"] == previous["parts"]:
