@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from flightlab.analysis.dataset import RunDataset
 from flightlab.analysis.run import label_of
 from flightlab.analysis.task import LogJob, LogResult, TaskSettings, analyse_log
 from flightlab.engine import Engine
@@ -62,7 +63,7 @@ def known_hash(entry: SourceEntry, index: SourceIndex | None, verify: bool, loca
 
 
 def run_batch(listing: Listing, settings: TaskSettings, engine: Engine, index: SourceIndex | None = None,
-              stored: dict[tuple[str, str], dict] | None = None,
+              dataset: RunDataset | None = None,
               extract: Callable[[Flight], Any] | None = None,
               progress: Callable[[str], None] | None = None,
               on_result: Callable[[LogResult], None] | None = None) -> Batch:
@@ -76,9 +77,9 @@ def run_batch(listing: Listing, settings: TaskSettings, engine: Engine, index: S
     engine : Engine
     index : SourceIndex, optional
         Content hashes of remote objects; updated with every hash found.
-    stored : dict, optional
-        Rows of a run dataset by (content hash, settings key) (:func:`flightlab.analysis.dataset.read_runs`);
-        not used when ``extract`` needs the flights.
+    dataset : RunDataset, optional
+        The run dataset: its rows are reused (not when ``extract`` needs the flights), fresh rows
+        are committed to it as they arrive.
     extract : callable, optional
         ``extract(flight)`` on the worker: a small picklable value returned with each fresh row.
     progress : callable, optional
@@ -87,6 +88,7 @@ def run_batch(listing: Listing, settings: TaskSettings, engine: Engine, index: S
         Called with each fresh :class:`LogResult` as it arrives (the extracts are not kept).
     """
     key = settings.key()
+    stored = dataset.stored if dataset is not None else None
     outcomes: dict[str, tuple[bool, object]] = {}
     hashes: dict[str, str] = {}
     jobs, reused = [], []
@@ -102,20 +104,26 @@ def run_batch(listing: Listing, settings: TaskSettings, engine: Engine, index: S
                 progress(entry.url)
             continue
         jobs.append(LogJob(entry, labels, known))
-    for outcome in engine.map(analyse_log, jobs, settings, extract):
-        entry = jobs[outcome.index].entry
-        if outcome.ok:
-            result: LogResult = outcome.value
-            outcomes[entry.name] = (True, result.row)
-            hashes[entry.name] = result.content_hash
-            if index is not None:
-                index.record(entry, result.content_hash)
-            if on_result:
-                on_result(result)
-        else:
-            outcomes[entry.name] = (False, outcome.value)
-        if progress:
-            progress(entry.url)
+    try:
+        for outcome in engine.map(analyse_log, jobs, settings, extract):
+            entry = jobs[outcome.index].entry
+            if outcome.ok:
+                result: LogResult = outcome.value
+                outcomes[entry.name] = (True, result.row)
+                hashes[entry.name] = result.content_hash
+                if index is not None:
+                    index.record(entry, result.content_hash)
+                if dataset is not None:
+                    dataset.add(result.row, result.content_hash)
+                if on_result:
+                    on_result(result)
+            else:
+                outcomes[entry.name] = (False, outcome.value)
+            if progress:
+                progress(entry.url)
+    finally:
+        if dataset is not None:
+            dataset.flush()  # what was analysed is kept even if the batch stops here
     names = [e.name for e in listing.entries]
     done = [n for n in names if outcomes[n][0]]
     return Batch([outcomes[n][1] for n in done], [hashes[n] for n in done],

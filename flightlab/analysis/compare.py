@@ -114,22 +114,22 @@ def analyse(source: str | Path | Listing, manifest: str | Path | None = None, *,
     ConfigError
         Invalid settings, or a SOURCE that cannot be resolved.
     """
-    from flightlab.analysis.dataset import read_runs, write_runs
+    from flightlab.analysis.dataset import RunDataset
     from flightlab.sources.index import SourceIndex
 
     settings, engine = settings_and_engine(settings, engine, overrides)
     listing = source if isinstance(source, Listing) else resolve_source(source, manifest)
     remote = settings.cache_dir is not None and any(not e.local for e in listing.entries)
     index = SourceIndex(settings.cache_dir) if remote else None
-    stored = read_runs(settings.dataset) if settings.dataset is not None else None
+    runs_dataset = RunDataset(settings.dataset, settings.key()) if settings.dataset is not None else None
     try:
         with settings.open_engine() if engine is None else nullcontext(engine) as running:
-            batch = run_batch(listing, settings, running, index, stored, extract, progress, on_result)
+            batch = run_batch(listing, settings, running, index, runs_dataset, extract, progress, on_result)
     finally:
         if index is not None:
             index.close()
-    if settings.dataset is not None:
-        write_runs(settings.dataset, batch.rows, batch.hashes, settings.key())
+    if runs_dataset is not None:
+        runs_dataset.finish(batch.rows, batch.hashes)
     runs = pd.DataFrame(batch.rows)
     from flightlab.analysis.findings import compare_groups  # scipy: only once there is data
 
