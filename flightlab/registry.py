@@ -22,6 +22,22 @@ class ParameterSource(Protocol):
 
 
 @dataclass(frozen=True)
+class LogParameters:
+    """Parameters a log carries: PX4's own, read from the log (PX4's defaults where it lacks one).
+
+    A controller with this source is replayed stage by stage against what the firmware
+    logged (:mod:`flightlab.analysis.px4_replay`).
+
+    Attributes
+    ----------
+    layout : tuple of str
+        The parameter families it reads (PX4 parameter names, ``*`` for an axis or index).
+    """
+
+    layout: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class KernelVector:
     """Parameters of a compiled per-step kernel: one float64 vector in ``layout`` order.
 
@@ -32,26 +48,14 @@ class KernelVector:
         take the id, not the kernel function).
     layout : tuple of str
         Names of the vector's entries, in order.
+    log : LogParameters or None
+        For a controller that also runs on board: the parameters its stage replay reads from a
+        log (None: the kernel is its only form).
     """
 
     kernel_id: int
     layout: tuple[str, ...]
-
-
-@dataclass(frozen=True)
-class LogParameters:
-    """Parameters a log carries: PX4's own, read from the log (PX4's defaults where it lacks one).
-
-    Such a controller is not simulated; it is replayed stage by stage against what the
-    firmware logged (:mod:`flightlab.analysis.px4_replay`).
-
-    Attributes
-    ----------
-    layout : tuple of str
-        The parameter families it reads (PX4 parameter names, ``*`` for an axis or index).
-    """
-
-    layout: tuple[str, ...]
+    log: LogParameters | None = None
 
 
 @dataclass(frozen=True)
@@ -97,6 +101,12 @@ class ControllerSpec:
         """Whether the simulator can fly it (a compiled kernel)."""
         return self.kernel_id is not None
 
+    @property
+    def log_parameters(self) -> LogParameters | None:
+        """What its stage replay reads from a log's parameters, or None if it has no such replay."""
+        source = self.parameters
+        return source if isinstance(source, LogParameters) else getattr(source, "log", None)
+
 
 CHAIN_FIELDS = ("alpha1", "k1", "beta1", "k2", "beta2", "k3", "beta3")
 """Order of one backstepping chain's gains inside a parameter vector."""
@@ -117,8 +127,33 @@ PD_PARAMETERS = ("mass", "gravity", "ixx", "iyy", "izz", "kp_xy", "kd_xy", "kp_z
 
 _CHAIN_GAINS = ("alpha1", "k1", "alpha2", "k2", "alpha3", "k3")
 
+PX4_GAINS = (
+    "MPC_XY_P", "MPC_Z_P", "MPC_XY_VEL_P_ACC", "MPC_XY_VEL_I_ACC", "MPC_XY_VEL_D_ACC",
+    "MPC_Z_VEL_P_ACC", "MPC_Z_VEL_I_ACC", "MPC_Z_VEL_D_ACC", "MPC_XY_VEL_MAX", "MPC_Z_VEL_MAX_UP",
+    "MPC_Z_VEL_MAX_DN", "MPC_TILTMAX_AIR", "MPC_THR_MIN", "MPC_THR_MAX", "MPC_THR_HOVER", "MPC_USE_HTE",
+    "MPC_THR_XY_MARG", "MPC_ACC_DECOUPLE", "MPC_VELD_LP",
+    "MC_ROLL_P", "MC_PITCH_P", "MC_YAW_P", "MC_YAW_WEIGHT",
+    "MC_ROLLRATE_MAX", "MC_PITCHRATE_MAX", "MC_YAWRATE_MAX",
+    "MC_ROLLRATE_P", "MC_ROLLRATE_I", "MC_ROLLRATE_D", "MC_ROLLRATE_FF", "MC_ROLLRATE_K", "MC_RR_INT_LIM",
+    "MC_PITCHRATE_P", "MC_PITCHRATE_I", "MC_PITCHRATE_D", "MC_PITCHRATE_FF", "MC_PITCHRATE_K", "MC_PR_INT_LIM",
+    "MC_YAWRATE_P", "MC_YAWRATE_I", "MC_YAWRATE_D", "MC_YAWRATE_FF", "MC_YAWRATE_K", "MC_YR_INT_LIM",
+    "MC_YAW_TQ_CUTOFF", "MC_AIRMODE", "IMU_GYRO_RATEMAX", "IMU_GYRO_CUTOFF", "IMU_DGYRO_CUTOFF")
+"""The PX4 parameters of a ``px4`` gain set (the ``[px4]`` section), in PX4's units (deg, deg/s,
+normalised thrust and torque, Hz)."""
+
+PX4_PARAMETERS = (
+    ("dt",) + PX4_GAINS + ("hover_thrust",)
+    + tuple(f"mix_{i}_{j}" for i in range(4) for j in range(6))
+    + tuple(f"allocated_{j}_{i}" for j in range(3) for i in range(4))
+    + tuple(f"wrench_{j}_{i}" for j in range(4) for i in range(4)))
+"""Layout of :func:`~flightlab.control.px4.kernel.px4_step`'s parameter vector: the control period [s],
+the gain set's PX4 parameters (angles and rates converted to rad and rad/s), the hover thrust the
+position loop uses [normalised], PX4's normalised mixing matrix (4 rotors x roll, pitch, yaw
+torque, thrust x, y, z), the normalised torque the rotor commands give (its pseudo-inverse, 3 x 4)
+and the vehicle's wrench per unit rotor command (roll, pitch, yaw torque [N m], thrust [N]; 4 x 4)."""
+
 PX4_CASCADE = "px4"
-"""The controller replayed from a log's own PX4 parameters (:class:`LogParameters`)."""
+"""PX4's cascade: simulated by its compiled kernel and replayed from a log's own parameters."""
 
 CONTROLLERS: tuple[ControllerSpec, ...] = (
     ControllerSpec(
@@ -135,12 +170,16 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
         free_gains=tuple((f, (f"pd.{f}",)) for f in ("kp_xy", "kd_xy", "kp_z", "kd_z", "kp_att", "kd_att")),
         phrase="a PD controller"),
     ControllerSpec(
-        name=PX4_CASCADE, parameters=LogParameters(
+        name=PX4_CASCADE, parameters=KernelVector(2, PX4_PARAMETERS, log=LogParameters(
             ("MC_*RATE_P", "MC_*RATE_I", "MC_*RATE_D", "MC_*RATE_FF", "MC_*RATE_K", "MC_*R_INT_LIM",
              "MC_*_P", "MC_YAW_WEIGHT", "MC_*RATE_MAX", "MC_AIRMODE", "MC_BAT_SCALE_EN", "MC_YAW_TQ_CUTOFF",
              "CA_ROTOR_COUNT", "CA_ROTOR*_P*", "CA_ROTOR*_CT", "CA_ROTOR*_KM", "THR_MDL_FAC",
-             "PWM_MAIN_FUNC*", "PWM_MAIN_MIN*", "PWM_MAIN_MAX*", "PWM_MAIN_DIS*")),
-        signals=(), gain_sections=(), default_gains=None, free_gains=(),
+             "PWM_MAIN_FUNC*", "PWM_MAIN_MIN*", "PWM_MAIN_MAX*", "PWM_MAIN_DIS*"))),
+        signals=("roll_rate_setpoint", "pitch_rate_setpoint", "yaw_rate_setpoint", "thrust_setpoint"),
+        gain_sections=("px4",), default_gains="px4-default",
+        free_gains=tuple((f, (f"px4.{f}",)) for f in ("MPC_XY_P", "MPC_XY_VEL_P_ACC", "MPC_Z_P", "MPC_Z_VEL_P_ACC"))
+        + (("MC_ROLL_P", ("px4.MC_ROLL_P", "px4.MC_PITCH_P")),
+           ("MC_ROLLRATE_P", ("px4.MC_ROLLRATE_P", "px4.MC_PITCHRATE_P"))),
         phrase="PX4's multicopter cascade"),
 )
 """The controllers, in display order. The x and y chains' tuned gains are tied (the vehicle is

@@ -27,7 +27,7 @@ def replay(
     reader: ReaderOption = UlogReader.fast,
 ) -> None:
     """Re-run a controller on the logged states: thrust, torques, motors, PWM, control percent."""
-    if not controller_spec(controller).simulated:
+    if controller_spec(controller).log_parameters is not None:
         replay_px4_cli(log, chosen_format(fmt, as_json), gains=gains, output=output, plot=plot)
         return
     from flightlab.analysis.replay import replay as run_replay

@@ -1,6 +1,6 @@
 """The compiled controllers behind one interface, as compiled per-step kernels.
 
-Both kernels take the measured state and the reference as float64 vectors holding
+The kernels take the measured state and the reference as float64 vectors holding
 float32 values (a flight controller's inputs), so a replay of logged float32 data
 reproduces the commands exactly.
 
@@ -19,6 +19,7 @@ import numpy as np
 from flightlab.jit import jit
 from flightlab.control.backstepping import chain_law, lyapunov_weights, yaw_law
 from flightlab.control.gains import GainSet, load_gains
+from flightlab.control.px4.kernel import K_GYRO_RATE, MEMORY_SIZE, px4_outer, px4_parameters, px4_rate, px4_step
 from flightlab.control.sliding_mode import SURFACES, sliding_variable, smc_thrust
 from flightlab.errors import ConfigError
 from flightlab.registry import BS_SMC_PARAMETERS, CHAIN_FIELDS, PD_PARAMETERS, KernelVector, controller, simulated
@@ -169,8 +170,35 @@ def step_kernel(kind, st, rf, prm, mem, out):
     :class:`~flightlab.registry.KernelVector` ids)."""
     if kind == 0:
         bs_smc_step(st, rf, prm, mem, out)
-    else:
+    elif kind == 1:
         pd_step(st, rf, prm, mem, out)
+    else:
+        px4_step(st, rf, prm, mem, out)
+
+
+@jit
+def outer_step(kind, st, rf, prm, mem, out):
+    """The part of controller ``kind`` run once per control period; True if the rest is an inner
+    loop that :func:`inner_step` runs at the gyro (physics) rate, False if ``out`` holds the
+    whole command (:func:`step_kernel`)."""
+    if kind == 2:
+        px4_outer(st, rf, prm, mem)
+        return True
+    step_kernel(kind, st, rf, prm, mem, out)
+    return False
+
+
+@jit
+def inner_rate(kind, prm):
+    """Rate [Hz] of controller ``kind``'s inner loop (0: none)."""
+    return prm[K_GYRO_RATE] if kind == 2 else 0.0
+
+
+@jit
+def inner_step(kind, gyro, dt, prm, mem, out):
+    """The inner loop of controller ``kind`` on one gyro sample (3, FRD [rad/s]) taken every ``dt`` [s]."""
+    if kind == 2:
+        px4_rate(gyro, dt, prm, mem, out)
 
 
 @jit
@@ -222,12 +250,22 @@ def pd_parameters(gains: GainSet, vehicle: Vehicle, dt: float) -> np.ndarray:
     return _vector(PD_PARAMETERS, values)
 
 
-KERNEL_STEPS = (bs_smc_step, pd_step)
+KERNEL_STEPS = (bs_smc_step, pd_step, px4_step)
 """The compiled step functions by kernel id. Compiled loops take the id, not the kernel: numba
 cannot reliably cache functions that take another compiled function as an argument."""
 
-KERNEL_PARAMETERS = (bs_smc_parameters, pd_parameters)
+KERNEL_PARAMETERS = (bs_smc_parameters, pd_parameters, px4_parameters)
 """By kernel id: ``(gains, vehicle, dt) -> parameter vector`` of that kernel."""
+
+
+def hover_memory(vehicle: Vehicle) -> np.ndarray:
+    """Memory of the BS+SMC kernel at hover: the thrust filter at m g [N]."""
+    return np.array([vehicle.mass * GRAVITY, 0.0])
+
+
+KERNEL_MEMORY = (hover_memory, hover_memory, lambda vehicle: np.zeros(MEMORY_SIZE))
+"""By kernel id: ``vehicle -> initial memory`` of that kernel (the PX4 cascade's integrators,
+filters and setpoints start at zero)."""
 
 
 @dataclass(frozen=True)
@@ -267,8 +305,7 @@ class Controller:
         self.kernel_id = source.kernel_id
         self.kernel = KERNEL_STEPS[self.kernel_id]
         self.params = KERNEL_PARAMETERS[self.kernel_id](self.gains, self.vehicle, dt)
-        self.memory = np.zeros(2)
-        self.reset()
+        self.memory = KERNEL_MEMORY[self.kernel_id](self.vehicle)
 
     @classmethod
     def for_name(cls, name: str, gains: str | None = None, vehicle: Vehicle | None = None,
@@ -285,9 +322,8 @@ class Controller:
         return self.spec.signals
 
     def reset(self) -> None:
-        """Return to the initial state (thrust filter at hover)."""
-        self.memory[:] = 0.0
-        self.memory[0] = self.vehicle.mass * GRAVITY
+        """Return to the initial state (:data:`KERNEL_MEMORY`)."""
+        self.memory[:] = KERNEL_MEMORY[self.kernel_id](self.vehicle)
 
     def step(self, t: float, state, reference) -> ControlOutput:
         """One control step.

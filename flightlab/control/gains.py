@@ -1,17 +1,18 @@
 """Gain sets as TOML data files, chosen by name (``fair-bs-smc``, ``fair-pd``, ``paper``, ``tuned``, ``pd``) or path."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, make_dataclass
 from importlib import resources
 from pathlib import Path
 
 from flightlab.config import Field, Schema, build, check, parse_toml, read_text, schema_of
 from flightlab.errors import ConfigError
-from flightlab.registry import SIMULATED, controller as controller_spec
+from flightlab.registry import PX4_GAINS, SIMULATED, controller as controller_spec
 
-PRESETS = ("fair-bs-smc", "fair-pd", "paper", "tuned", "pd")
+PRESETS = ("fair-bs-smc", "fair-pd", "paper", "tuned", "pd", "px4-default")
 """Shipped gain sets: ``fair-*`` from the tuning protocol (docs/tuning.md), ``paper`` (Table 1
-as printed), ``tuned`` (placed at chosen hover poles) and ``pd`` (tuned by step response)."""
+as printed), ``tuned`` (placed at chosen hover poles), ``pd`` (tuned by step response) and
+``px4-default`` (PX4's parameter defaults)."""
 DEFAULT_GAINS = {name: controller_spec(name).default_gains for name in SIMULATED}
 """Gain set used when none is given, per controller (the registry's ``default_gains``)."""
 
@@ -115,6 +116,11 @@ class PDGains:
     tilt_limit_deg: float
 
 
+Px4Gains = make_dataclass("Px4Gains", [(name, float) for name in PX4_GAINS], frozen=True)
+Px4Gains.__doc__ = """PX4 parameters of the simulated cascade (:data:`flightlab.registry.PX4_GAINS`), by their
+PX4 names and in PX4's units (deg, deg/s, normalised thrust and torque, Hz)."""
+
+
 @dataclass(frozen=True)
 class GainSet:
     """A named gain set for one controller."""
@@ -126,6 +132,7 @@ class GainSet:
     backstepping: BacksteppingGains | None = None
     sliding_mode: SlidingModeGains | None = None
     pd: PDGains | None = None
+    px4: Px4Gains | None = None
 
 
 _CHAIN = schema_of(ChainGains)
@@ -138,6 +145,7 @@ SECTION_SCHEMAS: dict[str, Schema] = {
     "sliding_mode": schema_of(SlidingModeGains, form=Field(str, choices=("paper", "feedforward")),
                               surface=Field(str, required=False, choices=("terminal", "nonsingular"))),
     "pd": schema_of(PDGains),
+    "px4": schema_of(Px4Gains),
 }
 """The layout of each gain-set section (a field of :class:`GainSet`)."""
 GAIN_SCHEMAS: dict[str, Schema] = {
@@ -164,7 +172,8 @@ def _sliding_mode(section: dict, source: str) -> SlidingModeGains:
 
 
 _SECTION_BUILDERS = {"backstepping": _backstepping, "sliding_mode": _sliding_mode,
-                     "pd": lambda section, source: build(PDGains, section)}
+                     "pd": lambda section, source: build(PDGains, section),
+                     "px4": lambda section, source: build(Px4Gains, section)}
 
 
 def parse_gains(text: str, source: str) -> GainSet:
@@ -180,7 +189,7 @@ def parse_gains(text: str, source: str) -> GainSet:
 
 
 def load_gains(name_or_path: str | Path) -> GainSet:
-    """A preset by name (``fair-bs-smc``, ``fair-pd``, ``paper``, ``tuned``, ``pd``) or a gain-set TOML file."""
+    """A preset by name (:data:`PRESETS`) or a gain-set TOML file."""
     if str(name_or_path) in PRESETS:
         text = resources.files("flightlab.control").joinpath(f"presets/{name_or_path}.toml").read_text()
         return parse_gains(text, f"preset:{name_or_path}")

@@ -1,5 +1,10 @@
 """The compiled closed loop: sensing -> controller (100 Hz, zero-order hold) -> mixer -> motors -> RK4 (1 kHz).
 
+A controller with an inner loop (PX4's cascade: :func:`~flightlab.control.controllers.outer_step`)
+runs its outer part once per control period and its rate loop at its own rate (PX4's
+IMU_GYRO_RATEMAX, in whole physics steps) on a gyro sample: the true body rates plus the period's
+gyro or estimate error, as float32.
+
 Two ways for the controller to see the vehicle (``view``):
 
 - ``VIEW_TRUE_PLUS_ERRORS``: the true state plus a precomputed error series (zero errors: the
@@ -18,10 +23,10 @@ from typing import NamedTuple
 import numpy as np
 
 from flightlab.jit import jit, jit_inline
-from flightlab.control.controllers import step_kernel
+from flightlab.control.controllers import inner_rate, inner_step, outer_step
 from flightlab.estimator.onboard import estimate_as_paper_state, onboard_step
 from flightlab.sim.battery import compensation_scale, pack_state, thrust_factor
-from flightlab.sim.dynamics import (STATE_SIZE, V_INV_M, V_LEVER, V_TMAX, V_YPN, euler_to_quat,
+from flightlab.sim.dynamics import (MODEL_FULL, STATE_SIZE, V_INV_M, V_LEVER, V_TMAX, V_YPN, euler_to_quat,
                                     quat_to_euler, rk4_step, true_state)
 from flightlab.vehicle import GRAVITY, allocate
 
@@ -101,6 +106,18 @@ def _sense_and_estimate(sensors, i, f_true, w_true, yaw_true, down_true, gps_tru
     onboard_step(est_mem, est_prm, rate_m, f_m, psi_m, baro_down, gps_new, gps_pos, gps_vel)
 
 
+@jit_inline
+def _body_rates(model, s, out):
+    """FRD body rates [rad/s] of state ``s`` (the paper model holds Euler-angle rates)."""
+    if model == MODEL_FULL:
+        out[0], out[1], out[2] = s[10], s[11], s[12]
+    else:
+        phi, theta, dphi, dtheta, dpsi = s[6], s[7], s[9], s[10], s[11]
+        out[0] = dphi - math.sin(theta) * dpsi
+        out[1] = math.cos(phi) * dtheta + math.sin(phi) * math.cos(theta) * dpsi
+        out[2] = -math.sin(phi) * dtheta + math.cos(phi) * math.cos(theta) * dpsi
+
+
 @jit
 def align(steps, truth0, sensors, est_prm, est_mem):
     """Run the estimator for ``steps`` periods on a vehicle at rest in state ``truth0`` (NED truth, 13).
@@ -116,6 +133,16 @@ def align(steps, truth0, sensors, est_prm, est_mem):
     for i in range(steps):
         _sense_and_estimate(sensors, i, f_true, w_true, yaw, truth0[2], truth0, i - sensors.gps_delay,
                             est_prm, est_mem, rate_m, f_m, gps_pos, gps_vel)
+
+
+@jit_inline
+def _command(out, scale, gain, motor_gain, lever, ypn, tmax, cmd, pending, k, ring, thrust):
+    """Mix command ``out`` (battery-compensated by ``scale``) into ``cmd``, queue it behind the
+    added delay and set the rotors' thrust from the command due now."""
+    allocate(out[0] * scale, out[1] * scale, out[2] * scale, out[3] * scale, lever, ypn, tmax, cmd)
+    pending[k % ring] = cmd
+    for i in range(4):
+        thrust[i] = pending[(k + 1) % ring, i] * motor_gain[i] * gain
 
 
 @jit
@@ -167,7 +194,7 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
     est, qe, rf = np.zeros(12), np.zeros(4), np.zeros(12)
     cmd, thrust = np.zeros(4), np.zeros(4)
     rate_m, f_m, gps_pos, gps_vel = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
-    f_imu, w_imu, q_start = np.zeros(3), np.zeros(3), np.zeros(4)
+    f_imu, w_imu, q_start, gyro = np.zeros(3), np.zeros(3), np.zeros(4), np.zeros(3)
     lever, ypn, tmax = veh[V_LEVER], veh[V_YPN], veh[V_TMAX]
     ring = plant.delay_steps + 1
     pending = np.zeros((ring, 4))
@@ -178,6 +205,8 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
     true_state(model, s, paper, truth0)
     _specific_force_body(truth0[6:10], np.zeros(3), f_imu)
     n = refs.shape[0]
+    rate = inner_rate(kind, ctrl_params)
+    every = max(1, int(round(1.0 / (rate * dt)))) if rate > 0.0 else substeps
     for k in range(n):
         true_state(model, s, paper, truth)
         tilt = math.cos(paper[6]) * math.cos(paper[7])
@@ -205,13 +234,11 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
             est[i] = _f32(est[i])
             rf[i] = _f32(refs[k, i])
         out = rec.control[k]
-        step_kernel(kind, est, rf, ctrl_params, ctrl_mem, out)
+        inner = outer_step(kind, est, rf, ctrl_params, ctrl_mem, out)
         scale = compensation_scale(battery, volts)
-        allocate(out[0] * scale, out[1] * scale, out[2] * scale, out[3] * scale, lever, ypn, tmax, cmd)
-        pending[k % ring] = cmd
         gain = thrust_factor(battery, volts)
-        for i in range(4):
-            thrust[i] = pending[(k + 1) % ring, i] * plant.motor_gain[k, i] * gain
+        if not inner:
+            _command(out, scale, gain, plant.motor_gain[k], lever, ypn, tmax, cmd, pending, k, ring, thrust)
         veh[V_INV_M] = veh0[V_INV_M] / plant.mass_scale[k]
         for i in range(12):
             rec.true[k, i] = paper[i]
@@ -221,13 +248,18 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
             rec.truth[k, i] = truth[i]
         for i in range(4):
             rec.q_seen[k, i] = qe[i]
-            rec.motor_thrust[k, i] = cmd[i]
         rec.battery[k, 0], rec.battery[k, 1], rec.battery[k, 2] = volts, amps, soc
         gust = wind[k]
         for i in range(3):
             f_imu[i] = 0.0
             w_imu[i] = 0.0
         for j in range(substeps):
+            if inner and j % every == 0:
+                _body_rates(model, s, gyro)
+                for i in range(3):
+                    gyro[i] = _f32(gyro[i] + (sensors.gyro[first + k, i] if view == VIEW_ONBOARD else errors[k, 9 + i]))
+                inner_step(kind, gyro, dt * every, ctrl_params, ctrl_mem, out)
+                _command(out, scale, gain, plant.motor_gain[k], lever, ypn, tmax, cmd, pending, k, ring, thrust)
             for i in range(4):
                 q_start[i] = s[6 + i]
             for i in range(3):
@@ -237,6 +269,8 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
         for i in range(3):
             f_imu[i] /= substeps
             w_imu[i] /= substeps
+        for i in range(4):
+            rec.motor_thrust[k, i] = cmd[i]
         volts, amps = pack_state(battery, soc, s[13:17])
         soc -= amps * dt * substeps / battery.capacity
     return n, False
