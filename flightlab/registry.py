@@ -81,6 +81,8 @@ class ControllerSpec:
         tied).
     phrase : str
         How the report's figure captions name it.
+    loop_rates : str
+        At what rates its loops run in the simulator (findings state it beside a comparison).
     """
 
     name: str
@@ -90,6 +92,7 @@ class ControllerSpec:
     default_gains: str | None
     free_gains: tuple[tuple[str, tuple[str, ...]], ...]
     phrase: str
+    loop_rates: str = "every loop at the control rate, 100 Hz"
 
     @property
     def kernel_id(self) -> int | None:
@@ -180,7 +183,9 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
         free_gains=tuple((f, (f"px4.{f}",)) for f in ("MPC_XY_P", "MPC_XY_VEL_P_ACC", "MPC_Z_P", "MPC_Z_VEL_P_ACC"))
         + (("MC_ROLL_P", ("px4.MC_ROLL_P", "px4.MC_PITCH_P")),
            ("MC_ROLLRATE_P", ("px4.MC_ROLLRATE_P", "px4.MC_PITCHRATE_P"))),
-        phrase="PX4's multicopter cascade"),
+        phrase="PX4's multicopter cascade",
+        loop_rates="position and attitude at 100 Hz, the rate loop on the gyro at IMU_GYRO_RATEMAX "
+                   "(250 Hz in px4-default)"),
 )
 """The controllers, in display order. The x and y chains' tuned gains are tied (the vehicle is
 symmetric); yaw gains, limits, the SMC exponent, eps and the guards stay as in the starting set."""

@@ -4,12 +4,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flightlab.control.controllers import KERNEL_PARAMETERS, KERNEL_STEPS, N_OUT, STATE_FIELDS, Controller, run_kernel
+from flightlab.control.controllers import (KERNEL_MEMORY, KERNEL_PARAMETERS, KERNEL_STEPS, N_OUT, STATE_FIELDS,
+                                          Controller, run_kernel)
 from flightlab.control.gains import DEFAULT_GAINS, GAIN_SCHEMAS, load_gains
 from flightlab.errors import ConfigError
 from flightlab.paper import PAPER_CLAIM, PUBLISHED
-from flightlab.registry import (CONTROLLERS, FALLBACK, NAMES, SIMULATED, KernelVector, LogParameters, controller,
-                                controller_for, ordered)
+from flightlab.registry import (CONTROLLERS, FALLBACK, NAMES, PX4_CASCADE, PX4_GAINS, SIMULATED, ControllerSpec,
+                                KernelVector, LogParameters, controller, controller_for, ordered)
 from flightlab.tune.space import FREE_PARAMETERS, start_values
 from flightlab.vehicle import Vehicle
 
@@ -39,8 +40,8 @@ def test_the_compiled_loop_runs_the_kernel_of_the_entry_id(spec):
     refs[:, 2] = 1.0
     params = KERNEL_PARAMETERS[spec.kernel_id](load_gains(spec.default_gains), Vehicle(), 0.01)
     looped, stepped = np.empty((5, N_OUT)), np.empty((5, N_OUT))
-    run_kernel(spec.kernel_id, states, refs, params, np.array([12.0, 0.0]), looped)
-    memory = np.array([12.0, 0.0])
+    run_kernel(spec.kernel_id, states, refs, params, KERNEL_MEMORY[spec.kernel_id](Vehicle()), looped)
+    memory = KERNEL_MEMORY[spec.kernel_id](Vehicle())
     for k in range(5):
         KERNEL_STEPS[spec.kernel_id](states[k], refs[k], params, memory, stepped[k])
     assert np.array_equal(looped, stepped) and np.isfinite(looped).all()
@@ -62,9 +63,24 @@ def test_the_papers_groups_are_registry_controllers_in_display_order():
 
 
 def test_a_controller_set_by_a_logs_parameters_is_replayed_not_simulated():
-    replayed = [c for c in CONTROLLERS if isinstance(c.parameters, LogParameters)]
-    assert replayed and all(not c.simulated and c.kernel_id is None for c in replayed)
-    for spec in replayed:
-        assert controller_for(spec.name) == FALLBACK and spec.name not in GAIN_SCHEMAS
-        with pytest.raises(ConfigError, match="replayed from a log's parameters, not simulated"):
-            Controller.for_name(spec.name)
+    only_replayed = ControllerSpec(name="firmware", parameters=LogParameters(("MC_*RATE_P",)), signals=(),
+                                   gain_sections=(), default_gains=None, free_gains=(), phrase="the firmware")
+    assert not only_replayed.simulated and only_replayed.kernel_id is None
+    assert only_replayed.log_parameters is only_replayed.parameters
+    for spec in CONTROLLERS:
+        if not spec.simulated:
+            assert controller_for(spec.name) == FALLBACK and spec.name not in GAIN_SCHEMAS
+            with pytest.raises(ConfigError, match="replayed from a log's parameters, not simulated"):
+                Controller.for_name(spec.name)
+
+
+def test_px4_is_both_simulated_and_replayed_from_a_logs_parameters():
+    spec = controller(PX4_CASCADE)
+    assert spec.simulated and spec.kernel_id == 2 and isinstance(spec.parameters, KernelVector)
+    assert isinstance(spec.log_parameters, LogParameters) and "MC_*RATE_P" in spec.log_parameters.layout
+    assert set(PX4_GAINS) <= set(spec.parameters.layout)
+    assert [c.name for c in CONTROLLERS if c.log_parameters is not None] == [PX4_CASCADE]
+    assert controller_for(PX4_CASCADE) == PX4_CASCADE and PX4_CASCADE in GAIN_SCHEMAS
+    tied = dict(spec.free_gains)
+    assert tied["MC_ROLL_P"] == ("px4.MC_ROLL_P", "px4.MC_PITCH_P")
+    assert tied["MC_ROLLRATE_P"] == ("px4.MC_ROLLRATE_P", "px4.MC_PITCHRATE_P")

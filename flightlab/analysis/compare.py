@@ -210,15 +210,17 @@ def table2_text(analysis: Analysis) -> str:
                  "± is the 95 % confidence half-width of the mean)")
     if not analysis.tests.empty:
         lines.append("")
-        lines.append(f"Tests: {analysis.tests['pairing'].iloc[0]}")
-        lines.append(f"{'indicator':<10}{'state':>10}{'test':>16}{'p':>10}{'Holm p':>10}{'rank test':>22}"
+        pairs = analysis.tests.drop_duplicates("groups")
+        lines.extend(f"Tests {row['groups']}: {row['pairing']}" for _, row in pairs.iterrows())
+        lines.append(f"{analysis.tests['holm_family'].iloc[0]}")
+        lines.append(f"{'indicator':<10}{'groups':>18}{'state':>10}{'test':>16}{'p':>10}{'Holm p':>10}{'rank test':>22}"
                      f"{'p':>10}{'Holm p':>10}{'diff %':>9}{'95 % CI':>18}")
         for axis, row in analysis.tests.iterrows():
             ci = f"{row['pct_low']:.1f} to {row['pct_high']:.1f}"
-            lines.append(f"{'IAE ' + axis:<10}{row['state']:>10}{row['test']:>16}{row['p']:>10.3g}"
+            lines.append(f"{'IAE ' + axis:<10}{row['groups']:>18}{row['state']:>10}{row['test']:>16}{row['p']:>10.3g}"
                          f"{row['p_holm']:>10.3g}{row['rank_test']:>22}{row['rank_p']:>10.3g}"
                          f"{row['rank_p_holm']:>10.3g}{row['pct']:>+9.1f}{ci:>18}")
-        lines.append(f"(diff % = {analysis.tests['groups'].iloc[0].replace(' vs ', ' / ')} - 1 of the geometric means)")
+        lines.append("(diff % = a / b - 1 of the geometric means, for the groups a vs b of the row)")
     if analysis.findings:
         lines.append("")
         lines.append("Findings (generated from the tests above):")

@@ -1,5 +1,6 @@
-"""Compare two groups of runs: which tests apply (paired or not), the tests per axis and state
-with Holm's correction, repeatability, and findings worded from those numbers only.
+"""Compare groups of runs pair by pair: which tests apply (paired or not), the tests per pair,
+axis and state with Holm's correction over all of them (the family: group pairs x axes x
+states), repeatability, and findings worded from those numbers only.
 
 A finding names a lower group only when the Holm-adjusted mean test rejects equality; it says
 "no difference" only when the equivalence test (TOST within
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from itertools import combinations
 
 import numpy as np
 import pandas as pd
@@ -17,7 +19,7 @@ from flightlab.analysis.run import PAIR_KEYS
 from flightlab.analysis.stats import (ALPHA, EQUIVALENCE_MARGIN, GroupComparison, compare_paired,
                                       compare_unpaired, holm, sigma_ratio)
 from flightlab.paper import PAPER_CLAIM, PUBLISHED, STATES, TABLE_AXES
-from flightlab.registry import ordered
+from flightlab.registry import NAMES, controller, names_text, ordered
 
 
 @dataclass
@@ -27,16 +29,20 @@ class Comparison:
     Attributes
     ----------
     tests : DataFrame
-        One row per axis and state (index ``axis``): the tests, Holm p-values, effect sizes.
+        One row per group pair, axis and state (index ``axis``): the tests, Holm p-values, effect
+        sizes; ``holm_family`` says what the correction ran over.
     repeatability : DataFrame
-        One row per axis and state: sigma of each group, their ratio and its bootstrap CI.
+        One row per group pair, axis and state: sigma of each group, their ratio and its bootstrap CI.
     findings : list of dict
         One per row of both tables, each with a ``text`` sentence.
+    holm_family : str
+        The family Holm's correction ran over (empty without tests).
     """
 
     tests: pd.DataFrame = field(default_factory=pd.DataFrame)
     repeatability: pd.DataFrame = field(default_factory=pd.DataFrame)
     findings: list[dict] = field(default_factory=list)
+    holm_family: str = ""
 
 
 def pairing(a: pd.DataFrame, b: pd.DataFrame) -> tuple[bool, str]:
@@ -70,33 +76,37 @@ def _canonical(conditions: str) -> str:
 
 
 def compare_groups(runs: pd.DataFrame) -> Comparison:
-    """Tests, repeatability and findings between exactly two groups (else an empty Comparison)."""
-    if runs.empty or runs["group"].nunique() != 2:
+    """Tests, repeatability and findings between every pair of two or more groups, in display
+    order (fewer than two groups: an empty Comparison)."""
+    if runs.empty or runs["group"].nunique() < 2:
         return Comparison()
-    ga, gb = ordered(runs["group"].unique())
-    a, b = runs[runs.group == ga], runs[runs.group == gb]
-    paired, reason = pairing(a, b)
-    if paired:
-        a, b = a.sort_values("pair_id"), b.sort_values("pair_id")
+    pairs = list(combinations(ordered(runs["group"].unique()), 2))
     tests, repeat = [], []
-    for state, prefix in STATES.items():
-        for axis in TABLE_AXES:
-            column = f"{prefix}iae_paper_{axis}"
-            if column not in runs or len(a) < 2 or len(b) < 2:
-                continue
-            xa, xb = a[column].to_numpy(float), b[column].to_numpy(float)
-            if not (np.isfinite(xa).all() and np.isfinite(xb).all()):
-                continue
-            result = (compare_paired if paired else compare_unpaired)(xa, xb)
-            tests.append(_test_row(axis, state, ga, gb, reason, result, xa, xb))
-            spread = f"{prefix}mean_abs_{axis}"
-            repeat.append(_repeat_row(axis, state, ga, gb, paired, a[spread].to_numpy(float),
-                                      b[spread].to_numpy(float)))
+    for ga, gb in pairs:
+        a, b = runs[runs.group == ga], runs[runs.group == gb]
+        paired, reason = pairing(a, b)
+        if paired:
+            a, b = a.sort_values("pair_id"), b.sort_values("pair_id")
+        for state, prefix in STATES.items():
+            for axis in TABLE_AXES:
+                column = f"{prefix}iae_paper_{axis}"
+                if column not in runs or len(a) < 2 or len(b) < 2:
+                    continue
+                xa, xb = a[column].to_numpy(float), b[column].to_numpy(float)
+                if not (np.isfinite(xa).all() and np.isfinite(xb).all()):
+                    continue
+                result = (compare_paired if paired else compare_unpaired)(xa, xb)
+                tests.append(_test_row(axis, state, ga, gb, reason, result, xa, xb))
+                spread = f"{prefix}mean_abs_{axis}"
+                repeat.append(_repeat_row(axis, state, ga, gb, paired, a[spread].to_numpy(float),
+                                          b[spread].to_numpy(float)))
     if not tests:
         return Comparison()
     table = pd.DataFrame(tests)
     table["p_holm"] = holm(table["p"])
     table["rank_p_holm"] = holm(table["rank_p"])
+    family = holm_family(table)
+    table["holm_family"] = family
     iae_findings = [_iae_finding(row) for _, row in table.iterrows()]
     for column in ("verdict", "lower", "paper_claim", "finding"):
         table[column] = [f[column if column != "finding" else "text"] for f in iae_findings]
@@ -104,7 +114,31 @@ def compare_groups(runs: pd.DataFrame) -> Comparison:
     sigma_findings = [_sigma_finding(row) for _, row in spread.iterrows()]
     for column in ("verdict", "lower", "paper_claim", "finding"):
         spread[column] = [f[column if column != "finding" else "text"] for f in sigma_findings]
-    return Comparison(table.set_index("axis"), spread.set_index("axis"), iae_findings + sigma_findings)
+    return Comparison(table.set_index("axis"), spread.set_index("axis"),
+                      iae_findings + sigma_findings + _rate_findings([g for pair in pairs for g in pair]), family)
+
+
+def _rate_findings(groups: list[str]) -> list[dict]:
+    """A finding saying how the compared controllers' loop rates differ, when they do."""
+    known = ordered({g for g in groups if g in NAMES})
+    by_rates: dict[str, list[str]] = {}
+    for name in known:
+        by_rates.setdefault(controller(name).loop_rates, []).append(name)
+    if len(by_rates) < 2:
+        return []
+    parts = "; ".join(f"{names_text(' and ', tuple(names))}: {rates}" for rates, names in by_rates.items())
+    fastest = [n for n in known if controller(n).loop_rates != controller(known[0]).loop_rates]
+    text = (f"Loop rates differ: {parts}. A difference in favour of {names_text(' or ', tuple(fastest))} may come "
+            f"in part from its faster inner loop, not only from its control law.")
+    return [{"kind": "loop rates", "groups": known, "verdict": "rates differ", "lower": None, "higher": None,
+             "paper_claim": None, "text": text}]
+
+
+def holm_family(tests: pd.DataFrame) -> str:
+    """What Holm's correction runs over: the number of tests as group pairs x axes x states."""
+    pairs, axes, states = (tests[c].nunique() for c in ("groups", "axis", "state"))
+    return (f"Holm's correction over {len(tests)} tests per test kind: {pairs} group pair{'s' if pairs > 1 else ''} "
+            f"x {axes} ax{'es' if axes > 1 else 'is'} x {states} state{'s' if states > 1 else ''}")
 
 
 def _test_row(axis, state, ga, gb, reason, r: GroupComparison, xa, xb) -> dict:

@@ -20,7 +20,7 @@ class LogFormat(str, Enum):
 @user_errors
 def simulate(
     controller: Annotated[Optional[list[str]], typer.Option(
-        "--controller", "-c", help=f"{names_text(names=SIMULATED)}; repeat for both (default: both).")] = None,
+        "--controller", "-c", help=f"{names_text(names=SIMULATED)}; repeat for several (default: all).")] = None,
     runs: Annotated[int, typer.Option(min=1, max=1000, help="Runs per controller.")] = SAMPLE_CAMPAIGN.runs,
     seed: Annotated[int, typer.Option(min=0, help="Seed of run 0; run i uses seed + i.")] = SAMPLE_CAMPAIGN.seed,
     mission: Annotated[str, typer.Option(help="paper (as printed) or paper-smooth.")] = SAMPLE_CAMPAIGN.mission,

@@ -19,7 +19,7 @@ PAPER_FIGURES = (
     ("attitude", "Attitude of the vehicle during the mission ({ctrl})."),
     ("controls", "Control signals in percent for altitude, pitch, yaw and roll ({ctrl})."),
 )
-"""The paper's figure sequence per controller: Fig. 2-7 for the first group, 8-13 for the second."""
+"""The paper's figure sequence per controller: Fig. 2-7 for the first group, 8-13 for the second, and so on."""
 
 
 @dataclass
