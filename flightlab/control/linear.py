@@ -6,13 +6,14 @@ the controller's own kernel (float64, no rounding), linearised by central differ
 ``z'' = u/m - g``. Motor lag, the loop delay and the estimator are not included. A law that is
 not differentiable at hover (sign(S) without a boundary layer, the nonsingular surface's
 ``sig(xi2)^(2-r)``) has no linearisation: the central differences then disagree between two
-step sizes and its poles are NaN.
+step sizes and its poles are NaN. So are those of a controller with an inner loop (PX4's cascade:
+integrators, gyro filters and a rate loop between the periods), which is no static law of the state.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from flightlab.control.controllers import N_OUT, Controller
+from flightlab.control.controllers import N_OUT, Controller, inner_rate
 from flightlab.control.gains import GainSet
 from flightlab.vehicle import GRAVITY, Vehicle
 
@@ -37,6 +38,8 @@ def _jacobian(f, n: int) -> np.ndarray:
 def hover_poles(gains: GainSet, vehicle: Vehicle | None = None) -> dict[str, np.ndarray]:
     """Closed-loop poles [1/s] of the x loop (4) and the z loop (2) at hover, sorted."""
     ctrl = Controller(gains, vehicle)
+    if inner_rate(ctrl.kernel_id, ctrl.params) > 0.0:
+        return {"x": np.full(4, np.nan), "z": np.full(2, np.nan)}
     veh = ctrl.vehicle
     ref = np.array([0.0, 0.0, ALTITUDE, 0, 0, 0, 0, 0, 0, 0, 0, 0])
 
