@@ -38,8 +38,9 @@ def _claim(pattern: str, header: str) -> tuple[str, ...]:
 
 
 def test_the_fair_presets_are_the_defaults_and_were_tuned():
-    assert DEFAULT_GAINS == {"bs-smc": "fair-bs-smc", "pd": "fair-pd"}
-    assert set(DEFAULT_GAINS.values()) <= set(TUNED)
+    assert DEFAULT_GAINS == {"bs-smc": "fair-bs-smc", "pd": "fair-pd", "px4": "px4-default"}
+    assert {DEFAULT_GAINS["bs-smc"], DEFAULT_GAINS["pd"]} <= set(TUNED)
+    assert "px4-default" not in TUNED and "PX4's parameter defaults" in _header("px4-default")
 
 
 @pytest.mark.parametrize("name", TUNED)

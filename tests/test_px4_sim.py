@@ -159,3 +159,23 @@ def test_three_groups_compare_every_pair_under_one_holm_family():
     (rates,) = [f for f in comparison.findings if f["kind"] == "loop rates"]
     assert "px4: position and attitude at 100 Hz, the rate loop on the gyro" in rates["text"]
     assert "bs-smc and pd: every loop at the control rate, 100 Hz" in rates["text"]
+
+
+def test_tune_px4_runs_the_same_protocol_on_a_tiny_budget(tmp_path):
+    from flightlab.control.gains import load_gains
+    from flightlab.tune.space import FREE_PARAMETERS, start_values
+
+    start = load_gains("px4-default")
+    assert [p.name for p in FREE_PARAMETERS["px4"]] == ["MPC_XY_P", "MPC_XY_VEL_P_ACC", "MPC_Z_P", "MPC_Z_VEL_P_ACC",
+                                                       "MC_ROLL_P", "MC_ROLLRATE_P"]
+    np.testing.assert_array_equal(start_values(start), [0.95, 1.8, 1.0, 4.0, 6.5, 0.15])
+    out = tmp_path / "px4-test.toml"
+    result = CliRunner().invoke(app, ["tune", "px4", "--out", str(out), "--runs", "1", "--delay", "0.02",
+                                      "--evals-per-parameter", "1", "--restarts", "1", "--seed", "7",
+                                      "--jobs", "1", "--mission", "paper-smooth"])
+    assert result.exit_code == 0, result.output
+    written = load_gains(str(out))
+    assert written.controller == "px4" and written.px4.MC_ROLL_P == written.px4.MC_PITCH_P
+    assert written.px4.MC_ROLLRATE_P == written.px4.MC_PITCHRATE_P
+    assert written.px4.MPC_XY_VEL_I_ACC == start.px4.MPC_XY_VEL_I_ACC   # not a free gain: kept
+    assert "6 evaluations per restart x 1 restarts = 6" in out.read_text()

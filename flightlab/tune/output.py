@@ -37,10 +37,12 @@ def gains_toml(gains: GainSet, header: list[str]) -> str:
     lines = [f"# {h}" if h else "#" for h in header]
     lines += [f"name = {_value(gains.name)}", f"controller = {_value(gains.controller)}",
               f"description = {_value(gains.description)}", ""]
-    if gains.pd is not None:
-        lines.append("[pd]")
-        lines += [f"{k} = {_value(v)}" for k, v in vars(gains.pd).items()]
-        return "\n".join(lines) + "\n"
+    for flat in ("pd", "px4"):   # sections of plain values
+        section = getattr(gains, flat)
+        if section is not None:
+            lines.append(f"[{flat}]")
+            lines += [f"{k} = {_value(v)}" for k, v in vars(section).items()]
+            return "\n".join(lines) + "\n"
     bs, smc = gains.backstepping, gains.sliding_mode
     chain = ("alpha1", "k1", "alpha2", "k2", "alpha3", "k3")
     lines += ["[backstepping]", f"lyapunov_weights = {_value(bs.lyapunov_weights)}",
