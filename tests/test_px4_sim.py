@@ -179,3 +179,22 @@ def test_tune_px4_runs_the_same_protocol_on_a_tiny_budget(tmp_path):
     assert written.px4.MC_ROLLRATE_P == written.px4.MC_PITCHRATE_P
     assert written.px4.MPC_XY_VEL_I_ACC == start.px4.MPC_XY_VEL_I_ACC   # not a free gain: kept
     assert "6 evaluations per restart x 1 restarts = 6" in out.read_text()
+
+
+def test_gains_from_a_logs_parameters(real_logs, tmp_path):
+    from flightlab.io.px4_gains import gains_from_log
+
+    log = real_logs / "ulog" / "quadrotor_local.ulg"
+    gains = gains_from_log(log)
+    assert gains.controller == "px4" and gains.name == "quadrotor_local" and "49 of 49" in gains.description
+    # the log's own values where they differ from px4-default
+    assert gains.px4.MPC_Z_VEL_MAX_DN == 3.0 and gains.px4.IMU_GYRO_RATEMAX == 800.0
+    assert gains.px4.IMU_DGYRO_CUTOFF == 30.0 and gains.px4.MC_ROLLRATE_P == pytest.approx(0.15)
+    out = tmp_path / "runs"
+    result = CliRunner().invoke(app, ["simulate", "-c", "px4", "--gains", str(log), "--runs", "1", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    (written,) = out.glob("*.ulg*")
+    assert flightlab.load(written).meta.controller == "px4"
+    missing = CliRunner().invoke(app, ["simulate", "-c", "px4", "--gains", str(tmp_path / "none.ulg"), "-o",
+                                       str(tmp_path / "x")])
+    assert missing.exit_code == 2 and "none.ulg: no such file" in missing.output

@@ -36,7 +36,8 @@ def simulate(
         callback=number(), help="With --campaign none: mean wind speed [m/s], from the North-East (default 0).")] = None,
     noise: Annotated[Optional[str], typer.Option(
         help="With --campaign none: sensor errors, none or paper (default).")] = None,
-    gains: Annotated[Optional[str], typer.Option(help="Gain set name or TOML file.")] = None,
+    gains: Annotated[Optional[str], typer.Option(
+        help="Gain set name or TOML file; for px4 also a ULog (.ulg, .ulg.gz): its PX4 parameters.")] = None,
     model: Annotated[str, typer.Option(help="full (6-DOF) or paper (simplified eq. 15).")] = SAMPLE_CAMPAIGN.model,
     fmt: Annotated[LogFormat, typer.Option("--format", help="ulog (.ulg) or mcap (ROS 2, px4_msgs).")] = "ulog",
     compress: Annotated[bool, typer.Option(help="Gzip the ULogs (.ulg.gz).")] = False,
@@ -44,12 +45,15 @@ def simulate(
 ) -> None:
     """Simulate the paper's mission and write PX4-style logs (defaults: the sample_logs/ conditions)."""
     from flightlab.control.controllers import Controller
+    from flightlab.io.px4_gains import gains_from_log, is_log
     from flightlab.io.simruns import conditions_label, plan_runs
     from flightlab.mission import get_mission
     from flightlab.sim.runner import check_conditions
 
     controllers = controller or list(SIMULATED)
     get_mission(mission)
+    if is_log(gains):
+        gains = gains_from_log(gains)
     explicit = {k: v for k, v in dict(wind=wind, mean_wind=mean_wind, noise=noise).items() if v is not None}
     conditions = dict(mission=mission, gains=gains, model=model, estimator=estimator,
                       campaign=None if campaign == "none" else campaign, **explicit)

@@ -117,6 +117,7 @@ class PDGains:
 
 
 Px4Gains = make_dataclass("Px4Gains", [(name, float) for name in PX4_GAINS], frozen=True)
+Px4Gains.__module__ = __name__   # importable by name: gain sets are pickled to worker processes
 Px4Gains.__doc__ = """PX4 parameters of the simulated cascade (:data:`flightlab.registry.PX4_GAINS`), by their
 PX4 names and in PX4's units (deg, deg/s, normalised thrust and torque, Hz)."""
 
