@@ -357,7 +357,7 @@ def test_replay_writes_plot_types(tmp_path):
     (PRESET_TUNED.replace("yaw = { alpha = 4.0, k = 12.0 }", "yaw = { alpha = 4.0 }"),
      "backstepping.yaw.k: missing (expected a finite number)"),
     (PRESET_TUNED.replace('controller = "bs-smc"', 'controller = "lqr"'),
-     "controller: expected one of 'bs-smc', 'pd', got 'lqr'"),
+     "controller: expected one of 'bs-smc', 'pd', 'px4', got 'lqr'"),
     (PRESET_TUNED.replace("q = 3", "q = 1"), "sliding_mode: needs 0 < p < q"),
     ("controller = 'pd'\n[pd\n", "not valid TOML"),
 ])
