@@ -28,6 +28,8 @@ class SampleCampaign:
         Seed of run 0; run i uses seed + i.
     suffix : str
         Log file suffix (``.ulg.gz``: gzipped ULog).
+    controllers : tuple of str
+        The controllers flown: the paper's two (``flightlab simulate -c px4`` adds PX4's cascade).
     """
 
     campaign: str = "paper-outdoor"
@@ -36,6 +38,7 @@ class SampleCampaign:
     runs: int = 10
     seed: int = 0
     suffix: str = ".ulg.gz"
+    controllers: tuple[str, ...] = ("bs-smc", "pd")
 
     def conditions(self) -> dict[str, str]:
         """Keyword arguments of :func:`flightlab.sim.runner.simulate` shared by every run (the

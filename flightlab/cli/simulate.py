@@ -20,7 +20,8 @@ class LogFormat(str, Enum):
 @user_errors
 def simulate(
     controller: Annotated[Optional[list[str]], typer.Option(
-        "--controller", "-c", help=f"{names_text(names=SIMULATED)}; repeat for several (default: all).")] = None,
+        "--controller", "-c", help=f"{names_text(names=SIMULATED)}; repeat for several "
+                             f"(default: {names_text(' and ', SAMPLE_CAMPAIGN.controllers)}).")] = None,
     runs: Annotated[int, typer.Option(min=1, max=1000, help="Runs per controller.")] = SAMPLE_CAMPAIGN.runs,
     seed: Annotated[int, typer.Option(min=0, help="Seed of run 0; run i uses seed + i.")] = SAMPLE_CAMPAIGN.seed,
     mission: Annotated[str, typer.Option(help="paper (as printed) or paper-smooth.")] = SAMPLE_CAMPAIGN.mission,
@@ -50,7 +51,7 @@ def simulate(
     from flightlab.mission import get_mission
     from flightlab.sim.runner import check_conditions
 
-    controllers = controller or list(SIMULATED)
+    controllers = controller or list(SAMPLE_CAMPAIGN.controllers)
     get_mission(mission)
     if is_log(gains):
         gains = gains_from_log(gains)

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from flightlab.io.simlog import write_sim_log
-from flightlab.registry import SIMULATED
 from flightlab.samples import SAMPLE_CAMPAIGN, SampleCampaign
 from flightlab.sim.runner import simulate
 
@@ -93,8 +92,8 @@ def simulate_runs(specs: list[RunSpec], on_done: Callable[[RunSpec, float | None
 
 
 def sample_runs(out: Path, sample: SampleCampaign = SAMPLE_CAMPAIGN) -> tuple[list[RunSpec], dict]:
-    """The runs of a sample campaign for every controller, written under ``out``, and the
+    """The runs of a sample campaign for each of its controllers, written under ``out``, and the
     conditions :func:`simulate_runs` flies them in."""
     conditions = sample.conditions()
-    return plan_runs(list(SIMULATED), sample.runs, sample.seed, conditions_label(conditions), out,
+    return plan_runs(list(sample.controllers), sample.runs, sample.seed, conditions_label(conditions), out,
                      sample.suffix), conditions
