@@ -198,3 +198,10 @@ def test_gains_from_a_logs_parameters(real_logs, tmp_path):
     missing = CliRunner().invoke(app, ["simulate", "-c", "px4", "--gains", str(tmp_path / "none.ulg"), "-o",
                                        str(tmp_path / "x")])
     assert missing.exit_code == 2 and "none.ulg: no such file" in missing.output
+
+
+def test_the_sample_campaign_stays_the_papers_two_controllers(tmp_path):
+    from flightlab.io.simruns import sample_runs
+
+    specs, _ = sample_runs(tmp_path)
+    assert [s.controller for s in specs] == ["bs-smc"] * 10 + ["pd"] * 10
