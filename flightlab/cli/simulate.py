@@ -20,7 +20,8 @@ class LogFormat(str, Enum):
 @user_errors
 def simulate(
     controller: Annotated[Optional[list[str]], typer.Option(
-        "--controller", "-c", help=f"{names_text(names=SIMULATED)}; repeat for both (default: both).")] = None,
+        "--controller", "-c", help=f"{names_text(names=SIMULATED)}; repeat for several "
+                             f"(default: {names_text(' and ', SAMPLE_CAMPAIGN.controllers)}).")] = None,
     runs: Annotated[int, typer.Option(min=1, max=1000, help="Runs per controller.")] = SAMPLE_CAMPAIGN.runs,
     seed: Annotated[int, typer.Option(min=0, help="Seed of run 0; run i uses seed + i.")] = SAMPLE_CAMPAIGN.seed,
     mission: Annotated[str, typer.Option(help="paper (as printed) or paper-smooth.")] = SAMPLE_CAMPAIGN.mission,
@@ -36,7 +37,8 @@ def simulate(
         callback=number(), help="With --campaign none: mean wind speed [m/s], from the North-East (default 0).")] = None,
     noise: Annotated[Optional[str], typer.Option(
         help="With --campaign none: sensor errors, none or paper (default).")] = None,
-    gains: Annotated[Optional[str], typer.Option(help="Gain set name or TOML file.")] = None,
+    gains: Annotated[Optional[str], typer.Option(
+        help="Gain set name or TOML file; for px4 also a ULog (.ulg, .ulg.gz): its PX4 parameters.")] = None,
     model: Annotated[str, typer.Option(help="full (6-DOF) or paper (simplified eq. 15).")] = SAMPLE_CAMPAIGN.model,
     fmt: Annotated[LogFormat, typer.Option("--format", help="ulog (.ulg) or mcap (ROS 2, px4_msgs).")] = "ulog",
     compress: Annotated[bool, typer.Option(help="Gzip the ULogs (.ulg.gz).")] = False,
@@ -44,12 +46,15 @@ def simulate(
 ) -> None:
     """Simulate the paper's mission and write PX4-style logs (defaults: the sample_logs/ conditions)."""
     from flightlab.control.controllers import Controller
+    from flightlab.io.px4_gains import gains_from_log, is_log
     from flightlab.io.simruns import conditions_label, plan_runs
     from flightlab.mission import get_mission
     from flightlab.sim.runner import check_conditions
 
-    controllers = controller or list(SIMULATED)
+    controllers = controller or list(SAMPLE_CAMPAIGN.controllers)
     get_mission(mission)
+    if is_log(gains):
+        gains = gains_from_log(gains)
     explicit = {k: v for k, v in dict(wind=wind, mean_wind=mean_wind, noise=noise).items() if v is not None}
     conditions = dict(mission=mission, gains=gains, model=model, estimator=estimator,
                       campaign=None if campaign == "none" else campaign, **explicit)
