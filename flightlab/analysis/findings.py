@@ -4,6 +4,11 @@ with Holm's correction, repeatability, and findings worded from those numbers on
 A finding names a lower group only when the Holm-adjusted mean test rejects equality; it says
 "no difference" only when the equivalence test (TOST within
 :data:`~flightlab.analysis.stats.EQUIVALENCE_MARGIN`) passes; otherwise it is "inconclusive".
+
+Every finding, whatever its kind, carries the same keys for a reader that draws or tabulates
+them without knowing the kind (the reports' forest plot and statistics table): ``metric``,
+``state``, ``groups``, ``test``, ``p`` and ``p_holm`` (None where the test gives no p-value),
+``effect`` (:func:`_effect`) and ``outcome`` (one of :data:`OUTCOMES`).
 """
 from __future__ import annotations
 
@@ -18,6 +23,12 @@ from flightlab.analysis.stats import (ALPHA, EQUIVALENCE_MARGIN, GroupComparison
                                       compare_unpaired, holm, sigma_ratio)
 from flightlab.paper import PAPER_CLAIM, PUBLISHED, STATES, TABLE_AXES
 from flightlab.registry import ordered
+
+
+OUTCOMES = ("supports", "contradicts", "equivalent", "inconclusive", "difference")
+"""A finding's outcome: it supports or contradicts the paper's claim (a difference, between the
+paper's two controllers), shows equivalence, shows neither, or shows a difference between
+groups the paper's claim does not speak of."""
 
 
 @dataclass
@@ -141,6 +152,36 @@ def _fmt(v: float, digits: int = 1) -> str:
     return "unbounded" if not np.isfinite(v) else f"{v:.{digits}f}"
 
 
+def _percent_of_ratio(ratio: float) -> float:
+    return 100.0 * (ratio - 1.0)
+
+
+def _effect(ga: str, gb: str, of: str, estimate: float, ci, published: float | None) -> dict:
+    """A finding's effect on one scale for every kind: ``100 (a / b - 1)`` [%] of ``of``.
+
+    Returns
+    -------
+    dict
+        ``quantity`` (its formula in the groups' names), ``of``, ``unit`` (``%``), ``estimate``,
+        ``ci`` ([low, high] at ``confidence``), ``confidence``, ``published`` (the paper's value
+        of the same quantity, or None) and ``equivalence`` ([low, high], the equivalence margin
+        on this scale: the ratio within [1 / (1 + m), 1 + m]).
+    """
+    return {"quantity": f"{ga} / {gb} - 1", "of": of, "unit": "%", "estimate": float(estimate),
+            "ci": [float(ci[0]), float(ci[1])], "confidence": 1.0 - ALPHA,
+            "published": None if published is None else float(published),
+            "equivalence": [_percent_of_ratio(1.0 / (1.0 + EQUIVALENCE_MARGIN)), 100.0 * EQUIVALENCE_MARGIN]}
+
+
+def _outcome(verdict: str, claim: str | None) -> str:
+    """One of :data:`OUTCOMES` from a verdict and the paper-claim reading of it."""
+    if verdict == "no difference":
+        return "equivalent"
+    if verdict == "inconclusive":
+        return "inconclusive"
+    return claim if claim in ("supports", "contradicts") else "difference"
+
+
 def _iae_finding(row: pd.Series) -> dict:
     ga, gb = row["group_a"], row["group_b"]
     where = f"IAE {row['axis']}, {row['state']} state"
@@ -180,14 +221,16 @@ def _iae_finding(row: pd.Series) -> dict:
         inside = row["pct_low"] <= published <= row["pct_high"]
         sentence += (f" The published difference ({ga} / {gb} - 1 = {published:+.1f} %) lies "
                      f"{'inside' if inside else 'outside'} the 95 % CI.")
-    return {"kind": "iae", "axis": row["axis"], "state": row["state"], "groups": [ga, gb],
-            "verdict": verdict, "lower": lower, "higher": higher, "paired": bool(row["paired"]),
+    return {"kind": "iae", "metric": f"IAE {row['axis']}", "axis": row["axis"], "state": row["state"],
+            "groups": [ga, gb], "verdict": verdict, "outcome": _outcome(verdict, claim), "lower": lower, "higher": higher, "paired": bool(row["paired"]),
             "test": row["test"], "p": float(row["p"]), "p_holm": float(row["p_holm"]),
             "rank_test": row["rank_test"], "rank_p": float(row["rank_p"]),
             "rank_p_holm": float(row["rank_p_holm"]), "tost_p": float(row["tost_p"]),
             "percent": float(row["pct"]), "percent_ci": [float(row["pct_low"]), float(row["pct_high"])],
             "hodges_lehmann": float(row["hl"]), "hodges_lehmann_ci": [float(row["hl_low"]), float(row["hl_high"])],
             "published_percent": published, "pairing": row["pairing"], "paper_claim": claim,
+            "effect": _effect(ga, gb, "the geometric mean IAE", row["pct"], (row["pct_low"], row["pct_high"]),
+                              published),
             "text": text + sentence}
 
 
@@ -195,6 +238,7 @@ def _sigma_finding(row: pd.Series) -> dict:
     ga, gb = row["group_a"], row["group_b"]
     where = f"Repeatability {row['axis']}, {row['state']} state"
     over = "pairs" if row["paired"] else "runs"
+    pub = None
     ratio = (f"sigma {ga} / sigma {gb} = {_fmt(row['ratio'], 2)} (95 % bootstrap CI over {over} "
              f"{_fmt(row['ratio_low'], 2)} to {_fmt(row['ratio_high'], 2)}; sigma {row['sigma_a']:.3f} vs "
              f"{row['sigma_b']:.3f} m)")
@@ -214,7 +258,13 @@ def _sigma_finding(row: pd.Series) -> dict:
         text = f"{where}: inconclusive: {ratio}."
     claim, sentence = _claim(lower, ga, gb, verdict)
     sentence = sentence.replace("is lower", "has the lower sigma")
-    return {"kind": "repeatability", "axis": row["axis"], "state": row["state"], "groups": [ga, gb],
-            "verdict": verdict, "lower": lower, "higher": higher, "paired": bool(row["paired"]),
+    return {"kind": "repeatability", "metric": f"sigma {row['axis']}", "axis": row["axis"],
+            "state": row["state"], "groups": [ga, gb], "verdict": verdict, "outcome": _outcome(verdict, claim),
+            "lower": lower, "higher": higher, "paired": bool(row["paired"]),
+            "test": f"percentile bootstrap of the sigma ratio over {over}", "p": None, "p_holm": None,
             "ratio": float(row["ratio"]), "ratio_ci": [float(row["ratio_low"]), float(row["ratio_high"])],
-            "paper_claim": claim, "text": text + sentence}
+            "paper_claim": claim,
+            "effect": _effect(ga, gb, "sigma", _percent_of_ratio(row["ratio"]),
+                              (_percent_of_ratio(row["ratio_low"]), _percent_of_ratio(row["ratio_high"])),
+                              None if pub is None else _percent_of_ratio(pub)),
+            "text": text + sentence}

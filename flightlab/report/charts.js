@@ -33,11 +33,17 @@
     if (xRange && !row) options.x_range = xRange;
     const fig = P.figure(options);
     fig.toolbar.logo = null;
-    if (chart.xticks) {
-      fig.xaxis.ticker = new M.FixedTicker({ticks: chart.xticks.map((t) => t[0])});
-      const labels = {};
-      for (const [pos, label] of chart.xticks) labels[pos] = label;
-      fig.xaxis.major_label_overrides = labels;
+    // fixed category ticks; the overrides are keyed by the tick's number, as a Map
+    const categories = (axis, ticks) => {
+      axis.ticker = new M.FixedTicker({ticks: ticks.map((t) => t[0])});
+      axis.major_label_overrides = new Map(ticks);
+    };
+    if (chart.xticks) categories(fig.xaxis, chart.xticks);
+    const yticks = chart.panels[index].yticks;
+    if (yticks) {
+      categories(fig.yaxis, yticks);
+      const ys = yticks.map((t) => t[0]);
+      fig.y_range = new M.Range1d({start: Math.min(...ys) - 0.5, end: Math.max(...ys) + 0.5});
     }
     return fig;
   }
@@ -53,11 +59,15 @@
         const args = {x: {field: line.x}, y: {field: line.y}, source: sources[line.source], name: line.label || ""};
         let renderer;
         if (line.kind === "points") {
-          renderer = fig.scatter(Object.assign(args, {color: line.color, size: 6}));
+          renderer = fig.scatter(Object.assign(args, {color: line.color, size: line.marker === "circle" ? 6 : 9,
+            marker: line.marker}));
+        } else if (line.kind === "patch") {
+          renderer = fig.patch(Object.assign(args, {fill_color: line.color, line_alpha: 0, level: "underlay"}));
         } else {
           Object.assign(args, {line_color: line.color, line_dash: line.dash, line_width: line.width});
           renderer = line.kind === "step" ? fig.step(Object.assign(args, {mode: "after"})) : fig.line(args);
         }
+        if (line.key) renderer.tags = [line.key];
         if (line.hover) hovered.push(renderer);
         if (line.label) {
           if (!items.has(line.label)) items.set(line.label, []);

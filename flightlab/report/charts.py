@@ -43,7 +43,12 @@ class Line:
     hover : bool
         Whether the hover read-out reports this line.
     kind : str
-        ``line``, ``step`` (held values) or ``points``.
+        ``line`` (NaN breaks it into pieces), ``step`` (held values), ``points`` or ``patch`` (a
+        filled polygon).
+    marker : str
+        Marker of ``points``: ``circle`` or ``diamond``.
+    key : str, optional
+        Id of the drawn element (SVG group id, Bokeh renderer name), for a reader of the page.
     """
 
     source: str
@@ -55,15 +60,18 @@ class Line:
     width: float = 1.1
     hover: bool = True
     kind: str = "line"
+    marker: str = "circle"
+    key: str | None = None
 
 
 @dataclass
 class Panel:
-    """One set of axes: its y label and its lines."""
+    """One set of axes: its y label, its lines, and fixed y ticks (categories) if any."""
 
     ylabel: str
     lines: list[Line] = field(default_factory=list)
     title: str = ""
+    yticks: list[tuple[float, str]] | None = None
 
 
 @dataclass
@@ -116,3 +124,73 @@ class Book:
         out = Book()
         out.sources = {n: s for n, s in self.sources.items() if n in names}
         return out
+
+
+OUTCOME_COLORS = {"supports": "#2e7d32", "contradicts": "#c0392b", "equivalent": "#1f4e79",
+                  "inconclusive": "#7f7f7f", "difference": "#b9770e"}
+"""Colour of a finding's interval in the forest plot, by its outcome."""
+
+EQUIVALENCE_COLOR = "#d5ead5"
+PUBLISHED_COLOR = "#000000"
+
+
+def forest_label(finding: dict, pairs: int) -> str:
+    """A forest-plot row's label: metric and state, and the pair of groups when there are several."""
+    label = f"{finding['metric']}, {finding['state']}"
+    return label if pairs == 1 else f"{' vs '.join(finding['groups'])}: {label}"
+
+
+def _bounded(values: list, limit: float) -> list[float]:
+    """CI ends for drawing: an unbounded end (None, infinite) is drawn at the edge of the plot."""
+    out = []
+    for side, v in zip((-1.0, 1.0), values):
+        out.append(side * limit if v is None or not np.isfinite(v) else float(v))
+    return out
+
+
+def forest_chart(key: str, book: Book, findings: list[dict]) -> Chart:
+    """The findings' effects with their CIs: one panel per effect kind, one row per finding.
+
+    Each finding's ``effect`` (:func:`flightlab.analysis.findings._effect`) is drawn as its
+    interval (coloured by ``outcome``, element key ``<key>-ci-<i>`` for finding i), its
+    estimate (a dot), the paper's value of the same effect (a black diamond) where it has one,
+    and the equivalence band shaded, on one shared x axis [%].
+    """
+    finite = [abs(v) for f in findings for v in (*f["effect"]["ci"], f["effect"]["estimate"],
+                                                f["effect"]["published"] or 0.0, *f["effect"]["equivalence"])
+              if v is not None and np.isfinite(v)]
+    limit = 1.1 * max(finite, default=10.0)
+    pairs = len({tuple(f["groups"]) for f in findings})
+    kinds: dict[str, list[int]] = {}
+    for i, f in enumerate(findings):
+        kinds.setdefault(f["effect"]["of"], []).append(i)
+    panels = []
+    for pi, (of, rows) in enumerate(kinds.items()):
+        n = len(rows)
+        ys = {i: float(n - 1 - r) for r, i in enumerate(rows)}
+        low, high = findings[rows[0]]["effect"]["equivalence"]
+        band = book.add(f"{key}/{pi}/band", {"x": [low, high, high, low], "y": [-0.5, -0.5, n - 0.5, n - 0.5]})
+        lines = [Line(band, "x", "y", f"equivalence ({low:+.1f} to {high:+.1f} %)", EQUIVALENCE_COLOR,
+                      kind="patch", hover=False, key=f"{key}-band-{pi}"),
+                 Line(book.add(f"{key}/{pi}/zero", {"x": [0.0, 0.0], "y": [-0.5, n - 0.5]}), "x", "y", None,
+                      "#888888", "dotted", 1.0, hover=False)]
+        for i in rows:
+            effect = findings[i]["effect"]
+            source = book.add(f"{key}/ci/{i}", {"x": _bounded(effect["ci"], limit), "y": [ys[i], ys[i]]})
+            outcome = findings[i]["outcome"]
+            lines.append(Line(source, "x", "y", outcome, OUTCOME_COLORS.get(outcome, "#7f7f7f"), width=2.5,
+                              key=f"{key}-ci-{i}"))
+        estimates = book.add(f"{key}/{pi}/estimate", {"x": [findings[i]["effect"]["estimate"] for i in rows],
+                                                      "y": [ys[i] for i in rows]})
+        lines.append(Line(estimates, "x", "y", "estimate", "#222222", kind="points", key=f"{key}-estimate-{pi}"))
+        published = [i for i in rows if findings[i]["effect"]["published"] is not None]
+        if published:
+            source = book.add(f"{key}/{pi}/published", {"x": [findings[i]["effect"]["published"] for i in published],
+                                                        "y": [ys[i] for i in published]})
+            lines.append(Line(source, "x", "y", "paper's effect", PUBLISHED_COLOR, kind="points", marker="diamond",
+                              key=f"{key}-published-{pi}"))
+        panels.append(Panel("", lines, title=f"effect on {of}",
+                            yticks=[(ys[i], forest_label(findings[i], pairs)) for i in rows]))
+    quantity = findings[0]["effect"]["quantity"] if pairs == 1 else "first / second group - 1"
+    return Chart(key, panels, xlabel=f"{quantity} [%], 95 % CI", panel_height=max(22 * max(map(len, kinds.values()),
+                                                                                            default=1) + 40, 120))

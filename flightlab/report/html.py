@@ -9,8 +9,9 @@ from html import escape
 
 import numpy as np
 
+from flightlab.analysis.compare import STATE_LABELS
 from flightlab.paper import PUBLISHED, TABLE_AXES
-from flightlab.report.charts import Book
+from flightlab.report.charts import Book, forest_chart, forest_label
 from flightlab.report.page import figure_html, page, provenance_html, render_charts
 
 
@@ -19,51 +20,71 @@ def fmt(value, digits=1) -> str:
     return "–" if value is None or (isinstance(value, float) and not np.isfinite(value)) else f"{value:.{digits}f}"
 
 
-def _table2_columns(t2) -> list[tuple[str, dict]]:
-    """(column heading, row of values) per Table 2 row; rows labelled by state say it."""
-    columns = []
-    for record in t2.reset_index().to_dict(orient="records"):
-        group = str(record["group"])
-        state = record.get("state")
-        heading = group if not state else f"{group} ({state})"
-        columns.append((heading, {**record, "group": group}))
-    return columns
+def _p(value) -> str:
+    """A p-value for a table cell; an en dash where the test gives none."""
+    return "–" if value is None or not np.isfinite(value) else f"{value:.3g}"
 
 
-def table2_html(analysis) -> str:
-    """Table 2 as in the paper, with the published values beside it."""
-    columns = _table2_columns(analysis.table2)
-    head = "".join(f"<th>{escape(h)}</th>" + ("<th>published</th>" if r["group"] in PUBLISHED else "")
-                   for h, r in columns)
-    head += "".join(f"<th>σ {escape(h)}</th>" + ("<th>published</th>" if r["group"] in PUBLISHED else "")
-                    for h, r in columns)
+def _table2_state(t2, prefix: str, label: str) -> str:
+    """Table 2 on one state: per group mean IAE ± 95 % CI and sigma, each beside the published value."""
+    groups = [str(g) for g in t2.index]
+    published = [g in PUBLISHED for g in groups]
+    head = "".join(f"<th>{escape(g)}</th>" + ("<th>published</th>" if pub else "") for g, pub in zip(groups, published))
+    head += "".join(f"<th>σ {escape(g)}</th>" + ("<th>published</th>" if pub else "")
+                    for g, pub in zip(groups, published))
     rows = []
     for axis in TABLE_AXES:
         cells = []
-        for _, r in columns:
-            cells.append(f"<td>{fmt(r[f'iae_{axis}'])} ± {fmt(r[f'ci95_{axis}'])}</td>")
-            if r["group"] in PUBLISHED:
-                cells.append(f"<td class='pub'>{PUBLISHED[r['group']][f'iae_{axis}']:.2f}</td>")
-        for _, r in columns:
-            cells.append(f"<td>{fmt(r[f'sigma_{axis}'], 3)}</td>")
-            if r["group"] in PUBLISHED:
-                cells.append(f"<td class='pub'>{PUBLISHED[r['group']][f'sigma_{axis}']:.3f}</td>")
+        for g, pub in zip(groups, published):
+            cells.append(f"<td>{fmt(t2.loc[g, f'{prefix}iae_{axis}'])} ± {fmt(t2.loc[g, f'{prefix}ci95_{axis}'])}</td>")
+            if pub:
+                cells.append(f"<td class='pub'>{PUBLISHED[g][f'iae_{axis}']:.2f}</td>")
+        for g, pub in zip(groups, published):
+            cells.append(f"<td>{fmt(t2.loc[g, f'{prefix}sigma_{axis}'], 3)}</td>")
+            if pub:
+                cells.append(f"<td class='pub'>{PUBLISHED[g][f'sigma_{axis}']:.3f}</td>")
         rows.append(f"<tr><td>IAE {axis}</td>{''.join(cells)}</tr>")
-    runs = ", ".join(f"{escape(h)}: {int(r['runs'])} runs" for h, r in columns)
-    tests = ""
-    if not analysis.tests.empty:
-        items = "".join(f"<tr><td>IAE {escape(str(axis))}</td><td>{escape(str(row['groups']))}</td>"
-                        f"<td>{row['welch_p']:.3g}</td><td>{row['mannwhitney_p']:.3g}</td></tr>"
-                        for axis, row in analysis.tests.iterrows())
-        tests = ("<h3>Statistical comparison</h3><table><tr><th>indicator</th><th>groups</th>"
-                 f"<th>Welch t-test p</th><th>Mann-Whitney U p</th></tr>{items}</table>")
-    return (f"<table id='table-2'><caption>Table 2. Comparison of IAE during the aerial mission ({runs})."
-            f"</caption><tr><th>Indicator</th>{head}</tr>{''.join(rows)}</table>"
-            "<p class='note'>IAE in the paper's convention: the sum of |e<sub>k</sub>| over the samples at "
+    runs = ", ".join(f"{escape(g)}: {int(t2.loc[g, 'runs'])} runs" for g in groups)
+    key = "table-2" + (f"-{prefix.rstrip('_')}" if prefix else "")
+    return (f"<table id='{key}' class='table-2' data-state='{escape(label.split()[0])}'><caption>Table 2, "
+            f"{escape(label)}: IAE during the aerial mission ({runs}).</caption><tr><th>Indicator</th>{head}</tr>"
+            f"{''.join(rows)}</table>")
+
+
+def statistics_html(findings: list[dict]) -> str:
+    """One row per finding: groups, metric, state, the test the finding rests on, p, Holm p, effect."""
+    if not findings:
+        return ""
+    rows = []
+    for f in findings:
+        e = f["effect"]
+        published = "–" if e["published"] is None else f"{e['published']:+.1f}"
+        rows.append(f"<tr><td class='name'>{escape(' vs '.join(f['groups']))}</td><td>{escape(f['metric'])}</td>"
+                    f"<td class='name'>{escape(f['state'])}</td><td class='name'>{escape(f['test'])}</td>"
+                    f"<td>{_p(f['p'])}</td><td>{_p(f['p_holm'])}</td>"
+                    f"<td>{fmt(e['estimate'])} ({fmt(e['ci'][0])} to {fmt(e['ci'][1])})</td>"
+                    f"<td class='pub'>{published}</td><td class='name'>{escape(f['outcome'])}</td></tr>")
+    pairing = sorted({f["pairing"] for f in findings if f.get("pairing")})
+    return ("<h3>Statistical comparison</h3>" + "".join(f"<p class='note'>{escape(p)}</p>" for p in pairing)
+            + "<table id='statistics'><tr><th class='name'>groups</th><th>indicator</th><th class='name'>state</th>"
+            "<th class='name'>test</th><th>p</th><th>Holm p</th><th>effect [%] (95 % CI)</th><th>published [%]</th>"
+            f"<th class='name'>outcome</th></tr>{''.join(rows)}</table>"
+            "<p class='note'>Effect: 100 (first / second group - 1) of the geometric mean IAE, or of sigma; "
+            "Holm p over the IAE tests of all axes and states. These are the tests the findings rest on.</p>")
+
+
+def table2_html(analysis) -> str:
+    """Table 2 per state (estimated, and true for simulated logs), with the published values beside
+    each, and the statistics of the findings."""
+    t2 = analysis.table2
+    tables = "".join(_table2_state(t2, prefix, label) for prefix, label in STATE_LABELS.items()
+                     if f"{prefix}iae_x" in t2)
+    return (tables + "<p class='note'>IAE in the paper's convention: the sum of |e<sub>k</sub>| over the samples at "
             f"100 Hz (the integral of |e| dt in cm s), over {escape(analysis.window.describe())}; "
             "± is the 95 % confidence half-width of the mean across runs. σ is the standard deviation "
             "across runs of each run's mean absolute error [m] (the paper's \"standard deviation of the mean "
-            "error\").</p>" + tests)
+            "error\"). Published values (grey) are the paper's, measured on its estimated state.</p>"
+            + statistics_html(getattr(analysis, "findings", []) or []))
 
 
 RUN_COLUMNS = [("iae_paper_x", "IAE x", 1), ("iae_paper_y", "IAE y", 1), ("iae_paper_z", "IAE z", 1),
@@ -86,22 +107,46 @@ def runs_html(runs) -> str:
             f"{head}</tr>{body}</table></div>{note}")
 
 
-def findings_html(findings: list[dict]) -> str:
-    """The analysis' findings, one sentence each."""
+def verdicts_html(findings: list[dict]) -> str:
+    """The findings at a glance: row, outcome, effect and the test, one line each."""
+    pairs = len({tuple(f["groups"]) for f in findings})
+    rows = "".join(
+        f"<tr><td class='name'>{escape(forest_label(f, pairs))}</td>"
+        f"<td class='name outcome-{escape(f['outcome'])}'>{escape(f['outcome'])}</td>"
+        f"<td>{fmt(f['effect']['estimate'])}</td><td class='name'>{escape(f['test'])}</td></tr>" for f in findings)
+    return ("<table id='verdicts'><tr><th class='name'>finding</th><th class='name'>verdict</th>"
+            f"<th>effect [%]</th><th class='name'>test</th></tr>{rows}</table>")
+
+
+def findings_html(findings: list[dict], forest: str) -> str:
+    """The findings first as a picture (the forest plot, HTML ``forest``) with the verdict table beside
+    it, and the full sentences folded below."""
     items = "".join(f"<li>{escape(str(f.get('text', '')))}</li>" for f in findings)
-    return f"<h2>Findings</h2><ul id='findings'>{items}</ul>"
+    caption = ("Each finding's effect with its 95 % CI (coloured by verdict), its estimate (dot), the paper's "
+               "effect (diamond) and the equivalence band (shaded) of the equivalence tests.")
+    return ("<h2>Findings</h2><div class='glance'>" + figure_html("forest", "Findings", caption, forest)
+            + verdicts_html(findings) + "</div>"
+            f"<details id='findings-text'><summary>The findings in full ({len(findings)})</summary>"
+            f"<ul id='findings'>{items}</ul></details>")
+
+
+def with_forest(charts: list, book: Book, findings: list[dict]) -> list:
+    """``charts`` with the forest plot of ``findings`` first, where there are findings."""
+    return ([forest_chart("forest", book, findings)] if findings else []) + list(charts)
 
 
 def comparison_page(data, book: Book, interactive: bool,
                     progress: Callable[[int, int], None] | None = None) -> str:
     """The whole comparison page."""
     a = data.analysis
-    rendered = render_charts([s.chart for s in data.figures], book, interactive, progress)
+    findings = getattr(a, "findings", None) or []
+    rendered = render_charts(with_forest([s.chart for s in data.figures], book, findings), book, interactive,
+                             progress)
 
     def fig(spec):
         return figure_html(spec.key, spec.label, spec.caption, rendered.bodies[spec.key])
 
-    sections = [findings_html(a.findings)] if getattr(a, "findings", None) else []
+    sections = [findings_html(findings, rendered.bodies["forest"])] if findings else []
     sections.append(f"<h2>Table 2</h2>{table2_html(a)}" if not a.table2.empty else
                     "<h2>Table 2</h2><p>No log could be analysed.</p>")
     paper = [s for s in data.figures if s.key.startswith("fig-")]
