@@ -195,17 +195,21 @@ def table2_text(analysis: Analysis) -> str:
         if f"{prefix}iae_x" not in t2:
             continue
         lines.append(f"-- {label}")
-        lines.append(f"{'indicator':<10}" + "".join(f"{g:>22}" for g in t2.index) +
-                     "".join(f"{'sigma ' + g:>14}" for g in t2.index))
+        heads = [str(g) for g in t2.index] + [f"sigma {g}" for g in t2.index]
+        rows = []
         for axis in TABLE_AXES:
             cells = []
             for g in t2.index:
                 pub = PUBLISHED.get(g, {}).get(f"iae_{axis}")
-                cells.append(f"{t2.loc[g, f'{prefix}iae_{axis}']:9.1f} ±{t2.loc[g, f'{prefix}ci95_{axis}']:5.1f}"
-                             + (f" ({pub:7.1f})" if pub else " " * 10))
-            sig = [f"{t2.loc[g, f'{prefix}sigma_{axis}']:7.3f}" + (f" ({PUBLISHED[g][f'sigma_{axis}']:.3f})"
-                                                                   if g in PUBLISHED else "") for g in t2.index]
-            lines.append(f"{'IAE ' + axis:<10}" + "".join(f"{c:>22}" for c in cells) + "".join(f"{s:>14}" for s in sig))
+                cells.append(f"{t2.loc[g, f'{prefix}iae_{axis}']:.1f} ±{t2.loc[g, f'{prefix}ci95_{axis}']:.1f}"
+                             + (f" ({pub:.1f})" if pub else ""))
+            cells += [f"{t2.loc[g, f'{prefix}sigma_{axis}']:.3f}" + (f" ({PUBLISHED[g][f'sigma_{axis}']:.3f})"
+                                                                    if g in PUBLISHED else "") for g in t2.index]
+            rows.append((f"IAE {axis}", cells))
+        widths = [max(len(h), *(len(r[1][i]) for r in rows)) for i, h in enumerate(heads)]
+        # every column one space apart at least, however long the group names
+        lines.append(f"{'indicator':<10}" + "".join(f"  {h:>{w}}" for h, w in zip(heads, widths)))
+        lines.extend(f"{name:<10}" + "".join(f"  {c:>{w}}" for c, w in zip(cells, widths)) for name, cells in rows)
     lines.append("(published values in parentheses, measured by the paper on its estimated state; "
                  "± is the 95 % confidence half-width of the mean)")
     if not analysis.tests.empty:

@@ -42,7 +42,11 @@ def flight_row(flight: Flight, name: str, manifest: dict[str, str], window: Wind
     """The run-table row of a flight read from ``name``, or FlightlabError saying why it has none."""
     meta = flight.meta
     if not meta.is_quadrotor:
-        raise FlightlabError(name, f"not a quadrotor ({meta.vehicle_type})")
+        fix = ""
+        if meta.mapping and meta.vehicle_type == "unknown":
+            fix = (f": the log states no vehicle type; add vehicle = \"quadrotor\" at the top level of the mapping "
+                   f"{meta.mapping} (docs/mcap-mapping.md)")
+        raise FlightlabError(name, f"not a quadrotor ({meta.vehicle_type}){fix}")
     if window.kind == "reference" and not meta.reference_segments:
         raise FlightlabError(name, "no position-setpoint segment to evaluate tracking over")
     metrics = flight_metrics(flight, window)

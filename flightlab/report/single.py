@@ -288,15 +288,35 @@ def _parameters(s: _Sections, flight: Flight) -> None:
            f"{rows}</table>")
 
 
+OWN_CONTROLLER = "the vehicle's own controller"
+
+
+def pwm_match(flight: Flight, controller: str, replay_summary: dict) -> str:
+    """The share of replayed motor PWM within 1 % of the logged, or why the two are not compared:
+    no PWM logged, outputs that are not PWM (DShot, UAVCAN ranges), a flight flown by another
+    controller than the replayed one, or no sample where both exist."""
+    m = flight.meta
+    if "pwm" not in flight.streams:
+        if not m.output_choice or m.output_choice.startswith("no actuator_outputs"):
+            return "not compared: no PWM logged"
+        return f"not compared: outputs are not PWM ({m.output_choice})"
+    if m.controller != controller:
+        return f"not compared: flown by another controller ({m.controller or OWN_CONTROLLER})"
+    value = replay_summary.get("within_1pct_all")
+    if value is None or not np.isfinite(value):
+        return "not compared: no sample with both the replayed and the logged PWM"
+    return f"{100 * value:.1f} %"
+
+
 def _summary(flight: Flight, controller: str, replay_summary: dict | None) -> str:
     m = flight.meta
     rows = [("file", Path(m.source).name), ("format", m.format), ("vehicle", m.vehicle_type),
             ("firmware", m.firmware or "–"), ("hardware", m.hardware or "–"),
             ("start (UTC)", m.start_time_utc or "–"), ("duration", f"{m.duration_s:.1f} s"),
-            ("flown by", m.controller or "the vehicle's own controller"), ("replayed controller", controller),
+            ("flown by", m.controller or OWN_CONTROLLER), ("replayed controller", controller),
             ("sha256", m.sha256)]
-    if replay_summary and "within_1pct_all" in replay_summary:
-        rows.append(("replayed PWM within 1 % of logged", f"{100 * replay_summary['within_1pct_all']:.1f} %"))
+    if replay_summary is not None:
+        rows.append(("replayed PWM within 1 % of logged", pwm_match(flight, controller, replay_summary)))
     body = "".join(f"<tr><td class='name'>{escape(k)}</td><td style='text-align:left'>{escape(str(v))}</td></tr>"
                    for k, v in rows)
     return f"<table id='summary'>{body}</table>"
