@@ -58,7 +58,8 @@ def test_report_contents(sample_report):
     assert all(r.startswith(("#", "data:")) for r in refs), refs
     assert "bs-smc_paper-outdoor_run08.ulg.gz (median IAE)" in html
     assert "id='overlay-positions'" in html and "id='iae-distribution'" in html and "id='replay-pd'" in html
-    assert "Welch t-test" in html and "sha256" in html and "flightlab report" in html
+    assert "<td class='name'>paired t-test</td>" in html and "Welch" not in html   # the findings' own tests
+    assert "sha256" in html and "flightlab report" in html
     assert "bs-smc: solid; pd: dashed" in html   # overlays: colour and dash per controller
     assert "<td class='name'>bs-smc</td>" in html   # the group cell does not wrap
     assert path.stat().st_size <= 8 * 2**20
@@ -113,13 +114,15 @@ def test_findings_are_shown_first(tmp_path, monkeypatch):
 
     def with_findings(*args, **kwargs):
         result = real(*args, **kwargs)
-        result.findings = [{"text": "BS+SMC tracks x better than PD <by far>."}]
+        result.findings = [dict(result.findings[0], text="BS+SMC tracks x better than PD <by far>.",
+                                test="<b>t</b>")]
         return result
 
     monkeypatch.setattr("flightlab.report.build.analyse", with_findings)
     html = build_report(REPO / "sample_logs", tmp_path / "f.html", command_line="test", interactive=False).read_text()
     assert html.index("<h2>Findings</h2>") < html.index("<h2>Table 2</h2>")
-    assert "<li>BS+SMC tracks x better than PD &lt;by far&gt;.</li>" in html
+    assert "<li>BS+SMC tracks x better than PD &lt;by far&gt;.</li>" in html and "<b>t</b>" not in html
+    assert html.index("id='forest'") < html.index("id='verdicts'") < html.index("id='findings'")
 
 
 def test_report_in_headless_chromium(sample_report):
@@ -196,14 +199,17 @@ def test_hostile_report_runs_no_script(hostile_folder, tmp_path):
     assert dialogs == []
 
 
-def test_table2_rows_labelled_by_state():
+def test_table2_per_state_beside_the_published_values():
     import pandas as pd
 
     from flightlab.analysis.compare import Analysis
     from flightlab.report.html import table2_html
 
-    row = {f"{k}_{a}": v for a in "xyz" for k, v in (("iae", 1300.0), ("ci95", 20.0), ("sigma", 0.08))}
-    t2 = pd.DataFrame([{"group": "bs-smc", "state": s, "runs": 10, **row} for s in ("estimated", "true")])
-    html = table2_html(Analysis(pd.DataFrame(), t2.set_index(["group", "state"]), pd.DataFrame()))
-    assert "<th>bs-smc (estimated)</th><th>published</th><th>bs-smc (true)</th><th>published</th>" in html
-    assert html.count("<td class='pub'>1351.63</td>") == 2 and "bs-smc (true): 10 runs" in html
+    row = {f"{p}{k}_{a}": v for p in ("", "true_") for a in "xyz"
+           for k, v in (("iae", 1300.0), ("ci95", 20.0), ("sigma", 0.08))}
+    t2 = pd.DataFrame([{"group": "bs-smc", "runs": 10, **row}]).set_index("group")
+    html = table2_html(Analysis(pd.DataFrame(), t2, pd.DataFrame()))
+    assert "id='table-2' class='table-2' data-state='estimated'" in html
+    assert "id='table-2-true' class='table-2' data-state='true'" in html
+    assert "Table 2, true state (simulated logs only)" in html
+    assert html.count("<th>bs-smc</th><th>published</th>") == 2 and html.count("<td class='pub'>1351.63</td>") == 2
