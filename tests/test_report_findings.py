@@ -69,7 +69,7 @@ def test_every_finding_carries_one_effect_test_and_outcome(analysed):
         else:
             assert e["estimate"] == pytest.approx(100 * (f["ratio"] - 1))
             assert e["ci"] == pytest.approx([100 * (r - 1) for r in f["ratio_ci"]])
-            assert f["p"] is None and f["test"] == "percentile bootstrap of the sigma ratio over pairs"
+            assert f["p"] is None and f["test"] == "bootstrap of sigma ratio over pairs"
     outcome = {(f["metric"], f["state"]): f["outcome"] for f in findings}
     # the sample campaign: pd lower on x (estimated) contradicts the claim, bs-smc lower on z supports it
     assert outcome[("IAE x", "estimated")] == "contradicts" and outcome[("IAE z", "estimated")] == "supports"

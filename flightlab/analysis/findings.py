@@ -261,7 +261,7 @@ def _sigma_finding(row: pd.Series) -> dict:
     return {"kind": "repeatability", "metric": f"sigma {row['axis']}", "axis": row["axis"],
             "state": row["state"], "groups": [ga, gb], "verdict": verdict, "outcome": _outcome(verdict, claim),
             "lower": lower, "higher": higher, "paired": bool(row["paired"]),
-            "test": f"percentile bootstrap of the sigma ratio over {over}", "p": None, "p_holm": None,
+            "test": f"bootstrap of sigma ratio over {over}", "p": None, "p_holm": None,
             "ratio": float(row["ratio"]), "ratio_ci": [float(row["ratio_low"]), float(row["ratio_high"])],
             "paper_claim": claim,
             "effect": _effect(ga, gb, "sigma", _percent_of_ratio(row["ratio"]),

@@ -18,12 +18,17 @@
     sources[name] = new M.ColumnDataSource({data: data});
   }
 
+  // the legend's rows (LEGEND_COLUMNS entries a row) sit above the first panel
+  const LEGEND_COLUMNS = 3;
+  const legendItems = (chart) => new Set(chart.panels.flatMap((p) => p.lines.map((l) => l.label).filter((l) => l))).size;
+  const legendHeight = (chart) => 57 + 35 * Math.max(0, Math.ceil(legendItems(chart) / LEGEND_COLUMNS) - 1);
+
   function panel(chart, index, xRange) {
     const path = chart.equal_aspect, row = chart.layout === "row";
     const options = {
       // the first panel also holds the legend and the last the x-axis label: equal plotting frames
       height: path ? 460 : (row ? Math.round(chart.panel_height * 1.4) + 70 : chart.panel_height
-        + (index === 0 ? 34 : 0) + (index === chart.panels.length - 1 ? 36 : 0)),
+        + (index === 0 ? legendHeight(chart) : 0) + (index === chart.panels.length - 1 ? 23 : 0)),
       sizing_mode: "stretch_width", min_border_left: 70, name: chart.key + "-p" + index,
       tools: path ? "box_zoom,pan,wheel_zoom,reset" : "xbox_zoom,xpan,box_zoom,xwheel_zoom,reset",
       match_aspect: path,
@@ -84,7 +89,7 @@
       const legend = new M.Legend({
         items: Array.from(items, ([label, renderers]) => new M.LegendItem({label: label, renderers: renderers})),
         click_policy: "hide", orientation: "horizontal", location: "top_left", label_text_font_size: "8pt",
-        spacing: 12,
+        spacing: 12, ncols: Math.min(items.size, LEGEND_COLUMNS),
       });
       plots[0].add_layout(legend, "above");
     }

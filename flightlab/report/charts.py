@@ -92,6 +92,8 @@ class Chart:
         Fixed tick positions and labels (categories).
     panel_height : int
         Height of one panel [px].
+    width : int, optional
+        Width of a static figure [px] (default the page's width); interactive figures fill their box.
     """
 
     key: str
@@ -101,6 +103,7 @@ class Chart:
     equal_aspect: bool = False
     xticks: list[tuple[float, str]] | None = None
     panel_height: int = 170
+    width: int | None = None
 
 
 class Book:
@@ -170,7 +173,7 @@ def forest_chart(key: str, book: Book, findings: list[dict]) -> Chart:
         ys = {i: float(n - 1 - r) for r, i in enumerate(rows)}
         low, high = findings[rows[0]]["effect"]["equivalence"]
         band = book.add(f"{key}/{pi}/band", {"x": [low, high, high, low], "y": [-0.5, -0.5, n - 0.5, n - 0.5]})
-        lines = [Line(band, "x", "y", f"equivalence ({low:+.1f} to {high:+.1f} %)", EQUIVALENCE_COLOR,
+        lines = [Line(band, "x", "y", "equivalence band", EQUIVALENCE_COLOR,
                       kind="patch", hover=False, key=f"{key}-band-{pi}"),
                  Line(book.add(f"{key}/{pi}/zero", {"x": [0.0, 0.0], "y": [-0.5, n - 0.5]}), "x", "y", None,
                       "#888888", "dotted", 1.0, hover=False)]
@@ -192,5 +195,5 @@ def forest_chart(key: str, book: Book, findings: list[dict]) -> Chart:
         panels.append(Panel("", lines, title=f"effect on {of}",
                             yticks=[(ys[i], forest_label(findings[i], pairs)) for i in rows]))
     quantity = findings[0]["effect"]["quantity"] if pairs == 1 else "first / second group - 1"
-    return Chart(key, panels, xlabel=f"{quantity} [%], 95 % CI", panel_height=max(22 * max(map(len, kinds.values()),
+    return Chart(key, panels, xlabel=f"{quantity} [%], 95 % CI", width=600, panel_height=max(22 * max(map(len, kinds.values()),
                                                                                             default=1) + 40, 120))

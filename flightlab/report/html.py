@@ -113,17 +113,19 @@ def verdicts_html(findings: list[dict]) -> str:
     rows = "".join(
         f"<tr><td class='name'>{escape(forest_label(f, pairs))}</td>"
         f"<td class='name outcome-{escape(f['outcome'])}'>{escape(f['outcome'])}</td>"
-        f"<td>{fmt(f['effect']['estimate'])}</td><td class='name'>{escape(f['test'])}</td></tr>" for f in findings)
+        f"<td>{fmt(f['effect']['estimate'])}</td><td class='test'>{escape(f['test'])}</td></tr>" for f in findings)
     return ("<table id='verdicts'><tr><th class='name'>finding</th><th class='name'>verdict</th>"
-            f"<th>effect [%]</th><th class='name'>test</th></tr>{rows}</table>")
+            f"<th>effect [%]</th><th class='test'>test</th></tr>{rows}</table>")
 
 
 def findings_html(findings: list[dict], forest: str) -> str:
     """The findings first as a picture (the forest plot, HTML ``forest``) with the verdict table beside
     it, and the full sentences folded below."""
     items = "".join(f"<li>{escape(str(f.get('text', '')))}</li>" for f in findings)
+    low, high = findings[0]["effect"]["equivalence"]
     caption = ("Each finding's effect with its 95 % CI (coloured by verdict), its estimate (dot), the paper's "
-               "effect (diamond) and the equivalence band (shaded) of the equivalence tests.")
+               f"effect where it has one (diamond) and the equivalence band of the equivalence tests (shaded, "
+               f"{low:+.1f} to {high:+.1f} %: a ratio within 1 / 1.05 to 1.05).")
     return ("<h2>Findings</h2><div class='glance'>" + figure_html("forest", "Findings", caption, forest)
             + verdicts_html(findings) + "</div>"
             f"<details id='findings-text'><summary>The findings in full ({len(findings)})</summary>"

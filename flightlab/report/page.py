@@ -33,7 +33,9 @@ figure { margin: 1.2rem 0; page-break-inside: avoid; } figure svg { width: 100%;
 figcaption { font-size: 0.88rem; color: #333; } code { font-size: 0.85rem; word-break: break-all; }
 .scroll { overflow-x: auto; } .chart { min-height: 120px; }
 .glance { display: flex; flex-wrap: wrap; gap: 1rem; align-items: flex-start; }
-.glance figure { flex: 3 1 36rem; min-width: 0; } .glance table { flex: 1 1 18rem; }
+.glance figure { flex: 1 1 34rem; min-width: 0; margin-top: 0; }
+.glance table { flex: 0 1 25rem; margin-top: 0; font-size: 0.8rem; } .glance th { white-space: nowrap; }
+.glance td, .glance th { padding: 0.2rem 0.4rem; } .glance td.test, .glance th.test { text-align: left; }
 .outcome-supports { color: #2e7d32; } .outcome-contradicts { color: #c0392b; } .outcome-equivalent { color: #1f4e79; }
 details summary { cursor: pointer; color: #333; margin: 0.4rem 0; } caption { text-align: left; font-weight: bold; }
 @media print { body { max-width: none; font-size: 11pt; } h2 { page-break-after: avoid; } }

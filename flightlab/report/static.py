@@ -57,6 +57,7 @@ def draw(chart: Chart, book: Book):
     else:
         height = m["top"] + m["bottom"] + panel_in * 1.3
         width = WIDTH_IN
+    width = chart.width / 96.0 if chart.width else width
     with plt.style.context(STYLE):
         plt.rcParams["figure.constrained_layout.use"] = False
         fig, axes = plt.subplots(n if column else 1, 1 if column else n, sharex=column and not chart.equal_aspect,
