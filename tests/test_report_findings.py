@@ -4,6 +4,7 @@ vehicle message and the text Table 2 header."""
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pandas as pd
@@ -191,3 +192,41 @@ def test_one_group_table2_header_keeps_columns_apart():
     assert "crazyfliesigma" not in text
     cells = [line for line in text.splitlines() if line.startswith("IAE x")][0]
     assert cells.index("0.012") + len("0.012") == len(header)   # the sigma column ends under its heading
+
+
+def _finding(groups, metric, state, estimate, ci, outcome, of="the geometric mean IAE", published=None):
+    return {"groups": list(groups), "metric": metric, "state": state, "outcome": outcome, "test": "paired t-test",
+            "p": 0.01, "p_holm": 0.03, "pairing": "paired", "text": "",
+            "effect": {"quantity": f"{groups[0]} / {groups[1]} - 1", "of": of, "unit": "%", "estimate": estimate,
+                       "ci": ci, "confidence": 0.95, "published": published, "equivalence": [-4.76, 5.0]}}
+
+
+def test_forest_plot_of_three_groups_names_every_pair():
+    from flightlab.report.charts import Book, forest_chart
+    from flightlab.report.html import statistics_html
+
+    pairs = [("bs-smc", "pd"), ("bs-smc", "px4"), ("pd", "px4")]
+    findings = [_finding(p, "IAE x", "estimated", 10.0 * k, [10.0 * k - 3, 10.0 * k + 3], "difference")
+                for k, p in enumerate(pairs)]
+    findings.append(_finding(pairs[2], "sigma x", "estimated", 1.0, [None, float("inf")], "inconclusive", of="sigma"))
+    book = Book()
+    chart = forest_chart("forest", book, findings)
+    assert [p.title for p in chart.panels] == ["effect on the geometric mean IAE", "effect on sigma"]
+    assert [label for _, label in chart.panels[0].yticks] == [f"{a} vs {b}: IAE x, estimated" for a, b in pairs]
+    intervals = [ln for p in chart.panels for ln in p.lines if ln.key and ln.key.startswith("forest-ci-")]
+    assert [ln.key for ln in intervals] == [f"forest-ci-{i}" for i in range(4)]
+    assert list(book.column(intervals[1], "x")) == [7.0, 13.0]
+    # an unbounded interval reaches the plot's edges: 1.1 times the largest finite value drawn
+    assert list(book.column(intervals[3], "x")) == pytest.approx([-25.3, 25.3])
+    assert chart.xlabel.startswith("first / second group - 1 [%]")
+    table = statistics_html(findings)
+    assert table.count("<tr>") == 5 and "pd vs px4" in table and "bs-smc vs px4" in table
+
+
+def test_fleet_report_draws_the_forest_plot(tmp_path):
+    from flightlab.report.build import build_report
+
+    html = build_report(REPO / "sample_logs", tmp_path / "fleet.html", command_line="t", interactive=False,
+                        mode="fleet").read_text()
+    assert html.index("id='forest'") < html.index("id='verdicts'") < html.index("id='table-2'")
+    assert len(set(re.findall(r'id="forest-ci-(\d+)"', html))) == 12 and "id='table-2-true'" in html
