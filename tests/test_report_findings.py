@@ -14,7 +14,6 @@ from typer.testing import CliRunner
 from browser import ARTIFACTS, LoadedPage, launch, need_chromium
 from conftest import REPO
 from flightlab.analysis.compare import Analysis, table2_text
-from flightlab.analysis.findings import OUTCOMES
 from flightlab.cli import app
 
 MODES = ("interactive", "static")
@@ -57,6 +56,8 @@ def report(request, tmp_path_factory):
 
 
 def test_every_finding_carries_one_effect_test_and_outcome(analysed):
+    from flightlab.analysis.findings import OUTCOMES
+
     findings = analysed["findings"]
     assert len(findings) == 12 and {f["kind"] for f in findings} == {"iae", "repeatability"}
     for f in findings:
@@ -230,3 +231,15 @@ def test_fleet_report_draws_the_forest_plot(tmp_path):
                         mode="fleet").read_text()
     assert html.index("id='forest'") < html.index("id='verdicts'") < html.index("id='table-2'")
     assert len(set(re.findall(r'id="forest-ci-(\d+)"', html))) == 12 and "id='table-2-true'" in html
+
+
+def test_real_bag_mapped_without_vehicle_says_how_to_fix_it(real_logs, tmp_path):
+    folder = tmp_path / "crazyflie"
+    folder.mkdir()
+    (folder / "simple_protobuf_vec3.mcap").symlink_to(real_logs / "mcap" / "simple_protobuf_vec3.mcap")
+    mapping = folder / "flightlab-mapping.toml"
+    mapping.write_text((REPO / "docs" / "examples" / "vec3-points.toml").read_text()
+                       .replace('controller = "mocap"', 'controller = "crazyflie"'))
+    result = CliRunner().invoke(app, ["analyse", str(folder), "--window", "whole", "--no-cache", "--jobs", "1"])
+    assert result.exit_code == 2
+    assert f'add vehicle = "quadrotor" at the top level of the mapping {mapping} (docs/mcap-mapping.md)' in result.output
