@@ -136,10 +136,11 @@ def test_forest_plot_and_tables_in_chromium(report, analysed):
     assert path.stat().st_size <= 8 * 2**20
 
 
-def test_single_flight_summary_says_why_pwm_is_not_compared(real_logs, tmp_path):
+@pytest.mark.parametrize("log", ["motor_failure.ulg", "sample_px4_events.ulg"])   # nan %, and 14.3 % of PX4's
+def test_single_flight_summary_says_why_pwm_is_not_compared(real_logs, tmp_path, log):
     from flightlab.report.single import build_flight_report
 
-    html = build_flight_report(real_logs / "ulog" / "sample_px4_events.ulg", tmp_path / "e.html", command_line="t",
+    html = build_flight_report(real_logs / "ulog" / log, tmp_path / "e.html", command_line="t",
                                interactive=False).read_text()
     summary = html.split("<table id='summary'>")[1].split("</table>")[0]
     assert "not compared: flown by another controller (the vehicle&#x27;s own controller)" in summary
