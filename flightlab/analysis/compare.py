@@ -201,8 +201,8 @@ def table2_text(analysis: Analysis) -> str:
             cells = []
             for g in t2.index:
                 pub = PUBLISHED.get(g, {}).get(f"iae_{axis}")
-                cells.append(f"{t2.loc[g, f'{prefix}iae_{axis}']:.1f} ±{t2.loc[g, f'{prefix}ci95_{axis}']:.1f}"
-                             + (f" ({pub:.1f})" if pub else ""))
+                cells.append(f"{t2.loc[g, f'{prefix}iae_{axis}']:7.1f} ±{t2.loc[g, f'{prefix}ci95_{axis}']:5.1f}"
+                             + (f" ({pub:7.1f})" if pub else ""))
             cells += [f"{t2.loc[g, f'{prefix}sigma_{axis}']:.3f}" + (f" ({PUBLISHED[g][f'sigma_{axis}']:.3f})"
                                                                     if g in PUBLISHED else "") for g in t2.index]
             rows.append((f"IAE {axis}", cells))
