@@ -18,12 +18,17 @@
     sources[name] = new M.ColumnDataSource({data: data});
   }
 
+  // the legend's rows (LEGEND_COLUMNS entries a row) sit above the first panel
+  const LEGEND_COLUMNS = 3;
+  const legendItems = (chart) => new Set(chart.panels.flatMap((p) => p.lines.map((l) => l.label).filter((l) => l))).size;
+  const legendHeight = (chart) => 57 + 35 * Math.max(0, Math.ceil(legendItems(chart) / LEGEND_COLUMNS) - 1);
+
   function panel(chart, index, xRange) {
     const path = chart.equal_aspect, row = chart.layout === "row";
     const options = {
       // the first panel also holds the legend and the last the x-axis label: equal plotting frames
       height: path ? 460 : (row ? Math.round(chart.panel_height * 1.4) + 70 : chart.panel_height
-        + (index === 0 ? 34 : 0) + (index === chart.panels.length - 1 ? 36 : 0)),
+        + (index === 0 ? legendHeight(chart) : 0) + (index === chart.panels.length - 1 ? 23 : 0)),
       sizing_mode: "stretch_width", min_border_left: 70, name: chart.key + "-p" + index,
       tools: path ? "box_zoom,pan,wheel_zoom,reset" : "xbox_zoom,xpan,box_zoom,xwheel_zoom,reset",
       match_aspect: path,
@@ -33,11 +38,17 @@
     if (xRange && !row) options.x_range = xRange;
     const fig = P.figure(options);
     fig.toolbar.logo = null;
-    if (chart.xticks) {
-      fig.xaxis.ticker = new M.FixedTicker({ticks: chart.xticks.map((t) => t[0])});
-      const labels = {};
-      for (const [pos, label] of chart.xticks) labels[pos] = label;
-      fig.xaxis.major_label_overrides = labels;
+    // fixed category ticks; the overrides are keyed by the tick's number, as a Map
+    const categories = (axis, ticks) => {
+      axis.ticker = new M.FixedTicker({ticks: ticks.map((t) => t[0])});
+      axis.major_label_overrides = new Map(ticks);
+    };
+    if (chart.xticks) categories(fig.xaxis, chart.xticks);
+    const yticks = chart.panels[index].yticks;
+    if (yticks) {
+      categories(fig.yaxis, yticks);
+      const ys = yticks.map((t) => t[0]);
+      fig.y_range = new M.Range1d({start: Math.min(...ys) - 0.5, end: Math.max(...ys) + 0.5});
     }
     return fig;
   }
@@ -53,11 +64,15 @@
         const args = {x: {field: line.x}, y: {field: line.y}, source: sources[line.source], name: line.label || ""};
         let renderer;
         if (line.kind === "points") {
-          renderer = fig.scatter(Object.assign(args, {color: line.color, size: 6}));
+          renderer = fig.scatter(Object.assign(args, {color: line.color, size: line.marker === "circle" ? 6 : 9,
+            marker: line.marker}));
+        } else if (line.kind === "patch") {
+          renderer = fig.patch(Object.assign(args, {fill_color: line.color, line_alpha: 0, level: "underlay"}));
         } else {
           Object.assign(args, {line_color: line.color, line_dash: line.dash, line_width: line.width});
           renderer = line.kind === "step" ? fig.step(Object.assign(args, {mode: "after"})) : fig.line(args);
         }
+        if (line.key) renderer.tags = [line.key];
         if (line.hover) hovered.push(renderer);
         if (line.label) {
           if (!items.has(line.label)) items.set(line.label, []);
@@ -74,7 +89,7 @@
       const legend = new M.Legend({
         items: Array.from(items, ([label, renderers]) => new M.LegendItem({label: label, renderers: renderers})),
         click_policy: "hide", orientation: "horizontal", location: "top_left", label_text_font_size: "8pt",
-        spacing: 12,
+        spacing: 12, ncols: Math.min(items.size, LEGEND_COLUMNS),
       });
       plots[0].add_layout(legend, "above");
     }
