@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from flightlab.jit import jit, jit_inline
+from flightlab.rotations import euler_to_quat
 from flightlab.vehicle import GRAVITY, Vehicle
 
 MODEL_FULL = 0
@@ -163,18 +164,6 @@ def quat_to_euler(w, x, y, z):
     pitch = math.asin(min(max(2.0 * (w * y - z * x), -1.0), 1.0))
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return roll, pitch, yaw
-
-
-@jit
-def euler_to_quat(roll, pitch, yaw, q):
-    """Quaternion (w, x, y, z) of ZYX Euler angles, written into ``q``."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    q[0] = cr * cp * cy + sr * sp * sy
-    q[1] = sr * cp * cy - cr * sp * sy
-    q[2] = cr * sp * cy + sr * cp * sy
-    q[3] = cr * cp * sy - sr * sp * cy
 
 
 @jit

@@ -26,8 +26,9 @@ from flightlab.jit import jit, jit_inline
 from flightlab.control.controllers import inner_rate, inner_step, outer_step
 from flightlab.estimator.onboard import estimate_as_paper_state, onboard_step
 from flightlab.sim.battery import compensation_scale, pack_state, thrust_factor
-from flightlab.sim.dynamics import (MODEL_FULL, STATE_SIZE, V_INV_M, V_LEVER, V_TMAX, V_YPN, euler_to_quat,
-                                    quat_to_euler, rk4_step, true_state)
+from flightlab.sim.dynamics import (MODEL_FULL, STATE_SIZE, V_INV_M, V_LEVER, V_TMAX, V_YPN, quat_to_euler,
+                                    rk4_step, true_state)
+from flightlab.rotations import euler_to_quat
 from flightlab.vehicle import GRAVITY, allocate
 
 CRASH_ALTITUDE = -2.0

@@ -30,6 +30,7 @@ from flightlab.control.px4.allocation import YAW_HEADROOM, effectiveness, mixing
 from flightlab.control.px4.rate import I_FACTOR_RATE
 from flightlab.jit import jit, jit_inline
 from flightlab.registry import PX4_GAINS, PX4_PARAMETERS
+from flightlab.rotations import euler_to_quat
 from flightlab.vehicle import GRAVITY, Vehicle
 
 _K = {name: i for i, name in enumerate(PX4_PARAMETERS)}
@@ -308,17 +309,6 @@ def _bodyz_to_quaternion(zx, zy, zz, yaw, q):
 
 
 @jit
-def _euler_quaternion(roll, pitch, yaw, q):
-    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
-    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
-    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
-    q[0] = cr * cp * cy + sr * sp * sy
-    q[1] = sr * cp * cy - cr * sp * sy
-    q[2] = cr * sp * cy + sr * cp * sy
-    q[3] = cr * cp * sy - sr * sp * cy
-
-
-@jit
 def px4_outer(st, rf, prm, mem):
     """Position, velocity and attitude control, once per control period: the rates setpoint
     and the collective thrust into ``mem`` (NaN for a missing position or yaw reference)."""
@@ -376,7 +366,7 @@ def px4_outer(st, rf, prm, mem):
         mem[M_VEL_INT + a] += err[a] * vi[a] * dt
     q_d, q = mem[M_QUAT_SP:M_QUAT_SP + 4], mem[M_QUAT:M_QUAT + 4]
     _bodyz_to_quaternion(-tx, -ty, -tz, rf[9], q_d)
-    _euler_quaternion(st[6], st[7], st[8], q)
+    euler_to_quat(st[6], st[7], st[8], q)
     gains = mem[M_VECTORS + 6:M_VECTORS + 9]
     rate_max = mem[M_VECTORS + 9:M_VECTORS + 12]
     rates = mem[M_VECTORS + 12:M_VECTORS + 15]
