@@ -19,7 +19,7 @@ from pyulog import ULog
 from timing import best_of
 
 import flightlab
-from flightlab.analysis.compare import analyse
+from flightlab.analysis.analyse import analyse
 from flightlab.analysis.replay import replay
 from flightlab.io.px4 import all_topics
 

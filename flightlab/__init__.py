@@ -26,7 +26,7 @@ _LAZY = {
     "load": ("flightlab.io", "load"),
     "simulate": ("flightlab.sim.runner", "simulate"),
     "replay": ("flightlab.analysis.replay", "replay"),
-    "analyse": ("flightlab.analysis.compare", "analyse"),
+    "analyse": ("flightlab.analysis.analyse", "analyse"),
     "report": ("flightlab.report.build", "build_report"),
 }
 

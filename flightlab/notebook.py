@@ -1,6 +1,6 @@
 """Notebook helpers: compact HTML summaries, DataFrames and matplotlib figures.
 
-:class:`~flightlab.flight.Flight` and :class:`~flightlab.analysis.compare.Analysis` expose these
+:class:`~flightlab.flight.Flight` and :class:`~flightlab.analysis.analyse.Analysis` expose these
 as ``_repr_html_`` (Jupyter's rich display), ``to_pandas()`` and ``plot()``. Figures are plain
 ``matplotlib.figure.Figure`` objects (no pyplot state, no backend change), styled like the
 report; Jupyter displays a returned figure, ``fig.savefig`` writes it. matplotlib is imported
@@ -20,7 +20,7 @@ from flightlab.paper import PUBLISHED, TABLE_AXES
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from flightlab.analysis.compare import Analysis
+    from flightlab.analysis.analyse import Analysis
     from flightlab.flight import Flight
 
 PANELS: dict[str, list[tuple[str, str | None, str]]] = {

@@ -6,7 +6,7 @@ from pathlib import Path
 import pandas as pd
 
 import flightlab
-from flightlab.analysis.compare import analyse
+from flightlab.analysis.analyse import analyse
 from flightlab.io.cache import cache_key, load_cached, read_flight, save_flight
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"

@@ -21,7 +21,7 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from flightlab.analysis.compare import TABLE2_METRICS, read_manifest, table2
+from flightlab.analysis.analyse import TABLE2_METRICS, read_manifest, table2
 from flightlab.analysis.window import Window
 from flightlab.analysis.thresholds import Threshold, check_thresholds, parse_rule
 from flightlab.cli import app
@@ -463,7 +463,7 @@ def test_json_alias_matches_format_json():
 
 
 def test_require_runs_message(tmp_path):
-    from flightlab.analysis.compare import Analysis, require_runs
+    from flightlab.analysis.analyse import Analysis, require_runs
 
     empty = Analysis(pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), [("a.ulg", "not a quadrotor (rover)"),
                                                                      ("b.ulg", "truncated")])

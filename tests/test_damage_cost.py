@@ -22,7 +22,7 @@ import flightlab
 import flightlab.io.ulog.reader
 from flightlab.errors import LogFormatError
 from flightlab.io.ulog.damage import SKIP_BYTES, find_resume, skipped_warning
-from flightlab.io.ulog.source import QUIET_BYTES, read_log
+from flightlab.io.ulog.file import QUIET_BYTES, read_log
 from flightlab.io.ulog.walk import walk
 
 REPO = Path(__file__).resolve().parent.parent

@@ -15,7 +15,7 @@ import pytest
 from typer.testing import CliRunner
 
 import flightlab
-from flightlab.analysis.compare import analyse, group_of
+from flightlab.analysis.analyse import analyse, group_of
 from flightlab.cli import app
 from flightlab.errors import LogFormatError, MissingDataError
 from flightlab.io import cache, find_logs

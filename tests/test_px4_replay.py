@@ -248,7 +248,7 @@ def test_stage_figures_on_older_logs(real_logs, log):
 
 def test_raw_topics_same_from_either_parser(real_logs):
     # the pyulog path (taken when the fast reader refuses a file) gives the same tables and changes
-    from flightlab.io.ulog.source import read_bytes
+    from flightlab.io.ulog.file import read_bytes
     from flightlab.io.ulog.topics import _read_with_pyulog, read_topics
 
     path = real_logs / "ulog" / "sample.ulg"

@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 
 from fault_proxy import Fault, FaultProxy
-from flightlab.analysis.compare import analyse
+from flightlab.analysis.analyse import analyse
 from flightlab.analysis.dataset import RowStore
 from flightlab.sources import SourceEntry, read_entry, resolve_source
 from flightlab.sources.index import SourceIndex

@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 import flightlab
-from flightlab.analysis.compare import analyse
+from flightlab.analysis.analyse import analyse
 from flightlab.analysis.replay import replay
 from flightlab.cli import app
 

@@ -108,9 +108,9 @@ def test_real_logs_report(real_logs, tmp_path):
 
 
 def test_findings_are_shown_first(tmp_path, monkeypatch):
-    from flightlab.analysis import compare
+    from flightlab.analysis import analyse as analyse_module
 
-    real = compare.analyse
+    real = analyse_module.analyse
 
     def with_findings(*args, **kwargs):
         result = real(*args, **kwargs)
@@ -202,7 +202,7 @@ def test_hostile_report_runs_no_script(hostile_folder, tmp_path):
 def test_table2_per_state_beside_the_published_values():
     import pandas as pd
 
-    from flightlab.analysis.compare import Analysis
+    from flightlab.analysis.analyse import Analysis
     from flightlab.report.html import table2_html
 
     row = {f"{p}{k}_{a}": v for p in ("", "true_") for a in "xyz"

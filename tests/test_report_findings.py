@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from browser import ARTIFACTS, LoadedPage, launch, need_chromium
 from conftest import REPO
-from flightlab.analysis.compare import Analysis, table2_text
+from flightlab.analysis.analyse import Analysis, table2_text
 from flightlab.cli import app
 
 MODES = ("interactive", "static")

@@ -16,7 +16,7 @@ import pandas as pd
 import pyarrow.dataset as ds
 import pytest
 
-from flightlab.analysis.compare import analyse
+from flightlab.analysis.analyse import analyse
 from flightlab.engine import open_engine
 from flightlab.engine.dask import DaskEngine
 from flightlab.engine.local import LocalEngine

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from flightlab.analysis.compare import analyse
+from flightlab.analysis.analyse import analyse
 from flightlab.analysis.task import TaskSettings, settings_with
 from flightlab.analysis.window import Window
 from flightlab.cli import app
@@ -88,7 +88,7 @@ def test_worker_processes_read_with_the_settings_reader(three_runs, monkeypatch)
 @pytest.fixture
 def captured(monkeypatch):
     """The settings the commands pass to the library (the work itself is not done)."""
-    import flightlab.analysis.compare
+    import flightlab.analysis.analyse
     import flightlab.report.build
     import flightlab.report.single
 
@@ -103,7 +103,7 @@ def captured(monkeypatch):
             raise Stop
         return record
 
-    monkeypatch.setattr(flightlab.analysis.compare, "analyse", keep("analyse"))
+    monkeypatch.setattr(flightlab.analysis.analyse, "analyse", keep("analyse"))
     monkeypatch.setattr(flightlab.report.build, "build_report", keep("report"))
     monkeypatch.setattr(flightlab.report.single, "build_flight_report", keep("flight"))
     return seen

@@ -19,7 +19,7 @@ except SystemExit as exc:
 print(json.dumps(sorted(sys.modules)), file=sys.stderr)
 """
 
-HEAVY = ("pandas", "matplotlib", "pyarrow", "pyulog", "flightlab.sim", "flightlab.analysis.compare",
+HEAVY = ("pandas", "matplotlib", "pyarrow", "pyulog", "flightlab.sim", "flightlab.analysis.analyse",
          "flightlab.analysis.metrics", "flightlab.analysis.replay", "flightlab.analysis.stats",
          "flightlab.report", "flightlab.control", "flightlab.estimator", "flightlab.campaign")
 """What a reading command must not load. The option parsers' own modules (``analysis.window``,

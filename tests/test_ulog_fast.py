@@ -16,11 +16,11 @@ from pyulog import ULog
 import flightlab
 from flightlab.errors import LogFormatError
 from flightlab.io.px4 import all_topics
-from flightlab.io.ulog import fast, source
+from flightlab.io.ulog import fast, file as ulog_file
 from flightlab.io.ulog.fast import parse_ulog, read_ulog_fast
 from flightlab.io.ulog.format import SYNC_BYTES
 from flightlab.io.ulog.reader import read_ulog
-from flightlab.io.ulog.source import read_bytes
+from flightlab.io.ulog.file import read_bytes
 from flightlab.io.ulog.walk import walk
 from flightlab.io.ulog.writer import Topic, encode_ulog
 
@@ -327,7 +327,7 @@ def test_format_bomb_in_a_topic_not_read_is_ignored(tmp_path):
 
 
 def test_gzip_bomb_is_bounded(tmp_path, monkeypatch):
-    monkeypatch.setattr(source, "MAX_DECOMPRESSED_BYTES", 8 << 20)
+    monkeypatch.setattr(ulog_file, "MAX_DECOMPRESSED_BYTES", 8 << 20)
     path = tmp_path / "bomb.ulg.gz"
     path.write_bytes(gzip.compress(_basic() + bytes(64 << 20), compresslevel=1))
     with pytest.raises(LogFormatError, match="decompression bomb"):

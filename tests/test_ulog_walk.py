@@ -12,7 +12,7 @@ import pytest
 
 from flightlab.io.ulog import walk as ulog_walk
 from flightlab.io.ulog.format import FILE_HEADER_BYTES
-from flightlab.io.ulog.source import read_bytes
+from flightlab.io.ulog.file import read_bytes
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
 

@@ -21,7 +21,7 @@ from flightlab.analysis.task import LogJob, LogResult, TaskSettings, analyse_log
 from flightlab.engine import Engine
 from flightlab.errors import FlightlabError
 from flightlab.flight import Flight
-from flightlab.io.source import check_regular
+from flightlab.io.files import check_regular
 from flightlab.sources import Listing, SourceEntry
 from flightlab.sources.index import SourceIndex
 

@@ -52,7 +52,7 @@ def parse_rule(rule: str) -> Threshold:
     value = float(text)
     if not math.isfinite(value):
         raise ConfigError(None, f"rule {rule!r}: {text} is not a finite number")
-    from flightlab.analysis.compare import TABLE2_METRICS
+    from flightlab.analysis.analyse import TABLE2_METRICS
 
     if metric not in TABLE2_METRICS:
         raise ConfigError(None, f"rule {rule!r}: unknown metric (one of {', '.join(TABLE2_METRICS)})")
@@ -65,7 +65,7 @@ def check_thresholds(table2: pd.DataFrame, rules: list[str | Threshold]) -> list
     Parameters
     ----------
     table2 : DataFrame
-        Table 2 (index: group; columns :data:`~flightlab.analysis.compare.TABLE2_METRICS`).
+        Table 2 (index: group; columns :data:`~flightlab.analysis.analyse.TABLE2_METRICS`).
     rules : list of str or Threshold
         Conditions that mean failure, e.g. ``"iae_x > 1500"``.
     """

@@ -45,8 +45,8 @@ def analyse(
     verify: VerifyOption = False,
 ) -> None:
     """Metrics per run, Table 2 per controller (with the published values) and the statistical tests."""
-    from flightlab.analysis.compare import analyse as run_analyse
-    from flightlab.analysis.compare import require_runs, table2_text
+    from flightlab.analysis.analyse import analyse as run_analyse
+    from flightlab.analysis.analyse import require_runs, table2_text
     from flightlab.analysis.thresholds import check_thresholds
     from flightlab.sources import resolve_source
 

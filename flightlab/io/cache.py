@@ -35,7 +35,7 @@ import pyarrow.parquet as pq
 import flightlab
 from flightlab.atomic import write_atomic
 from flightlab.flight import Flight, FlightMeta, ModeSegment
-from flightlab.io.source import read_regular_file
+from flightlab.io.files import read_regular_file
 
 T = TypeVar("T")
 

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 import flightlab
-from flightlab.analysis.compare import Analysis, analyse, require_runs
+from flightlab.analysis.analyse import Analysis, analyse, require_runs
 from flightlab.analysis.task import TaskSettings, load_entry, settings_and_engine
 from flightlab.atomic import write_atomic
 from flightlab.engine import Engine
@@ -112,7 +112,7 @@ def build_report(source: str | Path | Listing = "sample_logs", output: str | Pat
     output : str or Path, optional
         HTML file (default :func:`default_report_path`).
     manifest, settings, engine
-        As for :func:`flightlab.analysis.compare.analyse`; ``settings.mapping`` is named under provenance.
+        As for :func:`flightlab.analysis.analyse.analyse`; ``settings.mapping`` is named under provenance.
     mode : {"auto", "comparison", "fleet"}
         Report kind (:data:`REPORT_MODES`).
     progress : callable, optional

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from flightlab.analysis.compare import Analysis, analyse, require_runs
+from flightlab.analysis.analyse import Analysis, analyse, require_runs
 from flightlab.analysis.task import TaskSettings, settings_and_engine
 from flightlab.atomic import write_atomic
 from flightlab.engine import Engine

@@ -9,7 +9,7 @@ from html import escape
 
 import numpy as np
 
-from flightlab.analysis.compare import STATE_LABELS
+from flightlab.analysis.analyse import STATE_LABELS
 from flightlab.paper import PUBLISHED, TABLE_AXES
 from flightlab.report.charts import Book, forest_chart, forest_label
 from flightlab.report.page import figure_html, page, provenance_html, render_charts

@@ -27,7 +27,7 @@ from pathlib import Path, PurePosixPath
 
 from flightlab.errors import ConfigError, LogFormatError
 from flightlab.io import LOG_SUFFIXES, find_logs
-from flightlab.io.source import read_regular_file
+from flightlab.io.files import read_regular_file
 from flightlab.sources.manifest import MANIFEST_SUFFIXES, read_manifest
 
 VERSION_FIELDS = ("VersionId", "version_id", "generation", "ETag", "etag", "md5Hash", "mtime",

@@ -31,7 +31,7 @@ from mcap.records import Channel, Metadata, Schema
 from flightlab.errors import LogFormatError
 from flightlab.io.mcap.decompress import ChunkDataError, decompress
 from flightlab.io.mcap.walk import HEADER_SIZE, RecordTable, Walker
-from flightlab.io.source import read_regular_file
+from flightlab.io.files import read_regular_file
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 KNOWN_OPCODES = frozenset(int(opcode) for opcode in Opcode)

@@ -26,11 +26,11 @@ from flightlab.errors import LogFormatError
 from flightlab.flight import Flight
 from flightlab.io.assemble import assemble
 from flightlab.io.px4 import all_topics
-from flightlab.io.source import release_pages
+from flightlab.io.files import release_pages
 from flightlab.io.ulog import definitions as defs
 from flightlab.io.ulog.definitions import ReaderRefused, Subscription
 from flightlab.io.ulog.metadata import info_fields, truncation_warning
-from flightlab.io.ulog.source import check_header, read_log
+from flightlab.io.ulog.file import check_header, read_log
 from flightlab.io.ulog.gather import FILTERED, Events, Routed, byte_rows, route
 from flightlab.io.ulog.damage import skipped_warning, walk_messages, without
 from flightlab.io.ulog.format import (CORRUPT_SIZE, DATA, DATA_SECTION_TYPES, DEFINITION_TYPES, DROPOUT,
@@ -362,7 +362,7 @@ def parse_ulog(path: Path, data: bytes, topics: Collection[str] | None = None,
         Topics to read; default every topic flightlab maps.
     stopped : str, optional
         The warning of a decompression stopped inside a damaged tail, where the bytes end
-        (:class:`~flightlab.io.ulog.source.Decoded`).
+        (:class:`~flightlab.io.ulog.file.Decoded`).
 
     Raises
     ------

@@ -22,7 +22,7 @@ from flightlab.io.assemble import assemble
 from flightlab.io.px4 import all_topics
 from flightlab.io.ulog.metadata import info_fields, truncation_warning
 from flightlab.io.ulog.format import CORRUPT_SIZE, DEFINITION_TYPES, FILE_HEADER_BYTES, SECTION_END_TYPES, SUBSCRIBE
-from flightlab.io.ulog.source import check_header, read_bytes
+from flightlab.io.ulog.file import check_header, read_bytes
 
 __all__ = ["parse_ulog", "parser_messages", "read_ulog", "reaches_data_section", "scan_messages"]
 

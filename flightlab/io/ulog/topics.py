@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from flightlab.io.ulog.definitions import ReaderRefused
-from flightlab.io.ulog.source import check_header, read_bytes
+from flightlab.io.ulog.file import check_header, read_bytes
 
 
 @dataclass

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from flightlab.errors import LogFormatError
-from flightlab.io.source import map_regular_file, read_regular_file
+from flightlab.io.files import map_regular_file, read_regular_file
 from flightlab.io.ulog.format import FILE_HEADER_BYTES, MAGIC
 
 MAX_DECOMPRESSED_BYTES = 4 << 30
@@ -22,7 +22,7 @@ inflated further (a zero-filled or garbage tail, kept from costing its decompres
 
 MAP_BYTES = 64 << 20
 """Uncompressed files of at least this many bytes are mapped rather than read, so that the
-pages of a damaged region searched once leave memory again (flightlab.io.source)."""
+pages of a damaged region searched once leave memory again (flightlab.io.files)."""
 
 _CHUNK = 16 << 20
 
