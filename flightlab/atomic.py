@@ -1,30 +1,135 @@
-"""Write outputs atomically: to a temporary file beside the target, then rename."""
+"""Write outputs atomically: to a temporary file beside the target, then rename.
+
+A write the file system refuses (a full disk, a quota, the file size limit, a read-only or
+failing file system, no permission) raises :class:`~flightlab.errors.OutputError` naming the
+target, with the temporary file removed: an output is complete or absent. The temporary files
+of the writes under way are listed, so a process stopped by a signal can remove them
+(:func:`remove_partial`).
+"""
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from flightlab.errors import OS_FAULTS, OutputError
+
+_under_way: set[Path] = set()
+"""Temporary files of this process's writes that have not been renamed into place yet."""
+
+
+@contextmanager
+def refused_writes(target: str | Path) -> Iterator[None]:
+    """Turn a write the file system refuses inside the block into an ``OutputError`` naming ``target``.
+
+    Raises
+    ------
+    OutputError
+        An OSError with a number of :data:`~flightlab.errors.OS_FAULTS` (other OSErrors pass as they are).
+    """
+    try:
+        yield
+    except OSError as exc:
+        if exc.errno not in OS_FAULTS:
+            raise
+        raise OutputError.from_os_error(target, exc) from exc
 
 
 @contextmanager
 def atomic_path(target: str | Path) -> Iterator[Path]:
-    """Yield a temporary path; on success it replaces ``target``, on error it is removed."""
+    """Yield a temporary path; on success it replaces ``target``, on error it is removed (with the
+    folders made for it).
+
+    Raises
+    ------
+    OutputError
+        The file system refused to create, write or rename the file.
+    """
     target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
+    made = _missing_folders(target.parent)
+    done = False
     try:
-        yield tmp_path
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; outputs get the usual mode
-        os.replace(tmp_path, target)
+        with refused_writes(target):
+            target.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
+            tmp_path = Path(tmp)
+            _under_way.add(tmp_path)
+            os.close(fd)
+            try:
+                yield tmp_path
+                umask = os.umask(0)
+                os.umask(umask)
+                os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; outputs get the usual mode
+                os.replace(tmp_path, target)
+                done = True
+            finally:
+                tmp_path.unlink(missing_ok=True)
+                _under_way.discard(tmp_path)
     finally:
-        if tmp_path.exists():
-            tmp_path.unlink()
+        if not done:
+            _remove_empty(made)
+
+
+@contextmanager
+def atomic_files(targets: Iterable[str | Path]) -> Iterator[dict[Path, Path]]:
+    """Outputs that appear together or not at all: a temporary path for each target, in a hidden
+    folder beside it; all are moved into place when the block ends without error, and all
+    removed otherwise (with the folders made for them).
+
+    Raises
+    ------
+    OutputError
+        The file system refused to make a folder or to move a file into place.
+    """
+    targets = [Path(t) for t in targets]
+    made = sorted({f for t in targets for f in _missing_folders(t.parent)}, key=lambda f: -len(f.parts))
+    stages = {t.parent: t.parent / f".flightlab-staging-{os.getpid()}" for t in targets}
+    staged = {t: stages[t.parent] / t.name for t in targets}
+    done = False
+    try:
+        for stage in stages.values():
+            with refused_writes(stage):
+                stage.mkdir(parents=True, exist_ok=True)
+        yield staged
+        for target, tmp in staged.items():
+            with refused_writes(target):
+                os.replace(tmp, target)
+        done = True
+    finally:
+        for stage in stages.values():
+            shutil.rmtree(stage, ignore_errors=True)
+        if not done:
+            _remove_empty(made)
+
+
+def _missing_folders(folder: Path) -> list[Path]:
+    """``folder`` and its ancestors that do not exist yet, deepest first."""
+    missing = []
+    while not folder.exists() and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    return missing
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    """Remove ``folders`` (deepest first) that are empty."""
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:  # not empty (another writer's file), or never made
+            pass
+
+
+def remove_partial() -> None:
+    """Remove the temporary files of the writes under way (a process that is being stopped)."""
+    for tmp in list(_under_way):
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
 
 
 def write_atomic(target: str | Path, write: Callable[[Path], None]) -> Path:

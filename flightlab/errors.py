@@ -1,10 +1,12 @@
 """One exception hierarchy for every failure a user can cause.
 
-The CLI turns any :class:`FlightlabError` into one line on stderr and exit code 2;
-anything else is a bug.
+The CLI turns any :class:`FlightlabError` into one line on stderr and exit code 2, and an
+:class:`Interrupted` (SIGINT, SIGTERM) into one line and exit code 130 or 143; anything else is a bug.
 """
 from __future__ import annotations
 
+import errno
+import os
 from pathlib import Path
 
 
@@ -38,3 +40,44 @@ class MissingDataError(FlightlabError):
 
 class ConfigError(FlightlabError):
     """A gain set, mission, mapping or command-line option is invalid."""
+
+
+OS_FAULTS = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EROFS, errno.EIO})
+"""Error numbers of a file system that refuses a write: full, over a quota or the file size limit,
+not permitted, read-only, failing."""
+
+
+class OutputError(FlightlabError):
+    """An output (file, folder, standard output) cannot be written: the file system refused it."""
+
+    @classmethod
+    def from_os_error(cls, target: str | Path | None, exc: OSError) -> OutputError:
+        """The error naming ``target`` (if known) with the reason of ``exc``: ``os.strerror`` of its
+        number, e.g. "no space left on device"."""
+        reason = os.strerror(exc.errno) if exc.errno else str(exc)
+        return cls(target, reason[:1].lower() + reason[1:])
+
+
+class FlightlabWarning(UserWarning):
+    """A problem the work goes on despite (the CLI prints each distinct one once on stderr)."""
+
+
+class Interrupted(BaseException):
+    """The process was asked to stop (SIGINT or SIGTERM) and unwinds, removing partial outputs.
+
+    Not an ``Exception``: nothing that handles errors may swallow it.
+
+    Parameters
+    ----------
+    signum : int
+        The signal received.
+    """
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        super().__init__(signum)
+
+    @property
+    def exit_code(self) -> int:
+        """The shell's code of a process ended by the signal: 128 + its number (130, 143)."""
+        return 128 + self.signum

@@ -1,13 +1,17 @@
 """Optional compilation with numba.
 
 ``jit`` compiles with ``numba.njit(cache=True)`` (compiled code is cached on disk, so only
-the first run on a machine pays for compilation). Set ``FLIGHTLAB_NO_JIT=1`` to run the
+the first run on a machine pays for compilation; a cache that cannot be written, on a full disk,
+is said in a warning and costs a compilation next time). Set ``FLIGHTLAB_NO_JIT=1`` to run the
 same functions as plain Python, for debugging; a compiled function's plain-Python
 original is always available as ``fn.py_func``.
 """
 from __future__ import annotations
 
 import os
+import warnings
+
+from flightlab.errors import FlightlabWarning, OutputError
 
 JIT_ENABLED = os.environ.get("FLIGHTLAB_NO_JIT", "") not in ("1", "true", "yes")
 """Whether :func:`jit` compiles (importing this module does not import numba)."""
@@ -19,7 +23,27 @@ def _compile(fn, **options):
         return fn
     import numba
 
-    return numba.njit(cache=True, fastmath=False, error_model="numpy", **options)(fn)
+    compiled = numba.njit(cache=True, fastmath=False, error_model="numpy", **options)(fn)
+    _cache_writes_may_fail(compiled)
+    return compiled
+
+
+def _cache_writes_may_fail(dispatcher) -> None:
+    """Make a failed write of ``dispatcher``'s on-disk cache a warning instead of an error."""
+    cache = getattr(dispatcher, "_cache", None)
+    save = getattr(cache, "save_overload", None)
+    if save is None:
+        return
+
+    def save_overload(sig, data):
+        try:
+            save(sig, data)
+        except OSError as exc:
+            reason = OutputError.from_os_error(None, exc).problem
+            warnings.warn(FlightlabWarning(f"compiled-code cache {cache._cache_path} cannot be written ({reason}); "
+                                           "the code is compiled again next time"), stacklevel=2)
+
+    cache.save_overload = save_overload
 
 
 def jit(fn):

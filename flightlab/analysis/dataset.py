@@ -19,6 +19,7 @@ import os
 import shutil
 from pathlib import Path
 
+from flightlab.atomic import refused_writes
 from flightlab.errors import ConfigError
 from flightlab.sources import filesystem, is_url
 
@@ -86,8 +87,10 @@ def write_runs(target: str | Path, rows: list[dict], hashes: list[str], settings
 
     Raises
     ------
+    OutputError
+        The file system refused a write (a full disk, a quota, no permission).
     ConfigError
-        The target cannot be written.
+        The target cannot be written otherwise.
     """
     import pyarrow as pa
     import pyarrow.dataset as ds
@@ -105,15 +108,21 @@ def write_runs(target: str | Path, rows: list[dict], hashes: list[str], settings
         path = f"{final}.partial-{os.getpid()}"
         shutil.rmtree(path, ignore_errors=True)
     try:
-        if not local:
-            from pyarrow.fs import FileType
+        with refused_writes(target):
+            try:
+                if not local:
+                    from pyarrow.fs import FileType
 
-            if fs.get_file_info(path).type != FileType.NotFound:
-                fs.delete_dir(path)
-        ds.write_dataset(table, path, format="parquet", partitioning=_partitioning(), filesystem=fs,
-                         basename_template="part-{i}.parquet", existing_data_behavior="overwrite_or_ignore")
-        with fs.open_output_stream(f"{path}/{SIDECAR}") as fh:
-            fh.write(sidecar)
+                    if fs.get_file_info(path).type != FileType.NotFound:
+                        fs.delete_dir(path)
+                ds.write_dataset(table, path, format="parquet", partitioning=_partitioning(), filesystem=fs,
+                                 basename_template="part-{i}.parquet", existing_data_behavior="overwrite_or_ignore")
+                with fs.open_output_stream(f"{path}/{SIDECAR}") as fh:
+                    fh.write(sidecar)
+            except BaseException:
+                if local:
+                    shutil.rmtree(path, ignore_errors=True)
+                raise
     except OSError as exc:
         raise ConfigError(target, f"cannot write the run dataset ({exc})") from None
     if local:

@@ -91,7 +91,7 @@ def cached_replay(flight: Flight, controller: str, cache_dir: Path | None, gains
     comparison = None if result.comparison is None else result.comparison.to_dict(orient="index")
     store_entry(lambda: write_checked_table(
         entry, {c: result.table[c].to_numpy() for c in result.table.columns},
-        dict(zip(BLOBS, (result.note.encode(), json.dumps(comparison).encode())))))
+        dict(zip(BLOBS, (result.note.encode(), json.dumps(comparison).encode())))), Path(cache_dir))
     return result
 
 

@@ -1,22 +1,34 @@
 """The typer app and the conventions every command shares.
 
-- Errors: a :class:`~flightlab.errors.FlightlabError` or a usage error prints one line on stderr
-  and exits 2 (:func:`user_errors`, :class:`OneLineErrors`); ``--debug`` shows the traceback.
+- Errors: a :class:`~flightlab.errors.FlightlabError`, a usage error or a write the file system
+  refuses (a full disk, a quota, a read-only file system: :data:`~flightlab.errors.OS_FAULTS`)
+  prints one line on stderr and exits 2 (:func:`user_errors`, :class:`OneLineErrors`); ``--debug``
+  shows the traceback. A :class:`~flightlab.errors.FlightlabWarning` prints one line
+  ``flightlab: warning: ...``, each distinct one once.
+- Interrupts: SIGINT and SIGTERM raise :class:`~flightlab.errors.Interrupted` in the main thread,
+  so every ``finally`` runs (partial outputs removed, worker processes stopped); the command
+  prints ``flightlab: interrupted (SIGINT)`` and exits 130 (SIGTERM: 143).
 - Options are validated before any work starts: number ranges with :func:`number`, values with a
   parser such as ``Window.parse`` through :func:`parsed_by`, outputs with :func:`check_output`.
 - Output: ``--format text|json`` (and ``--json`` as its alias, :func:`chosen_format`); JSON is
-  strict (:func:`echo_json`: ``null`` for NaN and infinity); progress goes to stderr only
+  strict (:func:`echo_json`: ``null`` for NaN and infinity) and written whole or not at all
+  (:func:`echo_whole`); progress goes to stderr only
   (:func:`progress_bar`), so stdout carries nothing but the requested output.
 
 The exit codes are listed in docs/cli.md.
 """
 
+import contextlib
 import functools
 import math
 import os
+import signal
+import stat
 import sys
 import tempfile
-from collections.abc import Callable, Iterable
+import threading
+import warnings
+from collections.abc import Callable, Iterable, Iterator
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any, Optional
@@ -24,7 +36,7 @@ from typing import Annotated, Any, Optional
 import typer
 from typer.core import TyperCommand, TyperGroup
 
-from flightlab.errors import ConfigError, FlightlabError
+from flightlab.errors import OS_FAULTS, ConfigError, FlightlabError, FlightlabWarning, Interrupted, OutputError
 
 EXIT_OK, EXIT_THRESHOLD, EXIT_USER_ERROR = 0, 1, 2
 """Exit codes: success, a ``--fail-if`` threshold broken, a user error (see docs/cli.md)."""
@@ -37,22 +49,71 @@ def _error_line(message: str) -> str:
 
 
 class OneLineErrors(TyperGroup):
-    """The command group: usage errors become one line on stderr and exit code 2."""
+    """The command group: usage errors become one line on stderr and exit code 2; an interrupt
+    one line and exit code 130 or 143 (:func:`stop_on_signals`); warnings one line each
+    (:func:`one_line_warnings`)."""
 
     def main(self, *args: Any, standalone_mode: bool = True, **kwargs: Any) -> Any:
         if not standalone_mode:
             return super().main(*args, standalone_mode=False, **kwargs)
-        try:
-            code = super().main(*args, standalone_mode=False, **kwargs)
-        except typer.TyperException as exc:
-            context = getattr(exc, "ctx", None)
-            hint = f" (see '{context.command_path} --help')" if context is not None else ""
-            typer.echo(_error_line(exc.format_message() + hint), err=True)
-            sys.exit(EXIT_USER_ERROR)
-        except typer.Abort:
-            typer.echo(_error_line("aborted"), err=True)
-            sys.exit(EXIT_USER_ERROR)
+        with stop_on_signals(), one_line_warnings():
+            try:
+                code = super().main(*args, standalone_mode=False, **kwargs)
+            except typer.TyperException as exc:
+                context = getattr(exc, "ctx", None)
+                hint = f" (see '{context.command_path} --help')" if context is not None else ""
+                typer.echo(_error_line(exc.format_message() + hint), err=True)
+                sys.exit(EXIT_USER_ERROR)
+            except typer.Abort:
+                typer.echo(_error_line("aborted"), err=True)
+                sys.exit(EXIT_USER_ERROR)
+            except Interrupted as exc:
+                typer.echo(f"flightlab: interrupted ({signal.Signals(exc.signum).name})", err=True)
+                sys.exit(exc.exit_code)
         sys.exit(code if isinstance(code, int) else EXIT_OK)
+
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    for number in STOP_SIGNALS:  # the unwinding that follows is not interrupted again
+        signal.signal(number, signal.SIG_IGN)
+    raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def stop_on_signals() -> Iterator[None]:
+    """Within the block, SIGINT and SIGTERM raise :class:`~flightlab.errors.Interrupted` (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {number: signal.signal(number, _interrupt) for number in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
+@contextlib.contextmanager
+def one_line_warnings() -> Iterator[None]:
+    """Within the block, each distinct :class:`~flightlab.errors.FlightlabWarning` prints one line
+    ``flightlab: warning: ...`` on stderr (other warnings as usual)."""
+    said: set[str] = set()
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", FlightlabWarning)  # said once by text, wherever it comes from
+        shown = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            if not issubclass(category, FlightlabWarning):
+                return shown(message, category, filename, lineno, file, line)
+            if str(message) not in said:
+                said.add(str(message))
+                typer.echo(f"flightlab: warning: {message}", err=True)
+
+        warnings.showwarning = show
+        yield
 
 
 class PlainUsage(TyperCommand):
@@ -106,7 +167,8 @@ def fail(message: str) -> None:
 
 
 def user_errors(command):
-    """Turn FlightlabError into one line on stderr and exit code 2 (traceback with --debug)."""
+    """Turn FlightlabError, and a write the file system refuses (:data:`~flightlab.errors.OS_FAULTS`,
+    named by its file), into one line on stderr and exit code 2 (traceback with --debug)."""
 
     @functools.wraps(command)
     def wrapper(*args, **kwargs):
@@ -116,6 +178,10 @@ def user_errors(command):
             if DEBUG["on"]:
                 raise
             fail(str(exc))
+        except OSError as exc:
+            if DEBUG["on"] or exc.errno not in OS_FAULTS:
+                raise
+            fail(str(OutputError.from_os_error(exc.filename, exc)))
 
     return wrapper
 
@@ -310,10 +376,50 @@ def strict_json(value: Any) -> Any:
 
 
 def echo_json(value: Any) -> None:
-    """Print ``value`` as standard JSON (RFC 8259: no NaN or Infinity tokens) on stdout."""
+    """Print ``value`` as standard JSON (RFC 8259: no NaN or Infinity tokens) on stdout, whole or not at all."""
     import json
 
-    typer.echo(json.dumps(strict_json(value), indent=2, allow_nan=False))
+    echo_whole(json.dumps(strict_json(value), indent=2, allow_nan=False) + "\n")
+
+
+def echo_whole(text: str) -> None:
+    """Write ``text`` to stdout in one piece: SIGINT and SIGTERM wait until it is written, and a
+    write the file system refuses (stdout redirected to a full disk) cuts a regular file back to
+    its size before and raises :class:`~flightlab.errors.OutputError` naming it.
+    """
+    stream = sys.stdout
+    try:
+        fd = stream.fileno()
+    except (AttributeError, OSError, ValueError):  # not a file (a test runner's buffer)
+        typer.echo(text, nl=False)
+        return
+    stream.flush()
+    data = memoryview(text.encode(getattr(stream, "encoding", None) or "utf-8"))
+    status = os.fstat(fd)
+    regular = stat.S_ISREG(status.st_mode)
+    masked = threading.current_thread() is threading.main_thread()
+    if masked:
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        while data:
+            data = data[os.write(fd, data):]
+    except OSError as exc:
+        if regular:
+            os.ftruncate(fd, status.st_size)
+        if exc.errno not in OS_FAULTS:
+            raise
+        raise OutputError.from_os_error(_path_of(fd) if regular else "stdout", exc) from exc
+    finally:
+        if masked:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def _path_of(fd: int) -> str:
+    """The path of an open file (Linux), else ``stdout``."""
+    try:
+        return os.readlink(f"/proc/self/fd/{fd}")
+    except OSError:
+        return "stdout"
 
 
 def progress_bar(counts: bool = False):

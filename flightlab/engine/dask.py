@@ -25,7 +25,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-from flightlab.engine import Outcome, guarded
+from flightlab.engine import Outcome, forward_warnings, guarded
 from flightlab.errors import ConfigError
 
 CONNECT_TIMEOUT_S = 10
@@ -90,7 +90,7 @@ class DaskEngine:
         del futures  # from here on only ``completed`` holds the pending futures
         for future in completed:
             try:
-                ok, value = future.result()
+                ok, value = forward_warnings(*future.result())
             except Exception as exc:  # noqa: BLE001 - KilledWorker, a lost scheduler: this item fails, not the batch
                 ok, value = False, failure_reason(exc)
             key = future.key

@@ -1,4 +1,9 @@
-"""The local engine: a process pool on this machine (in this process for one worker or few items)."""
+"""The local engine: a process pool on this machine (in this process for one worker or few items).
+
+The pool's workers start with :func:`flightlab.workers.init_worker`; when the caller abandons the
+work (an interrupt, an error, or it stops reading the outcomes), queued items are cancelled and
+the workers stopped (:func:`flightlab.workers.stop`) instead of finishing the batch.
+"""
 from __future__ import annotations
 
 import os
@@ -7,7 +12,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from flightlab.engine import Outcome, guarded
+from flightlab.engine import Outcome, forward_warnings, guarded
+from flightlab.workers import init_worker, stop
 
 
 class LocalEngine:
@@ -29,16 +35,24 @@ class LocalEngine:
     def map(self, task: Callable[..., Any], items: Sequence[Any], *shared: Any) -> Iterator[Outcome]:
         if self.workers <= 1 or len(items) <= 2:
             for index, item in enumerate(items):
-                yield Outcome(index, *guarded(task, item, *shared))
+                yield Outcome(index, *forward_warnings(*guarded(task, item, *shared)))
             return
-        with ProcessPoolExecutor(max_workers=min(self.workers, len(items))) as pool:
+        pool = ProcessPoolExecutor(max_workers=min(self.workers, len(items)), initializer=init_worker)
+        abandoned = False
+        try:
             futures = {pool.submit(guarded, task, item, *shared): index for index, item in enumerate(items)}
             for future in as_completed(futures):
                 try:
-                    ok, value = future.result()
+                    ok, value = forward_warnings(*future.result())
                 except BrokenProcessPool:
                     ok, value = False, "a worker process died before this log was done"
                 yield Outcome(futures.pop(future), ok, value)  # the result is the caller's from here on
+        except BaseException:  # abandoned: nobody wants the other items
+            abandoned = True
+            stop(list(pool._processes.values()))  # Python 3.14 has pool.terminate_workers()
+            raise
+        finally:
+            pool.shutdown(wait=True, cancel_futures=abandoned)
 
     def close(self) -> None:
         """Nothing to release: the pool lives only as long as one ``map``."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import warnings
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
@@ -26,6 +27,7 @@ import pyarrow.parquet as pq
 
 import flightlab
 from flightlab.atomic import write_atomic
+from flightlab.errors import FlightlabWarning, OutputError
 from flightlab.flight import Flight, FlightMeta, ModeSegment
 from flightlab.io.source import read_regular_file
 
@@ -187,13 +189,16 @@ def read_entry(entry: Path, read: Callable[[Path], T] = read_flight) -> T | None
         return None
 
 
-def store_entry(save: Callable[[], object]) -> None:
-    """Run ``save`` (which writes an entry); a cache that cannot keep the entry does not fail the
-    work that produced it."""
+def store_entry(save: Callable[[], object], folder: Path) -> None:
+    """Run ``save`` (which writes an entry into the cache ``folder``); a cache that cannot keep the
+    entry does not fail the work that produced it: it is said in a warning
+    (:class:`~flightlab.errors.FlightlabWarning`, the same text for every entry of the folder)."""
     try:
         save()
-    except OSError:
-        pass
+    except (OSError, OutputError) as exc:
+        reason = (exc if isinstance(exc, OutputError) else OutputError.from_os_error(folder, exc)).problem
+        warnings.warn(FlightlabWarning(f"cache folder {folder} cannot be written ({reason}); "
+                                       "results are not kept in it"), stacklevel=2)
 
 
 def load_cached(path: str | Path, cache_dir: Path | None, mapping: str | Path | None = None,
@@ -228,5 +233,5 @@ def load_cached(path: str | Path, cache_dir: Path | None, mapping: str | Path | 
     if flight := read_entry(entry):
         return flight
     flight = load(path, mapping, reader, data=data)
-    store_entry(lambda: save_flight(flight, entry))
+    store_entry(lambda: save_flight(flight, entry), Path(cache_dir))
     return flight

@@ -2,19 +2,23 @@
 
 Runs are independent, so they fly in parallel: the first run in this process (which loads the
 compiled code), the rest in worker processes forked after it, each simulating, encoding and
-compressing its own log.
+compressing its own log. The logs of a batch appear together when every run is done
+(:func:`flightlab.atomic.atomic_files`): an error or an interrupt stops the workers and leaves
+none of them.
 """
 from __future__ import annotations
 
 import itertools
-import multiprocessing
 import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from flightlab.atomic import atomic_files
+from flightlab.errors import OutputError
 from flightlab.sim.log import write_sim_log
 from flightlab.sim.runner import simulate
+from flightlab.workers import fork_pool, stop_pool
 
 SAMPLE_CONDITIONS = dict(campaign="paper-outdoor", mission="paper-smooth", estimator="ekf", model="full",
                          seed=0, runs=10)
@@ -53,16 +57,22 @@ def plan_runs(controllers: list[str], runs: int, seed: int, label: str, out: Pat
             for c in controllers for i in range(runs)]
 
 
-def _fly_and_write(job: tuple[RunSpec, dict]) -> tuple[RunSpec, float | None]:
-    spec, conditions = job
+def _fly_and_write(job: tuple[RunSpec, Path, dict]) -> tuple[RunSpec, float | None]:
+    spec, path, conditions = job
     result = simulate(controller=spec.controller, seed=spec.seed, **conditions)
-    write_sim_log(result, spec.path)
+    try:
+        write_sim_log(result, path)
+    except OutputError as exc:  # written to a staged path: the error names the log
+        raise OutputError(spec.path, exc.problem) from None
     return spec, result.crashed_at
 
 
 def simulate_runs(specs: list[RunSpec], on_done: Callable[[RunSpec, float | None], None] | None = None,
                   jobs: int | None = None, **conditions) -> Iterator[RunSpec]:
     """Simulate and write each run; ``on_done(spec, crashed_at)`` after each (in completion order).
+
+    Each run is yielded when it has flown; the logs are moved into place once the last has (an
+    error, an interrupt or a caller that stops early leaves none).
 
     Parameters
     ----------
@@ -74,22 +84,26 @@ def simulate_runs(specs: list[RunSpec], on_done: Callable[[RunSpec, float | None
         Keyword arguments of :func:`flightlab.sim.runner.simulate` shared by every run.
     """
     jobs = jobs or os.cpu_count() or 1
-    work = [(spec, conditions) for spec in specs]
-    if not work:
+    if not specs:
         return
-    first = _fly_and_write(work[0])
-    pool = None
-    if len(work) < PARALLEL_MIN_RUNS or jobs < 2:
-        rest = map(_fly_and_write, work[1:])
-    else:
-        pool = multiprocessing.get_context("fork").Pool(min(jobs, len(work) - 1))
-        rest = pool.imap_unordered(_fly_and_write, work[1:])
-    try:
-        for spec, crashed_at in itertools.chain([first], rest):
-            if on_done:
-                on_done(spec, crashed_at)
-            yield spec
-    finally:
+    with atomic_files(spec.path for spec in specs) as staged:
+        work = [(spec, staged[spec.path], conditions) for spec in specs]
+        first = _fly_and_write(work[0])
+        pool = None
+        if len(work) < PARALLEL_MIN_RUNS or jobs < 2:
+            rest = map(_fly_and_write, work[1:])
+        else:
+            pool = fork_pool(min(jobs, len(work) - 1))
+            rest = pool.imap_unordered(_fly_and_write, work[1:])
+        try:
+            for spec, crashed_at in itertools.chain([first], rest):
+                if on_done:
+                    on_done(spec, crashed_at)
+                yield spec
+        except BaseException:
+            if pool is not None:
+                stop_pool(pool)
+            raise
         if pool is not None:
             pool.close()
             pool.join()

@@ -2,7 +2,6 @@
 and every population's flights run in parallel (a fork pool)."""
 from __future__ import annotations
 
-import multiprocessing
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -14,6 +13,7 @@ from flightlab.errors import ConfigError
 from flightlab.tune.objective import (Evaluation, Flight, Objective, delay_violation, fly_once, hover_violation, judge,
                                       underdamped_at_hover)
 from flightlab.tune.space import FREE_PARAMETERS, from_search, search_bounds
+from flightlab.workers import fork_pool, stop_pool
 
 SIGMA0 = 0.5
 """Initial CMA-ES step size on the log-gain scale (a factor of about 1.65)."""
@@ -80,7 +80,7 @@ class Evaluator:
         self.controller, self.objective = controller, objective
         self.options = objective.simulate_options()
         self.delays = (0.0, objective.delay) if objective.delay > 0 else (0.0,)
-        self.pool = multiprocessing.get_context("fork").Pool(jobs) if jobs > 1 else None
+        self.pool = fork_pool(jobs) if jobs > 1 else None
 
     def _map(self, tasks):
         return self.pool.map(_fly, tasks, chunksize=1) if self.pool else [_fly(t) for t in tasks]
@@ -110,9 +110,11 @@ class Evaluator:
                 runs[i][d] += more[d]
         return [judge(r[0], r[1] if checked else None, obj) for r in runs]
 
-    def close(self) -> None:
-        """Stop the worker processes."""
-        if self.pool:
+    def close(self, abandoned: bool = False) -> None:
+        """Stop the worker processes: when they are idle, or at once if the search is ``abandoned``."""
+        if self.pool and abandoned:
+            stop_pool(self.pool)
+        elif self.pool:
             self.pool.close()
             self.pool.join()
 
@@ -187,8 +189,10 @@ def tune(start: GainSet, objective: Objective, evals_per_parameter: int = 60, re
                 if progress:
                     progress(done, planned, min(b[0] for b in best_per_restart + [best]))
             best_per_restart.append(best)
-    finally:
-        evaluator.close()
+    except BaseException:
+        evaluator.close(abandoned=True)
+        raise
+    evaluator.close()
     values = [b[0] for b in best_per_restart]
     k = int(np.argmin(values))
     return TuneResult(gains=from_search(start, best_per_restart[k][1], name), evaluation=best_per_restart[k][2],

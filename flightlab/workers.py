@@ -1,0 +1,58 @@
+"""Worker processes of the pools on this machine (the local engine, the simulator's batch, the
+tuner): how they start and how they are stopped.
+
+A worker ignores SIGINT: Ctrl-C reaches every process of the terminal's group, and it is the
+main process that decides to stop. A worker that gets SIGTERM removes the temporary files of
+its writes under way (:func:`flightlab.atomic.remove_partial`) and exits at once, without a
+traceback. Work that is abandoned (an interrupt, an error in the main process) stops its
+workers with :func:`stop` (SIGTERM, then SIGKILL for a worker still alive after
+:data:`STOP_GRACE_S`) or :func:`stop_pool`.
+"""
+from __future__ import annotations
+
+import multiprocessing
+import multiprocessing.pool
+import os
+import signal
+import time
+from collections.abc import Iterable
+
+from flightlab.atomic import remove_partial
+
+STOP_GRACE_S = 1.0
+"""How long a worker gets to exit after SIGTERM before it is killed [s]."""
+
+
+def init_worker() -> None:
+    """The initializer of every worker process: SIGINT ignored, SIGTERM removes partial writes and exits."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _exit_now)
+
+
+def _exit_now(signum: int, frame) -> None:
+    remove_partial()
+    os._exit(128 + signum)
+
+
+def fork_pool(processes: int) -> multiprocessing.pool.Pool:
+    """A pool of ``processes`` forked workers (they share the compiled code already loaded here)."""
+    return multiprocessing.get_context("fork").Pool(processes, initializer=init_worker)
+
+
+def stop(processes: Iterable[multiprocessing.Process]) -> None:
+    """Stop ``processes``: SIGTERM, then SIGKILL after :data:`STOP_GRACE_S` for any still alive."""
+    processes = [p for p in processes if p.is_alive()]
+    for process in processes:
+        process.terminate()
+    deadline = time.monotonic() + STOP_GRACE_S
+    for process in processes:
+        process.join(max(0.0, deadline - time.monotonic()))
+    for process in processes:
+        if process.is_alive():
+            process.kill()
+            process.join()
+
+
+def stop_pool(pool: multiprocessing.pool.Pool) -> None:
+    """Abandon the work of ``pool`` and stop its workers (SIGTERM: they exit at once)."""
+    pool.terminate()
