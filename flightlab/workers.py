@@ -10,12 +10,14 @@ workers with :func:`stop` (SIGTERM, then SIGKILL for a worker still alive after
 """
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import multiprocessing.pool
 import os
 import signal
+import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 
 from flightlab.atomic import remove_partial
 
@@ -32,6 +34,21 @@ def init_worker() -> None:
 def _exit_now(signum: int, frame) -> None:
     remove_partial()
     os._exit(128 + signum)
+
+
+@contextlib.contextmanager
+def sigint_ignored() -> Iterator[None]:
+    """Processes started within the block ignore SIGINT for good (an ignored signal stays ignored
+    through ``spawn``, where a handler would not); so does this process meanwhile (main thread
+    only; elsewhere nothing changes)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def fork_pool(processes: int) -> multiprocessing.pool.Pool:

@@ -10,6 +10,8 @@ The workers of a ``LocalCluster`` are started without Dask's default
 threshold, so each of the per-log task's many arrays of a few MB is mapped and unmapped again
 (page faults), which made the task 1.5x slower than in a plain process. At start the workers
 import the task's modules (``WORKER_MODULES``), so the first logs do not pay for the imports.
+They ignore SIGINT: Ctrl-C reaches them with this process, which closes the cluster (a Ctrl-C
+while the cluster starts is ignored too; SIGTERM is not).
 
 A worker that dies while running a task fails that item (``KilledWorker``) instead of
 retrying it on the next worker: a log that kills its worker (memory, a crash in compiled
@@ -27,6 +29,7 @@ from typing import Any
 
 from flightlab.engine import Outcome, forward_warnings, guarded
 from flightlab.errors import ConfigError
+from flightlab.workers import sigint_ignored
 
 CONNECT_TIMEOUT_S = 10
 """How long to wait for a scheduler given by address [s]."""
@@ -64,21 +67,26 @@ class DaskEngine:
         from distributed import Client, LocalCluster
 
         started = time.perf_counter()
-        self.cluster = None
+        self.cluster = self.client = None
         if scheduler is None:
             with dask.config.set({"distributed.scheduler.allowed-failures": 0,
-                                  "distributed.nanny.pre-spawn-environ": WORKER_ENVIRON}):
+                                  "distributed.nanny.pre-spawn-environ": WORKER_ENVIRON}), sigint_ignored():
                 self.cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                             processes=processes, dashboard_address=None,
                                             silence_logs=logging.ERROR)
-            self.client = Client(self.cluster)
-        else:
-            try:
-                self.client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
-            except (OSError, TimeoutError, ValueError) as exc:
-                raise ConfigError(scheduler, f"cannot reach the Dask scheduler ({exc})") from None
-        for module in WORKER_MODULES:
-            self.client.run(importlib.import_module, module)
+        try:
+            if self.cluster is not None:
+                self.client = Client(self.cluster)
+            else:
+                try:
+                    self.client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+                except (OSError, TimeoutError, ValueError) as exc:
+                    raise ConfigError(scheduler, f"cannot reach the Dask scheduler ({exc})") from None
+            for module in WORKER_MODULES:
+                self.client.run(importlib.import_module, module)
+        except BaseException:  # an interrupt while starting: the cluster goes with it
+            self.close()
+            raise
         self.start_s = time.perf_counter() - started
 
     def map(self, task: Callable[..., Any], items: Sequence[Any], *shared: Any) -> Iterator[Outcome]:
@@ -98,7 +106,8 @@ class DaskEngine:
             yield Outcome(index[key], ok, value)
 
     def close(self) -> None:
-        self.client.close()
+        if self.client is not None:
+            self.client.close()
         if self.cluster is not None:
             self.cluster.close()
 
