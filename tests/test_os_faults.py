@@ -101,6 +101,7 @@ COMMANDS = {
     "analyse --out-dataset": (lambda logs, w: ["analyse", str(logs), "--out-dataset", str(w / "runs"), "--jobs", "1"],
                               "runs"),
     "analyse > FILE": (lambda logs, w: ["analyse", str(logs), "--format", "json", "--jobs", "1"], "out.json"),
+    "info > FILE": (lambda logs, w: ["info", _log(logs), "--format", "json"], "out.json"),
 }
 
 
@@ -145,7 +146,8 @@ def test_a_cache_that_cannot_be_written_is_skipped_with_one_warning(tmp_path, lo
     # EFBIG above 4 KiB: a worker pool's semaphores (files of a few bytes in /dev/shm) still work,
     # as they do on a full disk
     done = flightlab(arguments, cache=cache, fault=fault, faulted=cache, shim=shim, limit=4096)
-    warning = f"flightlab: warning: cache folder {cache} cannot be written ({_reason(fault)}); results are not kept in it"
+    warning = (f"flightlab: warning: cache folder {cache} cannot be written ({_reason(fault)}); "
+               "results are not kept in it")
     assert done.returncode == 0, done.stderr
     assert done.stderr.splitlines() == [warning]  # one, from two worker processes and the replays
     assert _tree(cache) == {}  # no entry, no temporary file

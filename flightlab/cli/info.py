@@ -5,11 +5,12 @@ from typing import Annotated
 
 import typer
 
-from flightlab.cli.app import EXIT_USER_ERROR, JsonAlias, MappingOption, ReaderOption, TextOrJson, UlogReader, app, chosen_format, echo_json
+from flightlab.cli.app import EXIT_USER_ERROR, JsonAlias, MappingOption, ReaderOption, TextOrJson, UlogReader, app, chosen_format, echo_json, user_errors
 from flightlab.errors import FlightlabError
 
 
 @app.command()
+@user_errors
 def info(
     logs: Annotated[list[Path], typer.Argument(help="ULog (.ulg, .ulg.gz) or MCAP files.")],
     fmt: Annotated[TextOrJson, typer.Option("--format", help="Output format.")] = TextOrJson.text,

@@ -5,9 +5,9 @@ runs ``task(item, *shared)`` for every item and yields one :class:`Outcome` per 
 order the items finish. A task that raises, and a worker that dies while running it, become a
 failed outcome with the reason; the other items go on. The warnings a task gives
 (:class:`~flightlab.errors.FlightlabWarning`, such as a cache that cannot be written) travel
-with its outcome and are given again in the process that reads the outcomes. ``local`` is a process pool on this
-machine (:mod:`flightlab.engine.local`), ``dask`` a ``dask.distributed`` cluster, started here
-or reached at a scheduler address (:mod:`flightlab.engine.dask`).
+with its outcome and are given again in the process that reads the outcomes. ``local`` is a
+process pool on this machine (:mod:`flightlab.engine.local`), ``dask`` a ``dask.distributed``
+cluster, started here or reached at a scheduler address (:mod:`flightlab.engine.dask`).
 """
 from __future__ import annotations
 

@@ -1,0 +1,174 @@
+"""Ctrl-C and SIGTERM during the long commands: exit 130 / 143 with one line, nothing partial left.
+
+Each command runs in a subprocess of its own session. Once it has started working (its worker
+processes run and, for the commands that read logs, the first cache entry is written) it gets
+SIGINT sent to its process group, as Ctrl-C in a terminal does, or SIGTERM sent to it alone, as
+``kill`` does. Then: the exit code is 128 + the signal, stderr is one line, no output file or
+temporary file is left, every worker process is gone within 2 s (10 s for a Dask cluster), and
+the cache serves a following run that gives the same result.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+
+SIGNALS = {"SIGINT": signal.SIGINT, "SIGTERM": signal.SIGTERM}
+
+
+def _env(cache: Path) -> dict[str, str]:
+    return {**os.environ, "PYTHONPATH": str(REPO), "FLIGHTLAB_CACHE": str(cache), "COLUMNS": "200"}
+
+
+def flightlab(args: list[str], cache: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "flightlab", *args], env=_env(cache), capture_output=True, text=True,
+                          timeout=300)
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory) -> Path:
+    """Sixteen short simulated logs: enough for ``analyse --jobs 2`` to run a few seconds."""
+    folder = tmp_path_factory.mktemp("logs")
+    done = flightlab(["simulate", "--runs", "8", "--campaign", "none", "-o", str(folder)],
+                     tmp_path_factory.mktemp("cache"))
+    assert done.returncode == 0, done.stderr
+    return folder
+
+
+@pytest.fixture(scope="module")
+def reference(logs, tmp_path_factory) -> list[dict]:
+    """The runs of an uninterrupted analysis without a cache."""
+    done = flightlab(["analyse", str(logs), "--format", "json", "--no-cache"], tmp_path_factory.mktemp("cache"))
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)["runs"]
+
+
+def _cache_entries(cache: Path) -> list[Path]:
+    return sorted(cache.glob("*.parquet"))
+
+
+def interrupt(args: list[str], work: Path, cache: Path, signum: int, workers: int, reads_logs: bool,
+              grace_s: float = 2.0):
+    """Start ``flightlab ARGS`` in ``work``, signal it once it works, and return (exit code, stderr,
+    stdout, the worker processes still alive ``grace_s`` after it exited)."""
+    out, err = work.parent / "stdout", work.parent / "stderr"
+    with out.open("w") as stdout, err.open("w") as stderr:
+        process = subprocess.Popen([sys.executable, "-m", "flightlab", *args], cwd=work, env=_env(cache),
+                                   stdout=stdout, stderr=stderr, start_new_session=True)
+    main = psutil.Process(process.pid)
+    seen: dict[int, psutil.Process] = {}
+    deadline = time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline and process.poll() is None:
+            try:
+                seen.update({child.pid: child for child in main.children(recursive=True)})
+            except psutil.NoSuchProcess:
+                break
+            if len(seen) >= workers and (not reads_logs or _cache_entries(cache)):
+                break
+            time.sleep(0.02)
+        assert process.poll() is None, "the command ended before it could be interrupted"
+        seen.update({child.pid: child for child in main.children(recursive=True)})
+        if signum == signal.SIGINT:
+            os.killpg(process.pid, signum)  # Ctrl-C: the whole foreground group
+        else:
+            process.send_signal(signum)
+        code = process.wait(timeout=60)
+        gone, alive = psutil.wait_procs(list(seen.values()), timeout=grace_s)
+        return code, err.read_text(), out.read_text(), alive
+    finally:
+        for child in [main, *seen.values()]:
+            try:
+                child.kill()
+            except psutil.Error:
+                pass
+
+
+def _assert_stopped(code: int, stderr: str, alive, name: str) -> None:
+    assert code == 128 + SIGNALS[name], stderr
+    assert stderr.splitlines() == [f"flightlab: interrupted ({name})"], stderr
+    assert alive == [], [p.cmdline() for p in alive]
+
+
+def _assert_nothing_in(work: Path) -> None:
+    assert sorted(p.name for p in work.rglob("*")) == []
+
+
+def _assert_cache_serves(logs: Path, cache: Path, reference: list[dict]) -> None:
+    assert [p.name for p in cache.rglob(".*")] == []  # no temporary file of a write under way
+    again = flightlab(["analyse", str(logs), "--format", "json"], cache)
+    assert again.returncode == 0, again.stderr
+    assert json.loads(again.stdout)["runs"] == reference
+
+
+@pytest.fixture
+def work(tmp_path) -> Path:
+    folder = tmp_path / "work"
+    folder.mkdir()
+    return folder
+
+
+@pytest.mark.parametrize("name", SIGNALS)
+def test_analyse(logs, reference, work, tmp_path, name):
+    cache = tmp_path / "cache"
+    code, stderr, stdout, alive = interrupt(["analyse", str(logs), "--jobs", "2", "--format", "json"], work, cache,
+                                            SIGNALS[name], workers=2, reads_logs=True)
+    _assert_stopped(code, stderr, alive, name)
+    assert stdout == ""  # no partial JSON
+    _assert_cache_serves(logs, cache, reference)
+
+
+@pytest.mark.parametrize("name", SIGNALS)
+def test_analyse_on_dask(logs, reference, work, tmp_path, name):
+    pytest.importorskip("distributed")
+    cache = tmp_path / "cache"
+    code, stderr, stdout, alive = interrupt(["analyse", str(logs), "--engine", "dask", "--workers", "2",
+                                             "--format", "json"], work, cache, SIGNALS[name], workers=2,
+                                            reads_logs=True, grace_s=10.0)
+    _assert_stopped(code, stderr, alive, name)
+    assert stdout == ""
+    _assert_cache_serves(logs, cache, reference)
+
+
+@pytest.mark.parametrize("name", SIGNALS)
+def test_report(logs, reference, work, tmp_path, name):
+    cache = tmp_path / "cache"
+    code, stderr, stdout, alive = interrupt(["report", str(logs), "-o", str(work / "report.html"), "--jobs", "2"],
+                                            work, cache, SIGNALS[name], workers=2, reads_logs=True)
+    _assert_stopped(code, stderr, alive, name)
+    assert stdout == ""
+    _assert_nothing_in(work)
+    _assert_cache_serves(logs, cache, reference)
+    again = flightlab(["report", str(logs), "-o", str(work / "report.html"), "--jobs", "2"], cache)
+    assert again.returncode == 0, again.stderr
+    assert (work / "report.html").stat().st_size > 0
+
+
+@pytest.mark.parametrize("name", SIGNALS)
+def test_simulate(work, tmp_path, name):
+    code, stderr, stdout, alive = interrupt(["simulate", "--runs", "20", "--campaign", "none", "-o",
+                                             str(work / "sim")], work, tmp_path / "cache", SIGNALS[name],
+                                            workers=2, reads_logs=False)
+    _assert_stopped(code, stderr, alive, name)
+    assert stdout == ""
+    _assert_nothing_in(work)  # no log of the runs already flown: a batch appears whole or not at all
+
+
+@pytest.mark.parametrize("name", SIGNALS)
+def test_tune(work, tmp_path, name):
+    code, stderr, stdout, alive = interrupt(["tune", "pd", "-o", str(work / "gains.toml"), "--campaign", "none",
+                                             "--runs", "1", "--evals-per-parameter", "30", "--restarts", "1",
+                                             "--max-restarts", "1", "--delay", "0", "--jobs", "2"],
+                                            work, tmp_path / "cache", SIGNALS[name], workers=2, reads_logs=False)
+    _assert_stopped(code, stderr, alive, name)
+    assert stdout == ""
+    _assert_nothing_in(work)  # tune writes nothing until it is done
