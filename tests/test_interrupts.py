@@ -17,10 +17,9 @@ import sys
 import time
 from pathlib import Path
 
-import psutil
 import pytest
+from conftest import REPO
 
-REPO = Path(__file__).resolve().parent.parent
 
 SIGNALS = {"SIGINT": signal.SIGINT, "SIGTERM": signal.SIGTERM}
 
@@ -52,6 +51,35 @@ def reference(logs, tmp_path_factory) -> list[dict]:
     return json.loads(done.stdout)["runs"]
 
 
+def _stat(pid: int) -> tuple[str, int, int] | None:
+    """(state, parent, start time) of a process from /proc, None if it is gone."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = text[text.rindex(")") + 2:].split()
+    return fields[0], int(fields[1]), int(fields[19])
+
+
+def _descendants(pid: int) -> set[tuple[int, int]]:
+    """(pid, start time) of every live descendant of ``pid``."""
+    children: dict[int, list[tuple[int, int]]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit() and (stat := _stat(int(entry.name))) and stat[0] != "Z":
+            children.setdefault(stat[1], []).append((int(entry.name), stat[2]))
+    found, todo = set(), [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.add(child)
+            todo.append(child[0])
+    return found
+
+
+def _alive(processes: set[tuple[int, int]]) -> list[int]:
+    """The pids of ``processes`` still running (the same process: its start time matches)."""
+    return sorted(pid for pid, start in processes if (stat := _stat(pid)) and stat[0] != "Z" and stat[2] == start)
+
+
 def _cache_entries(cache: Path) -> list[Path]:
     return sorted(cache.glob("*.parquet"))
 
@@ -64,39 +92,35 @@ def interrupt(args: list[str], work: Path, cache: Path, signum: int, workers: in
     with out.open("w") as stdout, err.open("w") as stderr:
         process = subprocess.Popen([sys.executable, "-m", "flightlab", *args], cwd=work, env=_env(cache),
                                    stdout=stdout, stderr=stderr, start_new_session=True)
-    main = psutil.Process(process.pid)
-    seen: dict[int, psutil.Process] = {}
+    seen: set[tuple[int, int]] = set()
     deadline = time.monotonic() + 120
     try:
         while time.monotonic() < deadline and process.poll() is None:
-            try:
-                seen.update({child.pid: child for child in main.children(recursive=True)})
-            except psutil.NoSuchProcess:
-                break
+            seen |= _descendants(process.pid)
             if len(seen) >= workers and (not reads_logs or _cache_entries(cache)):
                 break
             time.sleep(0.02)
         assert process.poll() is None, "the command ended before it could be interrupted"
-        seen.update({child.pid: child for child in main.children(recursive=True)})
+        seen |= _descendants(process.pid)
         if signum == signal.SIGINT:
             os.killpg(process.pid, signum)  # Ctrl-C: the whole foreground group
         else:
             process.send_signal(signum)
         code = process.wait(timeout=60)
-        gone, alive = psutil.wait_procs(list(seen.values()), timeout=grace_s)
-        return code, err.read_text(), out.read_text(), alive
+        ends = time.monotonic() + grace_s
+        while _alive(seen) and time.monotonic() < ends:
+            time.sleep(0.05)
+        return code, err.read_text(), out.read_text(), _alive(seen)
     finally:
-        for child in [main, *seen.values()]:
-            try:
-                child.kill()
-            except psutil.Error:
-                pass
+        process.kill()
+        for pid in _alive(seen):
+            os.kill(pid, signal.SIGKILL)
 
 
 def _assert_stopped(code: int, stderr: str, alive, name: str) -> None:
     assert code == 128 + SIGNALS[name], stderr
     assert stderr.splitlines() == [f"flightlab: interrupted ({name})"], stderr
-    assert alive == [], [p.cmdline() for p in alive]
+    assert alive == [], alive
 
 
 def _assert_nothing_in(work: Path) -> None:

@@ -19,8 +19,8 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import REPO
 
-REPO = Path(__file__).resolve().parent.parent
 
 INJECTED = ("ENOSPC", "EDQUOT", "EIO", "EROFS", "EACCES")
 FAULTS = ("EFBIG",) + INJECTED

@@ -2,17 +2,16 @@
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 from typer.testing import CliRunner
 
 from browser import ARTIFACTS, PANEL_JS, LoadedPage, launch, need_chromium
 from flightlab.cli import app
 from flightlab.report.single import build_flight_report
-from flightlab.sim.log import write_sim_log
+from flightlab.io.simlog import write_sim_log
 from flightlab.sim.runner import simulate
 
-REPO = Path(__file__).resolve().parent.parent
+from conftest import REPO
 SAMPLE = REPO / "sample_logs" / "bs-smc_paper-outdoor_run00.ulg.gz"
 SECTIONS = ("tracking", "attitude", "rates", "motors", "setpoints", "battery", "vibration", "modes", "estimator",
             "metrics", "parameters")

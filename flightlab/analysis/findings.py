@@ -13,15 +13,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from flightlab.analysis.compare import PAIR_KEYS, PUBLISHED, STATES
+from flightlab.analysis.run import PAIR_KEYS
 from flightlab.analysis.stats import (ALPHA, EQUIVALENCE_MARGIN, GroupComparison, compare_paired,
                                       compare_unpaired, holm, sigma_ratio)
-
-AXES = ("x", "y", "z")
-PAPER_CLAIM = ("bs-smc", "pd")
-"""The paper's claim (Table 2): the first controller has the lower IAE and the lower sigma on every axis."""
-
-KNOWN_ORDER = ("bs-smc", "pd")
+from flightlab.paper import PAPER_CLAIM, PUBLISHED, STATES, TABLE_AXES
+from flightlab.registry import ordered
 
 
 @dataclass
@@ -41,11 +37,6 @@ class Comparison:
     tests: pd.DataFrame = field(default_factory=pd.DataFrame)
     repeatability: pd.DataFrame = field(default_factory=pd.DataFrame)
     findings: list[dict] = field(default_factory=list)
-
-
-def ordered_groups(labels) -> list[str]:
-    """BS+SMC first, PD second (the paper's order), other labels after, alphabetically."""
-    return [g for g in KNOWN_ORDER if g in labels] + sorted(g for g in labels if g not in KNOWN_ORDER)
 
 
 def pairing(a: pd.DataFrame, b: pd.DataFrame) -> tuple[bool, str]:
@@ -82,14 +73,14 @@ def compare_groups(runs: pd.DataFrame) -> Comparison:
     """Tests, repeatability and findings between exactly two groups (else an empty Comparison)."""
     if runs.empty or runs["group"].nunique() != 2:
         return Comparison()
-    ga, gb = ordered_groups(runs["group"].unique())
+    ga, gb = ordered(runs["group"].unique())
     a, b = runs[runs.group == ga], runs[runs.group == gb]
     paired, reason = pairing(a, b)
     if paired:
         a, b = a.sort_values("pair_id"), b.sort_values("pair_id")
     tests, repeat = [], []
     for state, prefix in STATES.items():
-        for axis in AXES:
+        for axis in TABLE_AXES:
             column = f"{prefix}iae_paper_{axis}"
             if column not in runs or len(a) < 2 or len(b) < 2:
                 continue

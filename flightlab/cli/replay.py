@@ -7,6 +7,7 @@ import typer
 
 from flightlab.cli.app import (JsonAlias, MappingOption, ReaderOption, TextOrJson, UlogReader, app, check_output, chosen_format, echo_json,
                                user_errors)
+from flightlab.registry import FALLBACK, controller as controller_spec, names_text
 
 TABLE_SUFFIXES = (".csv", ".parquet")
 PLOT_SUFFIXES = (".png", ".svg", ".pdf")
@@ -16,7 +17,7 @@ PLOT_SUFFIXES = (".png", ".svg", ".pdf")
 @user_errors
 def replay(
     log: Annotated[Path, typer.Argument(help="ULog or MCAP file with states and a position reference.")],
-    controller: Annotated[str, typer.Option("--controller", "-c", help="bs-smc or pd.")] = "bs-smc",
+    controller: Annotated[str, typer.Option("--controller", "-c", help=f"{names_text()}.")] = FALLBACK,
     gains: Annotated[Optional[str], typer.Option(help="Gain set name or TOML file.")] = None,
     output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Table (.csv or .parquet).")] = None,
     plot: Annotated[Optional[Path], typer.Option(help="PNG, SVG or PDF: reconstructed vs logged PWM.")] = None,
@@ -26,6 +27,9 @@ def replay(
     reader: ReaderOption = UlogReader.fast,
 ) -> None:
     """Re-run a controller on the logged states: thrust, torques, motors, PWM, control percent."""
+    if not controller_spec(controller).simulated:
+        replay_px4_cli(log, chosen_format(fmt, as_json), gains=gains, output=output, plot=plot)
+        return
     from flightlab.analysis.replay import replay as run_replay
     from flightlab.atomic import write_atomic, write_table
     from flightlab.control.controllers import Controller
@@ -62,3 +66,18 @@ def replay(
     for target in (output, plot):
         if target:
             typer.echo(f"wrote {target}")
+
+
+def replay_px4_cli(log: Path, summary_format: str, **unused: object) -> None:
+    """``replay -c px4``: print the stage table (or its JSON)."""
+    from flightlab.analysis.px4_replay import replay_px4
+    from flightlab.errors import ConfigError
+
+    given = [f"--{name}" for name, value in unused.items() if value is not None]
+    if given:
+        raise ConfigError(None, f"{', '.join(given)} do not apply to -c px4 (it replays the log's own parameters)")
+    result = replay_px4(log)
+    if summary_format == "json":
+        echo_json(result.summary())
+    else:
+        typer.echo(result.text())

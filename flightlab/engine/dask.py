@@ -27,7 +27,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-from flightlab.engine import Outcome, forward_warnings, guarded
+from flightlab.engine.base import Outcome, forward_warnings, guarded
 from flightlab.errors import ConfigError
 from flightlab.workers import sigint_ignored
 

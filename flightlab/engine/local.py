@@ -12,7 +12,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from flightlab.engine import Outcome, forward_warnings, guarded
+from flightlab.engine.base import Outcome, forward_warnings, guarded
 from flightlab.workers import init_worker, stop
 
 
