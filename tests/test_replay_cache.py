@@ -15,6 +15,7 @@ import flightlab
 from flightlab.analysis import replay_cache
 from flightlab.analysis.replay import replay
 from flightlab.analysis.replay_cache import cached_replay, replay_key, tree_digest
+from flightlab.errors import FlightlabWarning
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
 LOG = SAMPLES / "bs-smc_paper-outdoor_run00.ulg.gz"
@@ -77,7 +78,8 @@ def test_an_entry_that_is_not_a_replay_table_is_a_miss(tmp_path):
 def test_a_cache_that_cannot_keep_the_entry_does_not_fail_the_replay(tmp_path):
     flight = flightlab.load(LOG)
     (tmp_path / "replays").write_text("a file where the folder should be")
-    _same(cached_replay(flight, "pd", tmp_path), replay(flight, "pd"))
+    with pytest.warns(FlightlabWarning, match=f"cache folder {tmp_path} cannot be written"):
+        _same(cached_replay(flight, "pd", tmp_path), replay(flight, "pd"))
 
 
 def test_an_unwritable_cache_folder_is_said_once_and_skipped(tmp_path):
