@@ -49,7 +49,7 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
         The file system refused to create, write or rename the file.
     """
     target = Path(target)
-    made = _missing_folders(target.parent)
+    made = missing_folders(target.parent)
     done = False
     try:
         with refused_writes(target):
@@ -70,7 +70,7 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
                 _under_way.discard(tmp_path)
     finally:
         if not done:
-            _remove_empty(made)
+            remove_empty_folders(made)
 
 
 @contextmanager
@@ -85,7 +85,7 @@ def atomic_files(targets: Iterable[str | Path]) -> Iterator[dict[Path, Path]]:
         The file system refused to make a folder or to move a file into place.
     """
     targets = [Path(t) for t in targets]
-    made = sorted({f for t in targets for f in _missing_folders(t.parent)}, key=lambda f: -len(f.parts))
+    made = sorted({f for t in targets for f in missing_folders(t.parent)}, key=lambda f: -len(f.parts))
     stages = {t.parent: t.parent / f".flightlab-staging-{os.getpid()}" for t in targets}
     staged = {t: stages[t.parent] / t.name for t in targets}
     done = False
@@ -102,10 +102,10 @@ def atomic_files(targets: Iterable[str | Path]) -> Iterator[dict[Path, Path]]:
         for stage in stages.values():
             shutil.rmtree(stage, ignore_errors=True)
         if not done:
-            _remove_empty(made)
+            remove_empty_folders(made)
 
 
-def _missing_folders(folder: Path) -> list[Path]:
+def missing_folders(folder: Path) -> list[Path]:
     """``folder`` and its ancestors that do not exist yet, deepest first."""
     missing = []
     while not folder.exists() and folder != folder.parent:
@@ -114,7 +114,7 @@ def _missing_folders(folder: Path) -> list[Path]:
     return missing
 
 
-def _remove_empty(folders: list[Path]) -> None:
+def remove_empty_folders(folders: list[Path]) -> None:
     """Remove ``folders`` (deepest first) that are empty."""
     for folder in folders:
         try:

@@ -9,14 +9,22 @@ both are verified on read, and an entry that fails any check is a miss: it is re
 replaced by a fresh parse. The key and the parse come from the same bytes (the log is read
 once), so a log replaced while it is being read cannot store one file's data under the
 other's key.
+
+Entries are written under a temporary name and renamed into place, so no reader sees a torn
+entry. Processes sharing the folder (two runs at once, the workers of one run) parse a log
+under a lock on its entry (:func:`entry_lock`): the second waits for the first and reads its
+entry instead of parsing the log again, and a damaged entry is removed only if it is still the
+file that was found damaged.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
+import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict
 from pathlib import Path
 from typing import TypeVar
@@ -34,7 +42,11 @@ from flightlab.io.source import read_regular_file
 T = TypeVar("T")
 
 CACHE_FORMAT = 5
-"""Bumped whenever the stored layout, the key or the readers' output changes."""
+"""Bumped whenever the stored layout or the key's layout changes (a change to the readers' code is
+in the key: :mod:`flightlab.io.parse_digest`)."""
+
+LOCK_WAIT_S = 300.0
+"""Longest wait for another process computing the same entry; then it is computed here too."""
 
 
 def default_cache_dir() -> Path:
@@ -45,28 +57,36 @@ def default_cache_dir() -> Path:
     return Path(base) / "flightlab"
 
 
-def digest_key(sha256: str, mapping: Path | None = None) -> str:
+def digest_key(sha256: str, mapping: Path | None = None, parser: str = "fast") -> str:
     """The cache key of a log whose bytes hash to ``sha256`` (hex): with the mapping's path and
-    bytes, the flightlab version and the cache format.
+    bytes, the parser that reads it (:func:`flightlab.io.parser_for`), the digest of the code and
+    libraries a parse runs on (:func:`flightlab.io.parse_digest.parse_digest`), the flightlab
+    version and the cache format.
 
     A key can so be computed from a content hash known without the bytes (the source index of
     remote objects, :mod:`flightlab.sources.index`).
     """
+    from flightlab.io.parse_digest import parse_digest
+
     digest = hashlib.sha256(sha256.encode())
     if mapping is not None:
         digest.update(b"mapping:" + str(mapping.resolve()).encode() + b"\0" + mapping.read_bytes())
+    digest.update(f"parser:{parser}\0code:{parse_digest()}\0".encode())
     digest.update(f"{flightlab.__version__}/{CACHE_FORMAT}".encode())
     return digest.hexdigest()
 
 
-def content_key(data: bytes, mapping: Path | None = None) -> str:
+def content_key(data: bytes, mapping: Path | None = None, parser: str = "fast") -> str:
     """:func:`digest_key` of a log's bytes."""
-    return digest_key(hashlib.sha256(data).hexdigest(), mapping)
+    return digest_key(hashlib.sha256(data).hexdigest(), mapping, parser)
 
 
-def cache_key(path: Path, mapping: Path | None = None) -> str:
-    """:func:`content_key` of a log file: the name of its entry in the cache."""
-    return content_key(read_regular_file(Path(path)), mapping)
+def cache_key(path: Path, mapping: Path | None = None, reader: str = "fast") -> str:
+    """:func:`content_key` of a log file read with ``reader``: the name of its entry in the cache."""
+    from flightlab.io import parser_for
+
+    path = Path(path)
+    return content_key(read_regular_file(path), mapping, parser_for(path, reader))
 
 
 class DamagedEntry(Exception):
@@ -178,15 +198,65 @@ def read_flight(source: Path) -> Flight:
     return Flight(FlightMeta(**meta), streams)
 
 
+def _identity(path: Path | int) -> tuple[int, int, int, int] | None:
+    """Device, inode, size and modification time of a file (a path or an open descriptor)."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+
+
 def read_entry(entry: Path, read: Callable[[Path], T] = read_flight) -> T | None:
-    """``read(entry)`` of a cache entry; None if there is none or it is damaged (then removed)."""
-    if not entry.is_file():
+    """``read(entry)`` of a cache entry; None if there is none or it is damaged (then removed,
+    unless another process has replaced it meanwhile)."""
+    found = _identity(entry) if entry.is_file() else None
+    if found is None:
         return None
     try:
         return read(entry)
     except Exception:  # noqa: BLE001 - any damage to an entry (even a TypeError from edited JSON) is a miss
-        entry.unlink(missing_ok=True)  # never trusted: computed again and replaced
+        if _identity(entry) == found:
+            entry.unlink(missing_ok=True)  # never trusted: computed again and replaced
         return None
+
+
+@contextlib.contextmanager
+def entry_lock(entry: Path, wait_s: float = LOCK_WAIT_S) -> Iterator[bool]:
+    """Hold an exclusive lock on a cache entry while it is computed; yields whether it was taken.
+
+    The lock is ``flock`` on ``<entry>.lock`` (released by the kernel if the process dies), and
+    the file is removed on release. Without it (a folder that cannot be written, or a holder
+    busy for longer than ``wait_s`` seconds) the work goes on unlocked: entries are written
+    atomically either way, the lock only saves computing one entry twice.
+    """
+    import fcntl
+
+    lock = entry.with_name(entry.name + ".lock")
+    deadline = time.monotonic() + wait_s
+    fd = None
+    while fd is None and time.monotonic() < deadline:
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError:
+            break
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            fd = None
+            time.sleep(0.05)
+            continue
+        if _identity(fd)[:2] != (_identity(lock) or (None, None))[:2]:  # removed by its last holder meanwhile
+            os.close(fd)
+            fd = None
+    try:
+        yield fd is not None
+    finally:
+        if fd is not None:
+            with contextlib.suppress(OSError):
+                lock.unlink()
+            os.close(fd)
 
 
 def store_entry(save: Callable[[], object], folder: Path) -> None:
@@ -202,7 +272,7 @@ def store_entry(save: Callable[[], object], folder: Path) -> None:
 
 
 def load_cached(path: str | Path, cache_dir: Path | None, mapping: str | Path | None = None,
-                reader: str | None = None, read: Callable[[], bytes] | None = None,
+                reader: str = "fast", read: Callable[[], bytes] | None = None,
                 sha256: str | None = None) -> Flight:
     """:func:`flightlab.io.load` through the cache (``cache_dir=None`` disables it).
 
@@ -212,26 +282,30 @@ def load_cached(path: str | Path, cache_dir: Path | None, mapping: str | Path | 
         The log (its name picks the reader).
     cache_dir : Path or None
     mapping : str or Path, optional
-    reader : str, optional
-        ULog parser (default: ``$FLIGHTLAB_ULOG_READER``, else ``fast``).
+    reader : {"fast", "pyulog"}
+        ULog parser; part of the entry's key, so a parse by one reader is never served for the other.
     read : callable, optional
         Returns the log's bytes (default: read ``path``, a regular file); for remote objects.
     sha256 : str, optional
         The content hash of the bytes if it is known without reading them: a cache entry under
         that hash is used without calling ``read``.
     """
-    from flightlab.io import load, mapping_for
+    from flightlab.io import load, mapping_for, parser_for
 
     path = Path(path)
     mapping = mapping_for(path, mapping)
+    parser = parser_for(path, reader)
     if cache_dir is None or (mapping is not None and not mapping.is_file()):
         return load(path, mapping, reader, data=None if read is None else read())  # the reader raises its clear errors
-    if sha256 is not None and (flight := read_entry(Path(cache_dir) / f"{digest_key(sha256, mapping)}.parquet")):
+    if sha256 is not None and (flight := read_entry(Path(cache_dir) / f"{digest_key(sha256, mapping, parser)}.parquet")):
         return flight
     data = read() if read is not None else read_regular_file(path)
-    entry = Path(cache_dir) / f"{content_key(data, mapping)}.parquet"
+    entry = Path(cache_dir) / f"{content_key(data, mapping, parser)}.parquet"
     if flight := read_entry(entry):
         return flight
-    flight = load(path, mapping, reader, data=data)
-    store_entry(lambda: save_flight(flight, entry), Path(cache_dir))
+    with entry_lock(entry):
+        if flight := read_entry(entry):  # parsed by another process while this one waited
+            return flight
+        flight = load(path, mapping, reader, data=data)
+        store_entry(lambda: save_flight(flight, entry), Path(cache_dir))
     return flight

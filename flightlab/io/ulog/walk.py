@@ -9,7 +9,8 @@ numpy view (about 1 ns per byte), and importing numba and loading its compiled c
 about what the start-up costs (ski rental: never much more than twice the cheaper choice),
 and the rest compiled, or all of them compiled when numba is already loaded. The budget
 counts messages, not bytes, so a file of tiny messages bounds the Python walk's time and
-memory too. With ``FLIGHTLAB_NO_JIT`` set, every walk runs in Python.
+memory too. Both walks stop at a zero header (three zero bytes), so a zero-filled region is
+never walked three bytes at a time. With ``FLIGHTLAB_NO_JIT`` set, every walk runs in Python.
 """
 from __future__ import annotations
 
@@ -20,10 +21,8 @@ from contextlib import contextmanager
 import numpy as np
 
 from flightlab.jit import JIT_ENABLED, jit
+from flightlab.io.ulog.format import MESSAGE_HEADER_BYTES
 from flightlab.io.ulog.gather import byte_rows
-
-HEADER_BYTES = 3
-"""Bytes of a message header before the payload."""
 
 PYTHON_WALK_MESSAGES = 2_500_000
 """Messages a process walks in Python before it switches to the compiled walk: at 0.17 us a
@@ -34,16 +33,19 @@ _python_budget = PYTHON_WALK_MESSAGES
 
 def _walk_python(data: bytes, start: int, stop: int, limit: int) -> tuple[array, int]:
     """Header offsets of the whole messages in ``data[start:stop]``, at most ``limit`` of them,
-    and where the walk stopped."""
+    and where the walk stopped (at a message that does not fit, or at a zero header)."""
     offsets = array("q")
     append = offsets.append
     pos = start
-    last_header = stop - HEADER_BYTES
+    last_header = stop - MESSAGE_HEADER_BYTES
     for _ in range(limit):
         if pos > last_header:
             break
+        size = data[pos] | (data[pos + 1] << 8)
+        if not size and not data[pos + 2]:  # zero header: damage, see flightlab.io.ulog.damage
+            break
         append(pos)
-        pos += HEADER_BYTES + (data[pos] | (data[pos + 1] << 8))
+        pos += MESSAGE_HEADER_BYTES + size
     if pos > stop:  # the last message runs past the end: the walk stops at its header
         pos = offsets.pop()
     return offsets, pos
@@ -53,8 +55,11 @@ def _walk_compiled_kernel(buf, start, stop):  # pragma: no cover - compiled
     """As :func:`_walk_python`, over a uint8 array: counts first, then fills an int64 array."""
     count = 0
     pos = start
-    while pos + HEADER_BYTES <= stop:
-        after = pos + HEADER_BYTES + (np.int64(buf[pos]) | (np.int64(buf[pos + 1]) << 8))
+    while pos + MESSAGE_HEADER_BYTES <= stop:
+        size = np.int64(buf[pos]) | (np.int64(buf[pos + 1]) << 8)
+        if size == 0 and buf[pos + 2] == 0:
+            break
+        after = pos + MESSAGE_HEADER_BYTES + size
         if after > stop:
             break
         pos = after
@@ -63,7 +68,7 @@ def _walk_compiled_kernel(buf, start, stop):  # pragma: no cover - compiled
     pos = start
     for i in range(count):
         offsets[i] = pos
-        pos += HEADER_BYTES + (np.int64(buf[pos]) | (np.int64(buf[pos + 1]) << 8))
+        pos += MESSAGE_HEADER_BYTES + (np.int64(buf[pos]) | (np.int64(buf[pos + 1]) << 8))
     return offsets, pos
 
 
@@ -81,7 +86,9 @@ def _compiled_walk():
 
 
 def walk(data: bytes, buf: np.ndarray, start: int, stop: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """Message boundaries from ``start``: every whole message that ends at or before ``stop``.
+    """Message boundaries from ``start``: every whole message that ends at or before ``stop``,
+    up to the first zero header (three zero bytes: a size-0 message of type 0, which only
+    damage writes; :mod:`flightlab.io.ulog.damage` decides what follows it).
 
     Parameters
     ----------
@@ -101,7 +108,8 @@ def walk(data: bytes, buf: np.ndarray, start: int, stop: int) -> tuple[np.ndarra
     sizes : ndarray of uint16
         Payload size of each message [bytes].
     end : int
-        Offset of the first message that does not fit (``stop`` if all do).
+        Offset of the first message that does not fit or the first zero header (``stop`` if
+        neither comes first).
     """
     global _python_budget
     stop = min(len(data), stop)
@@ -111,12 +119,12 @@ def walk(data: bytes, buf: np.ndarray, start: int, stop: int) -> tuple[np.ndarra
         found, pos = _walk_python(data, start, stop, _python_budget if JIT_ENABLED else stop)
         _python_budget -= len(found)
         pieces.append(np.frombuffer(found, np.int64))
-        compiled = JIT_ENABLED and _python_budget <= 0 and pos + HEADER_BYTES <= stop  # stopped by the budget
+        compiled = JIT_ENABLED and _python_budget <= 0 and pos + MESSAGE_HEADER_BYTES <= stop  # stopped by the budget
     if compiled:
         rest, pos = _compiled_walk()(buf, pos, stop)
         pieces.append(rest)
     offsets, end = (pieces[0] if len(pieces) == 1 else np.concatenate(pieces)), pos
-    headers = byte_rows(buf, offsets, HEADER_BYTES).view(np.uint8).reshape(-1, HEADER_BYTES)
+    headers = byte_rows(buf, offsets, MESSAGE_HEADER_BYTES).view(np.uint8).reshape(-1, MESSAGE_HEADER_BYTES)
     sizes = headers[:, :2].copy().view("<u2")[:, 0]
     return offsets, headers[:, 2].copy(), sizes, int(end)
 
