@@ -155,7 +155,7 @@ def test_analyse(logs, reference, work, tmp_path, name):
 def test_analyse_on_dask(logs, reference, work, tmp_path, name):
     pytest.importorskip("distributed")
     cache = tmp_path / "cache"
-    code, stderr, stdout, alive = interrupt(["analyse", str(logs), "--engine", "dask", "--workers", "2",
+    code, stderr, stdout, alive = interrupt(["analyse", str(logs), "--engine", "dask", "--jobs", "2",
                                              "--format", "json"], work, cache, SIGNALS[name], workers=2,
                                             reads_logs=True, grace_s=10.0)
     _assert_stopped(code, stderr, alive, name)
