@@ -41,6 +41,7 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from urllib.parse import quote
 
+from flightlab.atomic import missing_folders, refused_writes, remove_empty_folders
 from flightlab.errors import ConfigError
 from flightlab.sources import filesystem, is_url
 
@@ -88,17 +89,23 @@ class _LocalFolder:
 
     def put(self, name: str, data: bytes, kind: str) -> None:
         target = self.root / name
+        made = missing_folders(target.parent)
         if not target.parent.is_dir():
             target.parent.mkdir(parents=True, exist_ok=True)
             self._sync_dir(target.parent.parent)  # the new folder's entry
         tmp = target.with_name(f"{TMP_PREFIX}{uuid.uuid4().hex}")
-        with open(tmp, "wb") as fh:
-            fh.write(data[: len(data) // 2])
-            fh.flush()
-            boundary(f"{kind}-half")
-            fh.write(data[len(data) // 2:])
-            fh.flush()
-            os.fsync(fh.fileno())
+        try:
+            with open(tmp, "wb") as fh:
+                fh.write(data[: len(data) // 2])
+                fh.flush()
+                boundary(f"{kind}-half")
+                fh.write(data[len(data) // 2:])
+                fh.flush()
+                os.fsync(fh.fileno())
+        except BaseException:  # a refused write or an interrupt leaves no partial part, no new folder
+            tmp.unlink(missing_ok=True)
+            remove_empty_folders(made)
+            raise
         boundary(f"{kind}-written")
         os.replace(tmp, target)
         self._sync_dir(target.parent)
@@ -314,7 +321,7 @@ class RowStore:
     @contextlib.contextmanager
     def _writing(self) -> Iterator[tuple[dict, set[str]]]:
         try:
-            with self.folder.lock():
+            with refused_writes(self.target), self.folder.lock():
                 record, _ = self._read(ids_only=True)
                 if not self._collected:
                     self._collect(record)

@@ -3,9 +3,11 @@
 Every engine has the same small interface (:class:`Engine`): ``map(task, items, *shared)``
 runs ``task(item, *shared)`` for every item and yields one :class:`Outcome` per item, in the
 order the items finish. A task that raises, and a worker that dies while running it, become a
-failed outcome with the reason; the other items go on. ``local`` is a process pool on this
-machine (:mod:`flightlab.engine.local`), ``dask`` a ``dask.distributed`` cluster, started here
-or reached at a scheduler address (:mod:`flightlab.engine.dask`).
+failed outcome with the reason; the other items go on. The warnings a task gives
+(:class:`~flightlab.errors.FlightlabWarning`, such as a cache that cannot be written) travel
+with its outcome and are given again in the process that reads the outcomes. ``local`` is a
+process pool on this machine (:mod:`flightlab.engine.local`), ``dask`` a ``dask.distributed``
+cluster, started here or reached at a scheduler address (:mod:`flightlab.engine.dask`).
 """
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ import contextlib
 import importlib.util
 from collections.abc import Iterator
 
-from flightlab.engine.base import Engine, Outcome, guarded  # noqa: F401 - public API
+from flightlab.engine.base import Engine, Outcome, forward_warnings, guarded  # noqa: F401 - public API
 from flightlab.errors import ConfigError
 
 ENGINES = ("local", "dask")

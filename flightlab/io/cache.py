@@ -23,6 +23,7 @@ import hashlib
 import json
 import os
 import time
+import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import asdict
 from pathlib import Path
@@ -34,6 +35,7 @@ import pyarrow.parquet as pq
 
 import flightlab
 from flightlab.atomic import write_atomic
+from flightlab.errors import FlightlabWarning, OutputError
 from flightlab.flight import Flight, FlightMeta, ModeSegment
 from flightlab.io.files import read_regular_file
 
@@ -257,13 +259,16 @@ def entry_lock(entry: Path, wait_s: float = LOCK_WAIT_S) -> Iterator[bool]:
             os.close(fd)
 
 
-def store_entry(save: Callable[[], object]) -> None:
-    """Run ``save`` (which writes an entry); a cache that cannot keep the entry does not fail the
-    work that produced it."""
+def store_entry(save: Callable[[], object], folder: Path) -> None:
+    """Run ``save`` (which writes an entry into the cache ``folder``); a cache that cannot keep the
+    entry does not fail the work that produced it: it is said in a warning
+    (:class:`~flightlab.errors.FlightlabWarning`, the same text for every entry of the folder)."""
     try:
         save()
-    except OSError:
-        pass
+    except (OSError, OutputError) as exc:
+        reason = (exc if isinstance(exc, OutputError) else OutputError.from_os_error(folder, exc)).problem
+        warnings.warn(FlightlabWarning(f"cache folder {folder} cannot be written ({reason}); "
+                                       "results are not kept in it"), stacklevel=2)
 
 
 def load_cached(path: str | Path, cache_dir: Path | None, mapping: str | Path | None = None,
@@ -302,5 +307,5 @@ def load_cached(path: str | Path, cache_dir: Path | None, mapping: str | Path | 
         if flight := read_entry(entry):  # parsed by another process while this one waited
             return flight
         flight = load(path, mapping, reader, data=data)
-        store_entry(lambda: save_flight(flight, entry))
+        store_entry(lambda: save_flight(flight, entry), Path(cache_dir))
     return flight
