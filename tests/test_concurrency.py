@@ -128,3 +128,19 @@ def test_two_batches_record_into_one_source_index_at_once(tmp_path):
             entry = SourceEntry(f"s3://fleet/{name}/{i}.ulg", f"{i}.ulg", 1000 + i, f"etag-{i}", local=False)
             assert index.lookup(entry) == f"{name}-{i:060d}"
     index.close()
+
+
+def test_a_damaged_source_index_is_set_aside_with_a_warning_and_rebuilt(tmp_path):
+    from flightlab.errors import FlightlabWarning
+    from flightlab.sources import SourceEntry
+    from flightlab.sources.index import INDEX_NAME, SourceIndex
+
+    (tmp_path / INDEX_NAME).write_bytes(b"not a database" * 100)
+    entry = SourceEntry("s3://fleet/a.ulg", "a.ulg", 1000, "etag-a", local=False)
+    with pytest.warns(FlightlabWarning, match="source index unreadable.*downloaded and hashed again"):
+        index = SourceIndex(tmp_path)
+    assert index.lookup(entry) is None
+    index.record(entry, "f" * 64)
+    assert index.lookup(entry) == "f" * 64
+    index.close()
+    assert (tmp_path / (INDEX_NAME + ".damaged")).read_bytes() == b"not a database" * 100

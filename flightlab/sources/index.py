@@ -11,8 +11,10 @@ writer waits up to :data:`BUSY_TIMEOUT_MS` for another one's.
 from __future__ import annotations
 
 import sqlite3
+import warnings
 from pathlib import Path
 
+from flightlab.errors import FlightlabWarning
 from flightlab.sources import SourceEntry
 
 INDEX_NAME = "source-index.sqlite"
@@ -34,12 +36,31 @@ class SourceIndex:
     def __init__(self, folder: Path) -> None:
         Path(folder).mkdir(parents=True, exist_ok=True)
         self.path = Path(folder) / INDEX_NAME
-        self.db = sqlite3.connect(self.path, timeout=BUSY_TIMEOUT_MS / 1000, isolation_level=None)  # autocommit
-        self.db.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
-        self.db.execute("PRAGMA journal_mode = WAL")
-        self.db.execute("PRAGMA synchronous = NORMAL")  # WAL stays consistent; a power cut may drop the last records
-        self.db.execute("CREATE TABLE IF NOT EXISTS objects (url TEXT NOT NULL, size INTEGER NOT NULL, "
-                        "version TEXT NOT NULL, sha256 TEXT NOT NULL, PRIMARY KEY (url, size, version))")
+        try:
+            self.db = self._open()
+        except sqlite3.DatabaseError as exc:  # not a database, or damaged: the index only saves downloads
+            damaged = self.path.with_name(self.path.name + ".damaged")
+            self.path.replace(damaged)
+            for journal in ("-wal", "-shm"):
+                self.path.with_name(self.path.name + journal).unlink(missing_ok=True)
+            warnings.warn(FlightlabWarning(f"{self.path}: source index unreadable ({exc}); moved to "
+                                           f"{damaged.name}, every object is downloaded and hashed again"),
+                          stacklevel=2)
+            self.db = self._open()
+
+    def _open(self) -> sqlite3.Connection:
+        db = sqlite3.connect(self.path, timeout=BUSY_TIMEOUT_MS / 1000, isolation_level=None)  # autocommit
+        try:
+            db.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
+            db.execute("PRAGMA journal_mode = WAL")
+            db.execute("PRAGMA synchronous = NORMAL")  # WAL stays consistent; a power cut may drop the last records
+            db.execute("CREATE TABLE IF NOT EXISTS objects (url TEXT NOT NULL, size INTEGER NOT NULL, "
+                       "version TEXT NOT NULL, sha256 TEXT NOT NULL, PRIMARY KEY (url, size, version))")
+            db.execute("SELECT count(*) FROM objects").fetchone()
+        except sqlite3.DatabaseError:
+            db.close()
+            raise
+        return db
 
     @staticmethod
     def indexable(entry: SourceEntry) -> bool:
