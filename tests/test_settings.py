@@ -174,3 +174,13 @@ def test_dask_engine_without_the_extra_is_one_line(three_runs, monkeypatch):
             "flightlab: error: --engine dask needs the dask extra: pip install 'flightlab[dask]'"
     with pytest.raises(ConfigError, match="needs the dask extra"):
         analyse(three_runs, engine="dask")
+
+
+def test_a_dataset_row_key_changes_with_flightlabs_code(monkeypatch):
+    """A run dataset's rows are reused only by the code that computed them."""
+    from flightlab.analysis import replay_cache
+
+    before = TaskSettings().key()
+    assert TaskSettings().key() == before
+    monkeypatch.setattr(replay_cache, "code_digest", lambda: "an edited metrics module")
+    assert TaskSettings().key() != before

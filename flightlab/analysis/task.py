@@ -87,9 +87,13 @@ class TaskSettings:
             raise ConfigError(None, f"jobs must be at least 1, got {self.jobs}")
 
     def key(self) -> str:
-        """Names the analysis settings a row depends on: flightlab version, cache format, window,
-        mapping (path and bytes) and parser; rows with the same content hash and key are equal."""
-        digest = hashlib.sha256(repr((flightlab.__version__, CACHE_FORMAT, self.window, self.reader)).encode())
+        """Names what a row depends on besides the log: flightlab's code (a digest of the package's
+        files), cache format, window, mapping (path and bytes) and parser; rows with the same
+        content hash and key are equal."""
+        from flightlab.analysis.replay_cache import code_digest
+
+        digest = hashlib.sha256(repr((flightlab.__version__, code_digest(), CACHE_FORMAT, self.window,
+                                      self.reader)).encode())
         if self.mapping is not None and self.mapping.is_file():
             digest.update(str(self.mapping.resolve()).encode() + b"\0" + self.mapping.read_bytes())
         return digest.hexdigest()[:32]
