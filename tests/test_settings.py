@@ -148,6 +148,13 @@ def test_report_of_one_log_rejects_folder_only_options(name, tmp_path):
     assert not (tmp_path / "f.html").exists() and not (tmp_path / "runs").exists()
 
 
+def test_report_of_a_folder_rejects_the_controller_of_one_log(three_runs, tmp_path):
+    result = CliRunner().invoke(app, ["report", str(three_runs), "-o", str(tmp_path / "f.html"), "-c", "pd"])
+    assert result.exit_code == 2 and result.stdout == ""
+    assert one_line_error(result.stderr) == "flightlab: error: --controller applies to one log, not to a folder"
+    assert not (tmp_path / "f.html").exists()
+
+
 def test_workers_is_a_deprecated_alias_of_jobs(three_runs, captured):
     runner = CliRunner()
     result = runner.invoke(app, ["analyse", str(three_runs), "--workers", "3"])

@@ -47,6 +47,9 @@ VerifyOption = Annotated[bool, typer.Option(
 FOLDER_ONLY = ("manifest", "jobs", "workers", "engine", "scheduler", "out_dataset", "verify", "mode")
 """Options (by parameter name) that apply to a batch of logs only; given for one log, they are an error."""
 
+ONE_LOG_ONLY = ("controller",)
+"""Options (by parameter name) that apply to one log only; given for a batch, they are an error."""
+
 
 def given(ctx: typer.Context, name: str) -> bool:
     """Whether the option ``name`` was given (on the command line or through its environment variable)."""
@@ -60,11 +63,13 @@ def option_name(ctx: typer.Context, name: str) -> str:
     return max(param.opts, key=len)
 
 
-def reject_folder_only(ctx: typer.Context) -> None:
-    """Raise ConfigError for the first :data:`FOLDER_ONLY` option given to a command reading one log."""
-    for name in FOLDER_ONLY:
+def reject_options(ctx: typer.Context, one_log: bool) -> None:
+    """Raise ConfigError for the first option given that does not apply: a :data:`FOLDER_ONLY` one
+    for one log, a :data:`ONE_LOG_ONLY` one for a batch of logs."""
+    for name in FOLDER_ONLY if one_log else ONE_LOG_ONLY:
         if name in ctx.params and given(ctx, name):
-            raise ConfigError(None, f"{option_name(ctx, name)} applies to a folder, not to one log")
+            where = "a folder, not to one log" if one_log else "one log, not to a folder"
+            raise ConfigError(None, f"{option_name(ctx, name)} applies to {where}")
 
 
 def jobs_of(ctx: typer.Context) -> int | None:

@@ -14,7 +14,7 @@ import typer
 from flightlab.cli.app import MappingOption, ReaderOption, UlogReader, app, check_output, progress_bar, user_errors
 from flightlab.cli.batch_options import (CacheOption, DatasetOption, EngineName, EngineOption, JobsOption,
                                          ManifestOption, SchedulerOption, VerifyOption, WindowOption, WorkersOption,
-                                         batch_settings, reject_folder_only)
+                                         batch_settings, reject_options)
 from flightlab.registry import FALLBACK, SIMULATED
 from flightlab.samples import SAMPLE_CAMPAIGN
 
@@ -103,8 +103,7 @@ def report(
 
     one_log = source is not None and not is_url(source) and Path(source).is_file() \
         and Path(source).suffix not in MANIFEST_SUFFIXES
-    if one_log:
-        reject_folder_only(ctx)
+    reject_options(ctx, one_log)
     settings = batch_settings(ctx)
     if source is None:
         source = str(SAMPLE_FOLDER if SAMPLE_FOLDER.is_dir() else reference_campaign(default_cache_dir()))
