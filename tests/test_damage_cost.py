@@ -302,3 +302,36 @@ def test_the_search_near_the_end_of_the_bytes(clean):
             buf = np.frombuffer(data[:end] + tail, np.uint8)
             for start in range(end - 200, end + 1, 7):
                 assert find_resume(buf, start, len(buf)) in (len(buf), *offsets.tolist())
+
+
+ANALYSE_PEAK = """
+import resource, subprocess, sys
+code = "import sys; from flightlab.cli import run; sys.argv = ['flightlab', 'analyse', sys.argv[1], '--jobs', '1']; run()"
+done = subprocess.run([sys.executable, "-c", code, sys.argv[1]], capture_output=True, text=True, timeout=120)
+print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024, done.returncode)
+"""
+
+
+def analyse_peak(folder: Path, cache: Path) -> tuple[int, int]:
+    """Peak resident set [bytes] and exit code of `flightlab analyse FOLDER --jobs 1` (through the parse cache)."""
+    env = {**os.environ, "PYTHONPATH": str(REPO), "FLIGHTLAB_CACHE": str(cache)}
+    peak, code = subprocess.run([sys.executable, "-c", ANALYSE_PEAK, str(folder)], capture_output=True, text=True,
+                                env=env, timeout=240).stdout.split()
+    return int(peak), int(code)
+
+
+def test_analyse_through_the_cache_does_not_hold_a_zero_tail_in_memory(tmp_path, clean):
+    """The parse cache hashes and parses a large log mapped, its pages released: 256 MiB of zeros
+    cost analyse no more memory than the clean log does (on main it read the whole file)."""
+    data = clean[0]
+    peaks = {}
+    for name, zeros in (("clean", 0), ("damaged", 256 * MIB)):
+        folder = tmp_path / name
+        folder.mkdir()
+        with open(folder / "bs-smc_run.ulg", "wb") as out:
+            out.write(data)
+            out.seek(zeros, os.SEEK_CUR)
+            out.truncate()
+        peaks[name], code = analyse_peak(folder, tmp_path / f"cache-{name}")
+        assert code == 0, name
+    assert peaks["damaged"] <= peaks["clean"] + 48 * MIB, {k: f"{v / MIB:.0f} MiB" for k, v in peaks.items()}

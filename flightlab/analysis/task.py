@@ -20,6 +20,7 @@ from flightlab.engine import Engine
 from flightlab.errors import ConfigError
 from flightlab.flight import Flight
 from flightlab.io.cache import CACHE_FORMAT, load_cached
+from flightlab.io.files import sha256_hex
 from flightlab.sources import SourceEntry, read_entry
 
 
@@ -157,7 +158,7 @@ def load_entry(entry: SourceEntry, settings: TaskSettings, sha256: str | None = 
 
     def read() -> bytes:
         data = read_entry(entry)
-        digests.append(hashlib.sha256(data).hexdigest())
+        digests.append(sha256_hex(data))
         return data
 
     flight = load_cached(entry.url, settings.cache_dir, settings.mapping, settings.reader, read=read, sha256=sha256)

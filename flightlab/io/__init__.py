@@ -56,6 +56,26 @@ def parser_for(path: str | Path, reader: str = "fast") -> str:
     return "mcap" if Path(path).suffix == ".mcap" else reader
 
 
+def stored_bytes(path: str | Path):
+    """A log file's bytes as stored, to hash and parse: a large uncompressed ULog mapped
+    (:func:`flightlab.io.ulog.file.stored_bytes`: its damaged regions leave memory once searched),
+    any other log read whole.
+
+    Raises
+    ------
+    LogFormatError
+        Not a regular file, or unreadable.
+    """
+    path = Path(path)
+    if path.suffix == ".mcap":
+        from flightlab.io.files import read_regular_file
+
+        return read_regular_file(path)
+    from flightlab.io.ulog.file import stored_bytes as ulog_bytes
+
+    return ulog_bytes(path)
+
+
 def mapping_for(path: str | Path, mapping: str | Path | None = None) -> Path | None:
     """The mapping that applies to a log: ``mapping`` if given, else the folder's
     ``flightlab-mapping.toml``; None for ULog files, which need none."""

@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import mmap
 import os
 import time
 import warnings
@@ -37,7 +38,7 @@ import flightlab
 from flightlab.atomic import write_atomic
 from flightlab.errors import FlightlabWarning, OutputError
 from flightlab.flight import Flight, FlightMeta, ModeSegment
-from flightlab.io.files import read_regular_file
+from flightlab.io.files import read_regular_file, sha256_hex
 
 T = TypeVar("T")
 
@@ -76,9 +77,9 @@ def digest_key(sha256: str, mapping: Path | None = None, parser: str = "fast") -
     return digest.hexdigest()
 
 
-def content_key(data: bytes, mapping: Path | None = None, parser: str = "fast") -> str:
-    """:func:`digest_key` of a log's bytes."""
-    return digest_key(hashlib.sha256(data).hexdigest(), mapping, parser)
+def content_key(data: bytes | mmap.mmap, mapping: Path | None = None, parser: str = "fast") -> str:
+    """:func:`digest_key` of a log's bytes (a mapped file's pages released behind the hash)."""
+    return digest_key(sha256_hex(data), mapping, parser)
 
 
 def cache_key(path: Path, mapping: Path | None = None, reader: str = "fast") -> str:
@@ -290,7 +291,7 @@ def load_cached(path: str | Path, cache_dir: Path | None, mapping: str | Path | 
         The content hash of the bytes if it is known without reading them: a cache entry under
         that hash is used without calling ``read``.
     """
-    from flightlab.io import load, mapping_for, parser_for
+    from flightlab.io import load, mapping_for, parser_for, stored_bytes
 
     path = Path(path)
     mapping = mapping_for(path, mapping)
@@ -299,7 +300,7 @@ def load_cached(path: str | Path, cache_dir: Path | None, mapping: str | Path | 
         return load(path, mapping, reader, data=None if read is None else read())  # the reader raises its clear errors
     if sha256 is not None and (flight := read_entry(Path(cache_dir) / f"{digest_key(sha256, mapping, parser)}.parquet")):
         return flight
-    data = read() if read is not None else read_regular_file(path)
+    data = read() if read is not None else stored_bytes(path)
     entry = Path(cache_dir) / f"{content_key(data, mapping, parser)}.parquet"
     if flight := read_entry(entry):
         return flight

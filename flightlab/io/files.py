@@ -8,6 +8,7 @@ a region that is only searched once leave memory again (:func:`release_pages`).
 """
 from __future__ import annotations
 
+import hashlib
 import mmap
 import os
 import stat
@@ -90,3 +91,20 @@ def _read(path: Path, map_from: int | None) -> bytes | mmap.mmap:
             return fh.read()
         except OSError as exc:
             raise LogFormatError(path, f"cannot read file ({exc.strerror})") from None
+
+
+HASH_BLOCK_BYTES = 16 << 20
+"""A mapped file is hashed this many bytes at a time, each block's pages released after it."""
+
+
+def sha256_hex(data: bytes | mmap.mmap) -> str:
+    """Hex SHA-256 of ``data``; a mapping a block at a time, its pages released behind, so that
+    hashing a large file does not keep it in memory."""
+    if not isinstance(data, mmap.mmap):
+        return hashlib.sha256(data).hexdigest()
+    digest = hashlib.sha256()
+    with memoryview(data) as view:
+        for lo in range(0, len(data), HASH_BLOCK_BYTES):
+            digest.update(view[lo:lo + HASH_BLOCK_BYTES])
+            release_pages(data, lo, lo + HASH_BLOCK_BYTES)
+    return digest.hexdigest()

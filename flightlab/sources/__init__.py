@@ -26,8 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from flightlab.errors import ConfigError, LogFormatError
-from flightlab.io import LOG_SUFFIXES, find_logs
-from flightlab.io.files import read_regular_file
+from flightlab.io import LOG_SUFFIXES, find_logs, stored_bytes
 from flightlab.sources.manifest import MANIFEST_SUFFIXES, read_manifest
 
 VERSION_FIELDS = ("VersionId", "version_id", "generation", "ETag", "etag", "md5Hash", "mtime",
@@ -210,7 +209,7 @@ def read_entry(entry: SourceEntry) -> bytes:
         The file or object is missing or cannot be read.
     """
     if entry.local:
-        return read_regular_file(Path(entry.url))
+        return stored_bytes(entry.url)
     fs, path = filesystem(entry.url)
     try:
         data = fs.cat_file(path)

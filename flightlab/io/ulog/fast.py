@@ -11,8 +11,6 @@ warning (:mod:`flightlab.io.ulog.damage`).
 """
 from __future__ import annotations
 
-import hashlib
-import mmap
 import threading
 from collections.abc import Collection
 from dataclasses import dataclass, field
@@ -26,7 +24,7 @@ from flightlab.errors import LogFormatError
 from flightlab.flight import Flight
 from flightlab.io.assemble import assemble
 from flightlab.io.px4 import all_topics
-from flightlab.io.files import release_pages
+from flightlab.io.files import release_pages, sha256_hex
 from flightlab.io.ulog import definitions as defs
 from flightlab.io.ulog.definitions import ReaderRefused, Subscription
 from flightlab.io.ulog.metadata import info_fields, truncation_warning
@@ -42,9 +40,6 @@ SYNC_WORD = np.frombuffer(SYNC_BYTES, "<u8")[0]
 THREADED_HASH_BYTES = 1 << 20
 """Files at least this large [bytes] are hashed in a thread while they are parsed (hashing
 1 MiB takes about 0.65 ms here, starting and joining a thread 0.1 ms)."""
-
-HASH_BLOCK_BYTES = 16 << 20
-"""A mapped file is hashed this many bytes at a time, each block's pages released after it."""
 
 DECODED_IN_DEFINITIONS = np.frombuffer(DEFINITION_TYPES, np.uint8)
 """Message types decoded in the definitions section; any other is checked as unknown."""
@@ -408,9 +403,9 @@ def _parse_file(path: Path, stored: bytes | None) -> tuple[ULogContents, str]:
     del decoded
     check_header(path, data)
     if len(data) < THREADED_HASH_BYTES:
-        return parse_ulog(path, data, stopped=stopped), _sha256(data)
+        return parse_ulog(path, data, stopped=stopped), sha256_hex(data)
     digests: list[str] = []
-    hashing = threading.Thread(target=lambda: digests.append(_sha256(data)))
+    hashing = threading.Thread(target=lambda: digests.append(sha256_hex(data)))
     try:
         hashing.start()  # hashlib releases the GIL
     except RuntimeError:  # no thread to be had: hashed below
@@ -420,16 +415,4 @@ def _parse_file(path: Path, stored: bytes | None) -> tuple[ULogContents, str]:
     finally:
         if hashing.ident is not None:
             hashing.join()
-    return contents, digests[0] if digests else _sha256(data)
-
-
-def _sha256(data: bytes | mmap.mmap) -> str:
-    """Hex SHA-256 of ``data``; a mapping a block at a time, its pages released behind."""
-    if not isinstance(data, mmap.mmap):
-        return hashlib.sha256(data).hexdigest()
-    digest = hashlib.sha256()
-    with memoryview(data) as view:
-        for lo in range(0, len(data), HASH_BLOCK_BYTES):
-            digest.update(view[lo:lo + HASH_BLOCK_BYTES])
-            release_pages(data, lo, lo + HASH_BLOCK_BYTES)
-    return digest.hexdigest()
+    return contents, digests[0] if digests else sha256_hex(data)

@@ -60,6 +60,18 @@ def read_bytes(path: Path, limit: int | None = None, data: bytes | None = None) 
     return read_log(path, limit, data).data
 
 
+def stored_bytes(path: Path) -> bytes | mmap.mmap:
+    """A ULog file's bytes as stored: mapped for an uncompressed file of :data:`MAP_BYTES` or more
+    (whose damaged regions then leave memory once searched), read otherwise.
+
+    Raises
+    ------
+    LogFormatError
+        As :func:`flightlab.io.files.read_regular_file`.
+    """
+    return read_regular_file(path) if path.suffix == ".gz" else map_regular_file(path, MAP_BYTES)
+
+
 def read_log(path: Path, limit: int | None = None, data: bytes | None = None) -> Decoded:
     """The file's bytes, gunzipped for ``.gz``; clear errors for unreadable files.
 
@@ -85,7 +97,7 @@ def read_log(path: Path, limit: int | None = None, data: bytes | None = None) ->
     """
     limit = MAX_DECOMPRESSED_BYTES if limit is None else limit
     if data is None:
-        data = read_regular_file(path) if path.suffix == ".gz" else map_regular_file(path, MAP_BYTES)
+        data = stored_bytes(path)
     if path.suffix != ".gz":
         return Decoded(data)
     from flightlab.io.ulog.damage import all_zero, holds_messages
