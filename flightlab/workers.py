@@ -18,11 +18,38 @@ import signal
 import threading
 import time
 from collections.abc import Iterable, Iterator
+from typing import Any
 
 from flightlab.atomic import remove_partial
 
 STOP_GRACE_S = 1.0
 """How long a worker gets to exit after SIGTERM before it is killed [s]."""
+
+POLL_S = 0.2
+"""Longest wait for a pool's results in one step [s]. A wait without a timeout is not woken by
+a signal the kernel delivers to one of the process's other threads (a pool's helper threads,
+a progress bar's), so the main thread would run its SIGINT/SIGTERM handler only once the wait
+ends; waiting in steps runs it within this time."""
+
+
+def awaited(result: multiprocessing.pool.AsyncResult) -> Any:
+    """The value of a pool's asynchronous ``result``, waited for in steps of :data:`POLL_S` so
+    that the main thread stays interruptible."""
+    while not result.ready():
+        result.wait(POLL_S)
+    return result.get()
+
+
+def completed(results: Iterator[Any]) -> Iterator[Any]:
+    """The items of a pool's ``imap``/``imap_unordered`` iterator, waited for in steps of
+    :data:`POLL_S` so that the main thread stays interruptible."""
+    while True:
+        try:
+            yield results.next(POLL_S)
+        except multiprocessing.TimeoutError:
+            continue
+        except StopIteration:
+            return
 
 
 def init_worker() -> None:

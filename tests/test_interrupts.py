@@ -96,8 +96,9 @@ def interrupt(args: list[str], work: Path, cache: Path, signum: int, workers: in
     deadline = time.monotonic() + 120
     try:
         while time.monotonic() < deadline and process.poll() is None:
-            seen |= _descendants(process.pid)
-            if len(seen) >= workers and (not reads_logs or _cache_entries(cache)):
+            running = _descendants(process.pid)  # alive together: a short-lived helper process is no worker
+            seen |= running
+            if len(running) >= workers and (not reads_logs or _cache_entries(cache)):
                 break
             time.sleep(0.02)
         assert process.poll() is None, "the command ended before it could be interrupted"

@@ -8,12 +8,21 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from flightlab.engine.base import Outcome, forward_warnings, guarded
-from flightlab.workers import init_worker, stop
+from flightlab.workers import POLL_S, init_worker, stop
+
+
+def completed_futures(futures) -> Iterator[Future]:
+    """``futures`` as they complete, waited for in steps of :data:`~flightlab.workers.POLL_S` so
+    that the main thread stays interruptible (what ``as_completed`` does in one wait)."""
+    pending = set(futures)
+    while pending:
+        done, pending = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
+        yield from done
 
 
 class LocalEngine:
@@ -41,7 +50,7 @@ class LocalEngine:
         abandoned = False
         try:
             futures = {pool.submit(guarded, task, item, *shared): index for index, item in enumerate(items)}
-            for future in as_completed(futures):
+            for future in completed_futures(futures):
                 try:
                     ok, value = forward_warnings(*future.result())
                 except BrokenProcessPool:

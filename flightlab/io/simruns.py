@@ -19,7 +19,7 @@ from flightlab.errors import OutputError
 from flightlab.io.simlog import write_sim_log
 from flightlab.samples import SAMPLE_CAMPAIGN, SampleCampaign
 from flightlab.sim.runner import simulate
-from flightlab.workers import fork_pool, stop_pool
+from flightlab.workers import completed, fork_pool, stop_pool
 
 PARALLEL_MIN_RUNS = 4
 """Below this many runs a worker pool costs more than it saves."""
@@ -90,7 +90,7 @@ def simulate_runs(specs: list[RunSpec], on_done: Callable[[RunSpec, float | None
             rest = map(_fly_and_write, work[1:])
         else:
             pool = fork_pool(min(jobs, len(work) - 1))
-            rest = pool.imap_unordered(_fly_and_write, work[1:])
+            rest = completed(pool.imap_unordered(_fly_and_write, work[1:]))
         try:
             for spec, crashed_at in itertools.chain([first], rest):
                 if on_done:

@@ -13,7 +13,7 @@ from flightlab.errors import ConfigError
 from flightlab.tune.objective import (Evaluation, Flight, Objective, delay_violation, fly_once, hover_violation, judge,
                                       underdamped_at_hover)
 from flightlab.tune.space import FREE_PARAMETERS, from_search, search_bounds
-from flightlab.workers import fork_pool, stop_pool
+from flightlab.workers import awaited, fork_pool, stop_pool
 
 SIGMA0 = 0.5
 """Initial CMA-ES step size on the log-gain scale (a factor of about 1.65)."""
@@ -71,6 +71,7 @@ def _fly(task):
     return fly_once(*task)
 
 
+
 class Evaluator:
     """Evaluates populations of gain sets: the hover damping check first (no flight), then run 0
     with and without the added delay, then the other runs of the candidates that passed (again
@@ -83,7 +84,9 @@ class Evaluator:
         self.pool = fork_pool(jobs) if jobs > 1 else None
 
     def _map(self, tasks):
-        return self.pool.map(_fly, tasks, chunksize=1) if self.pool else [_fly(t) for t in tasks]
+        if self.pool is None:
+            return [_fly(t) for t in tasks]
+        return awaited(self.pool.map_async(_fly, tasks, chunksize=1))
 
     def __call__(self, candidates: list[GainSet]) -> list[Evaluation]:
         deficits = [hover_violation(g, self.objective.min_damping) for g in candidates]
