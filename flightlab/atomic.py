@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from flightlab.errors import OS_FAULTS, OutputError
+from flightlab.errors import OS_FAULTS, OutputError, check_interrupt
 
 _under_way: set[Path] = set()
 """Temporary files of this process's writes that have not been renamed into place yet."""
@@ -63,6 +63,7 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
                 umask = os.umask(0)
                 os.umask(umask)
                 os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; outputs get the usual mode
+                check_interrupt()
                 os.replace(tmp_path, target)
                 done = True
             finally:
@@ -94,6 +95,7 @@ def atomic_files(targets: Iterable[str | Path]) -> Iterator[dict[Path, Path]]:
             with refused_writes(stage):
                 stage.mkdir(parents=True, exist_ok=True)
         yield staged
+        check_interrupt()
         for target, tmp in staged.items():
             with refused_writes(target):
                 os.replace(tmp, target)

@@ -81,3 +81,21 @@ class Interrupted(BaseException):
     def exit_code(self) -> int:
         """The shell's code of a process ended by the signal: 128 + its number (130, 143)."""
         return 128 + self.signum
+
+
+_received: list[int] = []
+"""The stop signal this process received, once it has received one."""
+
+
+def note_interrupt(signum: int | None) -> None:
+    """Remember that the process was asked to stop by ``signum`` (None: forget it)."""
+    _received[:] = [] if signum is None else [signum]
+
+
+def check_interrupt() -> None:
+    """Raise :class:`Interrupted` again if a stop signal was received. Where the first one was
+    raised matters: inside a ctypes callback (numba compiling) or a finaliser, Python prints and
+    swallows it. Waits on worker pools and the final rename of every output call this, so the
+    work still stops, and no output appears after an interrupt."""
+    if _received:
+        raise Interrupted(_received[0])

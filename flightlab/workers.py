@@ -21,6 +21,7 @@ from collections.abc import Iterable, Iterator
 from typing import Any
 
 from flightlab.atomic import remove_partial
+from flightlab.errors import check_interrupt
 
 STOP_GRACE_S = 1.0
 """How long a worker gets to exit after SIGTERM before it is killed [s]."""
@@ -37,6 +38,7 @@ def awaited(result: multiprocessing.pool.AsyncResult) -> Any:
     that the main thread stays interruptible."""
     while not result.ready():
         result.wait(POLL_S)
+        check_interrupt()
     return result.get()
 
 
@@ -47,6 +49,7 @@ def completed(results: Iterator[Any]) -> Iterator[Any]:
         try:
             yield results.next(POLL_S)
         except multiprocessing.TimeoutError:
+            check_interrupt()
             continue
         except StopIteration:
             return

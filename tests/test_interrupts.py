@@ -197,3 +197,26 @@ def test_tune(work, tmp_path, name):
     _assert_stopped(code, stderr, alive, name)
     assert stdout == ""
     _assert_nothing_in(work)  # tune writes nothing until it is done
+
+
+def test_an_interrupt_python_swallows_still_stops_the_command(tmp_path, capsys):
+    """An interrupt raised inside a ctypes callback (as when it arrives while numba compiles) is
+    swallowed by Python; it is raised again before any output is put in place, and not printed."""
+    import ctypes
+
+    from flightlab.atomic import write_atomic
+    from flightlab.cli.app import stop_on_signals
+    from flightlab.errors import Interrupted
+
+    @ctypes.CFUNCTYPE(None)
+    def callback():
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(10_000):  # the handler runs here, inside the callback
+            pass
+
+    target = tmp_path / "out.txt"
+    with pytest.raises(Interrupted), stop_on_signals():
+        callback()
+        write_atomic(target, lambda path: path.write_text("written after the interrupt"))
+    assert not target.exists() and list(tmp_path.iterdir()) == []
+    assert "Exception ignored" not in capsys.readouterr().err

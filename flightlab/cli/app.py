@@ -36,7 +36,8 @@ from typing import Annotated, Any, Optional
 import typer
 from typer.core import TyperCommand, TyperGroup
 
-from flightlab.errors import OS_FAULTS, ConfigError, FlightlabError, FlightlabWarning, Interrupted, OutputError
+from flightlab.errors import (OS_FAULTS, ConfigError, FlightlabError, FlightlabWarning, Interrupted, OutputError,
+                              check_interrupt, note_interrupt)
 
 EXIT_OK, EXIT_THRESHOLD, EXIT_USER_ERROR = 0, 1, 2
 """Exit codes: success, a ``--fail-if`` threshold broken, a user error (see docs/cli.md)."""
@@ -59,6 +60,7 @@ class OneLineErrors(TyperGroup):
         with stop_on_signals(), one_line_warnings():
             try:
                 code = super().main(*args, standalone_mode=False, **kwargs)
+                check_interrupt()  # one swallowed where it was raised: the command ran on, but was interrupted
             except typer.TyperException as exc:
                 context = getattr(exc, "ctx", None)
                 hint = f" (see '{context.command_path} --help')" if context is not None else ""
@@ -79,6 +81,7 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 def _interrupt(signum: int, frame: Any) -> None:
     for number in STOP_SIGNALS:  # the unwinding that follows is not interrupted again
         signal.signal(number, signal.SIG_IGN)
+    note_interrupt(signum)  # raised again at the next check should this one be swallowed
     raise Interrupted(signum)
 
 
@@ -89,9 +92,20 @@ def stop_on_signals() -> Iterator[None]:
         yield
         return
     previous = {number: signal.signal(number, _interrupt) for number in STOP_SIGNALS}
+    unraisable = sys.unraisablehook
+
+    def quiet_interrupt(info: Any) -> None:
+        """An interrupt Python swallowed (raised in a ctypes callback or a finaliser) is raised
+        again at the next :func:`~flightlab.errors.check_interrupt`, not printed here."""
+        if not isinstance(info.exc_value, Interrupted):
+            unraisable(info)
+
+    note_interrupt(None)
+    sys.unraisablehook = quiet_interrupt
     try:
         yield
     finally:
+        sys.unraisablehook = unraisable
         for number, handler in previous.items():
             signal.signal(number, handler)
 

@@ -13,6 +13,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from flightlab.engine.base import Outcome, forward_warnings, guarded
+from flightlab.errors import check_interrupt
 from flightlab.workers import POLL_S, init_worker, stop
 
 
@@ -22,6 +23,7 @@ def completed_futures(futures) -> Iterator[Future]:
     pending = set(futures)
     while pending:
         done, pending = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
+        check_interrupt()
         yield from done
 
 
