@@ -5,9 +5,12 @@ sources against each other (never against numbers of the sample logs' content).
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import signal
+import socket
+import warnings
 from pathlib import Path
 
 import fsspec
@@ -75,10 +78,23 @@ def local_result(fleet, fleet_cache):
 
 @pytest.fixture(scope="module")
 def cluster():
-    """A LocalCluster of two worker processes, shared by the tests of this module."""
-    engine = DaskEngine(workers=2)
+    """A LocalCluster of two worker processes, shared by the tests of this module, started
+    while another program holds Dask's default HTTP port (the warnings it gave: ``.started_warnings``)."""
+    with socket.socket() as holder, warnings.catch_warnings(record=True) as caught:
+        holder.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        with contextlib.suppress(OSError):  # already held elsewhere: as good
+            holder.bind(("0.0.0.0", 8787))
+            holder.listen()
+        warnings.simplefilter("always")
+        engine = DaskEngine(workers=2)
+    engine.started_warnings = [str(w.message) for w in caught if not issubclass(w.category, ResourceWarning)]
     yield engine
     engine.close()
+
+
+def test_a_local_cluster_starts_quietly_beside_another_one(cluster):
+    assert cluster.started_warnings == []
+    assert cluster.cluster.scheduler.http_server.address == "127.0.0.1"  # not served on every interface
 
 
 def test_local_cluster_analyses_200_logs_as_the_local_engine(fleet, fleet_cache, local_result, cluster):

@@ -37,6 +37,11 @@ CONNECT_TIMEOUT_S = 10
 WORKER_ENVIRON = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
 """Environment of ``LocalCluster`` worker processes: one thread per numeric library, glibc's own malloc tuning."""
 
+SCHEDULER_HTTP_ADDRESS = "127.0.0.1:0"
+"""Where a ``LocalCluster``'s scheduler serves its HTTP endpoints (health, metrics; no dashboard):
+a free port of the loopback interface. Dask's default, port 8787 of every interface, warns on
+stderr when another cluster holds it."""
+
 WORKER_MODULES = ("flightlab.analysis.task", "flightlab.report.fleet")
 """Imported on every worker when the engine starts."""
 
@@ -73,6 +78,7 @@ class DaskEngine:
                                   "distributed.nanny.pre-spawn-environ": WORKER_ENVIRON}), sigint_ignored():
                 self.cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                             processes=processes, dashboard_address=None,
+                                            scheduler_kwargs={"dashboard_address": SCHEDULER_HTTP_ADDRESS},
                                             silence_logs=logging.ERROR)
         try:
             if self.cluster is not None:
