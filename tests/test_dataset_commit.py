@@ -5,8 +5,9 @@ Each case starts from a dataset of the first half of a fleet (a finished run), r
 --out-dataset`` on the whole fleet in a fresh process and kills it: at a named write boundary
 (the ``FLIGHTLAB_TEST_KILL_AT`` hook, with a commit after every fresh row so that every boundary
 of both kinds of commit is reached), or after a seeded random delay (the default commit policy).
-The state left behind is read as the next run reads it, then the next run completes it and the
-folder is compared with the dataset of one uninterrupted run.
+The state left behind is read as the next run reads it, then the next run (in this process,
+through the library) completes it and the folder is compared with the dataset of one
+uninterrupted run.
 """
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ import pandas as pd
 import pyarrow.dataset as ds
 import pytest
 
+from flightlab.analysis.analyse import analyse as analyse_source
 from flightlab.analysis.dataset import KILL_ENV, LOCK, RECORD, RowStore
 from test_scale import make_fleet
 
@@ -77,10 +79,9 @@ def check_killed_state(dataset: Path, reference: dict[str, dict]) -> dict[str, d
 def check_completed(dataset: Path, reference: dict[str, dict], cache: Path, fleet: Path, committed: dict) -> None:
     """The next run completes the dataset: the rows of one uninterrupted run, each once, and no
     file beside the committed parts, the record and the lock."""
-    done = analyse(fleet, dataset, cache)
-    assert done.returncode == 0, done.stderr
-    reused = int(done.stderr.split(" reused")[0].rsplit(", ", 1)[1])
-    assert reused >= len(committed)  # what was committed before the kill is not analysed again
+    done = analyse_source(fleet, cache_dir=cache, dataset=str(dataset), jobs=1)
+    assert len(done.runs) == FLEET and not done.skipped
+    assert len(done.reused) >= len(committed)  # what was committed before the kill is not analysed again
     store = RowStore(dataset, "group")
     pd.testing.assert_frame_equal(frame(store.read()), frame(reference), check_exact=True)
     listed = {part["path"] for part in store.record()["parts"]}
@@ -115,19 +116,31 @@ def test_killed_at_a_write_boundary(kill_at, setup, tmp_path):
     check_completed(dataset, reference, cache, fleet, committed)
 
 
+RANDOM_KILLS = 20
+KILL_ATTEMPTS = 40
+"""Runs killed at random points, and the most runs started to kill that many."""
+
+
 @pytest.mark.slow
 def test_killed_at_random_points(setup, tmp_path):
-    """20 runs killed after a seeded random delay within the length of one run (default commit policy)."""
+    """20 runs killed after a seeded random delay within one run (default commit policy).
+
+    The delay is drawn within 0.8 of the shorter of two uninterrupted runs; a run that still
+    ends before its delay (run times vary under load) is checked like the others and another
+    one is started, until 20 have been killed."""
     fleet, cache, seed, reference = setup
-    probe = tmp_path / "probe" / "runs"
-    probe.parent.mkdir()
-    shutil.copytree(seed, probe)
-    start = time.monotonic()
-    assert analyse(fleet, probe, cache).returncode == 0
-    length = time.monotonic() - start
+    lengths = []
+    for probe in range(2):
+        dataset = tmp_path / f"probe{probe}" / "runs"
+        dataset.parent.mkdir()
+        shutil.copytree(seed, dataset)
+        start = time.monotonic()
+        assert analyse(fleet, dataset, cache).returncode == 0
+        lengths.append(time.monotonic() - start)
+    length = 0.8 * min(lengths)
     rng = random.Random(20)
     killed = 0
-    for case in range(20):
+    for case in range(KILL_ATTEMPTS):
         dataset = tmp_path / f"case{case}" / "runs"
         dataset.parent.mkdir()
         shutil.copytree(seed, dataset)
@@ -140,7 +153,9 @@ def test_killed_at_random_points(setup, tmp_path):
         proc.stderr.close()
         committed = check_killed_state(dataset, reference)
         check_completed(dataset, reference, cache, fleet, committed)
-    assert killed >= 15  # the delays fall within the run, not after it
+        if killed == RANDOM_KILLS:
+            break
+    assert killed == RANDOM_KILLS  # the delays fall within the runs, not after them
 
 
 def test_store_api_appends_once_reads_committed_rows_and_replaces(tmp_path):
