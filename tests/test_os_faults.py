@@ -105,9 +105,28 @@ COMMANDS = {
 }
 
 
-@pytest.mark.parametrize("fault", FAULTS)
-@pytest.mark.parametrize("command", list(COMMANDS))
+TABLE_ENV = "FLIGHTLAB_FAULT_TABLE"
+"""Set to ``full``: every command under every fault (``bench/os_faults.py``)."""
+
+
+def covering_cases() -> list[tuple[str, str]]:
+    """Every command under the file size limit, and under one injected error each, the five
+    errors taking turns (each injected on two commands); with :data:`TABLE_ENV` ``full``, every
+    command under every fault."""
+    commands = list(COMMANDS)
+    if os.environ.get(TABLE_ENV) == "full":
+        return [(c, f) for c in commands for f in FAULTS]
+    return [(c, "EFBIG") for c in commands] + [(c, INJECTED[i % len(INJECTED)]) for i, c in enumerate(commands)]
+
+
+@pytest.mark.parametrize(("command", "fault"), covering_cases())
 def test_a_refused_write_is_one_line_naming_the_file(tmp_path, logs, shim, command, fault):
+    check_refused_write(tmp_path, logs, shim, command, fault)
+
+
+def check_refused_write(tmp_path: Path, logs: Path, shim: Path, command: str, fault: str) -> subprocess.CompletedProcess:
+    """Runs ``command`` under ``fault`` in a fresh working folder below ``tmp_path`` and checks
+    the one-line error, the exit code and that nothing was left; returns the finished process."""
     work = tmp_path / "work"
     work.mkdir()
     arguments, output = COMMANDS[command]
@@ -135,18 +154,25 @@ def test_a_refused_write_is_one_line_naming_the_file(tmp_path, logs, shim, comma
     assert left == {}  # no partial output (stdout: no partial JSON), no temporary file, no folder
     if not redirected:
         assert done.stdout == ""
+    return done
+
+
+@pytest.fixture(scope="module")
+def uncached(logs, tmp_path_factory) -> dict:
+    """``analyse --format json --no-cache`` of the logs."""
+    done = flightlab(["analyse", str(logs), "--format", "json", "--no-cache"], cache=tmp_path_factory.mktemp("none"))
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)
 
 
 @pytest.mark.parametrize(("command", "fault"), [("analyse", "EFBIG"), ("analyse", "ENOSPC"), ("analyse", "EIO"),
                                                ("report", "ENOSPC"), ("report", "EDQUOT")])
-def test_a_cache_that_cannot_be_written_is_skipped_with_one_warning(tmp_path, logs, shim, command, fault):
+def test_a_cache_that_cannot_be_written_is_skipped_with_one_warning(tmp_path, logs, shim, uncached, command, fault):
     cache = tmp_path / "cache"
     cache.mkdir()
     report = tmp_path / "report.html"
     arguments = {"analyse": ["analyse", str(logs), "--format", "json", "--jobs", "2"],
                  "report": ["report", str(logs), "-o", str(report), "--jobs", "2"]}[command]
-    reference = flightlab(["analyse", str(logs), "--format", "json", "--no-cache"], cache=cache)
-    assert reference.returncode == 0, reference.stderr
     # EFBIG above 4 KiB: a worker pool's semaphores (files of a few bytes in /dev/shm) still work,
     # as they do on a full disk
     done = flightlab(arguments, cache=cache, fault=fault, faulted=cache, shim=shim, limit=4096)
@@ -156,7 +182,7 @@ def test_a_cache_that_cannot_be_written_is_skipped_with_one_warning(tmp_path, lo
     assert done.stderr.splitlines() == [warning]  # one, from two worker processes and the replays
     assert _tree(cache) == {}  # no entry, no temporary file
     if command == "analyse":
-        assert json.loads(done.stdout)["runs"] == json.loads(reference.stdout)["runs"]
+        assert json.loads(done.stdout)["runs"] == uncached["runs"]
     else:
         assert done.stdout == f"wrote {report}\n"
         assert report.stat().st_size > 0
