@@ -123,7 +123,8 @@ def analyse(source: str | Path | Listing, manifest: str | Path | None = None, *,
     index = SourceIndex(settings.cache_dir) if remote else None
     runs_dataset = RunDataset(settings.dataset, settings.key()) if settings.dataset is not None else None
     try:
-        with settings.open_engine() if engine is None else nullcontext(engine) as running:
+        warm = (getattr(extract, "func", extract).__module__,) if extract is not None else ()
+        with settings.open_engine(warm) if engine is None else nullcontext(engine) as running:
             batch = run_batch(listing, settings, running, index, runs_dataset, extract, progress, on_result)
     finally:
         if index is not None:

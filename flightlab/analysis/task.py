@@ -99,11 +99,13 @@ class TaskSettings:
             digest.update(str(self.mapping.resolve()).encode() + b"\0" + self.mapping.read_bytes())
         return digest.hexdigest()[:32]
 
-    def open_engine(self) -> AbstractContextManager[Engine]:
-        """The engine these settings name, started and closed on exit (:func:`flightlab.engine.open_engine`)."""
+    def open_engine(self, warm: tuple[str, ...] = ()) -> AbstractContextManager[Engine]:
+        """The engine these settings name, started and closed on exit
+        (:func:`flightlab.engine.open_engine`); its workers import this module and the modules
+        ``warm`` names (those of an ``extract`` function) when it starts."""
         from flightlab.engine import open_engine
 
-        return open_engine(self.engine, self.scheduler, self.jobs)
+        return open_engine(self.engine, self.scheduler, self.jobs, warm=(__name__, *warm))
 
 
 def settings_with(settings: TaskSettings | None = None, **overrides: Any) -> TaskSettings:

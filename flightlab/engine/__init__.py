@@ -42,8 +42,8 @@ def check_engine(name: str, scheduler: str | None = None) -> None:
         raise ConfigError(None, "--engine dask needs the dask extra: pip install 'flightlab[dask]'")
 
 
-def open_engine(name: str = "local", scheduler: str | None = None,
-                workers: int | None = None) -> contextlib.AbstractContextManager[Engine]:
+def open_engine(name: str = "local", scheduler: str | None = None, workers: int | None = None,
+                warm: tuple[str, ...] = ()) -> contextlib.AbstractContextManager[Engine]:
     """The engine ``name``, started on entry and closed on exit; the arguments are checked at once.
 
     Parameters
@@ -54,6 +54,9 @@ def open_engine(name: str = "local", scheduler: str | None = None,
         ``LocalCluster`` on this machine.
     workers : int, optional
         Worker processes on this machine (default: the number of CPUs); ignored with ``scheduler``.
+    warm : tuple of str
+        ``dask`` only: modules every worker imports when the engine starts (the modules of the
+        task to be mapped), so that the first items do not pay for the imports.
 
     Raises
     ------
@@ -61,11 +64,11 @@ def open_engine(name: str = "local", scheduler: str | None = None,
         As for :func:`check_engine`, or a scheduler that cannot be reached.
     """
     check_engine(name, scheduler)
-    return _opened(name, scheduler, workers)
+    return _opened(name, scheduler, workers, warm)
 
 
 @contextlib.contextmanager
-def _opened(name: str, scheduler: str | None, workers: int | None) -> Iterator[Engine]:
+def _opened(name: str, scheduler: str | None, workers: int | None, warm: tuple[str, ...]) -> Iterator[Engine]:
     if name == "local":
         from flightlab.engine.local import LocalEngine
 
@@ -73,7 +76,7 @@ def _opened(name: str, scheduler: str | None, workers: int | None) -> Iterator[E
     else:
         from flightlab.engine.dask import DaskEngine
 
-        engine = DaskEngine(scheduler, workers)
+        engine = DaskEngine(scheduler, workers, warm=warm)
     try:
         yield engine
     finally:

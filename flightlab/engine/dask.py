@@ -9,7 +9,8 @@ The workers of a ``LocalCluster`` are started without Dask's default
 ``MALLOC_TRIM_THRESHOLD_``: a fixed glibc trim threshold turns off glibc's dynamic mmap
 threshold, so each of the per-log task's many arrays of a few MB is mapped and unmapped again
 (page faults), which made the task 1.5x slower than in a plain process. At start the workers
-import the task's modules (``WORKER_MODULES``), so the first logs do not pay for the imports.
+import the modules the caller names (``warm``: those of its task), so the first logs do not pay
+for the imports.
 They ignore SIGINT: Ctrl-C reaches them with this process, which closes the cluster (a Ctrl-C
 while the cluster starts is ignored too; SIGTERM is not).
 
@@ -42,8 +43,6 @@ SCHEDULER_HTTP_ADDRESS = "127.0.0.1:0"
 a free port of the loopback interface. Dask's default, port 8787 of every interface, warns on
 stderr when another cluster holds it."""
 
-WORKER_MODULES = ("flightlab.analysis.task", "flightlab.report.fleet")
-"""Imported on every worker when the engine starts."""
 
 
 class DaskEngine:
@@ -57,6 +56,8 @@ class DaskEngine:
         Workers of the ``LocalCluster`` (default: the number of CPUs), one thread each.
     processes : bool
         ``LocalCluster`` workers as processes (True) or as threads of this process.
+    warm : tuple of str
+        Modules every worker imports when the engine starts.
 
     Attributes
     ----------
@@ -67,7 +68,8 @@ class DaskEngine:
 
     name = "dask"
 
-    def __init__(self, scheduler: str | None = None, workers: int | None = None, processes: bool = True) -> None:
+    def __init__(self, scheduler: str | None = None, workers: int | None = None, processes: bool = True,
+                 warm: tuple[str, ...] = ()) -> None:
         import dask
         from distributed import Client, LocalCluster
 
@@ -88,7 +90,7 @@ class DaskEngine:
                     self.client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
                 except (OSError, TimeoutError, ValueError) as exc:
                     raise ConfigError(scheduler, f"cannot reach the Dask scheduler ({exc})") from None
-            for module in WORKER_MODULES:
+            for module in warm:
                 self.client.run(importlib.import_module, module)
         except BaseException:  # an interrupt while starting: the cluster goes with it
             self.close()
