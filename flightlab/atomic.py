@@ -9,8 +9,10 @@ of the writes under way are listed, so a process stopped by a signal can remove 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import tempfile
+import time
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -19,6 +21,13 @@ from flightlab.errors import OS_FAULTS, OutputError, check_interrupt
 
 _under_way: set[Path] = set()
 """Temporary files of this process's writes that have not been renamed into place yet."""
+
+TEMPORARY_NAME = re.compile(r"\..+\.[a-z0-9_]{8}")
+"""The name of a temporary file of :func:`atomic_path`: ``.TARGET.`` and eight characters of ``mkstemp``."""
+
+ABANDONED_AFTER_S = 3600.0
+"""Age after which a temporary file is taken for one whose writer died (SIGKILL, a power loss):
+a write takes seconds [s]."""
 
 
 @contextmanager
@@ -132,6 +141,26 @@ def remove_partial() -> None:
             tmp.unlink(missing_ok=True)
         except OSError:
             pass
+
+
+def remove_abandoned(folder: str | Path, older_than_s: float = ABANDONED_AFTER_S) -> int:
+    """Remove from ``folder`` the temporary files of writes that never finished and were last
+    changed more than ``older_than_s`` seconds ago; returns how many. For folders that only
+    flightlab writes (the cache)."""
+    removed, now = 0, time.time()
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return 0
+    for entry in entries:
+        if TEMPORARY_NAME.fullmatch(entry.name) and entry.is_file(follow_symlinks=False):
+            try:
+                if now - entry.stat(follow_symlinks=False).st_mtime > older_than_s:
+                    os.unlink(entry.path)
+                    removed += 1
+            except OSError:  # gone meanwhile, or not ours to remove: left as it is
+                pass
+    return removed
 
 
 def write_atomic(target: str | Path, write: Callable[[Path], None]) -> Path:

@@ -1,6 +1,8 @@
 """The Parquet parse cache and parallel analysis give the same results as a plain parse."""
 from __future__ import annotations
 
+import os
+import time
 from pathlib import Path
 
 import pandas as pd
@@ -38,6 +40,23 @@ def test_damaged_entry_is_reparsed(tmp_path):
     flight = load_cached(log, tmp_path)
     assert flight.meta.controller == "pd"
     assert read_flight(entry).meta == flight.meta  # replaced by a good entry
+
+
+def test_temporary_files_of_killed_writers_are_removed_once_old(tmp_path, monkeypatch):
+    """A write killed mid-way (SIGKILL) leaves its temporary file; the next store into the folder
+    removes those older than an hour, and nothing else."""
+    import flightlab.io.cache as cache
+
+    monkeypatch.setattr(cache, "_swept", set())
+    old, young = tmp_path / ".0123abcd.parquet.k3j_h5g6", tmp_path / ".4567ef01.parquet.a1b2c3d4"
+    kept = [young, tmp_path / ".keep", tmp_path / "notes.k3j_h5g6", tmp_path / ".cache.lock"]
+    for path in (old, *kept):
+        path.write_bytes(b"partial")
+    hours_ago = time.time() - 7200
+    for path in (old, *kept[1:]):
+        os.utime(path, (hours_ago, hours_ago))
+    assert load_cached(SAMPLES / "pd_paper-outdoor_run02.ulg.gz", tmp_path).meta.controller == "pd"
+    assert not old.exists() and all(path.exists() for path in kept)
 
 
 def test_cached_and_parallel_analysis_match_plain(tmp_path):

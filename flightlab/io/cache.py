@@ -35,7 +35,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 import flightlab
-from flightlab.atomic import write_atomic
+from flightlab.atomic import remove_abandoned, write_atomic
 from flightlab.errors import FlightlabWarning, OutputError
 from flightlab.flight import Flight, FlightMeta, ModeSegment
 from flightlab.io.files import read_regular_file, sha256_hex
@@ -260,10 +260,19 @@ def entry_lock(entry: Path, wait_s: float = LOCK_WAIT_S) -> Iterator[bool]:
             os.close(fd)
 
 
+_swept: set[Path] = set()
+"""Cache folders this process has removed abandoned temporary files from."""
+
+
 def store_entry(save: Callable[[], object], folder: Path) -> None:
     """Run ``save`` (which writes an entry into the cache ``folder``); a cache that cannot keep the
     entry does not fail the work that produced it: it is said in a warning
-    (:class:`~flightlab.errors.FlightlabWarning`, the same text for every entry of the folder)."""
+    (:class:`~flightlab.errors.FlightlabWarning`, the same text for every entry of the folder).
+    The first store of a process into a folder also removes the temporary files that writers
+    killed mid-write left there (:func:`flightlab.atomic.remove_abandoned`)."""
+    if folder not in _swept:
+        _swept.add(folder)
+        remove_abandoned(folder)
     try:
         save()
     except (OSError, OutputError) as exc:
