@@ -6,7 +6,7 @@ Runs ``tests/test_os_faults.py``'s refused-write check on the whole table (the s
 every command under the file size limit and under one injected error each). Each cell is the
 check's outcome: ``ok`` means exit code 2, one line ``flightlab: error: PATH: REASON`` naming
 the command's output, nothing on stdout and nothing left on disk (no partial output, no
-temporary file, no folder; the dataset keeps only its empty writer lock). EFBIG comes from
+temporary file, no folder). EFBIG comes from
 ``RLIMIT_FSIZE`` 0; ENOSPC, EDQUOT, EIO, EROFS and EACCES are injected at the write call
 (``tests/fault_write.c``). Needs a C compiler.
 """

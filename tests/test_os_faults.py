@@ -148,9 +148,6 @@ def check_refused_write(tmp_path: Path, logs: Path, shim: Path, command: str, fa
     assert all(line.startswith("flightlab: ") for line in lines), done.stderr
     assert str(work / output) in errors[0] and errors[0].endswith(_reason(fault)), errors[0]
     left = {k: v for k, v in _tree(work).items() if k not in before or before[k] != v}
-    if command == "analyse --out-dataset":  # the dataset's writer lock stays: an empty dataset, no row, no part
-        left = {k: v for k, v in left.items() if k not in ("runs", "runs/_flightlab.lock")}
-        assert not (work / "runs").exists() or (work / "runs" / "_flightlab.lock").stat().st_size == 0
     assert left == {}  # no partial output (stdout: no partial JSON), no temporary file, no folder
     if not redirected:
         assert done.stdout == ""

@@ -129,14 +129,28 @@ class _LocalFolder:
 
     @contextlib.contextmanager
     def lock(self) -> Iterator[None]:
+        """Hold the dataset's writer lock (``flock`` on :data:`LOCK`, released by the kernel if
+        this process dies). A folder this call made that holds nothing but the lock when it is
+        released (no commit succeeded) is removed again."""
         import fcntl
 
-        self.root.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.root / LOCK, os.O_RDWR | os.O_CREAT, 0o666)
+        made = not self.root.exists()
+        lock = self.root / LOCK
+        while True:
+            self.root.mkdir(parents=True, exist_ok=True)
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            with contextlib.suppress(OSError):
+                if os.path.samestat(os.fstat(fd), os.stat(lock)):
+                    break  # not removed by the holder before this process got it
+            os.close(fd)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX)  # released by the kernel if this process dies
             yield
         finally:
+            with contextlib.suppress(OSError):
+                if made and os.listdir(self.root) == [LOCK]:
+                    lock.unlink()
+                    self.root.rmdir()
             os.close(fd)
 
 
