@@ -6,8 +6,8 @@ Rules that link conditions (docs/simulator.md gives the reasons):
   wind, so a calm day is also a smooth one;
 - a gust of length ``L`` passes the hovering vehicle in ``L / max(U, V_min)`` seconds, carried by
   the mean wind ``U`` (``V_min`` the Dryden airspeed floor);
-- the vehicle the controller is designed for stays nominal: the drawn mass, inertia and motor
-  spread change only the simulated plant.
+- the vehicle the controller is designed for stays nominal: the drawn mass, inertia, motor
+  spread and centre-of-gravity offset change only the simulated plant.
 """
 from __future__ import annotations
 
@@ -42,6 +42,7 @@ class RunSetup:
     takeoff_offset: tuple[float, float]
     preflight: float
     events: tuple[dict[str, Any], ...]
+    cg_offset: tuple[float, float] = (0.0, 0.0)
 
 
 def _wind(conditions: dict[str, Any]) -> WindSpec:
@@ -99,20 +100,27 @@ def run_setup(conditions: dict[str, Any], nominal: Vehicle) -> RunSetup:
                     izz=nominal.izz * inertia[2])
     spread = np.asarray(vehicle.get("motor_spread", [0.0] * 4), dtype=np.float64)
     offset = conditions.get("takeoff", {}).get("offset", [0.0, 0.0])
+    cg = vehicle.get("cg_offset", [0.0, 0.0])
     return RunSetup(plant=plant, wind=_wind(conditions), sensors=_sensors(conditions), battery=_battery(conditions),
                     motor_gain=1.0 + spread, takeoff_offset=(offset[0], offset[1]),
                     preflight=float(conditions.get("preflight", 0.0)),
-                    events=tuple(e for e in conditions.get("events", []) if e["type"] != "gust"))
+                    events=tuple(e for e in conditions.get("events", []) if e["type"] != "gust"),
+                    cg_offset=(cg[0], cg[1]))
 
 
-def plant_schedule_arrays(setup: RunSetup, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mass scale (n,) and per-motor thrust gain (n, 4) over the control times ``t`` [s]."""
+def plant_schedule_arrays(setup: RunSetup, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mass scale (n,), per-motor thrust gain (n, 4) and added loop delay in control periods
+    (n,) over the uniformly spaced control times ``t`` [s]."""
     mass_scale = np.ones(len(t))
     gain = np.tile(setup.motor_gain, (len(t), 1))
+    delay = np.zeros(len(t), dtype=np.int64)
+    period = float(t[1] - t[0]) if len(t) > 1 else 0.01
     for event in setup.events:
         after = t >= event["time"]
         if event["type"] == "mass_step":
             mass_scale[after] *= event["ratio"]
         elif event["type"] == "motor_loss":
             gain[after, event["motor"] - 1] *= 1.0 - event["share"]
-    return mass_scale, gain
+        elif event["type"] == "delay":
+            delay[after] += int(round(event["delay"] / period))
+    return mass_scale, gain, delay

@@ -9,7 +9,13 @@ A campaign file is TOML. Every condition is a number (a constant) or a distribut
 
 A distribution may say ``scope = "campaign"``: it is drawn once for the whole campaign (from
 the campaign's ``seed``), so every run shares it, as every flight of one airframe shares its
-motors. Otherwise it is drawn per run. The schema below lists every section and key with its
+motors; ``scope = "airframe"``: it is drawn once per airframe of a campaign that flies
+``airframes = K`` of them (run seed ``s`` flies airframe ``s mod K``). Otherwise it is drawn per run.
+
+``base = "NAME"`` starts from another campaign (a shipped name or a TOML file): its keys and
+sections, with this file's keys replacing theirs one by one and its ``[[events]]`` added to
+theirs. ``scenario = "NAME"`` labels the runs (logged, and the unit ``analyse`` compares
+controllers within). The schema below lists every section and key with its
 shape (1, 3 axes or 4 motors) and unit; docs/simulator.md gives the sources of the presets.
 """
 from __future__ import annotations
@@ -28,7 +34,7 @@ DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "sigma"), "logno
                  "poisson": ("mean",)}
 """Known distributions and their parameters."""
 
-SCOPES = ("run", "campaign")
+SCOPES = ("run", "campaign", "airframe")
 
 
 @dataclass(frozen=True)
@@ -47,7 +53,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                 "resting_voltage": Key(1, "V per cell at take-off"), "resistance": Key(1, "ohm per cell"),
                 "rotor_radius": Key(1, "m"), "figure_of_merit": Key(1, "-"), "efficiency": Key(1, "-"),
                 "compensation": Key(1, "0 or 1: PX4 MC_BAT_SCALE_EN")},
-    "vehicle": {"mass_ratio": Key(1, "-"), "inertia_ratio": Key(3, "-"), "motor_spread": Key(4, "relative")},
+    "vehicle": {"mass_ratio": Key(1, "-"), "inertia_ratio": Key(3, "-"), "motor_spread": Key(4, "relative"),
+                "cg_offset": Key(2, "m, forward and right of the rotors' centre")},
     "gps": {"rate": Key(1, "Hz"), "delay": Key(1, "s"), "jitter": Key(1, "m"), "bias": Key(1, "m"),
             "bias_tau": Key(1, "s"), "velocity_noise": Key(1, "m/s"), "velocity_noise_down": Key(1, "m/s")},
     "baro": {"noise": Key(1, "m"), "drift": Key(1, "m/s")},
@@ -59,17 +66,28 @@ SCHEMA: dict[str, dict[str, Key]] = {
 }
 """Every section and key of a campaign file."""
 
-TOP_LEVEL = {"name": str, "description": str, "seed": int, "preflight": (int, float)}
-"""Top-level keys: ``preflight`` is the time on the ground before take-off [s]."""
+TOP_LEVEL = {"name": str, "description": str, "seed": int, "preflight": (int, float), "scenario": str,
+             "airframes": int, "base": str}
+"""Top-level keys: ``preflight`` is the time on the ground before take-off [s], ``airframes``
+the number of airframes the runs are spread over, ``base`` the campaign this one extends."""
 
 EVENTS: dict[str, dict[str, type | tuple]] = {
     "gust": {"time": (int, float), "duration": (int, float), "amplitude": (int, float),
              "direction": (int, float)},
     "mass_step": {"time": (int, float), "ratio": (int, float)},
     "motor_loss": {"time": (int, float), "motor": int, "share": (int, float)},
+    "delay": {"time": (int, float), "delay": (int, float)},
 }
 """Scheduled events: a 1-cosine gust [s, s, m/s, deg blowing from], a mass step (new mass
-over old), one motor (1-4, PX4 order) losing a share of its thrust."""
+over old), one motor (1-4, PX4 order) losing a share of its thrust, an added loop delay from
+``time`` on [s, s] (whole control periods: rounded to 10 ms)."""
+
+
+MAX_EVENT_DELAY = 1.0
+"""Largest added loop delay an event may ask for [s]."""
+
+MAX_BASE_DEPTH = 8
+"""Longest chain of ``base`` campaigns."""
 
 
 @dataclass(frozen=True)
@@ -83,6 +101,8 @@ class Campaign:
     sections: dict[str, dict[str, Any]]
     events: tuple[dict[str, Any], ...]
     source: str
+    scenario: str | None = None
+    airframes: int = 1
 
 
 def _closest(word: str, options) -> str:
@@ -112,7 +132,7 @@ def _check_distribution(source: str, where: str, value: Any) -> None:
         if key not in value:
             raise ConfigError(source, f"{where}: {dist} needs {key!r}")
     if value.get("scope", "run") not in SCOPES:
-        raise ConfigError(source, f"{where}.scope: expected 'run' or 'campaign', got {value.get('scope')!r}")
+        raise ConfigError(source, f"{where}.scope: expected one of {', '.join(SCOPES)}, got {value.get('scope')!r}")
     if "sigma" in value and value["sigma"] < 0:
         raise ConfigError(source, f"{where}.sigma: must not be negative, got {value['sigma']}")
     if dist == "uniform" and value["low"] > value["high"]:
@@ -147,6 +167,8 @@ def _check_events(source: str, events: Any) -> tuple[dict[str, Any], ...]:
             raise ConfigError(source, f"{where}: motor must be 1-4 and share within 0-1")
         if event["type"] == "mass_step" and event["ratio"] <= 0:
             raise ConfigError(source, f"{where}.ratio: must be positive")
+        if event["type"] == "delay" and not (0 <= event["delay"] <= MAX_EVENT_DELAY):
+            raise ConfigError(source, f"{where}.delay: must be within 0-{MAX_EVENT_DELAY} s")
         if event["time"] < 0 or event.get("duration", 1.0) <= 0:
             raise ConfigError(source, f"{where}: time must not be negative and duration must be positive")
         out.append(dict(event))
@@ -175,9 +197,13 @@ def parse_campaign(data: dict[str, Any], source: str) -> Campaign:
     preflight = float(data.get("preflight", 10.0))
     if preflight < 0:
         raise ConfigError(source, "preflight: must not be negative")
+    airframes = int(data.get("airframes", 1))
+    if airframes < 1:
+        raise ConfigError(source, "airframes: must be at least 1")
     return Campaign(name=str(data.get("name", Path(source).stem)), description=str(data.get("description", "")),
                     seed=int(data.get("seed", 0)), preflight=preflight, sections=sections,
-                    events=_check_events(source, data.get("events", [])), source=source)
+                    events=_check_events(source, data.get("events", [])), source=source,
+                    scenario=data.get("scenario"), airframes=airframes)
 
 
 def preset_names() -> list[str]:
@@ -188,7 +214,38 @@ def preset_names() -> list[str]:
 
 def load_campaign(name_or_path: str | Path) -> Campaign:
     """A shipped campaign by name (``paper-outdoor``) or a campaign TOML file."""
-    text = str(name_or_path)
+    source, data = _read_with_base(str(name_or_path), ())
+    return parse_campaign(data, source)
+
+
+def _read_with_base(text: str, chain: tuple[str, ...]) -> tuple[str, dict[str, Any]]:
+    """A campaign's source and TOML content, merged over the campaign its ``base`` names."""
+    source, data = _read(text)
+    base = data.get("base")
+    if base is None:
+        return source, data
+    if not isinstance(base, str):
+        raise ConfigError(source, f"base: expected a campaign name or file, got {base!r}")
+    if base in chain + (text,) or len(chain) >= MAX_BASE_DEPTH:
+        raise ConfigError(source, f"base: {base!r} leads back to itself or past {MAX_BASE_DEPTH} campaigns")
+    if base not in preset_names() and not Path(base).is_absolute() and source == text:
+        base = str(Path(text).parent / base)   # a file's base: relative to that file
+    merged = dict(_read_with_base(base, chain + (text,))[1])
+    merged.pop("name", None)
+    merged.pop("description", None)
+    for key, value in data.items():
+        if key == "events":
+            merged["events"] = list(merged.get("events", [])) + list(value) if isinstance(value, list) else value
+        elif isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = {**merged[key], **value}
+        else:
+            merged[key] = value
+    merged.pop("base")
+    return source, merged
+
+
+def _read(text: str) -> tuple[str, dict[str, Any]]:
+    """A campaign's source name and raw TOML content (no ``base`` applied)."""
     if text in preset_names():
         source = f"campaign {text}"
         raw = resources.files("flightlab.campaign").joinpath(f"presets/{text}.toml").read_bytes()
@@ -203,4 +260,4 @@ def load_campaign(name_or_path: str | Path) -> Campaign:
         raise ConfigError(source, "not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(source, f"not valid TOML: {exc}") from None
-    return parse_campaign(data, source)
+    return source, data

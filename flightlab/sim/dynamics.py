@@ -29,32 +29,39 @@ MODELS = {"full": MODEL_FULL, "paper": MODEL_PAPER}
 STATE_SIZE = 17
 
 PHYSICS_PARAMETERS = ("inv_mass", "drag", "ixx", "iyy", "izz", "inv_ixx", "inv_iyy", "inv_izz",
-                      "lever", "yaw_per_newton", "inv_motor_tau", "thrust_max")
-"""Layout of the physics parameter vector (``inv_motor_tau`` = 0: motors follow commands at once)."""
+                      "lever", "yaw_per_newton", "inv_motor_tau", "thrust_max", "cg_forward", "cg_right")
+"""Layout of the physics parameter vector (``inv_motor_tau`` = 0: motors follow commands at once;
+``cg_forward``, ``cg_right``: the centre of gravity's offset from the rotors' centre [m])."""
 _V = {name: i for i, name in enumerate(PHYSICS_PARAMETERS)}
 V_INV_M, V_DRAG, V_IXX, V_IYY, V_IZZ, V_INV_IXX, V_INV_IYY, V_INV_IZZ = (
     _V[k] for k in PHYSICS_PARAMETERS[:8])
-V_LEVER, V_YPN, V_INV_TAU, V_TMAX = (_V[k] for k in PHYSICS_PARAMETERS[8:])
+V_LEVER, V_YPN, V_INV_TAU, V_TMAX, V_CG_FWD, V_CG_RIGHT = (_V[k] for k in PHYSICS_PARAMETERS[8:])
 
 
-def physics_parameters(vehicle: Vehicle) -> np.ndarray:
-    """The vehicle as the compiled dynamics take it (layout :data:`PHYSICS_PARAMETERS`)."""
+def physics_parameters(vehicle: Vehicle, cg_offset: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """The vehicle as the compiled dynamics take it (layout :data:`PHYSICS_PARAMETERS`).
+
+    ``cg_offset``: the centre of gravity forward and right of the rotors' centre [m] (body FRD).
+    """
     values = {"inv_mass": 1.0 / vehicle.mass, "drag": vehicle.drag, "ixx": vehicle.ixx,
               "iyy": vehicle.iyy, "izz": vehicle.izz, "inv_ixx": 1.0 / vehicle.ixx,
               "inv_iyy": 1.0 / vehicle.iyy, "inv_izz": 1.0 / vehicle.izz, "lever": vehicle.lever,
               "yaw_per_newton": vehicle.yaw_per_newton,
               "inv_motor_tau": 1.0 / vehicle.motor_tau if vehicle.motor_tau > 0 else 0.0,
-              "thrust_max": vehicle.thrust_max}
+              "thrust_max": vehicle.thrust_max, "cg_forward": cg_offset[0], "cg_right": cg_offset[1]}
     return np.array([values[name] for name in PHYSICS_PARAMETERS], dtype=np.float64)
 
 
 @jit_inline
 def motor_wrench(s, veh):
-    """Collective thrust [N] and body torques (roll, pitch, yaw) [N m] of the motors in state ``s``."""
+    """Collective thrust [N] and body torques (roll, pitch, yaw) [N m] about the centre of gravity
+    of the motors in state ``s``: a centre of gravity ``d`` forward and right of the rotors' centre
+    adds ``(T d_right, -T d_forward)`` to roll and pitch (the thrust acts behind and left of it)."""
     lever, c = veh[V_LEVER], veh[V_YPN]
     t1, t2, t3, t4 = s[13], s[14], s[15], s[16]
-    return (t1 + t2 + t3 + t4, lever * (-t1 + t2 + t3 - t4), lever * (t1 - t2 + t3 - t4),
-            c * (t1 + t2 - t3 - t4))
+    thrust = t1 + t2 + t3 + t4
+    return (thrust, lever * (-t1 + t2 + t3 - t4) + thrust * veh[V_CG_RIGHT],
+            lever * (t1 - t2 + t3 - t4) - thrust * veh[V_CG_FWD], c * (t1 + t2 - t3 - t4))
 
 
 @jit_inline

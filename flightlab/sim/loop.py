@@ -50,13 +50,14 @@ class PlantSchedule(NamedTuple):
         Mass relative to the simulated vehicle's (payload steps).
     motor_gain : ndarray (n, 4)
         Thrust produced per thrust commanded, per motor (thrust-constant spread, motor failures).
-    delay_steps : int
-        Added loop delay: a command reaches the motors this many periods after it is computed.
+    delay_steps : ndarray (n,) of int
+        Added loop delay: the command the motors receive in period k was computed
+        ``delay_steps[k]`` periods earlier (before the flight: the hover command).
     """
 
     mass_scale: np.ndarray
     motor_gain: np.ndarray
-    delay_steps: int
+    delay_steps: np.ndarray
 
 
 class FlightRecord(NamedTuple):
@@ -137,13 +138,14 @@ def align(steps, truth0, sensors, est_prm, est_mem):
 
 
 @jit_inline
-def _command(out, scale, gain, motor_gain, lever, ypn, tmax, cmd, pending, k, ring, thrust):
-    """Mix command ``out`` (battery-compensated by ``scale``) into ``cmd``, queue it behind the
-    added delay and set the rotors' thrust from the command due now."""
+def _command(out, scale, gain, motor_gain, lever, ypn, tmax, cmd, pending, k, delay, ring, thrust):
+    """Mix command ``out`` (battery-compensated by ``scale``) into ``cmd``, queue it in the ring
+    ``pending`` of the last ``ring`` periods' commands and set the rotors' thrust from the command
+    of period ``k - delay``."""
     allocate(out[0] * scale, out[1] * scale, out[2] * scale, out[3] * scale, lever, ypn, tmax, cmd)
     pending[k % ring] = cmd
     for i in range(4):
-        thrust[i] = pending[(k + 1) % ring, i] * motor_gain[i] * gain
+        thrust[i] = pending[(k - delay) % ring, i] * motor_gain[i] * gain
 
 
 @jit
@@ -197,7 +199,9 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
     rate_m, f_m, gps_pos, gps_vel = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
     f_imu, w_imu, q_start, gyro = np.zeros(3), np.zeros(3), np.zeros(4), np.zeros(3)
     lever, ypn, tmax = veh[V_LEVER], veh[V_YPN], veh[V_TMAX]
-    ring = plant.delay_steps + 1
+    ring = 1
+    for k in range(refs.shape[0]):
+        ring = max(ring, plant.delay_steps[k] + 1)
     pending = np.zeros((ring, 4))
     for j in range(ring):
         pending[j] = s[13:17]
@@ -239,7 +243,8 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
         scale = compensation_scale(battery, volts)
         gain = thrust_factor(battery, volts)
         if not inner:
-            _command(out, scale, gain, plant.motor_gain[k], lever, ypn, tmax, cmd, pending, k, ring, thrust)
+            _command(out, scale, gain, plant.motor_gain[k], lever, ypn, tmax, cmd, pending, k,
+                     plant.delay_steps[k], ring, thrust)
         veh[V_INV_M] = veh0[V_INV_M] / plant.mass_scale[k]
         for i in range(12):
             rec.true[k, i] = paper[i]
@@ -260,7 +265,8 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
                 for i in range(3):
                     gyro[i] = _f32(gyro[i] + (sensors.gyro[first + k, i] if view == VIEW_ONBOARD else errors[k, 9 + i]))
                 inner_step(kind, gyro, dt * every, ctrl_params, ctrl_mem, out)
-                _command(out, scale, gain, plant.motor_gain[k], lever, ypn, tmax, cmd, pending, k, ring, thrust)
+                _command(out, scale, gain, plant.motor_gain[k], lever, ypn, tmax, cmd, pending, k,
+                         plant.delay_steps[k], ring, thrust)
             for i in range(4):
                 q_start[i] = s[6 + i]
             for i in range(3):

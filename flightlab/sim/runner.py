@@ -245,9 +245,9 @@ def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, co
                           q_seen=np.zeros((n, 4)), reference=np.zeros((n, 12)), control=np.zeros((n, 8)),
                           motor_thrust=np.zeros((n, 4)), battery=np.zeros((n, 3)))
     schedule = PlantSchedule(mass_scale=inputs.mass_scale, motor_gain=inputs.motor_gain,
-                             delay_steps=int(round(control_delay * CONTROL_HZ)))
+                             delay_steps=inputs.delay_steps + int(round(control_delay * CONTROL_HZ)))
     steps, crashed = fly(MODELS[model], state, ctrl.kernel_id, ctrl.params, ctrl.memory, refs, inputs.wind,
-                         physics_parameters(inputs.plant), substeps, 1.0 / PHYSICS_HZ, view, inputs.errors,
+                         physics_parameters(inputs.plant, inputs.cg_offset), substeps, 1.0 / PHYSICS_HZ, view, inputs.errors,
                          inputs.sensors, inputs.preflight, PX4_DEFAULTS, mem, schedule, inputs.battery, record)
     settings = {"controller": ctrl.name, "gains": ctrl.gains.name, "seed": run.seed, "mission": run.plan.name,
                 **inputs.names, "model": model, "estimator": run.estimator}
@@ -256,6 +256,7 @@ def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, co
     if run.conditions is not None:
         settings["campaign"] = run.conditions["campaign"]
         settings["pair_id"] = f"{run.conditions['campaign']}:{run.seed}"
+        settings.update({k: run.conditions[k] for k in ("scenario", "airframe") if k in run.conditions})
         settings["conditions"] = json.dumps(run.conditions, sort_keys=True)
     return SimResult(settings=settings, vehicle=nominal, t=t[:steps],
                      crashed_at=float(t[steps]) if crashed else None,
@@ -276,6 +277,8 @@ class RunInputs:
     mass_scale: np.ndarray
     motor_gain: np.ndarray
     names: dict[str, Any]
+    delay_steps: np.ndarray
+    cg_offset: tuple[float, float] = (0.0, 0.0)
 
 
 def _campaign_inputs(conditions: dict, nominal: Vehicle, t: np.ndarray, seed: int) -> RunInputs:
@@ -288,12 +291,13 @@ def _campaign_inputs(conditions: dict, nominal: Vehicle, t: np.ndarray, seed: in
     preflight = int(round(setup.preflight / dt))
     series = sensor_series(setup.sensors, preflight + len(t), dt,
                            {name: streams[name][1] for name in SENSOR_STREAMS})
-    mass_scale, motor_gain = plant_schedule_arrays(setup, t)
+    mass_scale, motor_gain, delay_steps = plant_schedule_arrays(setup, t)
     return RunInputs(plant=setup.plant, wind=wind_field(setup.wind, t, streams["wind"][1]),
                    errors=np.zeros((len(t), 12)), sensors=series, preflight=preflight,
                    takeoff_offset=setup.takeoff_offset, battery=setup.battery, mass_scale=mass_scale,
                    motor_gain=motor_gain, names={"wind": "campaign", "noise": "campaign",
-                                                 "mean_wind": float(np.linalg.norm(setup.wind.mean))})
+                                                 "mean_wind": float(np.linalg.norm(setup.wind.mean))},
+                   delay_steps=delay_steps, cg_offset=setup.cg_offset)
 
 
 def _explicit_inputs(wind, noise, mean_wind: float, direction: float, nominal: Vehicle, t: np.ndarray,
@@ -317,7 +321,8 @@ def _explicit_inputs(wind, noise, mean_wind: float, direction: float, nominal: V
     return RunInputs(plant=nominal, wind=wind_ned, errors=errors, sensors=series, preflight=preflight,
                    takeoff_offset=(0.0, 0.0), battery=IDEAL_BATTERY, mass_scale=np.ones(len(t)),
                    motor_gain=np.ones((len(t), 4)),
-                   names={"wind": spec.name, "mean_wind": mean_wind, "noise": noise_spec.name})
+                   names={"wind": spec.name, "mean_wind": mean_wind, "noise": noise_spec.name},
+                   delay_steps=np.zeros(len(t), dtype=np.int64))
 
 
 def _no_sensors() -> SensorSeries:
