@@ -230,6 +230,9 @@ def _read_with_base(text: str, chain: tuple[str, ...]) -> tuple[str, dict[str, A
         raise ConfigError(source, f"base: {base!r} leads back to itself or past {MAX_BASE_DEPTH} campaigns")
     if base not in preset_names() and not Path(base).is_absolute() and source == text:
         base = str(Path(text).parent / base)   # a file's base: relative to that file
+    if base not in preset_names() and not Path(base).is_file():
+        raise ConfigError(source, f"base: no such campaign {base!r} (shipped: {', '.join(preset_names())}; "
+                                  "or a TOML file)")
     merged = dict(_read_with_base(base, chain + (text,))[1])
     merged.pop("name", None)
     merged.pop("description", None)
