@@ -153,14 +153,18 @@ def table2(runs: pd.DataFrame) -> pd.DataFrame:
     """Table 2 per group: mean IAE (paper convention), spread across runs, 95 % CI, sigma.
 
     Columns :data:`TABLE2_METRICS` are on the estimated state; the same with a ``true_`` prefix
-    on the true state follow, for groups whose logs all carry it.
+    on the true state follow, for groups whose logs all carry it. Runs of several scenarios give
+    one row per group and scenario, labelled ``GROUP @ SCENARIO``.
     """
     from scipy import stats  # imported here: the command line starts without scipy
 
     records = []
     if runs.empty:
         return pd.DataFrame()
-    for group, frame in runs.groupby("group", sort=True):
+    labels = runs["group"]
+    if "scenario" in runs and runs["scenario"].nunique() > 1:
+        labels = runs["group"].astype(str) + " @ " + runs["scenario"].fillna("none").astype(str)
+    for group, frame in runs.groupby(labels, sort=True):
         rec = {"group": group, "runs": len(frame)}
         for prefix in STATES.values():
             for axis in TABLE_AXES:
@@ -210,14 +214,18 @@ def table2_text(analysis: Analysis) -> str:
                  "± is the 95 % confidence half-width of the mean)")
     if not analysis.tests.empty:
         lines.append("")
-        pairs = analysis.tests.drop_duplicates("groups")
+        tests = analysis.tests.copy()
+        if "scenario" in tests:
+            tests["groups"] = tests["groups"] + " [" + tests["scenario"].astype(str) + "]"
+        pairs = tests.drop_duplicates("groups")
         lines.extend(f"Tests {row['groups']}: {row['pairing']}" for _, row in pairs.iterrows())
-        lines.append(f"{analysis.tests['holm_family'].iloc[0]}")
-        lines.append(f"{'indicator':<10}{'groups':>18}{'state':>10}{'test':>16}{'p':>10}{'Holm p':>10}{'rank test':>22}"
+        lines.append(f"{tests['holm_family'].iloc[0]}")
+        width = max(18, 2 + int(tests["groups"].str.len().max()))
+        lines.append(f"{'indicator':<10}{'groups':>{width}}{'state':>10}{'test':>16}{'p':>10}{'Holm p':>10}{'rank test':>22}"
                      f"{'p':>10}{'Holm p':>10}{'diff %':>9}{'95 % CI':>18}")
-        for axis, row in analysis.tests.iterrows():
+        for axis, row in tests.iterrows():
             ci = f"{row['pct_low']:.1f} to {row['pct_high']:.1f}"
-            lines.append(f"{'IAE ' + axis:<10}{row['groups']:>18}{row['state']:>10}{row['test']:>16}{row['p']:>10.3g}"
+            lines.append(f"{'IAE ' + axis:<10}{row['groups']:>{width}}{row['state']:>10}{row['test']:>16}{row['p']:>10.3g}"
                          f"{row['p_holm']:>10.3g}{row['rank_test']:>22}{row['rank_p']:>10.3g}"
                          f"{row['rank_p_holm']:>10.3g}{row['pct']:>+9.1f}{ci:>18}")
         lines.append("(diff % = a / b - 1 of the geometric means, for the groups a vs b of the row)")

@@ -2,6 +2,11 @@
 axis and state with Holm's correction over all of them (the family: group pairs x axes x
 states), repeatability, and findings worded from those numbers only.
 
+Runs of several scenarios (the ``scenario`` column: a campaign's disturbance scenario) are
+compared within each scenario only, with Holm's correction within each. Runs spread over
+airframes (the ``airframe`` column) also get airframe findings: airframe as a blocking factor
+(:func:`~flightlab.analysis.stats.compare_airframes`).
+
 A finding names a lower group only when the Holm-adjusted mean test rejects equality; it says
 "no difference" only when the equivalence test (TOST within
 :data:`~flightlab.analysis.stats.EQUIVALENCE_MARGIN`) passes; otherwise it is "inconclusive".
@@ -21,8 +26,8 @@ import numpy as np
 import pandas as pd
 
 from flightlab.analysis.run import PAIR_KEYS
-from flightlab.analysis.stats import (ALPHA, EQUIVALENCE_MARGIN, GroupComparison, compare_paired,
-                                      compare_unpaired, holm, sigma_ratio)
+from flightlab.analysis.stats import (ALPHA, EQUIVALENCE_MARGIN, AirframeComparison, GroupComparison,
+                                      compare_airframes, compare_paired, compare_unpaired, holm, sigma_ratio)
 from flightlab.paper import PAPER_CLAIM, PUBLISHED, STATES, TABLE_AXES
 from flightlab.registry import NAMES, controller, names_text, ordered
 
@@ -86,9 +91,38 @@ def _canonical(conditions: str) -> str:
         return str(conditions)
 
 
+def scenario_frames(runs: pd.DataFrame) -> list[tuple[str | None, pd.DataFrame]]:
+    """The runs of each scenario (one unnamed part when the runs name no scenario)."""
+    if runs.empty or "scenario" not in runs or runs["scenario"].isna().all():
+        return [(None, runs)]
+    return [(str(name), frame) for name, frame in runs.groupby(runs["scenario"].fillna("none"), sort=True)]
+
+
 def compare_groups(runs: pd.DataFrame) -> Comparison:
     """Tests, repeatability and findings between every pair of two or more groups, in display
-    order (fewer than two groups: an empty Comparison)."""
+    order (fewer than two groups: an empty Comparison), within each scenario."""
+    parts = scenario_frames(runs)
+    if len(parts) == 1:
+        return _compare_within(runs)
+    done = [(name, _compare_within(frame)) for name, frame in parts]
+    done = [(name, c) for name, c in done if not c.tests.empty]
+    if not done:
+        return Comparison()
+    for name, c in done:
+        for table in (c.tests, c.repeatability):
+            table["scenario"] = name
+        for finding in c.findings:
+            finding["scenario"] = name
+            finding["text"] = f"[{name}] {finding['text']}"
+    family = f"Holm's correction within each scenario ({len(done)} scenarios): {done[0][1].holm_family}"
+    tests = pd.concat([c.tests for _, c in done])
+    tests["holm_family"] = family
+    return Comparison(tests, pd.concat([c.repeatability for _, c in done]),
+                      [f for _, c in done for f in c.findings], family)
+
+
+def _compare_within(runs: pd.DataFrame) -> Comparison:
+    """:func:`compare_groups` on the runs of one scenario."""
     if runs.empty or runs["group"].nunique() < 2:
         return Comparison()
     pairs = list(combinations(ordered(runs["group"].unique()), 2))
@@ -126,7 +160,8 @@ def compare_groups(runs: pd.DataFrame) -> Comparison:
     for column in ("verdict", "lower", "paper_claim", "finding"):
         spread[column] = [f[column if column != "finding" else "text"] for f in sigma_findings]
     return Comparison(table.set_index("axis"), spread.set_index("axis"),
-                      iae_findings + sigma_findings + _rate_findings([g for pair in pairs for g in pair]), family)
+                      iae_findings + sigma_findings + airframe_findings(runs, pairs)
+                      + _rate_findings([g for pair in pairs for g in pair]), family)
 
 
 def _rate_findings(groups: list[str]) -> list[dict]:
@@ -301,4 +336,66 @@ def _sigma_finding(row: pd.Series) -> dict:
             "effect": _effect(ga, gb, "sigma", _percent_of_ratio(row["ratio"]),
                               (_percent_of_ratio(row["ratio_low"]), _percent_of_ratio(row["ratio_high"])),
                               None if pub is None else _percent_of_ratio(pub)),
+            "text": text + sentence}
+
+
+# -- airframes as a blocking factor -------------------------------------------------------------
+
+def airframe_findings(runs: pd.DataFrame, pairs: list[tuple[str, str]]) -> list[dict]:
+    """Per group pair, axis and state, airframe as a blocking factor: when the two groups' runs
+    are paired and spread over two or more airframes (Holm's correction over these findings)."""
+    if "airframe" not in runs or runs["airframe"].isna().any() or runs["airframe"].nunique() < 2:
+        return []
+    rows = []
+    for ga, gb in pairs:
+        a, b = runs[runs.group == ga], runs[runs.group == gb]
+        if not pairing(a, b)[0]:
+            continue
+        a, b = a.sort_values("pair_id"), b.sort_values("pair_id")
+        airframe = a["airframe"].to_numpy()
+        if not np.array_equal(airframe, b["airframe"].to_numpy()):
+            continue
+        for state, prefix in STATES.items():
+            for axis in TABLE_AXES:
+                column = f"{prefix}iae_paper_{axis}"
+                if column not in runs:
+                    continue
+                xa, xb = a[column].to_numpy(float), b[column].to_numpy(float)
+                if np.isfinite(xa).all() and np.isfinite(xb).all():
+                    rows.append((axis, state, ga, gb, xb, compare_airframes(xa, xb, airframe)))
+    adjusted = holm([row[-1].p for row in rows])
+    return [_airframe_finding(*row, p_holm) for row, p_holm in zip(rows, adjusted)]
+
+
+def _airframe_finding(axis: str, state: str, ga: str, gb: str, xb: np.ndarray, r: AirframeComparison,
+                      p_holm: float) -> dict:
+    scale = 100.0 / float(np.mean(xb))
+    pct, pct_low, pct_high = (scale * v for v in (r.difference.estimate, r.difference.low, r.difference.high))
+    lower = higher = None
+    verdict = "inconclusive"
+    if p_holm < ALPHA and r.difference.estimate != 0.0:
+        verdict = "lower"
+        lower, higher = (ga, gb) if r.difference.estimate < 0 else (gb, ga)
+    reading = (f"{lower} is lower on an airframe of this design" if lower else
+               "no difference shown across airframes")
+    pooled = ("" if not np.isfinite(r.pooled_p) else
+              f"; these airframes only (pooled within-airframe test, df {r.pooled_dof}): p = {r.pooled_p:.3g}")
+    spread = ("" if not np.isfinite(r.spread.estimate) else
+              f"; airframe x controller SD of {ga} - {gb}: {r.spread.estimate:.1f} (95 % CI {r.spread.low:.1f} "
+              f"to {r.spread.high:.1f})")
+    text = (f"IAE {axis}, {state} state, airframe as a blocking factor ({r.airframes} airframes, {r.pairs} pairs): "
+            f"{reading}: {ga} - {gb} = {r.difference.estimate:+.1f} (95 % CI {_fmt(r.difference.low)} to "
+            f"{_fmt(r.difference.high)}; {pct:+.1f} % of {gb}'s mean, {_fmt(pct_low)} to {_fmt(pct_high)} %); "
+            f"paired t-test on the {r.airframes} airframe-mean differences (df {r.airframes - 1}) p = {r.p:.3g} "
+            f"(Holm {p_holm:.3g}){pooled}; per airframe {ga} / {gb} - 1 from {np.min(r.percent):+.1f} to "
+            f"{np.max(r.percent):+.1f} %{spread}.")
+    claim, sentence = _claim(lower, ga, gb, verdict)
+    return {"kind": "airframe", "metric": f"IAE {axis}", "axis": axis, "state": state, "groups": [ga, gb],
+            "verdict": verdict, "outcome": _outcome(verdict, claim), "lower": lower, "higher": higher,
+            "paired": True, "test": "paired t-test on airframe means", "p": float(r.p), "p_holm": float(p_holm),
+            "pooled_p": float(r.pooled_p), "airframes": r.airframes, "pairs": r.pairs,
+            "per_airframe_percent": [float(v) for v in r.percent],
+            "spread": float(r.spread.estimate), "spread_ci": [float(r.spread.low), float(r.spread.high)],
+            "paper_claim": claim,
+            "effect": _effect(ga, gb, "the mean IAE over airframes", pct, (pct_low, pct_high), None),
             "text": text + sentence}

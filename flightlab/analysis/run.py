@@ -13,10 +13,13 @@ PAIR_KEYS = ("flightlab_pair_id", "flightlab_seed")
 
 
 def pair_columns(info: dict) -> dict[str, object]:
-    """``pair_key``, ``pair_id`` and ``conditions`` of a log from its info fields (None if absent)."""
+    """``pair_key``, ``pair_id``, ``conditions``, ``scenario`` and ``airframe`` of a log from its
+    info fields (None if absent)."""
     key = next((k for k in PAIR_KEYS if k in info), None)
     return {"pair_key": key, "pair_id": None if key is None else str(info[key]),
-            "conditions": info.get("flightlab_conditions")}
+            "conditions": info.get("flightlab_conditions"),
+            **{k: None if info.get(f"flightlab_{k}") is None else str(info[f"flightlab_{k}"])
+               for k in ("scenario", "airframe")}}
 
 
 def label_of(name: str, controller: str | None, manifest: dict[str, str]) -> tuple[str, str]:

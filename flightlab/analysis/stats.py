@@ -262,3 +262,94 @@ def sigma_ratio(a, b, paired: bool, confidence: float = 1.0 - ALPHA) -> Interval
     if len(samples) == 0:
         return Interval(estimate, np.nan, np.nan)
     return _percentile_interval(estimate, samples, confidence)
+
+
+# -- airframes as a blocking factor -------------------------------------------------------------
+
+@dataclass(frozen=True)
+class AirframeComparison:
+    """Group ``a`` against group ``b`` on one metric, runs paired within K airframes.
+
+    Attributes
+    ----------
+    airframes : int
+        K, the airframes with at least one pair.
+    pairs : int
+        N, the pairs over all airframes.
+    difference : Interval
+        The mean over airframes of the airframe-mean differences a - b, with its t interval
+        (df = K - 1): the effect on a new airframe of the same design.
+    p : float
+        The primary test: paired t-test on the K airframe-mean differences (df = K - 1).
+    pooled_p : float
+        The pooled within-airframe test (df = N - K): the effect on these airframes only
+        (NaN with one pair per airframe).
+    pooled_dof : int
+    per_airframe : ndarray (K,)
+        The airframe-mean differences a - b, in airframe order.
+    percent : ndarray (K,)
+        Per airframe, 100 (mean a / mean b - 1) [%].
+    spread : Interval
+        The airframe x controller standard deviation: the SD of the airframe-specific effect
+        a - b beyond the run-to-run noise (one-way random-effects ANOVA on the pair differences,
+        method of moments), with the interval of Graybill's variance-ratio CI scaled by the
+        within-airframe variance (approximate, slightly conservative: 97 % coverage measured for
+        a 95 % interval at 5 airframes x 4 pairs); NaN with one pair per airframe.
+    """
+
+    airframes: int
+    pairs: int
+    difference: Interval
+    p: float
+    pooled_p: float
+    pooled_dof: int
+    per_airframe: np.ndarray
+    percent: np.ndarray
+    spread: Interval
+
+
+def compare_airframes(a, b, airframe, confidence: float = 1.0 - ALPHA) -> AirframeComparison:
+    """Compare a against b with airframe as a blocking factor (a[i] pairs with b[i], both flown
+    by ``airframe[i]``; at least two airframes).
+
+    Parameters
+    ----------
+    a, b : array_like, shape (n,)
+        The metric of pair i in each group.
+    airframe : array_like, shape (n,)
+        The airframe of pair i (any labels).
+    confidence : float
+        Of the intervals.
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    labels, index = np.unique(np.asarray(airframe), return_inverse=True)
+    k, n = len(labels), len(a)
+    if k < 2:
+        raise ValueError("a blocked comparison needs at least two airframes")
+    d = a - b
+    counts = np.bincount(index, minlength=k).astype(float)
+    means = np.bincount(index, weights=d, minlength=k) / counts
+    centre = float(np.mean(means))
+    se = float(np.std(means, ddof=1) / np.sqrt(k))
+    p = _t_test_p(centre, se, k - 1)
+    difference = Interval(centre, *_t_interval(centre, se, k - 1, confidence))
+    percent = 100.0 * (np.bincount(index, weights=a, minlength=k) / np.bincount(index, weights=b, minlength=k) - 1.0)
+    dof_within = n - k
+    if dof_within < 1:
+        nan = Interval(np.nan, np.nan, np.nan)
+        return AirframeComparison(k, n, difference, p, np.nan, 0, means, percent, nan)
+    msw = float(np.sum((d - means[index]) ** 2) / dof_within)
+    pooled_mean = float(np.mean(d))
+    pooled_p = _t_test_p(pooled_mean, float(np.sqrt(msw / n)), dof_within)
+    grand = float(np.mean(d))
+    msb = float(np.sum(counts * (means - grand) ** 2) / (k - 1))
+    n0 = (n - np.sum(counts**2) / n) / (k - 1)
+    tau2 = (msb - msw) / n0
+    if msw > 0:
+        f = msb / msw
+        f_hi, f_lo = (float(stats.f.ppf(q, k - 1, dof_within)) for q in (0.5 + confidence / 2, 0.5 - confidence / 2))
+        low, high = (float(np.sqrt(max((f / fq - 1.0) / n0, 0.0) * msw)) for fq in (f_hi, f_lo))
+    else:
+        low = high = float(np.sqrt(max(tau2, 0.0)))
+    spread = Interval(float(np.sqrt(max(tau2, 0.0))), low, high)
+    return AirframeComparison(k, n, difference, p, pooled_p, dof_within, means, percent, spread)
