@@ -377,7 +377,7 @@ def _airframe_finding(axis: str, state: str, ga: str, gb: str, xb: np.ndarray, r
         verdict = "lower"
         lower, higher = (ga, gb) if r.difference.estimate < 0 else (gb, ga)
     reading = (f"{lower} is lower on an airframe of this design" if lower else
-               "no difference shown across airframes")
+               "inconclusive across airframes")
     pooled = ("" if not np.isfinite(r.pooled_p) else
               f"; these airframes only (pooled within-airframe test, df {r.pooled_dof}): p = {r.pooled_p:.3g}")
     spread = ("" if not np.isfinite(r.spread.estimate) else
