@@ -94,4 +94,17 @@ def test_runs_are_compared_within_their_scenario():
     x = [f for f in comparison.findings if f["kind"] == "iae" and f["axis"] == "x"]
     assert {f["scenario"]: f["lower"] for f in x} == {"crosswind": "pd", "payload-step": "bs-smc"}
     assert all(f["text"].startswith(f"[{f['scenario']}] ") for f in x)
-    assert "within each scenario" in comparison.holm_family
+    assert "within each scenario" in comparison.holm_family and "Benjamini-Hochberg" in comparison.holm_family
+    tests = comparison.tests
+    holm_x = tests[(tests.index == "x") & (tests.state == "estimated")]["p_holm"].to_numpy()
+    bh_x = [f["p_bh"] for f in x]
+    np.testing.assert_allclose(sorted(bh_x), sorted(stats.false_discovery_control(holm_x)), rtol=1e-12)
+
+
+def test_benjamini_hochberg_matches_scipy():
+    from flightlab.analysis.stats import benjamini_hochberg
+
+    p = np.array([0.01, 0.04, 0.03, np.nan, 0.2, 0.001])
+    expected = np.full(6, np.nan)
+    expected[np.isfinite(p)] = stats.false_discovery_control(p[np.isfinite(p)])
+    np.testing.assert_allclose(benjamini_hochberg(p), expected, rtol=1e-12)

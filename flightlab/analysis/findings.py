@@ -27,7 +27,8 @@ import pandas as pd
 
 from flightlab.analysis.run import PAIR_KEYS
 from flightlab.analysis.stats import (ALPHA, EQUIVALENCE_MARGIN, AirframeComparison, GroupComparison,
-                                      compare_airframes, compare_paired, compare_unpaired, holm, sigma_ratio)
+                                      benjamini_hochberg, compare_airframes, compare_paired, compare_unpaired, holm,
+                                      sigma_ratio)
 from flightlab.paper import PAPER_CLAIM, PUBLISHED, STATES, TABLE_AXES
 from flightlab.registry import NAMES, controller, names_text, ordered
 
@@ -114,9 +115,18 @@ def compare_groups(runs: pd.DataFrame) -> Comparison:
         for finding in c.findings:
             finding["scenario"] = name
             finding["text"] = f"[{name}] {finding['text']}"
-    family = f"Holm's correction within each scenario ({len(done)} scenarios): {done[0][1].holm_family}"
+    family = (f"Holm's correction within each scenario ({len(done)} scenarios): {done[0][1].holm_family}; "
+              "Benjamini-Hochberg across the scenarios of each test on its Holm p (p_bh)")
     tests = pd.concat([c.tests for _, c in done])
     tests["holm_family"] = family
+    cell = ["groups", "state", tests.index]
+    tests["p_bh"] = tests.groupby(cell)["p_holm"].transform(benjamini_hochberg)
+    bh = {(row["scenario"], row["groups"], row["state"], axis): row["p_bh"] for axis, row in tests.iterrows()}
+    for name, c in done:
+        for finding in c.findings:
+            if finding["kind"] == "iae":
+                key = (name, " vs ".join(finding["groups"]), finding["state"], finding["axis"])
+                finding["p_bh"] = float(bh[key])
     return Comparison(tests, pd.concat([c.repeatability for _, c in done]),
                       [f for _, c in done for f in c.findings], family)
 

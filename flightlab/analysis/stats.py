@@ -111,6 +111,22 @@ def holm(pvalues) -> np.ndarray:
     return out
 
 
+def benjamini_hochberg(pvalues) -> np.ndarray:
+    """Benjamini-Hochberg step-up adjusted p-values (false discovery rate); NaN entries stay NaN
+    and do not count."""
+    p = np.asarray(pvalues, dtype=float)
+    out = np.full(p.shape, np.nan)
+    ok = np.flatnonzero(np.isfinite(p))
+    order = ok[np.argsort(p[ok], kind="stable")]
+    m = len(order)
+    running = 1.0
+    for rank in range(m - 1, -1, -1):
+        i = order[rank]
+        running = min(running, m * p[i] / (rank + 1))
+        out[i] = running
+    return out
+
+
 def _signed_rank_cdf(n: int) -> np.ndarray:
     """P(T <= t) for t = 0 .. n(n+1)/2 of the Wilcoxon signed-rank statistic (no ties)."""
     counts = np.zeros(n * (n + 1) // 2 + 1)
