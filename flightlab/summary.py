@@ -66,6 +66,11 @@ def _conditions_line(text: str) -> str:
                  f"{len(c.get('gusts', []))} gusts",
                  f"GPS jitter {gps.get('jitter', 0):.2f} m, slow error {gps.get('bias', 0):.2f} m",
                  f"battery {bat.get('resting_voltage', 0):.2f} V/cell, {1000 * bat.get('resistance', 0):.1f} mOhm"]
+        if "airframe" in c:
+            parts.append(f"airframe {c['airframe']}")
+        parts += [f"{e.get('type', '?').replace('_', ' ')} at {e.get('time', 0):g} s "
+                  f"({', '.join(f'{k} {v:g}' for k, v in e.items() if k not in ('type', 'time'))})"
+                  for e in c.get("events", [])]
         return ", ".join(parts)
     except (ValueError, TypeError, AttributeError):
         return "unreadable"
