@@ -400,7 +400,7 @@ def _airframe_finding(axis: str, state: str, ga: str, gb: str, xb: np.ndarray, r
             f"(Holm {p_holm:.3g}){pooled}; per airframe {ga} / {gb} - 1 from {np.min(r.percent):+.1f} to "
             f"{np.max(r.percent):+.1f} %{spread}.")
     claim, sentence = _claim(lower, ga, gb, verdict)
-    return {"kind": "airframe", "metric": f"IAE {axis}", "axis": axis, "state": state, "groups": [ga, gb],
+    return {"kind": "airframe", "metric": f"IAE {axis} over airframes", "axis": axis, "state": state, "groups": [ga, gb],
             "verdict": verdict, "outcome": _outcome(verdict, claim), "lower": lower, "higher": higher,
             "paired": True, "test": "paired t-test on airframe means", "p": float(r.p), "p_holm": float(p_holm),
             "pooled_p": float(r.pooled_p), "airframes": r.airframes, "pairs": r.pairs,

@@ -138,9 +138,11 @@ PUBLISHED_COLOR = "#000000"
 
 
 def forest_label(finding: dict, pairs: int) -> str:
-    """A forest-plot row's label: metric and state, and the pair of groups when there are several."""
+    """A forest-plot row's label: metric and state, the pair of groups when there are several, and
+    the scenario of a finding that has one."""
     label = f"{finding['metric']}, {finding['state']}"
-    return label if pairs == 1 else f"{' vs '.join(finding['groups'])}: {label}"
+    label = label if pairs == 1 else f"{' vs '.join(finding['groups'])}: {label}"
+    return f"[{finding['scenario']}] {label}" if finding.get("scenario") else label
 
 
 def _bounded(values: list, limit: float) -> list[float]:

@@ -59,7 +59,8 @@ def statistics_html(findings: list[dict]) -> str:
     for f in findings:
         e = f["effect"]
         published = "–" if e["published"] is None else f"{e['published']:+.1f}"
-        rows.append(f"<tr><td class='name'>{escape(' vs '.join(f['groups']))}</td><td>{escape(f['metric'])}</td>"
+        groups = " vs ".join(f["groups"]) + (f" [{f['scenario']}]" if f.get("scenario") else "")
+        rows.append(f"<tr><td class='name'>{escape(groups)}</td><td>{escape(f['metric'])}</td>"
                     f"<td class='name'>{escape(f['state'])}</td><td class='name'>{escape(f['test'])}</td>"
                     f"<td>{_p(f['p'])}</td><td>{_p(f['p_holm'])}</td>"
                     f"<td>{fmt(e['estimate'])} ({fmt(e['ci'][0])} to {fmt(e['ci'][1])})</td>"

@@ -246,9 +246,10 @@ def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, co
                           motor_thrust=np.zeros((n, 4)), battery=np.zeros((n, 3)))
     schedule = PlantSchedule(mass_scale=inputs.mass_scale, motor_gain=inputs.motor_gain,
                              delay_steps=inputs.delay_steps + int(round(control_delay * CONTROL_HZ)))
+    physics = physics_parameters(inputs.plant, inputs.cg_offset)
     steps, crashed = fly(MODELS[model], state, ctrl.kernel_id, ctrl.params, ctrl.memory, refs, inputs.wind,
-                         physics_parameters(inputs.plant, inputs.cg_offset), substeps, 1.0 / PHYSICS_HZ, view, inputs.errors,
-                         inputs.sensors, inputs.preflight, PX4_DEFAULTS, mem, schedule, inputs.battery, record)
+                         physics, substeps, 1.0 / PHYSICS_HZ, view, inputs.errors, inputs.sensors, inputs.preflight,
+                         PX4_DEFAULTS, mem, schedule, inputs.battery, record)
     settings = {"controller": ctrl.name, "gains": ctrl.gains.name, "seed": run.seed, "mission": run.plan.name,
                 **inputs.names, "model": model, "estimator": run.estimator}
     if control_delay:
