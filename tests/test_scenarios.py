@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
@@ -172,3 +173,28 @@ def test_bad_scenario_files_give_one_line_naming_the_file_and_key(tmp_path, body
     assert result.exit_code == 2
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and str(path) in lines[0] and key in lines[0], result.output
+
+
+def test_a_crashed_run_leaves_table2_and_takes_its_pair_out_of_the_tests():
+    """Its IAE covers only the span before the crash: Table 2 counts it as crashed, and the
+    tests compare the whole pairs that are left, still paired."""
+    from flightlab.analysis.analyse import complete_pairs, crash_note, table2
+
+    rng = np.random.default_rng(0)
+    rows = []
+    for group in ("bs-smc", "pd"):
+        for seed in range(6):
+            rows.append({"group": group, "pair_key": "flightlab_pair_id", "pair_id": f"c:{seed}", "conditions": None,
+                         "scenario": None, "crashed_at": 30.4 if (group, seed) == ("pd", 2) else None,
+                         **{f"iae_paper_{a}": float(rng.uniform(100, 200)) for a in "xyz"},
+                         **{f"mean_abs_{a}": 0.1 for a in "xyz"}})
+    runs = pd.DataFrame(rows)
+    compared = complete_pairs(runs)
+    assert sorted(compared["pair_id"].unique()) == ["c:0", "c:1", "c:3", "c:4", "c:5"]
+    assert len(compared) == 10
+    t2 = table2(runs)
+    assert t2.loc["pd", "runs"] == 5 and t2.loc["pd", "crashed"] == 1 and t2.loc["bs-smc", "crashed"] == 0
+    flown = runs[runs["crashed_at"].isna() & (runs["group"] == "pd")]
+    assert t2.loc["pd", "iae_x"] == pytest.approx(flown["iae_paper_x"].mean())
+    assert crash_note(t2).startswith("Crashed before the end of the mission: bs-smc 0 of 6, pd 1 of 6 runs")
+    assert crash_note(table2(runs.assign(crashed_at=None))) is None

@@ -134,7 +134,7 @@ def analyse(source: str | Path | Listing, manifest: str | Path | None = None, *,
     runs = pd.DataFrame(batch.rows)
     from flightlab.analysis.findings import compare_groups  # scipy: only once there is data
 
-    comparison = compare_groups(runs)
+    comparison = compare_groups(complete_pairs(runs))
     return Analysis(runs, table2(runs), comparison.tests, batch.skipped, settings.window, comparison.repeatability,
                     comparison.findings, batch.reused)
 
@@ -150,8 +150,33 @@ def require_runs(analysis: Analysis, folder: str | Path) -> Analysis:
     raise MissingDataError(folder, f"no log could be analysed ({name}: {reason}{more})")
 
 
+def crashed(runs: pd.DataFrame) -> pd.Series:
+    """Which runs crashed before the end of their mission (``crashed_at`` set)."""
+    if "crashed_at" not in runs:
+        return pd.Series(False, index=runs.index)
+    return runs["crashed_at"].notna()
+
+
+def complete_pairs(runs: pd.DataFrame) -> pd.DataFrame:
+    """The runs the tests compare: without the runs that crashed (their IAE covers only the span
+    before the crash) and without the other runs of a crashed run's pair (same pair id and
+    scenario), so that the pairs left are whole."""
+    down = crashed(runs)
+    if not down.any():
+        return runs
+    keys = ["pair_id"] + (["scenario"] if "scenario" in runs else [])
+    if "pair_id" not in runs:
+        return runs[~down]
+    lost = pd.MultiIndex.from_frame(runs.loc[down & runs["pair_id"].notna(), keys].astype(str))
+    partner = pd.MultiIndex.from_frame(runs[keys].astype(str)).isin(lost) & runs["pair_id"].notna().to_numpy()
+    return runs[~down & ~partner]
+
+
 def table2(runs: pd.DataFrame) -> pd.DataFrame:
     """Table 2 per group: mean IAE (paper convention), spread across runs, 95 % CI, sigma.
+
+    ``runs`` counts the runs that flew their mission; ``crashed`` those that crashed, which are
+    left out of the statistics (their IAE covers only the span before the crash).
 
     Columns :data:`TABLE2_METRICS` are on the estimated state; the same with a ``true_`` prefix
     on the true state follow, for groups whose logs all carry it. Runs of several scenarios give
@@ -165,8 +190,13 @@ def table2(runs: pd.DataFrame) -> pd.DataFrame:
     labels = runs["group"]
     if "scenario" in runs and runs["scenario"].nunique() > 1:
         labels = runs["group"].astype(str) + " @ " + runs["scenario"].fillna("none").astype(str)
+    down = crashed(runs)
     for group, frame in runs.groupby(labels, sort=True):
-        rec = {"group": group, "runs": len(frame)}
+        rec = {"group": group, "runs": int((~down[frame.index]).sum()), "crashed": int(down[frame.index].sum())}
+        frame = frame[~down[frame.index]]
+        if frame.empty:
+            records.append(rec)
+            continue
         for prefix in STATES.values():
             for axis in TABLE_AXES:
                 column = f"{prefix}iae_paper_{axis}"
@@ -181,6 +211,15 @@ def table2(runs: pd.DataFrame) -> pd.DataFrame:
                             f"{prefix}ci95_{axis}": half, f"{prefix}sigma_{axis}": sigma})
         records.append(rec)
     return pd.DataFrame(records).set_index("group")
+
+
+def crash_note(t2: pd.DataFrame) -> str | None:
+    """One sentence on the runs that crashed per group of a Table 2, None if none did."""
+    if "crashed" not in t2 or not t2["crashed"].sum():
+        return None
+    counts = ", ".join(f"{g} {int(r['crashed'])} of {int(r['runs'] + r['crashed'])}" for g, r in t2.iterrows())
+    return (f"Crashed before the end of the mission: {counts} runs; left out of Table 2, "
+            "and with their pairs out of the tests")
 
 
 STATE_LABELS = {"": "estimated state (what the controller saw, as in the paper)",
@@ -213,6 +252,8 @@ def table2_text(analysis: Analysis) -> str:
         lines.extend(f"{name:<10}" + "".join(f"  {c:>{w}}" for c, w in zip(cells, widths)) for name, cells in rows)
     lines.append("(published values in parentheses, measured by the paper on its estimated state; "
                  "± is the 95 % confidence half-width of the mean)")
+    if (note := crash_note(t2)) is not None:
+        lines.append(note)
     if not analysis.tests.empty:
         lines.append("")
         tests = analysis.tests.copy()

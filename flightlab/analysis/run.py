@@ -22,6 +22,16 @@ def pair_columns(info: dict) -> dict[str, object]:
                for k in ("scenario", "airframe")}}
 
 
+def crashed_at(info: dict) -> float | None:
+    """When the flight crashed [s from its start], from the simulator's ``flightlab_crashed_at``
+    info field; None when it flew the whole mission or the log does not say."""
+    value = info.get("flightlab_crashed_at")
+    try:
+        return None if value is None or str(value) == "none" else float(value)
+    except ValueError:
+        return None
+
+
 def label_of(name: str, controller: str | None, manifest: dict[str, str]) -> tuple[str, str]:
     """Group label of the log at ``name`` (POSIX path below the root) and where it came from:
     the log's metadata, the manifest (by file name, then by path), or the sub-folder."""
@@ -57,5 +67,6 @@ def flight_row(flight: Flight, name: str, manifest: dict[str, str], window: Wind
         raise FlightlabError(name, "the evaluation window holds no samples")
     group, source = label_of(name, meta.controller, manifest)
     return {"file": name, "group": group, "label_source": source,
-            "sha256": meta.sha256, "mapping": meta.mapping, **pair_columns(meta.info), **metrics}
+            "sha256": meta.sha256, "mapping": meta.mapping, **pair_columns(meta.info),
+            "crashed_at": crashed_at(meta.info), **metrics}
 

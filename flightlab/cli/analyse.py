@@ -71,8 +71,10 @@ def analyse(
             typer.echo(runs.to_csv(index=False, float_format="%.6g"), nl=False)
     else:
         columns = ["file", "group"] + [f"iae_paper_{a}" for a in ("x", "y", "z")]
+        if "crashed_at" in runs and runs["crashed_at"].notna().any():
+            columns.append("crashed_at")
         if not runs.empty:
-            shown = runs[columns].rename(columns=lambda c: c.replace("iae_paper_", "IAE "))
+            shown = runs[columns].rename(columns=lambda c: c.replace("iae_paper_", "IAE ").replace("_", " "))
             typer.echo(shown.to_markdown(index=False, floatfmt=".1f") if output == "markdown"
                        else shown.to_string(index=False, float_format=lambda v: f"{v:.1f}"))
             typer.echo("")

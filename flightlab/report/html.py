@@ -9,7 +9,7 @@ from html import escape
 
 import numpy as np
 
-from flightlab.analysis.analyse import STATE_LABELS
+from flightlab.analysis.analyse import STATE_LABELS, crash_note
 from flightlab.paper import PUBLISHED, TABLE_AXES
 from flightlab.report.charts import Book, forest_chart, forest_label
 from flightlab.report.page import figure_html, page, provenance_html, render_charts
@@ -80,6 +80,8 @@ def table2_html(analysis) -> str:
     t2 = analysis.table2
     tables = "".join(_table2_state(t2, prefix, label) for prefix, label in STATE_LABELS.items()
                      if f"{prefix}iae_x" in t2)
+    crashes = crash_note(t2)
+    tables += f"<p class='note'>{escape(crashes)}</p>" if crashes else ""
     return (tables + "<p class='note'>IAE in the paper's convention: the sum of |e<sub>k</sub>| over the samples at "
             f"100 Hz (the integral of |e| dt in cm s), over {escape(analysis.window.describe())}; "
             "± is the 95 % confidence half-width of the mean across runs. σ is the standard deviation "
@@ -91,12 +93,13 @@ def table2_html(analysis) -> str:
 RUN_COLUMNS = [("iae_paper_x", "IAE x", 1), ("iae_paper_y", "IAE y", 1), ("iae_paper_z", "IAE z", 1),
                ("true_iae_paper_x", "true IAE x", 1), ("true_iae_paper_y", "true IAE y", 1),
                ("true_iae_paper_z", "true IAE z", 1), ("rmse_x", "RMSE x [m]", 3), ("max_z", "max |e z| [m]", 3),
-               ("chattering_altitude", "chattering alt. [%/s]", 1), ("mean_pwm_pct", "mean PWM [%]", 1)]
+               ("chattering_altitude", "chattering alt. [%/s]", 1), ("mean_pwm_pct", "mean PWM [%]", 1),
+               ("crashed_at", "crashed at [s]", 2)]
 
 
 def runs_html(runs) -> str:
     """Per-run table; the true-IAE note only where the table has true-IAE columns."""
-    cols = [c for c in RUN_COLUMNS if c[0] in runs]
+    cols = [c for c in RUN_COLUMNS if c[0] in runs and runs[c[0]].notna().any()]
     head = "".join(f"<th>{label}</th>" for _, label, _ in cols)
     body = "".join(
         f"<tr><td class='name'>{escape(str(r['file']))}</td><td class='name'>{escape(str(r['group']))}</td>"
