@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from flightlab.analysis.px4_log import LogView, log_view, stamps, version_text
+from flightlab.analysis.px4_motors import MotorDivergence, motor_divergence
 from flightlab.analysis.px4_stages import (SEGMENT_S, Stage, allocation_stage, attitude_stage, output_stage,
                                            rate_stage)
 from flightlab.registry import PX4_CASCADE
@@ -93,11 +94,14 @@ class Px4Replay:
     version : str
         Firmware version the log names (``v1.15.1``), or ``unknown``.
     stages : list of Stage
+    motors : MotorDivergence
+        Each motor's ESC feedback against its command (:mod:`flightlab.analysis.px4_motors`).
     """
 
     source: str
     version: str
     stages: list[Stage]
+    motors: MotorDivergence
 
     def summary(self) -> dict:
         """JSON-ready figures of every stage and channel."""
@@ -106,8 +110,10 @@ class Px4Replay:
         return {"source": self.source, "controller": PX4_CASCADE, "firmware": self.version,
                 "goals": GOALS,
                 "stages": {s.name: {"compared_with": s.compared_with, "note": s.note, "findings": s.findings,
-                                    "channels": channels(s.channels), "all_samples": channels(s.all_samples)}
-                           for s in self.stages}}
+                                    "matched": s.matched, "channels": channels(s.channels),
+                                    "all_samples": channels(s.all_samples)}
+                           for s in self.stages},
+                "motors": self.motors.summary()}
 
     def text(self) -> str:
         """The stage table: one line per stage and channel, notes and findings below each stage."""
@@ -120,6 +126,8 @@ class Px4Replay:
                              f"{c.correlation:>7.4f} {c.worst_t:>12.1f} {c.worst_nrmse:>11.2%}")
             lines.append(f"{s.name:<11} {'':<8} {s.note}")
             lines.extend(f"{s.name:<11} {'':<8} finding: {f}" for f in s.findings)
+        lines.append(f"{'motors':<11} {'':<8} {self.motors.text()}")
+        lines.extend(f"{'motors':<11} {'':<8} finding: {f}" for f in self.motors.findings)
         return "\n".join(lines)
 
 
@@ -137,4 +145,4 @@ def replay_px4(path: str | Path) -> Px4Replay:
         stage = func(log)
         add_findings(log, stage, GOALS[stage.name])
         stages.append(stage)
-    return Px4Replay(str(path), version_text(log.version), stages)
+    return Px4Replay(str(path), version_text(log.version), stages, motor_divergence(log))

@@ -68,6 +68,10 @@ class Stage:
         How samples were matched, or why the stage did not run.
     findings : list of str
         Causes the log shows for the worst segments.
+    matched : float or None
+        Share of the in-air samples whose inputs were all logged (None where the stage did not run).
+    series : dict
+        Channel name -> (time [s], replayed, logged) over every in-air sample, for charts.
     """
 
     name: str
@@ -76,6 +80,8 @@ class Stage:
     all_samples: dict[str, ChannelFit] = field(default_factory=dict)
     note: str = ""
     findings: list[str] = field(default_factory=list)
+    matched: float | None = None
+    series: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict)
 
 
 def fit(replayed: np.ndarray, logged: np.ndarray, t_s: np.ndarray) -> ChannelFit | None:
@@ -107,12 +113,14 @@ def share(mask: np.ndarray, within: np.ndarray) -> str:
 def compare_channels(stage: Stage, t: np.ndarray, replayed: np.ndarray, logged: np.ndarray, names, air: np.ndarray,
                      exact: np.ndarray) -> None:
     """Fill a stage's figures: ``channels`` over in-air samples with logged inputs (``exact``),
-    ``all_samples`` over every in-air sample."""
+    ``all_samples`` over every in-air sample; keep the in-air series and the matched share."""
+    stage.matched = float((air & exact).sum() / air.sum()) if air.any() else 0.0
     for i, name in enumerate(names):
         for target, mask in ((stage.channels, air & exact), (stage.all_samples, air)):
             result = fit(replayed[mask, i], logged[mask, i], t[mask])
             if result:
                 target[name] = result
+        stage.series[name] = (t[air], replayed[air, i], logged[air, i])
 
 
 def attitude_stage(log: LogView) -> Stage:
