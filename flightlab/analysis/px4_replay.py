@@ -42,11 +42,34 @@ FAILURE_BITS = ("roll", "pitch", "alt", "ext", "arm_esc", "battery", "imbalanced
 """Bits of vehicle_status.failure_detector_status (firmware before failure_detector_status had a topic)."""
 
 
-def causes(log: LogView, t0_s: float, t1_s: float) -> list[str]:
+NOT_RUN_IN = {"attitude": {10: "the rates setpoint comes from the sticks"}}
+"""Stage -> nav_state values in which that stage's controller does not run, and why."""
+
+
+def modes_not_run(log: LogView, stage: str, lo: int, hi: int) -> list[str]:
+    """The modes of [lo, hi) [us] in which the stage's controller does not run, and fixed-wing flight."""
+    from flightlab.io.px4 import NAV_STATES
+
+    vs = log.table("vehicle_status")
+    if vs is None or "nav_state" not in vs:
+        return []
+    t = stamps(vs)
+    rows = (t >= lo) & (t < hi)
+    before = np.flatnonzero(t < lo)
+    states = set(np.asarray(vs["nav_state"], dtype=np.int64)[rows].tolist())
+    if len(before):
+        states.add(int(vs["nav_state"][before[-1]]))
+    found = [f"mode {NAV_STATES.get(s, s)}: {why}" for s, why in NOT_RUN_IN.get(stage, {}).items() if s in states]
+    if not log.rotary_wing(np.array([lo, hi - 1])).all():
+        found.append("flew as a fixed wing (vehicle_status): the multicopter cascade does not run")
+    return found
+
+
+def causes(log: LogView, t0_s: float, t1_s: float, stage: str) -> list[str]:
     """What the log says about the span [t0, t1) [s]: failure detector flags, allocator saturation,
-    parameter changes."""
+    parameter changes, a mode in which ``stage`` does not run."""
     lo, hi = log.t0_us + int(t0_s * 1e6), log.t0_us + int(t1_s * 1e6)
-    found = []
+    found = modes_not_run(log, stage, lo, hi)
     fd = log.table("failure_detector_status")
     if fd is not None:
         rows = (stamps(fd) >= lo) & (stamps(fd) < hi)
@@ -79,7 +102,7 @@ def add_findings(log: LogView, stage: Stage, goal: float | dict) -> None:
     for name, c in stage.channels.items():
         limit = goal[name] if isinstance(goal, dict) else goal
         if c.worst_nrmse > 2 * limit:
-            said = causes(log, c.worst_t, c.worst_t + SEGMENT_S)
+            said = causes(log, c.worst_t, c.worst_t + SEGMENT_S, stage.name)
             stage.findings.append(f"{name} diverges at {c.worst_t:.1f}-{c.worst_t + SEGMENT_S:.1f} s "
                                   f"(segment NRMSE {c.worst_nrmse:.1%}): " + ("; ".join(said) or "the log names no cause"))
 

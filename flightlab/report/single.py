@@ -23,6 +23,7 @@ from flightlab.io.cache import load_cached
 from flightlab.registry import controller_for
 from flightlab.report.charts import REFERENCE_STYLE, Book, Chart, Line, Panel, group_style
 from flightlab.report.page import figure_html, page, provenance, provenance_html, render_charts
+from flightlab.report.replay_section import replay_section
 from flightlab.report.spectrum import welch_psd
 
 LOGGED, SETPOINT, REPLAYED = "#1f4e79", "#c0392b", "#2e7d32"
@@ -368,6 +369,7 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
                       (("p", "p_sp", "roll rate"), ("q", "q_sp", "pitch rate"), ("r", "r_sp", "yaw rate")),
                       "deg/s", "vehicle_rates_setpoint")
     replay_summary = _motors(s, flight, controller, cache_dir)
+    replay_section(s, log)
     _setpoints(s, flight)
     _battery(s, flight)
     _vibration(s, flight)
