@@ -50,6 +50,9 @@ class MotorDivergence:
         That window's relative speed (1: as its peers).
     diverged : bool
         Whether the worst window is outside :data:`SPEED_LIMITS`.
+    onset_t : float or None
+        Start of the worst motor's first window outside the limits [s] (the failure's time), None
+        where no motor diverges.
     findings : list of str
         One line per diverging motor: first window, relative speed, what the ESC reported.
     t : ndarray
@@ -66,6 +69,7 @@ class MotorDivergence:
     worst_t: float | None = None
     worst_speed: float = float("nan")
     diverged: bool = False
+    onset_t: float | None = None
     findings: list[str] = field(default_factory=list)
     t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     speed: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
@@ -75,7 +79,7 @@ class MotorDivergence:
         return {"compared_with": self.compared_with, "note": self.note, "motors": self.motors,
                 "worst_motor": self.worst_motor, "worst_t": self.worst_t,
                 "worst_relative_speed": None if not np.isfinite(self.worst_speed) else self.worst_speed,
-                "limits": list(SPEED_LIMITS), "window_s": WINDOW_S, "diverged": self.diverged,
+                "limits": list(SPEED_LIMITS), "window_s": WINDOW_S, "diverged": self.diverged, "onset_t": self.onset_t,
                 "findings": self.findings}
 
     def text(self) -> str:
@@ -83,7 +87,7 @@ class MotorDivergence:
             return self.note
         worst = (f"worst: motor {self.worst_motor} at {self.worst_t:.1f} s, relative speed {self.worst_speed:.2f}"
                  if self.worst_motor else "no window with every motor spinning")
-        verdict = "diverges" if self.diverged else "within"
+        verdict = f"diverges from {self.onset_t:.1f} s" if self.diverged else "within"
         return (f"{self.note}; {worst} ({verdict} [{SPEED_LIMITS[0]:.3f}, {SPEED_LIMITS[1]:.3f}] over "
                 f"{WINDOW_S:g}-s windows)")
 
@@ -119,11 +123,13 @@ def esc_commands(log: LogView, esc: dict, n: int) -> tuple[np.ndarray | None, st
 
 
 def esc_reports(esc: dict, rows: np.ndarray, motor: int) -> list[str]:
-    """What an ESC said of itself in the report rows: error count growth, state or failure flags."""
+    """What an ESC said of itself in the report rows: error count growth since the report before
+    them, state or failure flags."""
     said = []
     errors = esc.get(f"esc[{motor}].esc_errorcount")
     if errors is not None and rows.any():
-        grown = int(np.max(np.asarray(errors)[rows])) - int(np.asarray(errors)[np.flatnonzero(rows)[0]])
+        before = max(int(np.flatnonzero(rows)[0]) - 1, 0)  # the count at the report before the rows
+        grown = int(np.max(np.asarray(errors)[rows])) - int(np.asarray(errors)[before])
         if grown > 0:
             said.append(f"{grown} ESC errors")
     for name in ("failures", "esc_state"):
@@ -179,6 +185,8 @@ def motor_divergence(log: LogView) -> MotorDivergence:
         if not len(out):
             continue
         first = float(starts[out[0]] * WINDOW_S)
+        if labels[m] == result.worst_motor:
+            result.onset_t = first
         rows = spinning & (window >= starts[out[0]])
         said = esc_reports(esc, rows, escs[m])
         result.findings.append(f"motor {labels[m]} diverges from {first:.1f} s: relative speed {speed[out[0], m]:.2f} "
