@@ -399,3 +399,31 @@ def test_battery_scale_and_saturation_flags_as_the_rate_controller_reads_them():
     pos, neg = _view({"control_allocator_status": [status]}, {}).saturation(t)
     np.testing.assert_array_equal(pos, [[0, 0, 0], [1, 0, 0], [1, 0, 0], [0, 0, 0]])
     np.testing.assert_array_equal(neg, [[0, 0, 0], [0, 1, 0], [0, 1, 0], [0, 0, 0]])
+
+
+def test_replay_of_a_simulated_px4_flight_matches_its_own_outputs(tmp_path):
+    # the simulator logs what the allocation and output stages need (timestamp_sample, CA_ROTOR*,
+    # the gain set's PX4 parameters, torque in the allocator's normalisation): both replay it to
+    # float32 rounding; the stages whose inputs it does not log say so in one line
+    from flightlab.io.simlog import write_sim_log
+    from flightlab.sim.runner import simulate
+
+    log = write_sim_log(simulate("px4", seed=3, wind="none"), tmp_path / "px4.ulg")
+    result = CliRunner().invoke(app, ["replay", str(log), "-c", "px4", "--format", "json"])
+    assert result.exit_code == 0, result.output
+    stages = json.loads(result.output)["stages"]
+    assert stages["attitude"]["note"] == "inputs not logged: vehicle_attitude_setpoint"
+    assert stages["rate"]["note"] == "inputs not logged: rate_ctrl_status"
+    for stage, bound in (("allocation", 1e-6), ("output", 1e-6)):
+        channels = stages[stage]["channels"]
+        assert sorted(channels) == [f"motor_{i}" for i in range(1, 5)] and stages[stage]["matched"] == 1.0
+        for name, c in channels.items():
+            assert c["nrmse"] < bound and c["correlation"] > 0.999999 and c["samples"] > 7000, (stage, name)
+
+
+def test_a_flight_simulated_with_another_controller_is_not_compared():
+    from conftest import REPO
+
+    result = replay_px4(REPO / "sample_logs" / "bs-smc_paper-outdoor_run00.ulg.gz")
+    assert {s.note for s in result.stages} == {"not compared: simulated with bs-smc, not PX4's cascade"}
+    assert all(not s.channels for s in result.stages)

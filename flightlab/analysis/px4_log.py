@@ -2,13 +2,14 @@
 how a controller's inputs are found among logged samples (flightlab.analysis.px4_replay)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from flightlab.control.px4.params import Px4Parameters
 from flightlab.errors import MissingDataError
+from flightlab.registry import PX4_CASCADE
 
 
 TOPICS = (
@@ -55,6 +56,8 @@ class LogView:
     t0_us : int
         The first attitude sample [us] (the first sample of any topic where there is none);
         times in the results are seconds from it.
+    info : dict
+        The log's info fields (``sys_name``, ``flightlab_controller`` ...).
     """
 
     source: str
@@ -62,6 +65,12 @@ class LogView:
     params: Px4Parameters
     version: tuple[int, int, int, int]
     t0_us: int
+    info: dict = field(default_factory=dict)
+
+    def flown_by_other(self) -> str | None:
+        """The controller of a simulated log that was not flown by PX4's cascade, else None."""
+        controller = self.info.get("flightlab_controller")
+        return str(controller) if controller is not None and controller != PX4_CASCADE else None
 
     def table(self, name: str, instance: int = 0) -> dict | None:
         tables = self.topics.get(name, [])
@@ -259,4 +268,4 @@ def log_view(path: str | Path) -> LogView:
     first = raw.topics.get("vehicle_attitude") or [t for tables in raw.topics.values() for t in tables]
     t0 = min(int(np.min(t["timestamp"])) for t in first if len(t["timestamp"]))
     return LogView(str(path), raw.topics, Px4Parameters(raw.parameters, raw.changed_parameters),
-                   firmware_version(raw.info), t0)
+                   firmware_version(raw.info), t0, dict(raw.info))

@@ -163,9 +163,14 @@ def replay_px4(path: str | Path) -> Px4Replay:
         As :func:`log_view`.
     """
     log = log_view(path)
+    other = log.flown_by_other()
     stages = []
     for func in (attitude_stage, rate_stage, allocation_stage, output_stage):
-        stage = func(log)
-        add_findings(log, stage, GOALS[stage.name])
+        if other:
+            stage = Stage(func.__name__.removesuffix("_stage"), "",
+                          note=f"not compared: simulated with {other}, not PX4's cascade")
+        else:
+            stage = func(log)
+            add_findings(log, stage, GOALS[stage.name])
         stages.append(stage)
     return Px4Replay(str(path), version_text(log.version), stages, motor_divergence(log))

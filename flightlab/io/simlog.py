@@ -46,7 +46,7 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
     n = len(stamps)
     seen, ref, veh = sim.seen, sim.reference, sim.vehicle
     ned = np.array([1.0, 1.0, -1.0])
-    rp_max, yaw_max = veh.max_torques()
+    torque_unit = _torque_unit(sim)
     command = thrust_to_command(sim.motor_thrust / veh.thrust_max, veh.thr_mdl_fac)
     motors = np.full((n, 12), np.nan, dtype=f4)
     motors[:, :4] = command
@@ -64,17 +64,17 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
                vx=seen[:, 3].astype(f4), vy=seen[:, 4].astype(f4), vz=(-seen[:, 5]).astype(f4),
                xy_valid=valid, z_valid=valid, v_xy_valid=valid, v_z_valid=valid),
         _topic("vehicle_attitude", stamps, q=sim.q_seen.astype(f4)),
-        _topic("vehicle_angular_velocity", stamps, xyz=seen[:, 9:12].astype(f4)),
+        _topic("vehicle_angular_velocity", stamps, timestamp_sample=stamps, xyz=seen[:, 9:12].astype(f4)),
         _topic("trajectory_setpoint", stamps,
                position=(ref[:, 0:3] * ned).astype(f4), velocity=(ref[:, 3:6] * ned).astype(f4),
                acceleration=(ref[:, 6:9] * ned).astype(f4), jerk=np.zeros((n, 3), f4),
                yaw=ref[:, 9].astype(f4), yawspeed=ref[:, 10].astype(f4)),
-        _topic("vehicle_thrust_setpoint", stamps,
+        _topic("vehicle_thrust_setpoint", stamps, timestamp_sample=stamps,
                xyz=np.column_stack([np.zeros(n), np.zeros(n),
                                     -sim.control[:, 0] / (4 * veh.thrust_max)]).astype(f4)),
-        _topic("vehicle_torque_setpoint", stamps,
-               xyz=(sim.control[:, 1:4] / np.array([rp_max, rp_max, yaw_max])).astype(f4)),
-        _topic("actuator_motors", stamps, control=motors),
+        _topic("vehicle_torque_setpoint", stamps, timestamp_sample=stamps,
+               xyz=(sim.control[:, 1:4] / torque_unit).astype(f4)),
+        _topic("actuator_motors", stamps, timestamp_sample=stamps, control=motors),
         _topic("actuator_outputs", stamps, noutputs=np.full(n, 4, np.uint32), output=outputs),
         _topic("vehicle_status", stamps[status_idx],
                nav_state=np.full(len(status_idx), NAV_OFFBOARD, np.uint8),
@@ -84,7 +84,52 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
         _topic("flightlab_true_state", stamps[truth_idx], position=truth[:, 0:3].astype(f4),
                velocity=truth[:, 3:6].astype(f4), q=truth[:, 6:10].astype(f4),
                rates=truth[:, 10:13].astype(f4)),
-    ]
+    ] + _rates_setpoint(sim, stamps)
+
+
+def _torque_unit(sim: SimResult) -> np.ndarray:
+    """Torque [N m] of a normalised torque setpoint of 1 per axis: PX4's allocator's normalisation
+    for a flight of the px4 cascade (the diagonal of effectiveness x normalised mixing), the
+    vehicle's full differential authority for the other controllers."""
+    if sim.gains is not None and getattr(sim.gains, "px4", None) is not None:
+        from flightlab.control.px4.allocation import effectiveness, mixing_matrix
+        from flightlab.control.px4.kernel import vehicle_rotors
+
+        effect = effectiveness(vehicle_rotors(sim.vehicle))
+        return np.diag(effect @ mixing_matrix(effect))[0:3]
+    rp_max, yaw_max = sim.vehicle.max_torques()
+    return np.array([rp_max, rp_max, yaw_max])
+
+
+RATES_SETPOINT_SIGNALS = ("roll_rate_setpoint", "pitch_rate_setpoint", "yaw_rate_setpoint", "thrust_setpoint")
+"""Signals of a controller that runs a rate loop: its rates setpoint [rad/s] and collective thrust."""
+
+
+def _rates_setpoint(sim: SimResult, stamps: np.ndarray) -> list[Topic]:
+    """``vehicle_rates_setpoint`` of a controller with a rate loop (px4), none for the others."""
+    if tuple(sim.signal_names) != RATES_SETPOINT_SIGNALS:
+        return []
+    c = sim.control.astype(np.float32)
+    thrust = np.column_stack([np.zeros(len(c)), np.zeros(len(c)), -c[:, 7]]).astype(np.float32)
+    return [_topic("vehicle_rates_setpoint", stamps, roll=c[:, 4], pitch=c[:, 5], yaw=c[:, 6], thrust_body=thrust)]
+
+
+def px4_log_parameters(sim: SimResult) -> dict[str, float]:
+    """PX4's parameters of a flight flown by the px4 cascade: its gain set (PX4 units) and the
+    bundled vehicle's rotors as CA_ROTORi_* (:func:`flightlab.control.px4.kernel.vehicle_rotors`);
+    none for the other controllers."""
+    from flightlab.control.px4.kernel import vehicle_rotors
+    from flightlab.registry import PX4_GAINS
+
+    gains = getattr(sim.gains, "px4", None)
+    if gains is None:
+        return {}
+    params = {name: float(getattr(gains, name)) for name in PX4_GAINS}
+    params.update({"CA_AIRFRAME": 0, "CA_ROTOR_COUNT": 4})
+    for i, rotor in enumerate(vehicle_rotors(sim.vehicle)):
+        params.update({f"CA_ROTOR{i}_{k}": float(v) for k, v in zip(("PX", "PY", "PZ", "AX", "AY", "AZ", "CT", "KM"),
+                                                                     rotor)})
+    return params
 
 
 def ulog_metadata(sim: SimResult) -> tuple[dict, dict]:
@@ -94,6 +139,7 @@ def ulog_metadata(sim: SimResult) -> tuple[dict, dict]:
     info["flightlab_crashed_at"] = "none" if sim.crashed_at is None else f"{sim.crashed_at:.2f}"
     params = {"MAV_TYPE": 2, "THR_MDL_FAC": float(sim.vehicle.thr_mdl_fac)}
     params.update({f"PWM_MAIN_FUNC{i}": 100 + i for i in range(1, 5)})
+    params.update(px4_log_parameters(sim))
     return info, params
 
 

@@ -63,6 +63,10 @@ class SimResult:
         Pack voltage [V], current [A] and state of charge.
     crashed_at : float or None
         Time of the crash [s], None if the flight completed.
+    signal_names : tuple of str
+        Names of ``control``'s four signals.
+    gains : GainSet or None
+        The gain set flown (its PX4 parameters go into the log).
     """
 
     settings: dict[str, Any]
@@ -78,6 +82,7 @@ class SimResult:
     battery: np.ndarray
     crashed_at: float | None = None
     signal_names: tuple[str, ...] = field(default=())
+    gains: GainSet | None = None
 
 
 def check_delay(control_delay: float) -> None:
@@ -259,7 +264,8 @@ def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, co
         settings["conditions"] = json.dumps(run.conditions, sort_keys=True)
     return SimResult(settings=settings, vehicle=nominal, t=t[:steps],
                      crashed_at=float(t[steps]) if crashed else None,
-                     signal_names=ctrl.signal_names, **{k: v[:steps] for k, v in record._asdict().items()})
+                     signal_names=ctrl.signal_names, gains=ctrl.gains,
+                     **{k: v[:steps] for k, v in record._asdict().items()})
 
 
 @dataclass

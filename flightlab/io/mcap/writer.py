@@ -24,6 +24,7 @@ MESSAGE_TYPES = {
     "trajectory_setpoint": "px4_msgs/msg/TrajectorySetpoint",
     "vehicle_thrust_setpoint": "px4_msgs/msg/VehicleThrustSetpoint",
     "vehicle_torque_setpoint": "px4_msgs/msg/VehicleTorqueSetpoint",
+    "vehicle_rates_setpoint": "px4_msgs/msg/VehicleRatesSetpoint",
     "actuator_motors": "px4_msgs/msg/ActuatorMotors",
     "actuator_outputs": "px4_msgs/msg/ActuatorOutputs",
     "vehicle_status": "px4_msgs/msg/VehicleStatus",
