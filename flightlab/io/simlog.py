@@ -47,6 +47,7 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
     seen, ref, veh = sim.seen, sim.reference, sim.vehicle
     ned = np.array([1.0, 1.0, -1.0])
     torque_unit = _torque_unit(sim)
+    sample = {"timestamp_sample": stamps} if flown_by_px4(sim) else {}  # what PX4's stage replay matches by
     command = thrust_to_command(sim.motor_thrust / veh.thrust_max, veh.thr_mdl_fac)
     motors = np.full((n, 12), np.nan, dtype=f4)
     motors[:, :4] = command
@@ -64,17 +65,17 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
                vx=seen[:, 3].astype(f4), vy=seen[:, 4].astype(f4), vz=(-seen[:, 5]).astype(f4),
                xy_valid=valid, z_valid=valid, v_xy_valid=valid, v_z_valid=valid),
         _topic("vehicle_attitude", stamps, q=sim.q_seen.astype(f4)),
-        _topic("vehicle_angular_velocity", stamps, timestamp_sample=stamps, xyz=seen[:, 9:12].astype(f4)),
+        _topic("vehicle_angular_velocity", stamps, **sample, xyz=seen[:, 9:12].astype(f4)),
         _topic("trajectory_setpoint", stamps,
                position=(ref[:, 0:3] * ned).astype(f4), velocity=(ref[:, 3:6] * ned).astype(f4),
                acceleration=(ref[:, 6:9] * ned).astype(f4), jerk=np.zeros((n, 3), f4),
                yaw=ref[:, 9].astype(f4), yawspeed=ref[:, 10].astype(f4)),
-        _topic("vehicle_thrust_setpoint", stamps, timestamp_sample=stamps,
+        _topic("vehicle_thrust_setpoint", stamps, **sample,
                xyz=np.column_stack([np.zeros(n), np.zeros(n),
                                     -sim.control[:, 0] / (4 * veh.thrust_max)]).astype(f4)),
-        _topic("vehicle_torque_setpoint", stamps, timestamp_sample=stamps,
+        _topic("vehicle_torque_setpoint", stamps, **sample,
                xyz=(sim.control[:, 1:4] / torque_unit).astype(f4)),
-        _topic("actuator_motors", stamps, timestamp_sample=stamps, control=motors),
+        _topic("actuator_motors", stamps, **sample, control=motors),
         _topic("actuator_outputs", stamps, noutputs=np.full(n, 4, np.uint32), output=outputs),
         _topic("vehicle_status", stamps[status_idx],
                nav_state=np.full(len(status_idx), NAV_OFFBOARD, np.uint8),
@@ -87,11 +88,16 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
     ] + _rates_setpoint(sim, stamps)
 
 
+def flown_by_px4(sim: SimResult) -> bool:
+    """Whether the flight was flown by the px4 cascade (its gain set has a ``px4`` section)."""
+    return sim.gains is not None and getattr(sim.gains, "px4", None) is not None
+
+
 def _torque_unit(sim: SimResult) -> np.ndarray:
     """Torque [N m] of a normalised torque setpoint of 1 per axis: PX4's allocator's normalisation
     for a flight of the px4 cascade (the diagonal of effectiveness x normalised mixing), the
     vehicle's full differential authority for the other controllers."""
-    if sim.gains is not None and getattr(sim.gains, "px4", None) is not None:
+    if flown_by_px4(sim):
         from flightlab.control.px4.allocation import effectiveness, mixing_matrix
         from flightlab.control.px4.kernel import vehicle_rotors
 
@@ -121,10 +127,9 @@ def px4_log_parameters(sim: SimResult) -> dict[str, float]:
     from flightlab.control.px4.kernel import vehicle_rotors
     from flightlab.registry import PX4_GAINS
 
-    gains = getattr(sim.gains, "px4", None)
-    if gains is None:
+    if not flown_by_px4(sim):
         return {}
-    params = {name: float(getattr(gains, name)) for name in PX4_GAINS}
+    params = {name: float(getattr(sim.gains.px4, name)) for name in PX4_GAINS}
     params.update({"CA_AIRFRAME": 0, "CA_ROTOR_COUNT": 4})
     for i, rotor in enumerate(vehicle_rotors(sim.vehicle)):
         params.update({f"CA_ROTOR{i}_{k}": float(v) for k, v in zip(("PX", "PY", "PZ", "AX", "AY", "AZ", "CT", "KM"),
