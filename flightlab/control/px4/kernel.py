@@ -309,6 +309,43 @@ def _bodyz_to_quaternion(zx, zy, zz, yaw, q):
 
 
 @jit
+def velocity_setpoint(px, py, pz, spx, spy, spz, ffx, ffy, ffz, kp_xy, kp_z, vxy_max, v_up, v_down):
+    """PositionControl::_positionControl (NED, finite inputs): ``v_ff + P (p_sp - p)`` [m/s], the
+    horizontal part limited to ``vxy_max`` keeping the position term first, the vertical to
+    [-v_up, v_down]."""
+    vx, vy = _constrain_xy(kp_xy * (spx - px), kp_xy * (spy - py), ffx, ffy, vxy_max)
+    vz = min(max(ffz + kp_z * (spz - pz), -v_up), v_down)
+    return vx, vy, vz
+
+
+@jit
+def acceleration_to_thrust(ax, ay, az, hover, tilt_max, thr_min, thr_max, xy_margin, decouple):
+    """PositionControl::_accelerationControl and the vertical priority of _velocityControl (NED).
+
+    Body z along (-a_x, -a_y, g) (with a_z unless ``decouple`` > 0.5), tilt limited to ``tilt_max``
+    [rad], collective thrust ``(a_z T_h / g - T_h) / cos`` capped at ``-thr_min``; then the vertical
+    thrust within ``thr_max`` keeping ``xy_margin`` for the horizontal, the horizontal within what is
+    left. Returns the thrust vector [normalised] and its vertical part before the priority (what the
+    vertical anti-windup reads).
+    """
+    g = GRAVITY
+    z_force = -g if decouple > 0.5 else -g + az
+    n = math.sqrt(ax * ax + ay * ay + z_force * z_force)
+    bx, by, bz = _limit_tilt(-ax / n, -ay / n, -z_force / n, tilt_max)
+    collective = min((az * hover / g - hover) / bz, -thr_min)
+    tx, ty, tz = bx * collective, by * collective, bz * collective
+    tz_free = tz
+    xy_norm = math.hypot(tx, ty)
+    margin = min(xy_norm, xy_margin)
+    tz = max(tz, -math.sqrt(thr_max * thr_max - margin * margin))
+    room = thr_max * thr_max - tz * tz
+    xy_max = math.sqrt(room) if room > 0.0 else 0.0
+    if xy_norm > xy_max:
+        tx, ty = tx / xy_norm * xy_max, ty / xy_norm * xy_max
+    return tx, ty, tz, tz_free
+
+
+@jit
 def px4_outer(st, rf, prm, mem):
     """Position, velocity and attitude control, once per control period: the rates setpoint
     and the collective thrust into ``mem`` (NaN for a missing position or yaw reference)."""
@@ -328,10 +365,8 @@ def px4_outer(st, rf, prm, mem):
     vp = (prm[K_XY_VP], prm[K_XY_VP], prm[K_Z_VP])
     vi = (prm[K_XY_VI], prm[K_XY_VI], prm[K_Z_VI])
     vd = (prm[K_XY_VD], prm[K_XY_VD], prm[K_Z_VD])
-    vx, vy = _constrain_xy(kp[0] * (pos_sp[0] - pos[0]), kp[1] * (pos_sp[1] - pos[1]), vel_ff[0], vel_ff[1],
-                           prm[K_VXY_MAX])
-    vz = min(max(vel_ff[2] + kp[2] * (pos_sp[2] - pos[2]), -prm[K_VUP]), prm[K_VDN])
-    vel_sp = (vx, vy, vz)
+    vel_sp = velocity_setpoint(pos[0], pos[1], pos[2], pos_sp[0], pos_sp[1], pos_sp[2], vel_ff[0], vel_ff[1],
+                               vel_ff[2], kp[0], kp[2], prm[K_VXY_MAX], prm[K_VUP], prm[K_VDN])
     cutoff = prm[K_VELD_LP]
     alpha = dt / (dt + 1.0 / (2.0 * math.pi * cutoff)) if cutoff > 0.0 else 1.0
     mem[M_VEL_INT + 2] = min(max(mem[M_VEL_INT + 2], -g), g)
@@ -342,21 +377,11 @@ def px4_outer(st, rf, prm, mem):
         mem[M_VEL_PREV + a] = vel[a]
         err[a] = vel_sp[a] - vel[a]
         acc[a] = acc_ff[a] + vp[a] * err[a] + mem[M_VEL_INT + a] - vd[a] * mem[M_VEL_DOT + a]
-    z_force = -g if prm[K_DECOUPLE] > 0.5 else -g + acc[2]
-    n = math.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + z_force * z_force)
-    bx, by, bz = _limit_tilt(-acc[0] / n, -acc[1] / n, -z_force / n, prm[K_TILT])
     thr_min, thr_max = prm[K_THR_MIN], prm[K_THR_MAX]
-    collective = min((acc[2] * hover / g - hover) / bz, -thr_min)
-    tx, ty, tz = bx * collective, by * collective, bz * collective
-    if (tz >= -thr_min and err[2] >= 0.0) or (tz <= -thr_max and err[2] <= 0.0):
+    tx, ty, tz, tz_free = acceleration_to_thrust(acc[0], acc[1], acc[2], hover, prm[K_TILT], thr_min, thr_max,
+                                                 prm[K_XY_MARG], prm[K_DECOUPLE])
+    if (tz_free >= -thr_min and err[2] >= 0.0) or (tz_free <= -thr_max and err[2] <= 0.0):
         err[2] = 0.0
-    xy_norm = math.hypot(tx, ty)
-    margin = min(xy_norm, prm[K_XY_MARG])
-    tz = max(tz, -math.sqrt(thr_max * thr_max - margin * margin))
-    room = thr_max * thr_max - tz * tz
-    xy_max = math.sqrt(room) if room > 0.0 else 0.0
-    if xy_norm > xy_max:
-        tx, ty = tx / xy_norm * xy_max, ty / xy_norm * xy_max
     px, py = tx * g / hover, ty * g / hover
     if acc[0] * acc[0] + acc[1] * acc[1] > px * px + py * py:
         arw = 2.0 / vp[0]
