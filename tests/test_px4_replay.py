@@ -205,7 +205,7 @@ def test_cli_replay_px4_json(real_logs):
     assert result.exit_code == 0, result.output
     doc = json.loads(result.stdout, parse_constant=lambda c: pytest.fail(f"non-standard JSON token {c}"))
     assert doc["controller"] == "px4" and doc["firmware"] == "v1.16.1 rc"
-    assert list(doc["stages"]) == ["attitude", "rate", "allocation", "output"]
+    assert list(doc["stages"]) == ["position", "attitude", "rate", "allocation", "output"]
     rate = doc["stages"]["rate"]
     assert rate["compared_with"] == "vehicle_torque_setpoint"
     assert rate["channels"]["yaw"]["nrmse"] == pytest.approx(0.00589, abs=2e-5)
@@ -295,7 +295,7 @@ def test_fixed_wing_log_is_refused(tmp_path):
 
 def test_multicopter_log_without_cascade_topics_says_so_per_stage(tmp_path):
     result = replay_px4(_status_log(tmp_path, 1))
-    assert [s.note.split(":")[0] for s in result.stages] == ["inputs not logged"] * 4
+    assert [s.note.split(":")[0] for s in result.stages] == ["inputs not logged"] * 5
     assert all(not s.channels for s in result.stages)
 
 
@@ -412,6 +412,7 @@ def test_replay_of_a_simulated_px4_flight_matches_its_own_outputs(tmp_path):
     result = CliRunner().invoke(app, ["replay", str(log), "-c", "px4", "--format", "json"])
     assert result.exit_code == 0, result.output
     stages = json.loads(result.output)["stages"]
+    assert stages["position"]["note"] == "inputs not logged: vehicle_local_position_setpoint"
     assert stages["attitude"]["note"] == "inputs not logged: vehicle_attitude_setpoint"
     assert stages["rate"]["note"] == "inputs not logged: rate_ctrl_status"
     for stage, bound in (("allocation", 1e-6), ("output", 1e-6)):

@@ -33,13 +33,16 @@ def test_mixer_era_log_shows_its_attitude_stage_its_findings_and_the_motors(real
     assert "worst: motor 3 at 21.0 s, relative speed 1.09 (within" in section
 
 
-def test_v1_16_log_shows_all_four_stages_interactive(real_logs, tmp_path):
+def test_v1_16_log_shows_the_four_inner_stages_interactive(real_logs, tmp_path):
     log = real_logs / "ulog" / "quadrotor_local.ulg"
     section = _section(build_flight_report(log, tmp_path / "q.html", command_line="test").read_text())
     for stage in ("attitude", "rate", "allocation", "output"):
         assert f"id='px4-{stage}'" in section, stage
     table = section.split("<table id='px4-replay'>")[1].split("</table>")[0]
-    assert table.count("<tr>") == 1 + 3 + 3 + 4 + 4
+    assert table.count("<tr>") == 1 + 1 + 3 + 3 + 4 + 4
+    # a flight in STAB: position control did not run
+    assert ("<p class='missing note'>position -&gt; thrust: not compared: 1 vehicle_local_position_setpoint "
+            "samples (position control did not run).") in section
     assert "<td>rates -&gt; torque</td>" not in table  # stage names are in name cells
     assert re.search(r"rates -&gt; torque</td><td>roll</td><td>2684</td><td>0\.36 %</td><td>1\.0000</td>"
                      r"<td>65\.67 %</td>", table)

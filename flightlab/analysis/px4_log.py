@@ -16,7 +16,8 @@ TOPICS = (
     "vehicle_attitude", "vehicle_attitude_setpoint", "vehicle_rates_setpoint", "vehicle_angular_velocity",
     "rate_ctrl_status", "vehicle_torque_setpoint", "vehicle_thrust_setpoint", "actuator_motors",
     "actuator_outputs", "actuator_controls_0", "control_allocator_status", "vehicle_land_detected",
-    "failure_detector_status", "battery_status", "vehicle_status", "esc_status",
+    "failure_detector_status", "battery_status", "vehicle_status", "esc_status", "vehicle_local_position",
+    "vehicle_local_position_setpoint", "trajectory_setpoint", "hover_thrust_estimate", "takeoff_status",
 )
 """Raw topics a PX4 replay reads."""
 

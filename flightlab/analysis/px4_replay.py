@@ -6,6 +6,8 @@ output at the logged sample times (docs/px4-replay.md):
 =========================  ==========================================  ===============================
 stage                      inputs (logged)                             compared with
 =========================  ==========================================  ===============================
+position -> thrust         vehicle_local_position, trajectory_setpoint,  vehicle_local_position_setpoint
+                           hover_thrust_estimate                        (velocity, acceleration, thrust)
 attitude -> rates          vehicle_attitude, vehicle_attitude_setpoint  vehicle_rates_setpoint
 rates -> torque            vehicle_angular_velocity, rates setpoint,    vehicle_torque_setpoint
                            rate_ctrl_status, control_allocator_status   (actuator_controls_0 before
@@ -25,12 +27,13 @@ import numpy as np
 
 from flightlab.analysis.px4_log import LogView, log_view, stamps, version_text
 from flightlab.analysis.px4_motors import MotorDivergence, motor_divergence
+from flightlab.analysis.px4_position import position_stage
 from flightlab.analysis.px4_stages import (SEGMENT_S, Stage, allocation_stage, attitude_stage, output_stage,
                                            rate_stage)
 from flightlab.registry import PX4_CASCADE
 
 
-GOALS = {"attitude": 0.10, "rate": {"roll": 0.05, "pitch": 0.05, "yaw": 0.10}, "allocation": 0.03, "output": 0.01}
+GOALS = {"position": 0.10, "attitude": 0.10, "rate": {"roll": 0.05, "pitch": 0.05, "yaw": 0.10}, "allocation": 0.03, "output": 0.01}
 """NRMSE goals per stage (v1.13 and later)."""
 
 
@@ -65,11 +68,58 @@ def modes_not_run(log: LogView, stage: str, lo: int, hi: int) -> list[str]:
     return found
 
 
+TAKEOFF_RAMPUP = 4
+"""takeoff_status.takeoff_state of the takeoff ramp (TAKEOFF_STATE_RAMPUP)."""
+
+
+def takeoff_ramp(log: LogView, stage: str, lo: int, hi: int) -> list[str]:
+    """The takeoff ramp in [lo, hi) [us] for the position stage: mc_pos_control ramps the climb limit
+    from below zero (MPC_TKO_RAMP_T) and drops the vertical acceleration feed-forward, which the
+    replay's limits do not."""
+    ts = log.table("takeoff_status")
+    if stage != "position" or ts is None:
+        return []
+    t = stamps(ts)
+    state = np.asarray(ts["takeoff_state"], dtype=np.int64)
+    inside = np.flatnonzero((t >= lo) & (t < hi))
+    before = np.flatnonzero(t < lo)
+    states = state[np.concatenate([before[-1:], inside])]
+    if not np.any(states == TAKEOFF_RAMPUP):
+        return []
+    ramp = t[state == TAKEOFF_RAMPUP]
+    after = t[(t > ramp[0]) & (state != TAKEOFF_RAMPUP)]
+    end = f"{(after[0] - log.t0_us) * 1e-6:.1f}" if len(after) else "the end"
+    return [f"takeoff ramp ({(ramp[0] - log.t0_us) * 1e-6:.1f}-{end} s, takeoff_status): the climb limit ramps "
+            f"over MPC_TKO_RAMP_T {log.params.get('MPC_TKO_RAMP_T'):g} s"]
+
+
+HOVER_STEP = 0.01
+"""A change of the hover thrust estimate [normalised] within a segment that the position stage names:
+the estimate is logged at a lower rate than mc_pos_control reads it."""
+
+
+def hover_change(log: LogView, stage: str, lo: int, hi: int) -> list[str]:
+    """A step of the valid hover thrust estimate in [lo, hi) [us] (position stage)."""
+    from flightlab.analysis.px4_position import hover_thrust
+
+    if stage != "position" or log.table("hover_thrust_estimate") is None:
+        return []
+    hte = log.table("hover_thrust_estimate")
+    t = stamps(hte)
+    rows = np.concatenate([np.flatnonzero(t < lo)[-1:], np.flatnonzero((t >= lo) & (t < hi))])
+    if len(rows) < 2:
+        return []
+    hover, source = hover_thrust(log, t[rows])
+    if source != "hover_thrust_estimate" or np.ptp(hover) < HOVER_STEP:
+        return []
+    return [f"hover thrust ({source}) steps from {hover[0]:.3f} to {hover[-1]:.3f}"]
+
+
 def causes(log: LogView, t0_s: float, t1_s: float, stage: str) -> list[str]:
     """What the log says about the span [t0, t1) [s]: failure detector flags, allocator saturation,
     parameter changes, a mode in which ``stage`` does not run."""
     lo, hi = log.t0_us + int(t0_s * 1e6), log.t0_us + int(t1_s * 1e6)
-    found = modes_not_run(log, stage, lo, hi)
+    found = modes_not_run(log, stage, lo, hi) + takeoff_ramp(log, stage, lo, hi) + hover_change(log, stage, lo, hi)
     fd = log.table("failure_detector_status")
     if fd is not None:
         rows = (stamps(fd) >= lo) & (stamps(fd) < hi)
@@ -165,7 +215,7 @@ def replay_px4(path: str | Path) -> Px4Replay:
     log = log_view(path)
     other = log.flown_by_other()
     stages = []
-    for func in (attitude_stage, rate_stage, allocation_stage, output_stage):
+    for func in (position_stage, attitude_stage, rate_stage, allocation_stage, output_stage):
         if other:
             stage = Stage(func.__name__.removesuffix("_stage"), "",
                           note=f"not compared: simulated with {other}, not PX4's cascade")

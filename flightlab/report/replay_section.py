@@ -1,7 +1,8 @@
 """The single-flight report's "Controller replay" section: PX4's cascade replayed stage by stage.
 
-For a ULog, each stage of :func:`flightlab.analysis.px4_replay.replay_px4` (attitude -> rates
-setpoint, rates -> torque, allocation -> actuator_motors, mapping -> actuator_outputs) is drawn as
+For a ULog, each stage of :func:`flightlab.analysis.px4_replay.replay_px4` (position -> thrust,
+attitude -> rates setpoint, rates -> torque, allocation -> actuator_motors, mapping ->
+actuator_outputs) is drawn as
 logged against replayed per channel, its worst segment shaded where it is a finding; a table gives
 each stage's agreement (NRMSE, correlation, matched share) and the per-motor ESC comparison; a
 stage that did not run says why in one line.
@@ -22,10 +23,12 @@ from flightlab.report.charts import REFERENCE_STYLE, Book, Chart, Line, Panel, g
 
 LOGGED, REPLAYED, DIVERGING = "#1f4e79", "#2e7d32", "#f5c6c6"
 
-STAGE_TITLES = {"attitude": "attitude -> rates setpoint", "rate": "rates -> torque",
+STAGE_TITLES = {"position": "position -> thrust", "attitude": "attitude -> rates setpoint", "rate": "rates -> torque",
                 "allocation": "allocation -> actuator_motors", "output": "mapping -> actuator_outputs"}
 
-UNITS = {"attitude": "rad/s", "rate": "normalised", "allocation": "0..1", "output": "us"}
+UNITS = {"attitude": "rad/s", "rate": "normalised", "allocation": "0..1", "output": "us", "velocity": "m/s",
+         "acceleration": "m/s²", "thrust": "normalised"}
+"""Unit of a stage's channels, or of a position channel by its first word."""
 
 
 class Sections(Protocol):
@@ -84,7 +87,7 @@ def stage_chart(book: Book, stage: Stage, goals: dict) -> Chart:
                               key=f"px4-{stage.name}-{name}-worst"))
         lines += [Line(source, "t", "logged", "logged", LOGGED),
                   Line(source, "t", "replayed", "replayed", REPLAYED, "dashed")]
-        panels.append(Panel(f"{name} [{UNITS[stage.name]}]", lines))
+        panels.append(Panel(f"{name} [{UNITS.get(stage.name) or UNITS[name.split('_')[0]]}]", lines))
     return Chart(f"px4-{stage.name}", panels, panel_height=130)
 
 

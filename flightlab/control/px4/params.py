@@ -17,6 +17,10 @@ DEFAULTS: dict[str, float] = {
     "MC_AIRMODE": 0, "MC_BAT_SCALE_EN": 0, "THR_MDL_FAC": 0.0,
     # firmware without the yaw torque low-pass (before v1.15) has no such parameter: no filter
     "MC_YAW_TQ_CUTOFF": 0.0,
+    "MPC_XY_P": 0.95, "MPC_Z_P": 1.0, "MPC_XY_VEL_P_ACC": 1.8, "MPC_XY_VEL_I_ACC": 0.4, "MPC_XY_VEL_D_ACC": 0.2,
+    "MPC_Z_VEL_P_ACC": 4.0, "MPC_Z_VEL_I_ACC": 2.0, "MPC_Z_VEL_D_ACC": 0.0, "MPC_XY_VEL_MAX": 12.0,
+    "MPC_Z_VEL_MAX_UP": 3.0, "MPC_Z_VEL_MAX_DN": 1.5, "MPC_TILTMAX_AIR": 45.0, "MPC_THR_MIN": 0.12,
+    "MPC_THR_MAX": 1.0, "MPC_THR_HOVER": 0.5, "MPC_USE_HTE": 1, "MPC_THR_XY_MARG": 0.3, "MPC_ACC_DECOUPLE": 1, "MPC_VELD_LP": 5.0, "MPC_LAND_SPEED": 0.7, "MPC_TKO_RAMP_T": 3.0,
     "CA_AIRFRAME": 0, "CA_ROTOR_COUNT": 4,
     "PWM_MAIN_MIN": 1000, "PWM_MAIN_MAX": 2000, "PWM_MAIN_DIS": 900,
     "PWM_MIN": 1000, "PWM_MAX": 2000, "PWM_DISARMED": 900,
