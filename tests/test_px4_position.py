@@ -9,7 +9,7 @@ import pytest
 from flightlab.analysis.px4_log import LogView
 from flightlab.analysis.px4_position import position_stage
 from flightlab.analysis.px4_replay import replay_px4
-from flightlab.control.px4.kernel import acceleration_to_thrust, velocity_setpoint
+from flightlab.control.px4.position import acceleration_to_thrust, velocity_setpoint
 from flightlab.control.px4.params import Px4Parameters
 from flightlab.vehicle import GRAVITY
 
@@ -123,3 +123,9 @@ def test_hover_thrust_step_is_named(real_logs):
     stage = replay_px4(real_logs / "ulog" / "battery_brownout.ulg").stages[0]
     assert ("thrust_z diverges at 13.4-14.4 s (segment NRMSE 37.9%): hover thrust (hover_thrust_estimate) steps "
             "from 0.580 to 0.512") in stage.findings
+
+
+def test_one_g_is_the_vehicle_gravity():
+    from flightlab.control.px4.position import ONE_G
+
+    assert ONE_G == GRAVITY

@@ -17,8 +17,8 @@ thrust vector. Each of the three laws is fed its logged inputs and compared with
   (``hover_thrust_estimate`` with MPC_USE_HTE, else MPC_THR_HOVER), MPC_TILTMAX_AIR, MPC_THR_MIN /
   _MAX / _XY_MARG, MPC_ACC_DECOUPLE.
 
-The laws are the simulator's (:func:`flightlab.control.px4.kernel.velocity_setpoint`,
-:func:`~flightlab.control.px4.kernel.acceleration_to_thrust`).
+The laws are the simulator's (:func:`flightlab.control.px4.position.velocity_setpoint`,
+:func:`~flightlab.control.px4.position.acceleration_to_thrust`), run uncompiled.
 """
 from __future__ import annotations
 
@@ -26,7 +26,8 @@ import numpy as np
 
 from flightlab.analysis.px4_log import LogView, hold, publication_period_us, setpoint_in_force, stamps, vec
 from flightlab.analysis.px4_stages import Stage, compare_channels, share
-from flightlab.vehicle import GRAVITY
+from flightlab.control.px4.position import ONE_G as GRAVITY
+from flightlab.control.px4.position import acceleration_to_thrust, velocity_setpoint
 
 AXES = ("x", "y", "z")
 
@@ -49,8 +50,6 @@ def replay_velocity(log: LogView, t: np.ndarray, pos: np.ndarray, pos_sp: np.nda
                     ) -> np.ndarray:
     """(n, 3) velocity setpoint of the P loop on position; a NaN setpoint contributes nothing
     (ControlMath::addIfNotNan), NaN where neither position nor feed-forward is set."""
-    from flightlab.control.px4.kernel import velocity_setpoint
-
     p = log.params
     kp_xy, kp_z = p.at("MPC_XY_P", t), p.at("MPC_Z_P", t)
     vmax, up, down = p.at("MPC_XY_VEL_MAX", t), p.at("MPC_Z_VEL_MAX_UP", t), p.at("MPC_Z_VEL_MAX_DN", t)
@@ -100,8 +99,6 @@ def replay_acceleration(log: LogView, t: np.ndarray, vel_sp: np.ndarray, vel: np
     integrates the held error with PX4's vertical and horizontal anti-windup, and takes the
     hover-thrust changes as PositionControl::updateHoverThrust does.
     """
-    from flightlab.control.px4.kernel import acceleration_to_thrust
-
     p = log.params
     kp = np.column_stack([p.at("MPC_XY_VEL_P_ACC", t)] * 2 + [p.at("MPC_Z_VEL_P_ACC", t)])
     ki = np.column_stack([p.at("MPC_XY_VEL_I_ACC", t)] * 2 + [p.at("MPC_Z_VEL_I_ACC", t)])
@@ -144,8 +141,6 @@ def replay_acceleration(log: LogView, t: np.ndarray, vel_sp: np.ndarray, vel: np
 
 def replay_thrust(log: LogView, t: np.ndarray, acc: np.ndarray, hover: np.ndarray) -> np.ndarray:
     """(n, 3) thrust vector [normalised, NED] of the logged acceleration setpoints."""
-    from flightlab.control.px4.kernel import acceleration_to_thrust
-
     p = log.params
     tilt = np.radians(p.at("MPC_TILTMAX_AIR", t))
     thr_min, thr_max = p.at("MPC_THR_MIN", t), p.at("MPC_THR_MAX", t)

@@ -16,6 +16,9 @@ sequential desaturation of :mod:`.allocation` (tests/test_px4_sim.py checks that
   with gain 2 / MPC_XY_VEL_P_ACC;
 - attitude setpoint from the thrust direction and the yaw setpoint (ControlMath::bodyzToAttitude).
 
+The position, velocity and thrust laws are those of :mod:`.position` (plain Python, which the
+stage replay of a log runs without compiling), compiled here.
+
 The rate loop reads the gyro through IMU_GYRO_CUTOFF's second-order Butterworth low-pass and
 its derivative through IMU_DGYRO_CUTOFF's (PX4's LowPassFilter2p, at the rate it is called).
 The vehicle is always in the air (the integrator is never held as landed).
@@ -26,6 +29,7 @@ import math
 
 import numpy as np
 
+from flightlab.control.px4 import position as position_law
 from flightlab.control.px4.allocation import YAW_HEADROOM, effectiveness, mixing_matrix
 from flightlab.control.px4.rate import I_FACTOR_RATE
 from flightlab.jit import jit, jit_inline
@@ -246,36 +250,6 @@ def allocate_rotors(mix, control, airmode, lo, hi, u):
 
 
 @jit
-def _constrain_xy(v0x, v0y, v1x, v1y, vmax):
-    """ControlMath::constrainXY: v0 + v1 limited to ``vmax``, v0 (the position term) kept first."""
-    sx, sy = v0x + v1x, v0y + v1y
-    if math.hypot(sx, sy) <= vmax:
-        return sx, sy
-    n0 = math.hypot(v0x, v0y)
-    if n0 >= vmax:
-        return v0x / n0 * vmax, v0y / n0 * vmax
-    n1 = math.hypot(v1x, v1y)
-    if n1 < 1e-6:
-        return v0x, v0y
-    ux, uy = v1x / n1, v1y / n1
-    b = ux * v0x + uy * v0y
-    s = -b + math.sqrt(b * b - n0 * n0 + vmax * vmax)
-    return v0x + s * ux, v0y + s * uy
-
-
-@jit
-def _limit_tilt(bx, by, bz, tilt_max):
-    """ControlMath::limitTilt of unit vector b against world up (0, 0, 1) in NED (body z down)."""
-    dot = min(max(bz, -1.0), 1.0)
-    angle = min(math.acos(dot), tilt_max)
-    rx, ry = bx, by
-    n = math.hypot(rx, ry)
-    if n * n < FLT_EPSILON:
-        rx, ry, n = 1.0, 0.0, 1.0
-    return math.sin(angle) * rx / n, math.sin(angle) * ry / n, math.cos(angle)
-
-
-@jit
 def _bodyz_to_quaternion(zx, zy, zz, yaw, q):
     """ControlMath::bodyzToAttitude: the attitude whose body z axis is z and whose heading is ``yaw``."""
     n = math.sqrt(zx * zx + zy * zy + zz * zz)
@@ -308,41 +282,8 @@ def _bodyz_to_quaternion(zx, zy, zz, yaw, q):
         q[0], q[1], q[2], q[3] = (xy - wx) / s, (zx + xz) / s, (zy + wz) / s, 0.25 * s
 
 
-@jit
-def velocity_setpoint(px, py, pz, spx, spy, spz, ffx, ffy, ffz, kp_xy, kp_z, vxy_max, v_up, v_down):
-    """PositionControl::_positionControl (NED, finite inputs): ``v_ff + P (p_sp - p)`` [m/s], the
-    horizontal part limited to ``vxy_max`` keeping the position term first, the vertical to
-    [-v_up, v_down]."""
-    vx, vy = _constrain_xy(kp_xy * (spx - px), kp_xy * (spy - py), ffx, ffy, vxy_max)
-    vz = min(max(ffz + kp_z * (spz - pz), -v_up), v_down)
-    return vx, vy, vz
-
-
-@jit
-def acceleration_to_thrust(ax, ay, az, hover, tilt_max, thr_min, thr_max, xy_margin, decouple):
-    """PositionControl::_accelerationControl and the vertical priority of _velocityControl (NED).
-
-    Body z along (-a_x, -a_y, g) (with a_z unless ``decouple`` > 0.5), tilt limited to ``tilt_max``
-    [rad], collective thrust ``(a_z T_h / g - T_h) / cos`` capped at ``-thr_min``; then the vertical
-    thrust within ``thr_max`` keeping ``xy_margin`` for the horizontal, the horizontal within what is
-    left. Returns the thrust vector [normalised] and its vertical part before the priority (what the
-    vertical anti-windup reads).
-    """
-    g = GRAVITY
-    z_force = -g if decouple > 0.5 else -g + az
-    n = math.sqrt(ax * ax + ay * ay + z_force * z_force)
-    bx, by, bz = _limit_tilt(-ax / n, -ay / n, -z_force / n, tilt_max)
-    collective = min((az * hover / g - hover) / bz, -thr_min)
-    tx, ty, tz = bx * collective, by * collective, bz * collective
-    tz_free = tz
-    xy_norm = math.hypot(tx, ty)
-    margin = min(xy_norm, xy_margin)
-    tz = max(tz, -math.sqrt(thr_max * thr_max - margin * margin))
-    room = thr_max * thr_max - tz * tz
-    xy_max = math.sqrt(room) if room > 0.0 else 0.0
-    if xy_norm > xy_max:
-        tx, ty = tx / xy_norm * xy_max, ty / xy_norm * xy_max
-    return tx, ty, tz, tz_free
+velocity_setpoint = jit(position_law.velocity_setpoint)
+acceleration_to_thrust = jit(position_law.acceleration_to_thrust)
 
 
 @jit
