@@ -54,12 +54,11 @@ def replay_velocity(log: LogView, t: np.ndarray, pos: np.ndarray, pos_sp: np.nda
     kp_xy, kp_z = p.at("MPC_XY_P", t), p.at("MPC_Z_P", t)
     vmax, up, down = p.at("MPC_XY_VEL_MAX", t), p.at("MPC_Z_VEL_MAX_UP", t), p.at("MPC_Z_VEL_MAX_DN", t)
     out = np.full((len(t), 3), np.nan)
-    for k in range(len(t)):
-        sp, ff = pos_sp[k], vel_ff[k]
-        if not (np.isfinite(sp) | np.isfinite(ff)).all() or not np.isfinite(pos[k]).all():
-            continue
-        held_sp = np.where(np.isfinite(sp), sp, pos[k])  # no position term where the setpoint is NaN
-        out[k] = velocity_setpoint(*pos[k], *held_sp, *np.nan_to_num(ff), kp_xy[k], kp_z[k], vmax[k], up[k], down[k])
+    ok = (np.isfinite(pos_sp) | np.isfinite(vel_ff)).all(axis=1) & np.isfinite(pos).all(axis=1)
+    held_sp = np.where(np.isfinite(pos_sp), pos_sp, pos)  # no position term where the setpoint is NaN
+    args = np.hstack([pos, held_sp, np.nan_to_num(vel_ff), np.column_stack([kp_xy, kp_z, vmax, up, down])])
+    for k in np.flatnonzero(ok):
+        out[k] = velocity_setpoint(*args[k].tolist())
     return out
 
 
@@ -146,9 +145,9 @@ def replay_thrust(log: LogView, t: np.ndarray, acc: np.ndarray, hover: np.ndarra
     thr_min, thr_max = p.at("MPC_THR_MIN", t), p.at("MPC_THR_MAX", t)
     margin, decouple = p.at("MPC_THR_XY_MARG", t), p.at("MPC_ACC_DECOUPLE", t)
     out = np.full((len(t), 3), np.nan)
-    for k in np.flatnonzero(np.isfinite(acc).all(axis=1) & np.isfinite(hover)):
-        out[k] = acceleration_to_thrust(*acc[k], hover[k], tilt[k], thr_min[k], thr_max[k], margin[k],
-                                        decouple[k])[:3]
+    args = np.column_stack([acc, hover, tilt, thr_min, thr_max, margin, decouple])
+    for k in np.flatnonzero(np.isfinite(args).all(axis=1)):
+        out[k] = acceleration_to_thrust(*args[k].tolist())[:3]
     return out
 
 
