@@ -103,7 +103,8 @@ def test_a_wrong_gain_shows():
 
 @pytest.mark.parametrize("log, figures", [
     ("battery_brownout.ulg", {"velocity_z": 0.6735, "acceleration_x": 0.04745, "acceleration_y": 0.05594,
-                              "acceleration_z": 0.08683, "thrust_x": 0.00129, "thrust_y": 0.00275, "thrust_z": 0.04906}),
+                              "acceleration_z": 0.08683, "thrust_x": 0.00129, "thrust_y": 0.00275,
+                              "thrust_z": 0.04906}),
     ("sample_px4_events.ulg", {"velocity_z": 0.11153, "acceleration_x": 0.08127, "acceleration_y": 0.07363,
                                "acceleration_z": 0.05117, "thrust_x": 0.00652, "thrust_y": 0.00532,
                                "thrust_z": 0.00771})])

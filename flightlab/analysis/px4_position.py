@@ -196,6 +196,7 @@ def position_stage(log: LogView) -> Stage:
     stage.note = (f"{share(state_fresh, air)} of the in-air setpoints follow a logged local position, "
                   f"{share(state_fresh & ff_fresh, air)} also a logged trajectory_setpoint (velocity: the others "
                   f"interpolated, in all_samples); integrator taken back from the first logged acceleration of "
-                  f"each airborne span; D term on the logged velocity's difference quotient through MPC_VELD_LP; hover thrust from {hover_from}")
+                  f"each airborne span; D term on the logged velocity's difference quotient through MPC_VELD_LP; "
+                  f"hover thrust from {hover_from}")
     return stage
 

@@ -33,7 +33,8 @@ from flightlab.analysis.px4_stages import (SEGMENT_S, Stage, allocation_stage, a
 from flightlab.registry import PX4_CASCADE
 
 
-GOALS = {"position": 0.10, "attitude": 0.10, "rate": {"roll": 0.05, "pitch": 0.05, "yaw": 0.10}, "allocation": 0.03, "output": 0.01}
+GOALS = {"position": 0.10, "attitude": 0.10, "rate": {"roll": 0.05, "pitch": 0.05, "yaw": 0.10}, "allocation": 0.03,
+         "output": 0.01}
 """NRMSE goals per stage (v1.13 and later)."""
 
 

@@ -15,7 +15,7 @@ from typing import Protocol
 
 import numpy as np
 
-from flightlab.analysis.px4_motors import SPEED_LIMITS, MotorDivergence
+from flightlab.analysis.px4_motors import SPEED_LIMITS, WINDOW_S, MotorDivergence
 from flightlab.analysis.px4_replay import GOALS, Px4Replay, replay_px4
 from flightlab.analysis.px4_stages import SEGMENT_S, Stage
 from flightlab.errors import FlightlabError
@@ -130,7 +130,7 @@ def replay_section(s: Sections, log: Path) -> None:
         s.missing(f"Per-motor divergence: {motors.text()}.")
         return
     s.chart(motor_chart(s.book, motors), "Per-motor divergence",
-            f"Each motor's ESC speed per command over its peers' median, per {motors.summary()['window_s']:g}-s window; "
+            f"Each motor's ESC speed per command over its peers' median, per {WINDOW_S:g}-s window; "
             f"outside the limits a motor gives less than half or more than twice its peers' thrust. "
             f"{escape(motors.text())}.")
     items = "".join(f"<li>{escape(f)}</li>" for f in motors.findings) or "<li>no motor diverges</li>"
