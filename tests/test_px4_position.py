@@ -130,3 +130,16 @@ def test_one_g_is_the_vehicle_gravity():
     from flightlab.control.px4.position import ONE_G
 
     assert ONE_G == GRAVITY
+
+
+def test_takeoff_states_are_named_for_the_position_stage_only():
+    from flightlab.analysis.px4_replay import causes
+
+    status = {"timestamp": T0 + np.array([0, 2_000_000, 5_000_000, 9_000_000]), "takeoff_state": np.array([3, 4, 5, 3])}
+    log = LogView("synthetic.ulg", {"takeoff_status": [status]}, Px4Parameters({"MPC_TKO_RAMP_T": 3.0}),
+                  (1, 15, 0, 255), T0)
+    assert causes(log, 3.0, 4.0, "position") == [
+        "takeoff ramp (2.0-5.0 s, takeoff_status): the climb limit ramps over MPC_TKO_RAMP_T 3 s"]
+    assert causes(log, 6.0, 7.0, "position") == []
+    assert causes(log, 9.5, 10.5, "position")[0].startswith("not taken off (takeoff_status)")
+    assert causes(log, 3.0, 4.0, "attitude") == []

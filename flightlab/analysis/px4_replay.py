@@ -74,9 +74,9 @@ TAKEOFF_RAMPUP = 4
 
 
 def takeoff_ramp(log: LogView, stage: str, lo: int, hi: int) -> list[str]:
-    """The takeoff ramp in [lo, hi) [us] for the position stage: mc_pos_control ramps the climb limit
-    from below zero (MPC_TKO_RAMP_T) and drops the vertical acceleration feed-forward, which the
-    replay's limits do not."""
+    """The takeoff state in [lo, hi) [us] for the position stage: before the ramp mc_pos_control
+    asks for no thrust; in the ramp it ramps the climb limit from below zero (MPC_TKO_RAMP_T) and
+    drops the vertical acceleration feed-forward, which the replay's limits do not."""
     ts = log.table("takeoff_status")
     if stage != "position" or ts is None:
         return []
@@ -85,13 +85,18 @@ def takeoff_ramp(log: LogView, stage: str, lo: int, hi: int) -> list[str]:
     inside = np.flatnonzero((t >= lo) & (t < hi))
     before = np.flatnonzero(t < lo)
     states = state[np.concatenate([before[-1:], inside])]
-    if not np.any(states == TAKEOFF_RAMPUP):
-        return []
-    ramp = t[state == TAKEOFF_RAMPUP]
-    after = t[(t > ramp[0]) & (state != TAKEOFF_RAMPUP)]
-    end = f"{(after[0] - log.t0_us) * 1e-6:.1f}" if len(after) else "the end"
-    return [f"takeoff ramp ({(ramp[0] - log.t0_us) * 1e-6:.1f}-{end} s, takeoff_status): the climb limit ramps "
-            f"over MPC_TKO_RAMP_T {log.params.get('MPC_TKO_RAMP_T'):g} s"]
+    found = []
+    if np.any(states < TAKEOFF_RAMPUP):
+        found.append("not taken off (takeoff_status): mc_pos_control asks no thrust (a 100 m/s^2 descent) and "
+                     "resets its integrator")
+    if np.any(states == TAKEOFF_RAMPUP):
+        ramp = t[(state == TAKEOFF_RAMPUP) & (t < hi)]
+        start = ramp[ramp <= max(lo, ramp[0])][-1]
+        after = t[(t > start) & (state != TAKEOFF_RAMPUP)]
+        end = f"{(after[0] - log.t0_us) * 1e-6:.1f}" if len(after) else "the end"
+        found.append(f"takeoff ramp ({(start - log.t0_us) * 1e-6:.1f}-{end} s, takeoff_status): the climb limit "
+                     f"ramps over MPC_TKO_RAMP_T {log.params.get('MPC_TKO_RAMP_T'):g} s")
+    return found
 
 
 HOVER_STEP = 0.01
