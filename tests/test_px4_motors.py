@@ -39,6 +39,13 @@ def test_a_motor_at_less_than_half_its_peers_thrust_is_found_with_its_time():
     assert "diverges from 5.0 s" in result.text() and result.summary()["worst_motor"] == 2
 
 
+def test_a_stopped_motor_is_found():
+    # a motor that stops while commanded turns at 0 times its peers' speed: the most certain divergence
+    result = motor_divergence(_log(0.0, motor=0, from_s=7.0))
+    assert result.diverged and result.worst_motor == 1 and result.onset_t == pytest.approx(7.0)
+    assert result.worst_speed == 0.0 and result.findings[0].startswith("motor 1 diverges from 7.0 s: relative speed 0.00")
+
+
 def test_a_motor_within_the_thrust_factor_of_two_is_not_a_divergence():
     # speed 0.8 (thrust 0.64): still the worst motor, named, but within [1/sqrt 2, sqrt 2]
     result = motor_divergence(_log(0.8, motor=3))

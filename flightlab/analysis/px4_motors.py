@@ -160,9 +160,11 @@ def motor_divergence(log: LogView) -> MotorDivergence:
     if not np.any(rpm > 0):
         return MotorDivergence(note=f"not compared: esc_rpm is zero in every report of the {n} motor ESCs "
                                     "(no speed feedback)")
-    spinning = (command > 0).all(axis=1) & (rpm > 0).all(axis=1) & log.in_air(t_us)
-    per_command = np.where(spinning[:, None], rpm / np.where(command > 0, command, np.nan), np.nan)
-    relative = per_command / np.median(per_command, axis=1, keepdims=True)
+    commanded = (command > 0).all(axis=1) & np.isfinite(rpm).all(axis=1) & log.in_air(t_us)
+    per_command = np.where(commanded[:, None], rpm / np.where(command > 0, command, np.nan), np.nan)
+    peers = np.median(per_command, axis=1)
+    spinning = commanded & (peers > 0)  # a stopped motor counts (relative speed 0); stopped peers do not
+    relative = np.where(spinning[:, None], per_command / np.where(spinning, peers, 1.0)[:, None], np.nan)
     t_s = log.seconds(t_us)
     window = np.floor(t_s / WINDOW_S).astype(np.int64)
     starts = np.unique(window[spinning]) if spinning.any() else np.zeros(0, dtype=np.int64)
@@ -171,11 +173,12 @@ def motor_divergence(log: LogView) -> MotorDivergence:
         rows = spinning & (window == w)
         speed[k] = np.median(relative[rows], axis=0)
     result = MotorDivergence(note=f"{n} ESCs, {int(spinning.sum())} of {len(t_us)} reports in air with every motor "
-                                  f"spinning; speed per command from esc_rpm over {source}",
+                                  f"commanded and their median turning; speed per command from esc_rpm over {source}",
                              motors=n, labels=labels, t=starts * WINDOW_S, speed=speed)
     if not len(starts):
         return result
-    off = np.abs(np.log(speed))
+    with np.errstate(divide="ignore"):
+        off = np.abs(np.log(speed))  # a stopped motor is infinitely off
     k, m = np.unravel_index(int(np.nanargmax(off)), off.shape)
     result.worst_motor, result.worst_t, result.worst_speed = labels[m], float(starts[k] * WINDOW_S), float(speed[k, m])
     lo, hi = SPEED_LIMITS
