@@ -1,4 +1,4 @@
-"""The four stages of PX4's multicopter cascade, each fed its logged inputs and compared with its
+"""The inner four stages of PX4's multicopter cascade, each fed its logged inputs and compared with its
 logged output (flightlab.analysis.px4_replay, docs/px4-replay.md)."""
 from __future__ import annotations
 
