@@ -16,6 +16,9 @@ sequential desaturation of :mod:`.allocation` (tests/test_px4_sim.py checks that
   with gain 2 / MPC_XY_VEL_P_ACC;
 - attitude setpoint from the thrust direction and the yaw setpoint (ControlMath::bodyzToAttitude).
 
+The position, velocity and thrust laws are those of :mod:`.position` (plain Python, which the
+stage replay of a log runs without compiling), compiled here.
+
 The rate loop reads the gyro through IMU_GYRO_CUTOFF's second-order Butterworth low-pass and
 its derivative through IMU_DGYRO_CUTOFF's (PX4's LowPassFilter2p, at the rate it is called).
 The vehicle is always in the air (the integrator is never held as landed).
@@ -26,6 +29,7 @@ import math
 
 import numpy as np
 
+from flightlab.control.px4 import position as position_law
 from flightlab.control.px4.allocation import YAW_HEADROOM, effectiveness, mixing_matrix
 from flightlab.control.px4.rate import I_FACTOR_RATE
 from flightlab.jit import jit, jit_inline
@@ -246,36 +250,6 @@ def allocate_rotors(mix, control, airmode, lo, hi, u):
 
 
 @jit
-def _constrain_xy(v0x, v0y, v1x, v1y, vmax):
-    """ControlMath::constrainXY: v0 + v1 limited to ``vmax``, v0 (the position term) kept first."""
-    sx, sy = v0x + v1x, v0y + v1y
-    if math.hypot(sx, sy) <= vmax:
-        return sx, sy
-    n0 = math.hypot(v0x, v0y)
-    if n0 >= vmax:
-        return v0x / n0 * vmax, v0y / n0 * vmax
-    n1 = math.hypot(v1x, v1y)
-    if n1 < 1e-6:
-        return v0x, v0y
-    ux, uy = v1x / n1, v1y / n1
-    b = ux * v0x + uy * v0y
-    s = -b + math.sqrt(b * b - n0 * n0 + vmax * vmax)
-    return v0x + s * ux, v0y + s * uy
-
-
-@jit
-def _limit_tilt(bx, by, bz, tilt_max):
-    """ControlMath::limitTilt of unit vector b against world up (0, 0, 1) in NED (body z down)."""
-    dot = min(max(bz, -1.0), 1.0)
-    angle = min(math.acos(dot), tilt_max)
-    rx, ry = bx, by
-    n = math.hypot(rx, ry)
-    if n * n < FLT_EPSILON:
-        rx, ry, n = 1.0, 0.0, 1.0
-    return math.sin(angle) * rx / n, math.sin(angle) * ry / n, math.cos(angle)
-
-
-@jit
 def _bodyz_to_quaternion(zx, zy, zz, yaw, q):
     """ControlMath::bodyzToAttitude: the attitude whose body z axis is z and whose heading is ``yaw``."""
     n = math.sqrt(zx * zx + zy * zy + zz * zz)
@@ -308,6 +282,10 @@ def _bodyz_to_quaternion(zx, zy, zz, yaw, q):
         q[0], q[1], q[2], q[3] = (xy - wx) / s, (zx + xz) / s, (zy + wz) / s, 0.25 * s
 
 
+velocity_setpoint = jit(position_law.velocity_setpoint)
+acceleration_to_thrust = jit(position_law.acceleration_to_thrust)
+
+
 @jit
 def px4_outer(st, rf, prm, mem):
     """Position, velocity and attitude control, once per control period: the rates setpoint
@@ -328,10 +306,8 @@ def px4_outer(st, rf, prm, mem):
     vp = (prm[K_XY_VP], prm[K_XY_VP], prm[K_Z_VP])
     vi = (prm[K_XY_VI], prm[K_XY_VI], prm[K_Z_VI])
     vd = (prm[K_XY_VD], prm[K_XY_VD], prm[K_Z_VD])
-    vx, vy = _constrain_xy(kp[0] * (pos_sp[0] - pos[0]), kp[1] * (pos_sp[1] - pos[1]), vel_ff[0], vel_ff[1],
-                           prm[K_VXY_MAX])
-    vz = min(max(vel_ff[2] + kp[2] * (pos_sp[2] - pos[2]), -prm[K_VUP]), prm[K_VDN])
-    vel_sp = (vx, vy, vz)
+    vel_sp = velocity_setpoint(pos[0], pos[1], pos[2], pos_sp[0], pos_sp[1], pos_sp[2], vel_ff[0], vel_ff[1],
+                               vel_ff[2], kp[0], kp[2], prm[K_VXY_MAX], prm[K_VUP], prm[K_VDN])
     cutoff = prm[K_VELD_LP]
     alpha = dt / (dt + 1.0 / (2.0 * math.pi * cutoff)) if cutoff > 0.0 else 1.0
     mem[M_VEL_INT + 2] = min(max(mem[M_VEL_INT + 2], -g), g)
@@ -342,21 +318,11 @@ def px4_outer(st, rf, prm, mem):
         mem[M_VEL_PREV + a] = vel[a]
         err[a] = vel_sp[a] - vel[a]
         acc[a] = acc_ff[a] + vp[a] * err[a] + mem[M_VEL_INT + a] - vd[a] * mem[M_VEL_DOT + a]
-    z_force = -g if prm[K_DECOUPLE] > 0.5 else -g + acc[2]
-    n = math.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + z_force * z_force)
-    bx, by, bz = _limit_tilt(-acc[0] / n, -acc[1] / n, -z_force / n, prm[K_TILT])
     thr_min, thr_max = prm[K_THR_MIN], prm[K_THR_MAX]
-    collective = min((acc[2] * hover / g - hover) / bz, -thr_min)
-    tx, ty, tz = bx * collective, by * collective, bz * collective
-    if (tz >= -thr_min and err[2] >= 0.0) or (tz <= -thr_max and err[2] <= 0.0):
+    tx, ty, tz, tz_free = acceleration_to_thrust(acc[0], acc[1], acc[2], hover, prm[K_TILT], thr_min, thr_max,
+                                                 prm[K_XY_MARG], prm[K_DECOUPLE])
+    if (tz_free >= -thr_min and err[2] >= 0.0) or (tz_free <= -thr_max and err[2] <= 0.0):
         err[2] = 0.0
-    xy_norm = math.hypot(tx, ty)
-    margin = min(xy_norm, prm[K_XY_MARG])
-    tz = max(tz, -math.sqrt(thr_max * thr_max - margin * margin))
-    room = thr_max * thr_max - tz * tz
-    xy_max = math.sqrt(room) if room > 0.0 else 0.0
-    if xy_norm > xy_max:
-        tx, ty = tx / xy_norm * xy_max, ty / xy_norm * xy_max
     px, py = tx * g / hover, ty * g / hover
     if acc[0] * acc[0] + acc[1] * acc[1] > px * px + py * py:
         arw = 2.0 / vp[0]
