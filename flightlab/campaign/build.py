@@ -96,7 +96,7 @@ def run_setup(conditions: dict[str, Any], nominal: Vehicle) -> RunSetup:
     mass = vehicle.get("mass_ratio", 1.0)
     inertia = vehicle.get("inertia_ratio", [1.0, 1.0, 1.0])
     plant = replace(nominal, mass=nominal.mass * mass, ixx=nominal.ixx * inertia[0], iyy=nominal.iyy * inertia[1],
-                    izz=nominal.izz * inertia[2])
+                    izz=nominal.izz * inertia[2], motor_tau=vehicle.get("motor_tau", nominal.motor_tau))
     spread = np.asarray(vehicle.get("motor_spread", [0.0] * 4), dtype=np.float64)
     offset = conditions.get("takeoff", {}).get("offset", [0.0, 0.0])
     return RunSetup(plant=plant, wind=_wind(conditions), sensors=_sensors(conditions), battery=_battery(conditions),

@@ -1,0 +1,65 @@
+"""The calibrated campaign: the ``paper-outdoor`` preset with each identified value in place,
+its source segment and interval in the comment; every other value stays, named as a default."""
+from __future__ import annotations
+
+import re
+from importlib import resources
+from pathlib import Path
+
+from flightlab.calibrate.identify import LogCalibration, best_per_key
+from flightlab.calibrate.quantity import Quantity
+
+BASE = "paper-outdoor"
+"""The preset whose values stand where the logs support none."""
+
+
+def _value(q: Quantity) -> str:
+    return f"{q.value:.6g}"  # a constant applies to every axis or motor of its key
+
+
+def campaign_text(results: list[LogCalibration], name: str) -> str:
+    """TOML text of the calibrated campaign (accepted by ``flightlab simulate --campaign``)."""
+    base = resources.files("flightlab.campaign").joinpath(f"presets/{BASE}.toml").read_text(encoding="utf-8")
+    best = best_per_key(results)
+    logs = ", ".join(Path(r.log).name + (" (simulated)" if r.simulated else "") for r in results)
+    head = [f"# Calibrated from {logs} by flightlab calibrate; values without a calibration comment are",
+            f"# the {BASE} defaults. Each calibrated value: its 95 % interval and source segment.",
+            f'name = "{name}"', f'description = "Calibrated from {logs}"']
+    seen: set[str] = set()
+    lines, section = [], ""
+    for line in base.splitlines():
+        if re.match(r"^(name|description) = ", line) or (line.startswith("#") and not section):
+            continue
+        header = re.match(r"^\[(\w+)\]", line)
+        if header:
+            section = header.group(1)
+            lines.append(line)
+            lines += _new_keys(best, section, base, seen)
+            continue
+        key = re.match(r"^(\w+) = ", line)
+        full = f"{section}.{key.group(1)}" if key else ""
+        if full in best:
+            lines.append(_line(best[full]))
+            seen.add(full)
+        else:
+            lines.append(line)
+    unsupported = sorted({f"{u.key} ({u.name}: {u.reason})" for r in results for u in r.unsupported if u.key
+                          and u.key not in best})
+    tail = [""] + [f"# default kept, {u}" for u in unsupported]
+    return "\n".join(head + lines + tail) + "\n"
+
+
+def _new_keys(best: dict[str, Quantity], section: str, base: str, seen: set[str]) -> list[str]:
+    out = []
+    for key, q in best.items():
+        sec, name = key.split(".")
+        if sec == section and not re.search(rf"^{name} = ", base.split(f"[{section}]")[1].split("\n[")[0], re.M):
+            out.append(_line(q))
+            seen.add(key)
+    return out
+
+
+def _line(q: Quantity) -> str:
+    bound = {"<=": "upper bound, ", ">=": "lower bound, "}.get(q.bound, "")
+    return (f"{q.key.split('.')[1]} = {_value(q)}  # calibrated: {q.name} {q.value:.4g} {q.unit} "
+            f"[{q.ci[0]:.3g}, {q.ci[1]:.3g}], {bound}{q.source}")

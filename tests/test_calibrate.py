@@ -1,0 +1,88 @@
+"""flightlab calibrate on real PX4 logs: segments, quantities, unsupported ones, the campaign it writes."""
+from __future__ import annotations
+
+import tomllib
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from flightlab.calibrate.identify import calibrate_log
+from flightlab.calibrate.write import campaign_text
+from flightlab.campaign.build import run_setup
+from flightlab.campaign.draw import draw_conditions
+from flightlab.campaign.spec import load_campaign, parse_campaign
+from flightlab.cli import app
+from flightlab.vehicle import Vehicle
+
+
+@pytest.fixture(scope="module")
+def quadrotor(real_logs):
+    return calibrate_log(real_logs / "ulog" / "quadrotor_local.ulg")
+
+
+def test_segments_rest_hover_manoeuvre(quadrotor):
+    kinds = [s.kind for s in quadrotor.segments]
+    assert kinds[0] == "rest-armed" and "hover" in kinds and "manoeuvre" in kinds
+    assert all(a.end <= b.start + 1e-9 for a, b in zip(quadrotor.segments, quadrotor.segments[1:]))
+
+
+def test_quantities_have_intervals_around_them_and_name_their_segment(quadrotor):
+    by = {q.name: q for q in quadrotor.quantities}
+    gyro = by["gyro noise density"]
+    assert gyro.ci[0] < gyro.value < gyro.ci[1] and gyro.bound == "<="  # motors idling
+    assert "rest-armed" in gyro.source and "sensor_combined" in gyro.source
+    # a 550 mm-class quad idling: well above the MPU-6000 datasheet, below a vibrating flight's 1e-2
+    assert 8.7e-5 < gyro.value < 1e-3
+    assert 0.1 < by["hover thrust"].value < 0.6
+    assert not quadrotor.simulated
+
+
+def test_unsupported_quantities_are_named_with_their_key(quadrotor):
+    gps = [u for u in quadrotor.unsupported if u.key == "gps.jitter"]
+    assert gps and "not fused" in gps[0].reason
+
+
+def test_older_topic_names_count(real_logs):
+    old = calibrate_log(real_logs / "ulog" / "motor_failure.ulg")
+    names = {q.name: q for q in old.quantities}
+    assert "ekf2_innovations" in names["GPS position noise (innovation RMS)"].source
+    assert "wind_estimate" in names["mean wind speed"].source
+    assert 0.0 < names["GPS delay"].value < 0.4
+
+
+def test_sitl_log_is_labelled_simulated(real_logs):
+    assert calibrate_log(real_logs / "ulog" / "sample_px4_events.ulg").simulated
+
+
+def test_written_campaign_is_accepted_and_sets_the_plant(quadrotor, tmp_path):
+    text = campaign_text([quadrotor], "quad")
+    campaign = parse_campaign(tomllib.loads(text), "quad.toml")
+    assert campaign.sections["imu"]["gyro_density"] == pytest.approx(
+        next(q.value for q in quadrotor.quantities if q.key == "imu.gyro_density"), rel=1e-5)
+    assert "# calibrated: gyro noise density" in text and "rest-armed" in text
+    assert "# default kept, gps.jitter" in text
+    path = tmp_path / "quad.toml"
+    path.write_text(text)
+    conditions = draw_conditions(load_campaign(path), 0, 73.0)
+    setup = run_setup(conditions, Vehicle())
+    tau = next(q.value for q in quadrotor.quantities if q.key == "vehicle.motor_tau")
+    assert setup.plant.motor_tau == pytest.approx(tau)
+    assert setup.sensors.gyro_density == pytest.approx(campaign.sections["imu"]["gyro_density"])
+
+
+def test_cli_writes_campaign_and_says_what_is_unsupported(real_logs, tmp_path):
+    out = tmp_path / "cal.toml"
+    result = CliRunner().invoke(app, ["calibrate", str(real_logs / "ulog" / "sample_log_small.ulg"), "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "not supported: hover thrust: no hover segment; vehicle.mass_ratio left at its default" in result.output
+    assert load_campaign(out).name == "cal"
+
+
+def test_cli_refuses_a_non_ulog_in_one_line(tmp_path):
+    bad = tmp_path / "x.ulg"
+    bad.write_bytes(b"not a log")
+    result = CliRunner().invoke(app, ["calibrate", str(bad), "-o", str(tmp_path / "o.toml")])
+    assert result.exit_code == 2
+    assert "x.ulg" in result.output and "Traceback" not in result.output
+    assert not np.any([p.name == "o.toml" for p in tmp_path.iterdir()])
