@@ -60,14 +60,16 @@ def test_written_campaign_is_accepted_and_sets_the_plant(quadrotor, tmp_path):
     campaign = parse_campaign(tomllib.loads(text), "quad.toml")
     assert campaign.sections["imu"]["gyro_density"] == pytest.approx(
         next(q.value for q in quadrotor.quantities if q.key == "imu.gyro_density"), rel=1e-5)
+    assert campaign.sections["vehicle"]["mass_ratio"] == pytest.approx(
+        next(q.value for q in quadrotor.quantities if q.key == "vehicle.mass_ratio"), rel=1e-5)
     assert "# calibrated: gyro noise density" in text and "rest-armed" in text
     assert "# default kept, gps.jitter" in text
     path = tmp_path / "quad.toml"
     path.write_text(text)
     conditions = draw_conditions(load_campaign(path), 0, 73.0)
     setup = run_setup(conditions, Vehicle())
-    tau = next(q.value for q in quadrotor.quantities if q.key == "vehicle.motor_tau")
-    assert setup.plant.motor_tau == pytest.approx(tau)
+    assert setup.plant.motor_tau == Vehicle().motor_tau  # the rotational model fits too poorly to be written
+    assert "# default kept, vehicle.motor_tau (motor time constant: the rotational model explains too little" in text
     assert setup.sensors.gyro_density == pytest.approx(campaign.sections["imu"]["gyro_density"])
 
 

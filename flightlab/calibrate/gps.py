@@ -65,7 +65,7 @@ def gps_model(raw: RawTopics, segments: list[Segment]) -> list[Quantity | Unsupp
     name = Path(raw.source).name
     if found is None:
         return [Unsupported(f"GPS {g} noise", raw.source, "no estimator_innovations or ekf2_innovations", KEYS[g][0])
-                for g in NEW]
+                for g in NEW] + [gps_delay(raw, segments)]
     topic, innov, var, groups, old_var = found
 
     def var_field(f: str) -> str:

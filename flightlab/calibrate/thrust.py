@@ -2,35 +2,45 @@
 
 Hover thrust is ``hover_thrust_estimate.hover_thrust`` where valid in hover (interval: the
 estimator's own variance), else the mean collective motor command in hover. The rotational model
-per axis is ``alpha = B lag_tau(u)``: the normalised torque setpoint ``u``
-(``vehicle_torque_setpoint``) through a first-order motor lag ``tau`` and the gyro's
-``IMU_DGYRO_CUTOFF`` 2nd-order low-pass, plus a constant (trim torque); the measured angular
-acceleration is the time derivative of the logged ``vehicle_angular_velocity.xyz`` (filtered at
-``IMU_GYRO_CUTOFF``). Every third 5 s block is held out
+per axis is ``alpha = B lag_tau(u(t - D)) + c``: the normalised torque setpoint ``u``
+(``vehicle_torque_setpoint``), delayed by ``D`` (the rate loop's zero-order hold, the gyro
+low-pass's group delay and computation, fitted on a 1 ms grid, linear interpolation between
+samples) through a first-order motor lag ``tau``, plus a constant (trim torque); the measured
+angular acceleration is the time derivative of the logged ``vehicle_angular_velocity.xyz``.
+Every third 5 s block is held out
 before fitting; the figure is the R^2 of the free run on those blocks (the torque setpoint alone,
-no measured rate). Intervals: a bootstrap over the fitting blocks.
+no measured rate). Intervals: a bootstrap over the fitting blocks, widened to every delay (and
+its B and tau) whose residual the data cannot tell from the best: delay and lag trade off.
 """
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
-from scipy import signal
+from scipy import optimize, signal
 
+from flightlab.calibrate.allan import chi2_interval
+from flightlab.calibrate.gps import effective_dof
 from flightlab.calibrate.quantity import Quantity, Unsupported
 from flightlab.calibrate.segments import Segment, held, seconds
 from flightlab.io.ulog.topics import RawTopics
+from flightlab.vehicle import Vehicle
 
-NOMINAL_HOVER = 0.3188
-"""Hover thrust of the simulator's nominal vehicle, m g / (4 thrust_max) (docs/simulator.md)."""
+NOMINAL_HOVER = Vehicle().hover_thrust / Vehicle().thrust_max
+"""Hover thrust of the simulator's nominal vehicle, m g / (4 thrust_max) = 0.319 (docs/simulator.md)."""
 
-NOMINAL_EFFECTIVENESS = (2.0 * 0.275 * 10.0 / 0.0023, 2.0 * 0.275 * 10.0 / 0.0023, 4 * 0.0162 * 10.0 / 0.0054)
-"""Angular acceleration per unit normalised torque of the nominal vehicle [rad/s^2]: 2 arm
-thrust_max / I for roll and pitch, 4 yaw_per_newton thrust_max / I_zz for yaw."""
+NOMINAL_EFFECTIVENESS = tuple(t / i for t, i in zip(
+    (*[Vehicle().max_torques()[0]] * 2, Vehicle().max_torques()[1]), (Vehicle().ixx, Vehicle().iyy, Vehicle().izz)))
+"""Angular acceleration per unit torque setpoint of the nominal vehicle [rad/s^2]: the simulator's
+logs normalise torque by :meth:`~flightlab.vehicle.Vehicle.max_torques`."""
 
 AXES = ("roll", "pitch", "yaw")
-TAUS = np.arange(0.005, 0.2001, 0.005)
-"""Candidate motor time constants [s]."""
+TAU_RANGE = (0.002, 0.2)
+"""Motor time constants searched [s]."""
+DELAYS = np.arange(0.0, 0.0401, 0.001)
+"""Pure delays searched [s]: zero-order hold of the rate loop, gyro filter, computation."""
+R2_MIN = 0.5
+"""Held-out R^2 (roll and pitch) below which the rotational model sets nothing in the campaign."""
 BLOCK = 5.0
 """Block length of the hold-out [s]."""
 
@@ -77,7 +87,7 @@ def _hover(h: float, ci: tuple[float, float], src: str) -> list[Quantity]:
     return [Quantity("hover thrust", h, ci, "normalised", src),
             Quantity("thrust-to-weight", 1.0 / h, (1.0 / ci[1], 1.0 / ci[0]), "-", src + " (linear thrust curve)"),
             Quantity("mass ratio over the nominal vehicle", h / NOMINAL_HOVER, (ci[0] / NOMINAL_HOVER, ci[1] / NOMINAL_HOVER),
-                     "-", src + f"; nominal hover thrust {NOMINAL_HOVER}", "vehicle.mass_ratio")]
+                     "-", src + f"; nominal hover thrust {NOMINAL_HOVER:.4f}", "vehicle.mass_ratio")]
 
 
 def _lag(u: np.ndarray, dt: float, tau: float) -> np.ndarray:
@@ -85,17 +95,22 @@ def _lag(u: np.ndarray, dt: float, tau: float) -> np.ndarray:
     return signal.lfilter([a], [1.0, a - 1.0], u, zi=[u[0] * (1 - a)])[0]
 
 
-def _fit_axis(u, alpha, fit, dt, lowpass):
+def _fit_axis(u, alpha, fit, dt):
     """(residual, B, tau, the model's regressor, offset) of the best lag: alpha = B x + c."""
-    best = None
-    for tau in TAUS:
-        x = signal.sosfilt(lowpass, _lag(u, dt, tau)) if lowpass is not None else _lag(u, dt, tau)
+
+    def model(tau):
+        x = _lag(u, dt, tau)
         a = np.column_stack([x[fit], np.ones(int(fit.sum()))])
         (b, c), *_ = np.linalg.lstsq(a, alpha[fit], rcond=None)
-        r = float(np.mean((alpha[fit] - a @ (b, c)) ** 2))
-        if best is None or r < best[0]:
-            best = (r, float(b), float(tau), x, float(c))
-    return best
+        return float(np.mean((alpha[fit] - a @ (b, c)) ** 2)), float(b), x, float(c)
+
+    grid = np.geomspace(*TAU_RANGE, 12)
+    k = int(np.argmin([model(tau)[0] for tau in grid]))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    tau = float(optimize.minimize_scalar(lambda v: model(v)[0], bounds=(lo, hi), method="bounded",
+                                         options={"xatol": 1e-4}).x)
+    r, b, x, c = model(tau)
+    return r, b, tau, x, c
 
 
 def rotational_model(raw: RawTopics, segments: list[Segment], seed: int = 0) -> list[Quantity | Unsupported]:
@@ -113,8 +128,6 @@ def rotational_model(raw: RawTopics, segments: list[Segment], seed: int = 0) -> 
     if len(t) * dt < 3 * BLOCK:
         return [Unsupported("rotational model", raw.source, f"{len(t) * dt:.0f} s of flight (15 s needed)",
                             "vehicle.inertia_ratio")]
-    cutoff = float(raw.parameters.get("IMU_DGYRO_CUTOFF", 0.0) or 0.0)
-    lowpass = signal.butter(2, cutoff, fs=1.0 / dt, output="sos") if 0 < cutoff < 0.5 / dt else None
     block = ((t - t[0]) // BLOCK).astype(int)
     held_out = block % 3 == 2
     fit = ~held_out
@@ -124,31 +137,48 @@ def rotational_model(raw: RawTopics, segments: list[Segment], seed: int = 0) -> 
     rng = np.random.default_rng(seed)
     fit_blocks = np.unique(block[fit])
     out: list[Quantity | Unsupported] = []
-    ratios = []
     for a, axis in enumerate(AXES):
-        u = held(t, torque, f"xyz[{a}]").astype(float)
+        u0 = held(t, torque, f"xyz[{a}]").astype(float)
         alpha = np.interp(t, tr, np.gradient(np.asarray(rate[f"xyz[{a}]"], float), tr))
-        _, b, tau, x, c = _fit_axis(u, alpha, fit, dt, lowpass)
+        fits = [(_fit_axis(np.interp(t - d, t, u0), alpha, fit, dt), d) for d in DELAYS]
+        (best, b, tau, x, c), delay = min(fits, key=lambda f: f[0][0])
+        u = np.interp(t - delay, t, u0)
+        # delays the data cannot tell from the best (residual within its chi-squared bound)
+        bound = chi2_interval(np.array([1.0]), np.array([effective_dof(alpha[fit] - b * x[fit] - c)]))[1][0]
+        near = [f for f in fits if f[0][0] <= best * bound]
         boot = []
         for _ in range(30):
             pick = rng.choice(fit_blocks, len(fit_blocks))
             mask = np.concatenate([np.flatnonzero(block == k) for k in pick])
             sel = np.zeros(len(t), bool)
             sel[mask] = True
-            boot.append(_fit_axis(u, alpha, sel, dt, lowpass)[1:3])
+            boot.append(_fit_axis(u, alpha, sel, dt)[1:3])
         boot = np.array(boot)
         (b_lo, tau_lo), (b_hi, tau_hi) = np.quantile(boot, 0.025, axis=0), np.quantile(boot, 0.975, axis=0)
+        b_lo, b_hi = min(b_lo, *(f[0][1] for f in near)), max(b_hi, *(f[0][1] for f in near))
+        tau_lo, tau_hi = min(tau_lo, *(f[0][2] for f in near)), max(tau_hi, *(f[0][2] for f in near))
+        d_lo, d_hi = min(f[1] for f in near), max(f[1] for f in near)
         resid = alpha[held_out] - b * x[held_out] - c
         r2 = float(1.0 - np.sum(resid ** 2) / np.sum((alpha[held_out] - alpha[held_out].mean()) ** 2))
         out.append(Quantity(f"{axis} torque effectiveness", b, (float(b_lo), float(b_hi)), "rad/s^2 per unit torque", src))
         out.append(Quantity(f"{axis} motor time constant", tau, (float(tau_lo), float(tau_hi)), "s", src))
+        out.append(Quantity(f"{axis} pure delay", delay, (d_lo, d_hi), "s", src + " (grid of 1 ms)"))
         out.append(Quantity(f"{axis} held-out free-run R^2", r2, (r2, r2), "-", src))
-        ratios.append(NOMINAL_EFFECTIVENESS[a] / b if b > 0 else np.nan)
-    if all(np.isfinite(ratios)):
-        out.append(Quantity("inertia ratio over the nominal vehicle (roll, pitch, yaw)", float(np.mean(ratios)),
-                            (float(min(ratios)), float(max(ratios))), "-",
-                            src + "; nominal effectiveness over the identified one, per axis", "vehicle.inertia_ratio"))
-        taus = [q.value for q in out if q.name.endswith("motor time constant") and not q.name.startswith("yaw")]
-        out.append(Quantity("motor time constant (roll and pitch)", float(np.mean(taus)), (min(taus), max(taus)), "s",
-                            src, "vehicle.motor_tau"))
+    by = {q.name: q for q in out}
+    r2 = min(by[f"{axis} held-out free-run R^2"].value for axis in AXES[:2])
+    if r2 < R2_MIN:
+        reason = f"the rotational model explains too little of the held-out blocks (R^2 {r2:.2f} < {R2_MIN})"
+        return out + [Unsupported("inertia ratio", raw.source, reason, "vehicle.inertia_ratio"),
+                      Unsupported("motor time constant", raw.source, reason, "vehicle.motor_tau")]
+    roll_pitch = [by[f"{axis} torque effectiveness"] for axis in AXES[:2]]
+    if all(q.value > 0 and q.ci[0] > 0 for q in roll_pitch):
+        ratio = [NOMINAL_EFFECTIVENESS[0] / q.value for q in roll_pitch]
+        out.append(Quantity("inertia ratio over the nominal vehicle (from roll and pitch)", float(np.mean(ratio)),
+                            (min(NOMINAL_EFFECTIVENESS[0] / q.ci[1] for q in roll_pitch),
+                             max(NOMINAL_EFFECTIVENESS[0] / q.ci[0] for q in roll_pitch)), "-",
+                            src + f"; nominal effectiveness {NOMINAL_EFFECTIVENESS[0]:.0f} over the identified one",
+                            "vehicle.inertia_ratio"))
+    taus = [by[f"{axis} motor time constant"] for axis in AXES[:2]]
+    out.append(Quantity("motor time constant (roll and pitch)", float(np.mean([q.value for q in taus])),
+                        (min(q.ci[0] for q in taus), max(q.ci[1] for q in taus)), "s", src, "vehicle.motor_tau"))
     return out

@@ -10,12 +10,12 @@ import flightlab
 from flightlab.atomic import write_atomic
 from flightlab.io.ulog.writer import Topic, encode_ulog
 from flightlab.sim.runner import SimResult
-from flightlab.vehicle import motor_pwm, thrust_to_command
+from flightlab.vehicle import GRAVITY, motor_pwm, thrust_to_command
 
 BOOT_US = 20_000_000
 """Timestamp of t = 0 [us since boot]."""
 
-NAV_OFFBOARD, ARMED = 14, 2
+NAV_OFFBOARD, ARMED, STANDBY = 14, 2, 1
 
 GZIP_LEVEL = 1
 """gzip level of ``.ulg.gz`` logs: a simulated log is 2 % larger than at level 6, written in half the time."""
@@ -40,7 +40,8 @@ def _topic(name: str, stamps: np.ndarray, **fields: np.ndarray) -> Topic:
 
 
 def ulog_topics(sim: SimResult) -> list[Topic]:
-    """The ULog topics of a simulated flight (estimate, reference, commands, outputs, truth)."""
+    """The ULog topics of a simulated flight (estimate, reference, commands, outputs, truth; the raw
+    sensors where the flight kept them)."""
     f4 = np.float32
     stamps = BOOT_US + np.round(sim.t * 1e6).astype(np.uint64)
     n = len(stamps)
@@ -84,6 +85,76 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
         _topic("flightlab_true_state", stamps[truth_idx], position=truth[:, 0:3].astype(f4),
                velocity=truth[:, 3:6].astype(f4), q=truth[:, 6:10].astype(f4),
                rates=truth[:, 10:13].astype(f4)),
+    ] + (sensor_topics(sim) if sim.sensors is not None else [])
+
+
+GROUND_ALTITUDE = 100.0
+"""Altitude above mean sea level of the take-off point of a simulated flight [m]."""
+
+ORIGIN = (47.0, 8.0)
+"""Latitude and longitude of the local origin [deg]."""
+
+EARTH_RADIUS = 6_371_000.0
+
+
+def _specific_force(truth: np.ndarray, dt: float) -> np.ndarray:
+    """Body-frame specific force R^T (a - g) [m/s^2] of NED truth rows (position, velocity, quaternion, rates)."""
+    a = np.gradient(truth[:, 3:6], dt, axis=0) - np.array([0.0, 0.0, GRAVITY])
+    w, x, y, z = truth[:, 6], truth[:, 7], truth[:, 8], truth[:, 9]
+    r = np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                  np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                  np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
+    return np.einsum("nji,nj->ni", r, a)
+
+
+def sensor_topics(sim: SimResult) -> list[Topic]:
+    """Raw sensor topics of a flight flown with ``keep_sensors``: the preflight on the ground (landed,
+    disarmed) and the flight, one sample per control period (GPS at its rate, on arrival).
+
+    ``sensor_combined`` (period means: true body rate and specific force plus the IMU errors),
+    ``vehicle_air_data`` (height plus the barometer error, above GROUND_ALTITUDE),
+    ``vehicle_gps_position`` (the true state ``gps_delay`` periods old plus the GPS errors),
+    ``vehicle_land_detected`` and the preflight's ``vehicle_status`` (disarmed).
+    """
+    f4, series, pre = np.float32, sim.sensors, sim.preflight
+    n = len(sim.t)
+    dt = float(sim.t[1] - sim.t[0])
+    rest = sim.truth[0].copy()
+    rest[3:6], rest[6:10], rest[10:13] = 0.0, (1.0, 0.0, 0.0, 0.0), 0.0
+    truth = np.vstack([np.tile(rest, (pre, 1)), sim.truth])
+    total = pre + n
+    t = (np.arange(total) - pre) * dt
+    stamps = (BOOT_US + np.round(t * 1e6)).astype(np.int64)
+    keep = stamps > 0
+    force = np.vstack([np.tile([0.0, 0.0, -GRAVITY], (pre, 1)), _specific_force(sim.truth, dt)])
+    gyro = truth[:, 10:13] + series.gyro[:total]
+    accel = force + series.accel[:total]
+    period_us = np.full(total, int(round(dt * 1e6)), np.uint32)
+    gps_i = np.flatnonzero((np.arange(total) % series.gps_period == 0) & keep)
+    src = np.maximum(gps_i - series.gps_delay, 0)
+    pos = truth[src, 0:3] + series.gps_pos[src]
+    vel = truth[src, 3:6] + series.gps_vel[src]
+    lat = ORIGIN[0] + np.degrees(pos[:, 0] / EARTH_RADIUS)
+    lon = ORIGIN[1] + np.degrees(pos[:, 1] / (EARTH_RADIUS * np.cos(np.radians(ORIGIN[0]))))
+    m = len(gps_i)
+    land_i = np.flatnonzero(keep)[::10]
+    status_i = np.flatnonzero(keep & (t < 0))[::100]
+    u = lambda idx: stamps[idx].astype(np.uint64)  # noqa: E731
+    return [
+        _topic("sensor_combined", u(keep), **{"gyro_rad": gyro[keep].astype(f4), "gyro_integral_dt": period_us[keep],
+               "accelerometer_timestamp_relative": np.zeros(int(keep.sum()), np.int32),
+               "accelerometer_m_s2": accel[keep].astype(f4), "accelerometer_integral_dt": period_us[keep]}),
+        _topic("vehicle_air_data", u(keep),
+               baro_alt_meter=(GROUND_ALTITUDE - truth[keep, 2] + series.baro[:total][keep]).astype(f4)),
+        _topic("vehicle_gps_position", u(gps_i), latitude_deg=lat, longitude_deg=lon,
+               altitude_msl_m=GROUND_ALTITUDE - pos[:, 2], eph=np.full(m, 0.9, f4), epv=np.full(m, 1.5, f4),
+               vel_m_s=np.linalg.norm(vel, axis=1).astype(f4), vel_n_m_s=vel[:, 0].astype(f4),
+               vel_e_m_s=vel[:, 1].astype(f4), vel_d_m_s=vel[:, 2].astype(f4),
+               fix_type=np.full(m, 3, np.uint8), vel_ned_valid=np.ones(m, bool), satellites_used=np.full(m, 12, np.uint8)),
+        _topic("vehicle_land_detected", u(land_i), landed=t[land_i] < 0, maybe_landed=t[land_i] < 0,
+               ground_contact=t[land_i] < 0),
+        _topic("vehicle_status", u(status_i), nav_state=np.full(len(status_i), NAV_OFFBOARD, np.uint8),
+               arming_state=np.full(len(status_i), STANDBY, np.uint8)),
     ]
 
 

@@ -63,6 +63,11 @@ class SimResult:
         Pack voltage [V], current [A] and state of charge.
     crashed_at : float or None
         Time of the crash [s], None if the flight completed.
+    sensors : SensorSeries or None
+        The onboard sensors' error series (preflight periods first), kept by ``fly_run(...,
+        keep_sensors=True)`` so the log can carry the raw sensor topics; None otherwise.
+    preflight : int
+        Control periods on the ground before t = 0 that ``sensors`` covers.
     """
 
     settings: dict[str, Any]
@@ -78,6 +83,8 @@ class SimResult:
     battery: np.ndarray
     crashed_at: float | None = None
     signal_names: tuple[str, ...] = field(default=())
+    sensors: SensorSeries | None = None
+    preflight: int = 0
 
 
 def check_delay(control_delay: float) -> None:
@@ -225,8 +232,12 @@ def prepare_run(mission: str | Mission = "paper-smooth", wind: str | WindSpec | 
                          refs=plan.reference(t), inputs=inputs, conditions=conditions)
 
 
-def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, control_delay: float = 0.0) -> SimResult:
-    """Fly the prepared run ``run`` with ``controller`` and ``gains`` (see :func:`simulate`)."""
+def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, control_delay: float = 0.0,
+            keep_sensors: bool = False) -> SimResult:
+    """Fly the prepared run ``run`` with ``controller`` and ``gains`` (see :func:`simulate`).
+
+    ``keep_sensors``: keep the onboard sensors' error series in the result (onboard estimator
+    only), so its log carries raw sensor topics (``flightlab.io.simlog``)."""
     check_delay(control_delay)
     nominal, inputs, refs, t, model = run.nominal, run.inputs, run.refs, run.t, run.model
     ctrl = Controller.for_name(controller, gains, nominal, dt=1.0 / CONTROL_HZ)
@@ -259,7 +270,9 @@ def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, co
         settings["conditions"] = json.dumps(run.conditions, sort_keys=True)
     return SimResult(settings=settings, vehicle=nominal, t=t[:steps],
                      crashed_at=float(t[steps]) if crashed else None,
-                     signal_names=ctrl.signal_names, **{k: v[:steps] for k, v in record._asdict().items()})
+                     signal_names=ctrl.signal_names, **{k: v[:steps] for k, v in record._asdict().items()},
+                     sensors=inputs.sensors if keep_sensors and view == VIEW_ONBOARD else None,
+                     preflight=inputs.preflight if keep_sensors and view == VIEW_ONBOARD else 0)
 
 
 @dataclass
