@@ -7,6 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from flightlab.cli.app import app, check_output, number, progress_bar, user_errors
+from flightlab.errors import ConfigError
 from flightlab.registry import SIMULATED, names_text
 from flightlab.samples import SAMPLE_CAMPAIGN
 
@@ -43,6 +44,10 @@ def simulate(
     fmt: Annotated[LogFormat, typer.Option("--format", help="ulog (.ulg) or mcap (ROS 2, px4_msgs).")] = "ulog",
     compress: Annotated[bool, typer.Option(help="Gzip the ULogs (.ulg.gz).")] = False,
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("sample_logs"),
+    sensors: Annotated[bool, typer.Option(
+        help="Also log the raw sensors (sensor_combined, vehicle_air_data, vehicle_gps_position, "
+             "vehicle_land_detected) from the preflight on, for flightlab calibrate; needs the onboard "
+             "estimator.")] = False,
 ) -> None:
     """Simulate the paper's mission and write PX4-style logs (defaults: the sample_logs/ conditions)."""
     from flightlab.control.controllers import Controller
@@ -58,7 +63,11 @@ def simulate(
     explicit = {k: v for k, v in dict(wind=wind, mean_wind=mean_wind, noise=noise).items() if v is not None}
     conditions = dict(mission=mission, gains=gains, model=model, estimator=estimator,
                       campaign=None if campaign == "none" else campaign, **explicit)
-    check_conditions(**{k: v for k, v in conditions.items() if k not in ("mission", "gains")})
+    resolved, _ = check_conditions(**{k: v for k, v in conditions.items() if k not in ("mission", "gains")})
+    if sensors:
+        if resolved != "ekf":
+            raise ConfigError(None, f"--sensors needs the onboard estimator (ekf), not {resolved}")
+        conditions["keep_sensors"] = True
     for name in controllers:
         Controller.for_name(name, gains)
     check_output(out, folder=True)

@@ -131,7 +131,7 @@ def simulate(controller: str = FALLBACK, gains: str | GainSet | None = None, mis
              wind: str | WindSpec | None = None, noise: str | NoiseSpec | None = None, seed: int = 0,
              model: str = "full", vehicle: Vehicle | None = None, mean_wind: float | None = None,
              wind_direction_deg: float = 45.0, campaign: str | None = None, estimator: str | None = None,
-             control_delay: float = 0.0) -> SimResult:
+             control_delay: float = 0.0, keep_sensors: bool = False) -> SimResult:
     """Fly a mission in simulation; deterministic for a given seed.
 
     Two ways to set the conditions: a campaign (``campaign="paper-outdoor"`` or a TOML file),
@@ -168,9 +168,11 @@ def simulate(controller: str = FALLBACK, gains: str | GainSet | None = None, mis
         ``raw`` (true state plus the ``noise`` error series; default without a campaign).
     control_delay : float
         Added loop delay between the controller and the motors [s].
+    keep_sensors : bool
+        Keep the onboard sensors' series for the log's raw sensor topics (see :func:`fly_run`).
     """
     run = prepare_run(mission, wind, noise, seed, model, vehicle, mean_wind, wind_direction_deg, campaign, estimator)
-    return fly_run(controller, gains, run, control_delay)
+    return fly_run(controller, gains, run, control_delay, keep_sensors)
 
 
 @dataclass(frozen=True)
