@@ -47,9 +47,13 @@ def test_simulated_log_is_labelled_and_has_a_disarmed_rest(calibrated):
     assert rest and rest[0].duration == pytest.approx(20.0, abs=0.1)
 
 
+WALKS = {"imu.gyro_bias_walk": "gyro bias random walk", "imu.accel_bias_walk": "accelerometer bias random walk"}
+"""A 20 s rest may only bound a random walk: then the bound (key None) holds the truth."""
+
+
 @pytest.mark.parametrize("key", sorted(TRUTH))
 def test_each_parameter_within_its_interval(calibrated, key):
-    q = next(q for q in calibrated.quantities if q.key == key)
+    q = next(q for q in calibrated.quantities if q.key == key or q.name == WALKS.get(key))
     assert q.ci[0] <= TRUTH[key] <= q.ci[1], (q.name, q.value, q.ci)
 
 

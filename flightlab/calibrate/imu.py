@@ -46,16 +46,23 @@ def imu_noise(raw: RawTopics, segments: list[Segment]) -> list[Quantity | Unsupp
     armed = " (motors idling: an upper bound)" if rest.kind == "rest-armed" else ""
     for sensor, (field, dt_field, key_n, key_k, unit_n, unit_k, unit_b) in SENSORS.items():
         scale = np.sqrt(min(_integration_interval(imu, dt_field), dt_log) / dt_log)
-        terms = [noise_terms(allan_deviation(np.asarray(imu[f"{field}[{a}]"], float)[inside], dt_log))
-                 for a in range(3)]
+        devs = [allan_deviation(np.asarray(imu[f"{field}[{a}]"], float)[inside], dt_log) for a in range(3)]
+        terms = [noise_terms(d) for d in devs]
         src = f"{rest.label()}, sensor_combined.{field}, {dt_log * 1e3:.1f} ms samples{armed}"
         mean = lambda v: float(np.mean(v))  # noqa: E731
         out.append(Quantity(f"{sensor} noise density", scale * mean([x.density for x in terms]),
                             (scale * mean([x.density_ci[0] for x in terms]), scale * mean([x.density_ci[1] for x in terms])),
                             unit_n, src, key_n, "<=" if armed else ""))
-        out.append(Quantity(f"{sensor} bias random walk", mean([x.walk for x in terms]),
-                            (mean([x.walk_ci[0] for x in terms]), mean([x.walk_ci[1] for x in terms])),
-                            unit_k, src, key_k))
+        if all(x.walk_ci[0] > 0 for x in terms):
+            out.append(Quantity(f"{sensor} bias random walk", mean([x.walk for x in terms]),
+                                (mean([x.walk_ci[0] for x in terms]), mean([x.walk_ci[1] for x in terms])),
+                                unit_k, src, key_k))
+        else:  # white noise dominates every tau: avar >= K^2 tau / 3 at the longest tau bounds K
+            bound = mean([np.sqrt(3.0 / d.tau[-1]) * d.high[-1] for d in devs])
+            why = f"not resolved on a {rest.duration:.1f} s rest (white noise dominates every tau)"
+            out.append(Quantity(f"{sensor} bias random walk", bound, (0.0, bound), unit_k,
+                                f"{src}; {why}, bound from the longest tau", bound="<="))
+            out.append(Unsupported(f"{sensor} bias random walk", raw.source, why, key_k))
         resolved = [x.bias_instability for x in terms if x.bias_instability is not None]
         if rest.kind == "rest" and len(resolved) == 3:
             out.append(Quantity(f"{sensor} bias instability", mean(resolved), (min(resolved), max(resolved)), unit_b, src))
