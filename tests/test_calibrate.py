@@ -88,3 +88,30 @@ def test_cli_refuses_a_non_ulog_in_one_line(tmp_path):
     assert result.exit_code == 2
     assert "x.ulg" in result.output and "Traceback" not in result.output
     assert not np.any([p.name == "o.toml" for p in tmp_path.iterdir()])
+
+
+def test_validate_leaves_the_log_out_and_compares_sim_with_real(real_logs, tmp_path):
+    logs = [str(real_logs / "ulog" / name) for name in ("quadrotor_local.ulg", "battery_brownout.ulg")]
+    result = CliRunner().invoke(app, ["calibrate", *logs, "--validate", logs[1], "-o", str(tmp_path / "v.toml")])
+    assert result.exit_code == 0, result.output
+    report = result.output.split("validation on ")[1]
+    assert report.startswith(logs[1]) and "calibrated from quadrotor_local.ulg;" in report
+    rows = {line.split("[")[0].strip(): line.split() for line in report.splitlines() if "[" in line and "]" in line}
+    for name in ("position error std x", "thrust mean", "roll rate power 1-10 Hz"):
+        real, sim, ratio = (float(v) for v in rows[name][-3:])
+        assert real > 0 and sim > 0 and ratio == pytest.approx(sim / real, rel=0.02)
+    # the campaign from quadrotor_local (hover thrust 0.26) flies lighter than battery_brownout (0.51)
+    assert float(rows["thrust mean"][-1]) < 0.8
+
+
+def test_validate_refuses_attitude_setpoint_flights_in_one_line(real_logs, tmp_path):
+    logs = [str(real_logs / "ulog" / name) for name in ("quadrotor_local.ulg", "battery_brownout.ulg")]
+    result = CliRunner().invoke(app, ["calibrate", *logs, "--validate", logs[0], "-o", str(tmp_path / "v.toml")])
+    assert result.exit_code == 2
+    assert "flown in STAB on attitude setpoints" in result.output and "Traceback" not in result.output
+
+
+def test_validate_needs_another_log(real_logs, tmp_path):
+    log = str(real_logs / "ulog" / "battery_brownout.ulg")
+    result = CliRunner().invoke(app, ["calibrate", log, "--validate", log, "-o", str(tmp_path / "v.toml")])
+    assert result.exit_code == 2 and "leave one out" in result.output

@@ -1,7 +1,7 @@
 """`flightlab calibrate`: the simulator's sensor and vehicle model identified from real PX4 logs."""
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
@@ -19,15 +19,22 @@ def _row(q) -> str:
 def calibrate(
     logs: Annotated[list[Path], typer.Argument(help="PX4 ULog files.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Campaign TOML to write (simulate --campaign).")],
+    validate: Annotated[Optional[Path], typer.Option(
+        help="A log to validate on: left out of the calibration, its setpoints flown by px4 with its own "
+             "parameters on the calibrated vehicle, real and simulated statistics side by side.")] = None,
 ) -> None:
     """Identify sensor noise, GPS, baro, thrust, rotational model and wind from PX4 logs; write a campaign."""
     from flightlab.atomic import write_atomic
     from flightlab.calibrate.identify import calibrate_log
     from flightlab.calibrate.write import campaign_text
     from flightlab.campaign.spec import parse_campaign
+    from flightlab.errors import ConfigError
 
-    check_output(output, inputs=logs)
-    results = [calibrate_log(log) for log in logs]
+    check_output(output, inputs=logs + ([validate] if validate else []))
+    used = [log for log in logs if validate is None or log.resolve() != validate.resolve()]
+    if validate is not None and not used:
+        raise ConfigError(validate, "--validate needs at least one other log to calibrate from (leave one out)")
+    results = [calibrate_log(log) for log in used]
     for r in results:
         typer.echo(f"{r.log}{' (simulated: SITL, not a real flight)' if r.simulated else ''}")
         typer.echo("  segments: " + ("; ".join(s.label().split(" ", 1)[1] for s in r.segments) or "none"))
@@ -41,3 +48,21 @@ def calibrate(
     parse_campaign(tomllib.loads(text), str(output))
     write_atomic(output, lambda p: p.write_text(text, encoding="utf-8"))
     typer.echo(f"wrote {output}")
+    if validate is not None:
+        _validate(validate, output, [r.log for r in results])
+
+
+def _validate(log: Path, campaign: Path, sources: list[str]) -> None:
+    from flightlab.calibrate.validate import validate
+
+    stats, sim_path = validate(log, campaign)
+    typer.echo(f"validation on {log} (calibrated from {', '.join(Path(s).name for s in sources)}; simulated: "
+               f"px4 with the log's parameters flying its setpoints, {sim_path})")
+    typer.echo(f"  {'statistic':34s} {'real':>11s} {'sim':>11s} {'sim/real':>9s}")
+    for s in stats:
+        real = f"{s.real:.4g}" if s.real is not None else "-"
+        sim = f"{s.sim:.4g}" if s.sim is not None else "-"
+        ratio = f"{s.ratio:.2f}" if s.ratio is not None else "-"
+        typer.echo(f"  {s.name + ' [' + s.unit + ']':34s} {real:>11s} {sim:>11s} {ratio:>9s}")
+    typer.echo("  not compared: attitude tracking error (the simulated log has no attitude setpoint), innovations "
+               "(the simulator logs none)")
