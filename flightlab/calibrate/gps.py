@@ -128,6 +128,9 @@ def gps_delay(raw: RawTopics, segments: list[Segment]) -> Quantity | Unsupported
     lv = [np.asarray(lpos[k], float) for k in ("vx", "vy", "vz")]
     ms = np.array([np.mean((meas - np.column_stack([np.interp(tg[use] - d, tl, v) for v in lv])) ** 2) for d in DELAYS])
     best = int(np.argmin(ms))
+    if best in (0, len(DELAYS) - 1) and DELAYS[best] > 0:
+        return Unsupported("GPS delay", raw.source, f"the best lag is the search limit {DELAYS[best]:.2f} s: "
+                           "GPS velocity does not follow the fused velocity", "gps.delay")
     resid = (meas - np.column_stack([np.interp(tg[use] - DELAYS[best], tl, v) for v in lv])).ravel()
     dof = effective_dof(resid)
     _, hi = chi2_interval(np.array([1.0]), np.array([dof]))
