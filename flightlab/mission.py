@@ -133,6 +133,34 @@ MISSIONS = {
 """Missions by name."""
 
 
+@dataclass(frozen=True)
+class SampledPath:
+    """A piece through sampled positions: linear between samples, velocity their time derivative,
+    no acceleration feed-forward (a picklable :data:`Piece`).
+
+    Attributes
+    ----------
+    t : ndarray (n,)
+        Sample times [s], increasing.
+    position : ndarray (n, 3)
+        Positions [m], paper frame.
+    """
+
+    t: np.ndarray
+    position: np.ndarray
+
+    def __call__(self, t: np.ndarray):
+        p = np.column_stack([np.interp(t, self.t, self.position[:, a]) for a in range(3)])
+        v = np.column_stack([np.interp(t, self.t, np.gradient(self.position[:, a], self.t)) for a in range(3)])
+        return p, v, np.zeros_like(p)
+
+
+def sampled_mission(name: str, t: np.ndarray, position: np.ndarray, yaw: float = 0.0) -> Mission:
+    """A mission through sampled positions (paper frame) from t[0], which becomes t = 0 [s]."""
+    t = np.asarray(t, dtype=np.float64) - float(t[0])
+    return Mission(name, (SampledPath(t, np.asarray(position, dtype=np.float64)),), (), float(t[-1]), yaw=yaw)
+
+
 def get_mission(name: str) -> Mission:
     """A mission by name (``paper``, ``paper-smooth``)."""
     try:

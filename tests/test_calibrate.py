@@ -115,3 +115,19 @@ def test_validate_needs_another_log(real_logs, tmp_path):
     log = str(real_logs / "ulog" / "battery_brownout.ulg")
     result = CliRunner().invoke(app, ["calibrate", log, "--validate", log, "-o", str(tmp_path / "v.toml")])
     assert result.exit_code == 2 and "leave one out" in result.output
+
+
+def test_simulate_flies_a_logs_setpoints(real_logs, tmp_path):
+    from flightlab.calibrate.validate import log_mission
+    from flightlab.io.ulog.topics import read_topics
+
+    log = real_logs / "ulog" / "battery_brownout.ulg"
+    mission = log_mission(log)
+    result = CliRunner().invoke(app, ["simulate", "-c", "pd", "--runs", "1", "--setpoints", str(log), "-o", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    sim = read_topics(next(tmp_path.glob("pd_*.ulg")), ["trajectory_setpoint"]).table("trajectory_setpoint")
+    ref = mission.reference(np.array([0.0, mission.duration / 2]))
+    assert sim["position[0]"][0] == pytest.approx(ref[0, 0], abs=1e-3)  # north, NED as logged
+    assert sim["position[2]"][0] == pytest.approx(-ref[0, 2], abs=1e-3)  # paper z up -> NED down
+    assert (sim["timestamp"][-1] - sim["timestamp"][0]) / 1e6 == pytest.approx(mission.duration, abs=0.02)
+    assert 60.0 < mission.duration < 80.0  # battery_brownout's flight

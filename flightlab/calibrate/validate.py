@@ -18,7 +18,7 @@ from scipy import signal
 from flightlab.calibrate.segments import find_segments, held, seconds
 from flightlab.errors import MissingDataError
 from flightlab.io.ulog.topics import RawTopics, read_topics
-from flightlab.mission import Mission
+from flightlab.mission import Mission, sampled_mission
 
 TOPICS = ("trajectory_setpoint", "vehicle_local_position", "vehicle_attitude", "vehicle_angular_velocity",
           "vehicle_thrust_setpoint", "actuator_motors", "actuator_controls_0", "estimator_innovations",
@@ -73,14 +73,7 @@ def setpoint_mission(raw: RawTopics, start: float, end: float) -> Mission:
     pos = np.where(np.isfinite(pos), pos, own) * np.array([1.0, 1.0, -1.0])
     yaw = held(t, sp, fields[3]).astype(float)
     yaw0 = float(yaw[np.isfinite(yaw)][0]) if np.any(np.isfinite(yaw)) else 0.0
-    tt = t - start
-
-    def piece(q: np.ndarray):
-        p = np.column_stack([np.interp(q, tt, pos[:, a]) for a in range(3)])
-        v = np.column_stack([np.interp(q, tt, np.gradient(pos[:, a], tt)) for a in range(3)])
-        return p, v, np.zeros_like(p)
-
-    return Mission(f"setpoints of {Path(raw.source).name}", (piece,), (), float(tt[-1]), yaw=yaw0)
+    return sampled_mission(f"setpoints of {Path(raw.source).name}", t, pos, yaw0)
 
 
 def _band_power(x: np.ndarray, dt: float, low: float, high: float) -> float:
@@ -138,10 +131,18 @@ UNITS = {"position error std": "m", "roll std": "rad", "pitch std": "rad", "rate
          "motor differential std": "normalised", "GPS position innovation std": "m"}
 
 
-def validate(log: str | Path, campaign: str | Path | None, seed: int = 0) -> tuple[list[Statistic], Path]:
+def log_mission(log: str | Path) -> Mission:
+    """The position setpoints of ``log``'s flight as a mission (``simulate --setpoints LOG``)."""
+    raw = read_topics(log, TOPICS)
+    return setpoint_mission(raw, *_window(raw))
+
+
+def validate(log: str | Path, campaign: str | Path | None,
+             seed: int = 0) -> tuple[list[Statistic], Path, float | None]:
     """Fly ``log``'s setpoints with px4 and its parameters on ``campaign``; the statistics side by side.
 
-    Returns the statistics and the simulated log (kept in a temporary folder).
+    Returns the statistics, the simulated log (kept in a temporary folder) and the time the
+    simulated flight crashed [s] (None if it flew to the end; the statistics then cover the part flown).
     """
     from flightlab.io.px4_gains import gains_from_log
     from flightlab.io.simlog import write_sim_log
@@ -157,9 +158,9 @@ def validate(log: str | Path, campaign: str | Path | None, seed: int = 0) -> tup
     sim_raw = read_topics(sim_path, TOPICS)
     real = flight_statistics(raw, start, end)
     s0 = float(seconds(sim_raw.table("vehicle_local_position"))[0])
-    sim = flight_statistics(sim_raw, s0, s0 + (end - start))
+    sim = flight_statistics(sim_raw, s0, s0 + float(result.t[-1]))
     stats = []
     for name in real:
         unit = next((u for k, u in UNITS.items() if k in name), "")
         stats.append(Statistic(name, unit, real[name], sim.get(name)))
-    return stats, sim_path
+    return stats, sim_path, result.crashed_at

@@ -55,9 +55,11 @@ def calibrate(
 def _validate(log: Path, campaign: Path, sources: list[str]) -> None:
     from flightlab.calibrate.validate import validate
 
-    stats, sim_path = validate(log, campaign)
+    stats, sim_path, crashed_at = validate(log, campaign)
     typer.echo(f"validation on {log} (calibrated from {', '.join(Path(s).name for s in sources)}; simulated: "
                f"px4 with the log's parameters flying its setpoints, {sim_path})")
+    if crashed_at is not None:
+        typer.echo(f"  the simulated flight crashed at t = {crashed_at:.2f} s: its statistics cover that part")
     typer.echo(f"  {'statistic':34s} {'real':>11s} {'sim':>11s} {'sim/real':>9s}")
     for s in stats:
         real = f"{s.real:.4g}" if s.real is not None else "-"

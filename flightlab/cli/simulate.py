@@ -44,6 +44,9 @@ def simulate(
     fmt: Annotated[LogFormat, typer.Option("--format", help="ulog (.ulg) or mcap (ROS 2, px4_msgs).")] = "ulog",
     compress: Annotated[bool, typer.Option(help="Gzip the ULogs (.ulg.gz).")] = False,
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("sample_logs"),
+    setpoints: Annotated[Optional[Path], typer.Option(
+        help="Fly a PX4 log's own position setpoints over its flight instead of --mission (flown in a "
+             "position mode: POSCTL, AUTO, OFFBOARD).")] = None,
     sensors: Annotated[bool, typer.Option(
         help="Also log the raw sensors (sensor_combined, vehicle_air_data, vehicle_gps_position, "
              "vehicle_land_detected) from the preflight on, for flightlab calibrate; needs the onboard "
@@ -58,6 +61,10 @@ def simulate(
 
     controllers = controller or list(SAMPLE_CAMPAIGN.controllers)
     get_mission(mission)
+    if setpoints is not None:
+        from flightlab.calibrate.validate import log_mission
+
+        mission = log_mission(setpoints)
     if is_log(gains):
         gains = gains_from_log(gains)
     explicit = {k: v for k, v in dict(wind=wind, mean_wind=mean_wind, noise=noise).items() if v is not None}

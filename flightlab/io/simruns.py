@@ -38,7 +38,8 @@ class RunSpec:
 def conditions_label(conditions: dict) -> str:
     """The part of a run's file name that says its conditions: the campaign, else the mission."""
     campaign = conditions.get("campaign")
-    return Path(campaign).stem if campaign else conditions["mission"]
+    mission = conditions["mission"]
+    return Path(campaign).stem if campaign else getattr(mission, "name", mission).split(" ")[-1].split(".")[0]
 
 
 def run_file_name(controller: str, label: str, run: int, suffix: str = ".ulg.gz") -> str:
