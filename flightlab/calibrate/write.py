@@ -25,7 +25,6 @@ def campaign_text(results: list[LogCalibration], name: str) -> str:
     head = [f"# Calibrated from {logs} by flightlab calibrate; values without a calibration comment are",
             f"# the {BASE} defaults. Each calibrated value: its 95 % interval and source segment.",
             f'name = "{name}"', f'description = "Calibrated from {logs}"']
-    seen: set[str] = set()
     lines, section = [], ""
     for line in base.splitlines():
         if re.match(r"^(name|description) = ", line) or (line.startswith("#") and not section):
@@ -34,29 +33,22 @@ def campaign_text(results: list[LogCalibration], name: str) -> str:
         if header:
             section = header.group(1)
             lines.append(line)
-            lines += _new_keys(best, section, base, seen)
+            lines += _new_keys(best, section, base)
             continue
         key = re.match(r"^(\w+) = ", line)
         full = f"{section}.{key.group(1)}" if key else ""
-        if full in best:
-            lines.append(_line(best[full]))
-            seen.add(full)
-        else:
-            lines.append(line)
+        lines.append(_line(best[full]) if full in best else line)
     unsupported = sorted({f"{u.key} ({u.name}: {u.reason})" for r in results for u in r.unsupported if u.key
                           and u.key not in best})
     tail = [""] + [f"# default kept, {u}" for u in unsupported]
     return "\n".join(head + lines + tail) + "\n"
 
 
-def _new_keys(best: dict[str, Quantity], section: str, base: str, seen: set[str]) -> list[str]:
-    out = []
-    for key, q in best.items():
-        sec, name = key.split(".")
-        if sec == section and not re.search(rf"^{name} = ", base.split(f"[{section}]")[1].split("\n[")[0], re.M):
-            out.append(_line(q))
-            seen.add(key)
-    return out
+def _new_keys(best: dict[str, Quantity], section: str, base: str) -> list[str]:
+    """Lines of calibrated keys of ``section`` that the base preset does not set (``motor_tau``)."""
+    body = base.split(f"[{section}]")[1].split("\n[")[0]
+    return [_line(q) for key, q in best.items()
+            if key.split(".")[0] == section and not re.search(rf"^{key.split('.')[1]} = ", body, re.M)]
 
 
 def _line(q: Quantity) -> str:
