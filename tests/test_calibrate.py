@@ -131,3 +131,12 @@ def test_simulate_flies_a_logs_setpoints(real_logs, tmp_path):
     assert sim["position[2]"][0] == pytest.approx(-ref[0, 2], abs=1e-3)  # paper z up -> NED down
     assert (sim["timestamp"][-1] - sim["timestamp"][0]) / 1e6 == pytest.approx(mission.duration, abs=0.02)
     assert 60.0 < mission.duration < 80.0  # battery_brownout's flight
+
+
+def test_cli_skips_a_bad_log_among_good_ones(real_logs, tmp_path):
+    bad = tmp_path / "x.ulg"
+    bad.write_bytes(b"not a log")
+    good = str(real_logs / "ulog" / "sample_log_small.ulg")
+    result = CliRunner().invoke(app, ["calibrate", str(bad), good, "-o", str(tmp_path / "o.toml")])
+    assert result.exit_code == 0, result.output
+    assert result.output.startswith(f"skipped {bad}") and (tmp_path / "o.toml").is_file()

@@ -28,13 +28,22 @@ def calibrate(
     from flightlab.calibrate.identify import calibrate_log
     from flightlab.calibrate.write import campaign_text
     from flightlab.campaign.spec import parse_campaign
-    from flightlab.errors import ConfigError
+    from flightlab.errors import ConfigError, FlightlabError, MissingDataError
 
     check_output(output, inputs=logs + ([validate] if validate else []))
     used = [log for log in logs if validate is None or log.resolve() != validate.resolve()]
     if validate is not None and not used:
         raise ConfigError(validate, "--validate needs at least one other log to calibrate from (leave one out)")
-    results = [calibrate_log(log) for log in used]
+    results, skipped = [], []
+    for log in used:
+        try:
+            results.append(calibrate_log(log))
+        except FlightlabError as exc:
+            skipped.append(str(exc))
+    for line in skipped:
+        typer.echo(f"skipped {line}")
+    if not results:
+        raise MissingDataError(None, f"no log could be calibrated from ({skipped[0]})")
     for r in results:
         typer.echo(f"{r.log}{' (simulated: SITL, not a real flight)' if r.simulated else ''}")
         typer.echo("  segments: " + ("; ".join(s.label().split(" ", 1)[1] for s in r.segments) or "none"))
