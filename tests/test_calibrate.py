@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from flightlab.calibrate.identify import calibrate_log
+from flightlab.calibrate.identify import best_per_key, calibrate_log
 from flightlab.calibrate.write import campaign_text
 from flightlab.campaign.build import run_setup
 from flightlab.campaign.draw import draw_conditions
@@ -51,8 +51,11 @@ def test_older_topic_names_count(real_logs):
     assert 0.0 < names["GPS delay"].value < 0.4
 
 
-def test_sitl_log_is_labelled_simulated(real_logs):
-    assert calibrate_log(real_logs / "ulog" / "sample_px4_events.ulg").simulated
+def test_sitl_log_is_labelled_simulated_and_does_not_count_beside_a_real_one(real_logs, quadrotor):
+    sitl = calibrate_log(real_logs / "ulog" / "sample_px4_events.ulg")
+    assert sitl.simulated
+    # the SITL log's GPS delay would be the only one; beside a real log it is left out
+    assert "gps.delay" in best_per_key([sitl]) and "gps.delay" not in best_per_key([sitl, quadrotor])
 
 
 def test_written_campaign_is_accepted_and_sets_the_plant(quadrotor, tmp_path):

@@ -56,7 +56,8 @@ def calibrate_log(path: str | Path) -> LogCalibration:
     """
     raw = read_topics(path, TOPICS)
     if raw.table("sensor_combined") is None:
-        raise MissingDataError(path, "no sensor_combined: not a PX4 flight log flightlab can calibrate from")
+        raise MissingDataError(path, "no sensor_combined: not a PX4 flight log flightlab can calibrate from "
+                               "(simulated logs carry it with simulate --sensors)")
     hw = str(raw.info.get("ver_hw", ""))
     simulated = "SITL" in hw.upper() or str(raw.info.get("sys_name", "")).startswith("flightlab")
     segments = find_segments(raw)
@@ -68,8 +69,11 @@ def calibrate_log(path: str | Path) -> LogCalibration:
 
 
 def best_per_key(results: list[LogCalibration]) -> dict[str, Quantity]:
-    """Per campaign key, the estimate with the narrowest relative interval over all logs (bounds only where no estimate)."""
+    """Per campaign key, the estimate with the narrowest relative interval over the logs (bounds only
+    where no estimate); simulated logs count only where no real one is given."""
     best: dict[str, Quantity] = {}
+    real = [r for r in results if not r.simulated]
+    results = real or results
 
     def width(q: Quantity) -> tuple[int, float]:
         rel = (q.ci[1] - q.ci[0]) / abs(q.value) if q.value else float("inf")
