@@ -1,7 +1,9 @@
 """Calibrate every real ULog in the shared folder and print each identified quantity beside the
-simulator's default (ratio identified / default). Rerun: python bench/bench_calibrate.py [FOLDER]."""
+simulator's default (ratio identified / default). Rerun: python bench/bench_calibrate.py [FOLDER]
+(default: $FLIGHTLAB_REAL_LOGS/ulog, else ../shared/real_logs/ulog beside the repository)."""
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -27,4 +29,5 @@ def main(folder: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[2] / "shared" / "real_logs" / "ulog")
+    shared = Path(os.environ.get("FLIGHTLAB_REAL_LOGS", Path(__file__).resolve().parents[2] / "shared" / "real_logs"))
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else shared / "ulog")
