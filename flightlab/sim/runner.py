@@ -67,6 +67,11 @@ class SimResult:
         Names of ``control``'s four signals.
     gains : GainSet or None
         The gain set flown (its PX4 parameters go into the log).
+    sensors : SensorSeries or None
+        The onboard sensors' error series (preflight periods first), kept by ``fly_run(...,
+        keep_sensors=True)`` so the log can carry the raw sensor topics; None otherwise.
+    preflight : int
+        Control periods on the ground before t = 0 that ``sensors`` covers.
     """
 
     settings: dict[str, Any]
@@ -83,6 +88,8 @@ class SimResult:
     crashed_at: float | None = None
     signal_names: tuple[str, ...] = field(default=())
     gains: GainSet | None = None
+    sensors: SensorSeries | None = None
+    preflight: int = 0
 
 
 def check_delay(control_delay: float) -> None:
@@ -129,7 +136,7 @@ def simulate(controller: str = FALLBACK, gains: str | GainSet | None = None, mis
              wind: str | WindSpec | None = None, noise: str | NoiseSpec | None = None, seed: int = 0,
              model: str = "full", vehicle: Vehicle | None = None, mean_wind: float | None = None,
              wind_direction_deg: float = 45.0, campaign: str | None = None, estimator: str | None = None,
-             control_delay: float = 0.0) -> SimResult:
+             control_delay: float = 0.0, keep_sensors: bool = False) -> SimResult:
     """Fly a mission in simulation; deterministic for a given seed.
 
     Two ways to set the conditions: a campaign (``campaign="paper-outdoor"`` or a TOML file),
@@ -166,9 +173,11 @@ def simulate(controller: str = FALLBACK, gains: str | GainSet | None = None, mis
         ``raw`` (true state plus the ``noise`` error series; default without a campaign).
     control_delay : float
         Added loop delay between the controller and the motors [s].
+    keep_sensors : bool
+        Keep the onboard sensors' series for the log's raw sensor topics (see :func:`fly_run`).
     """
     run = prepare_run(mission, wind, noise, seed, model, vehicle, mean_wind, wind_direction_deg, campaign, estimator)
-    return fly_run(controller, gains, run, control_delay)
+    return fly_run(controller, gains, run, control_delay, keep_sensors)
 
 
 @dataclass(frozen=True)
@@ -230,8 +239,12 @@ def prepare_run(mission: str | Mission = "paper-smooth", wind: str | WindSpec | 
                          refs=plan.reference(t), inputs=inputs, conditions=conditions)
 
 
-def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, control_delay: float = 0.0) -> SimResult:
-    """Fly the prepared run ``run`` with ``controller`` and ``gains`` (see :func:`simulate`)."""
+def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, control_delay: float = 0.0,
+            keep_sensors: bool = False) -> SimResult:
+    """Fly the prepared run ``run`` with ``controller`` and ``gains`` (see :func:`simulate`).
+
+    ``keep_sensors``: keep the onboard sensors' error series in the result (onboard estimator
+    only), so its log carries raw sensor topics (``flightlab.io.simlog``)."""
     check_delay(control_delay)
     nominal, inputs, refs, t, model = run.nominal, run.inputs, run.refs, run.t, run.model
     ctrl = Controller.for_name(controller, gains, nominal, dt=1.0 / CONTROL_HZ)
@@ -267,7 +280,9 @@ def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, co
     return SimResult(settings=settings, vehicle=nominal, t=t[:steps],
                      crashed_at=float(t[steps]) if crashed else None,
                      signal_names=ctrl.signal_names, gains=ctrl.gains,
-                     **{k: v[:steps] for k, v in record._asdict().items()})
+                     **{k: v[:steps] for k, v in record._asdict().items()},
+                     sensors=inputs.sensors if keep_sensors and view == VIEW_ONBOARD else None,
+                     preflight=inputs.preflight if keep_sensors and view == VIEW_ONBOARD else 0)
 
 
 @dataclass
