@@ -18,7 +18,7 @@ from flightlab.errors import ConfigError
 from flightlab.registry import controller_for, ordered
 from flightlab.report.charts import Book
 from flightlab.report.comparison import FigureSpec, figure_specs, fill_book, replay_source
-from flightlab.report.page import provenance
+from flightlab.report.page import Site, provenance
 from flightlab.report.runs import GroupPlot, RunPlot
 from flightlab.sources import Listing, resolve_source, source_name
 
@@ -101,7 +101,7 @@ def build_report(source: str | Path | Listing = "sample_logs", output: str | Pat
                  manifest: str | Path | None = None, *, settings: TaskSettings | None = None,
                  engine: Engine | str | None = None, mode: str = "auto",
                  progress: Callable[[str, int, int], None] | None = None, command_line: str | None = None,
-                 interactive: bool = True, **overrides: Any) -> Path:
+                 interactive: bool = True, site: Site | None = None, **overrides: Any) -> Path:
     """Analyse a SOURCE and write the HTML report: the comparison report, or the fleet report for many logs.
 
     Parameters
@@ -121,6 +121,8 @@ def build_report(source: str | Path | Listing = "sample_logs", output: str | Pat
         Shown under provenance (default: this process's arguments).
     interactive : bool
         Bokeh figures (zoom, pan, hover); False: static SVG figures and no script at all.
+    site : Site, optional
+        The page's place in a site of pages (``flightlab report DIR --pages``).
     **overrides
         Fields of ``settings`` to replace (``cache_dir=path``, ``jobs=1``, ...), as for ``analyse``.
 
@@ -146,7 +148,7 @@ def build_report(source: str | Path | Listing = "sample_logs", output: str | Pat
     output = Path(output) if output else default_report_path(listing.root)
     if mode == "fleet" or (mode == "auto" and len(listing.entries) > FLEET_THRESHOLD):
         return build_fleet_report(listing, output, settings=settings, engine=engine, progress=progress,
-                                  command_line=command_line, interactive=interactive)
+                                  command_line=command_line, interactive=interactive, site=site)
     step = progress or (lambda *_: None)
     analysis = require_runs(analyse(listing, settings=settings, engine=engine), listing.root)
     step("analysed", 1, 3)
@@ -158,6 +160,6 @@ def build_report(source: str | Path | Listing = "sample_logs", output: str | Pat
     specs = figure_specs(book, groups, analysis.runs, replays)
     data = ReportData(analysis, groups, specs, replays, provenance(command_line) | {
         "folder": listing.root, "settings": sim_settings, "mappings": mappings_used(analysis.runs)})
-    html = comparison_page(data, book, interactive, lambda done, total: step("figures", done, total))
+    html = comparison_page(data, book, interactive, lambda done, total: step("figures", done, total), site)
     step("figures", len(specs), len(specs))
     return write_atomic(output, lambda p: p.write_text(html, encoding="utf-8"))

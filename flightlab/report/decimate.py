@@ -71,3 +71,38 @@ def envelope(values: np.ndarray, columns: int = PLOT_COLUMNS) -> np.ndarray:
     first[empty] = np.nan
     second[empty] = np.nan
     return np.column_stack([first, second]).ravel()
+
+
+def decimated_book(book, charts, columns: int = PLOT_COLUMNS):
+    """The sources ``charts`` draw from ``book``, each reduced to ``columns`` min/max columns.
+
+    A source is reduced where its lines share one x column that never decreases and it holds
+    more than two samples per column: the x column by :func:`envelope_time`, every other column
+    by :func:`envelope`. Other sources are kept whole.
+
+    Parameters
+    ----------
+    book : flightlab.report.charts.Book
+    charts : list of flightlab.report.charts.Chart
+    columns : int
+        Pixel columns.
+
+    Returns
+    -------
+    flightlab.report.charts.Book
+        A new book; ``book`` is left as it is.
+    """
+    used = book.used_by(charts)
+    xs: dict[str, set[str]] = {}
+    for chart in charts:
+        for panel in chart.panels:
+            for line in panel.lines:
+                xs.setdefault(line.source, set()).add(line.x)
+    for name, cols in used.sources.items():
+        (x,) = xs[name] if len(xs[name]) == 1 else (None,)
+        t = cols.get(x) if x is not None else None
+        if t is None or envelope_index(len(t), columns)[0] == 1 or not np.all(np.diff(t) >= 0):
+            continue
+        used.sources[name] = {c: (envelope_time(v, columns) if c == x else envelope(v, columns)).astype(np.float32)
+                              for c, v in cols.items()}
+    return used

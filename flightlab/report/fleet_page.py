@@ -25,7 +25,7 @@ from flightlab.registry import ordered
 from flightlab.report.charts import REFERENCE_STYLE, SPREAD_COLOR, Book, Chart, Line, Panel, group_style
 from flightlab.report.fleet import QUANTILES, FleetBands, fleet_columns
 from flightlab.report.html import RUN_COLUMNS, findings_html, fmt, table2_html, with_forest
-from flightlab.report.page import figure_html, page, provenance, provenance_html, render_charts
+from flightlab.report.page import Site, figure_html, page, provenance, provenance_html, render_charts
 from flightlab.sources import Listing
 
 FLEET_THRESHOLD = 100
@@ -128,8 +128,8 @@ def paged_runs_html(runs: pd.DataFrame) -> str:
 
 
 def fleet_page(analysis: Analysis, bands: FleetBands, labels: list[str], provenance: dict, interactive: bool,
-               progress: Callable[[int, int], None] | None = None) -> str:
-    """The whole fleet page."""
+               progress: Callable[[int, int], None] | None = None, site: Site | None = None) -> str:
+    """The whole fleet page (``site``: its place in a site of pages)."""
     book = Book()
     specs = []
     for gi, group in enumerate(labels):
@@ -145,7 +145,7 @@ def fleet_page(analysis: Analysis, bands: FleetBands, labels: list[str], provena
     specs.append(("distributions", "Distributions", "Runs per bin of each run's metric, per group.",
                   distribution_chart(book, analysis.runs, labels)))
     rendered = render_charts(with_forest([c for *_, c in specs], book, analysis.findings), book, interactive,
-                             progress)
+                             progress, site)
     figures = "".join(figure_html(key, label, caption, rendered.bodies[key]) for key, label, caption, _ in specs)
     sections = [findings_html(analysis.findings, rendered.bodies["forest"])] if analysis.findings else []
     sections.append(f"<h2>Table 2</h2>{table2_html(analysis)}")
@@ -160,12 +160,13 @@ def fleet_page(analysis: Analysis, bands: FleetBands, labels: list[str], provena
         f"bands from at most {p['reservoir']} runs per group (a uniform sample beyond that)"]))
     intro = (f"<p class='note'>Fleet report: {len(analysis.runs)} runs in {len(labels)} groups. Per-run content "
              "hashes are in the run table; the figures show the spread across runs.</p>")
-    return page(f"flightlab fleet report: {p['folder']}", intro, sections, rendered)
+    return page(f"flightlab fleet report: {p['folder']}", intro, sections, rendered, site)
 
 
 def build_fleet_report(listing: Listing, output: str | Path, *, settings: TaskSettings | None = None,
                        engine: Engine | str | None = None, progress: Callable[[str, int, int], None] | None = None,
-                       command_line: str | None = None, interactive: bool = True, **overrides: Any) -> Path:
+                       command_line: str | None = None, interactive: bool = True, site: Site | None = None,
+                       **overrides: Any) -> Path:
     """Analyse a listing, reducing each flight on its worker, and write the fleet report.
 
     Parameters are those of :func:`flightlab.report.build.build_report`; ``listing`` is the
@@ -195,5 +196,5 @@ def build_fleet_report(listing: Listing, output: str | Path, *, settings: TaskSe
     made = provenance(command_line) | {
         "folder": listing.root, "logs": total, "engine": engine.name if engine is not None else settings.engine,
         "bin_s": BIN_S, "reservoir": RESERVOIR_RUNS}
-    html = fleet_page(analysis, bands, labels, made, interactive, lambda d, t: step("figures", d, t))
+    html = fleet_page(analysis, bands, labels, made, interactive, lambda d, t: step("figures", d, t), site)
     return write_atomic(Path(output), lambda p: p.write_text(html, encoding="utf-8"))

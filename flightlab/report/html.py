@@ -12,7 +12,7 @@ import numpy as np
 from flightlab.analysis.analyse import STATE_LABELS
 from flightlab.paper import PUBLISHED, TABLE_AXES
 from flightlab.report.charts import Book, forest_chart, forest_label
-from flightlab.report.page import figure_html, page, provenance_html, render_charts
+from flightlab.report.page import Site, figure_html, page, provenance_html, render_charts
 
 
 def fmt(value, digits=1) -> str:
@@ -138,12 +138,12 @@ def with_forest(charts: list, book: Book, findings: list[dict]) -> list:
 
 
 def comparison_page(data, book: Book, interactive: bool,
-                    progress: Callable[[int, int], None] | None = None) -> str:
-    """The whole comparison page."""
+                    progress: Callable[[int, int], None] | None = None, site: Site | None = None) -> str:
+    """The whole comparison page (``site``: its place in a site of pages)."""
     a = data.analysis
     findings = getattr(a, "findings", None) or []
     rendered = render_charts(with_forest([s.chart for s in data.figures], book, findings), book, interactive,
-                             progress)
+                             progress, site)
 
     def fig(spec):
         return figure_html(spec.key, spec.label, spec.caption, rendered.bodies[spec.key])
@@ -185,4 +185,4 @@ def comparison_page(data, book: Book, interactive: bool,
     intro = ("<p class='note'>Backstepping + terminal sliding mode vs PD, after “Backstepping and Robust Control "
              "for a Quadrotor in Outdoors Environments”. Controllers as corrected in flightlab's "
              "docs/paper-errata.md.</p>")
-    return page(f"flightlab report: {p['folder']}", intro, sections, rendered)
+    return page(f"flightlab report: {p['folder']}", intro, sections, rendered, site)

@@ -9,11 +9,14 @@ building. Everything is inline; BokehJS needs no ``eval`` but inserts ``<style>`
 from __future__ import annotations
 
 import base64
+import hashlib
 import json
 from dataclasses import asdict
 from importlib import resources
 from html import escape
+from pathlib import Path
 
+from flightlab.atomic import write_atomic
 from flightlab.report.charts import Book, Chart
 
 LIBRARY_FILES = ("bokeh.min.js", "bokeh-api.min.js")
@@ -45,3 +48,30 @@ def render(charts: list[Chart], book: Book) -> tuple[dict[str, str], list[str], 
     divs = {c.key: f"<div class='chart' id='{escape(c.key)}-chart'></div>" for c in charts}
     data = f"<script type='application/json' id='flightlab-charts'>{chart_data(charts, book)}</script>"
     return divs, library_scripts(), data
+
+
+def asset_text() -> str:
+    """The shared script file of a site's pages: :func:`library_scripts` in order, one file."""
+    return "\n;\n".join(library_scripts())
+
+
+def asset_name(text: str) -> str:
+    """The script file's name, pinned by its content: ``flightlab-<first 16 hex of its SHA-256>.js``."""
+    return f"flightlab-{hashlib.sha256(text.encode('utf-8')).hexdigest()[:16]}.js"
+
+
+def write_asset(folder: Path) -> str:
+    """Write the shared script file into ``folder`` unless it is there already; its file name.
+
+    Raises
+    ------
+    OutputError
+        The file system refused the write.
+    """
+    text = asset_text()
+    name = asset_name(text)
+    target = Path(folder) / name
+    if not target.is_file():
+        target.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(target, lambda p: p.write_text(text, encoding="utf-8"))
+    return name

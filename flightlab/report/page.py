@@ -2,7 +2,8 @@
 
 Static pages carry no script at all. Interactive pages inline BokehJS and one script that
 builds their figures; the policy allows exactly those scripts, by SHA-256 hash, and nothing
-may be fetched from anywhere.
+may be fetched from anywhere. A page of a site (:class:`Site`) loads the same scripts from one
+shared file beside it instead (``script-src 'self'``), named by the hash of its content.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from html import escape
 
 import flightlab
 from flightlab.report.charts import Book, Chart
+from flightlab.report.decimate import PLOT_COLUMNS
 
 BASE_CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'; base-uri 'none'; form-action 'none'"
 """Nothing may load from anywhere; inline styles (the page's own, and those BokehJS inserts)."""
@@ -48,29 +50,62 @@ def script_hash(source: str) -> str:
     return f"'sha256-{base64.b64encode(digest).decode()}'"
 
 
-def csp(scripts: list[str]) -> str:
-    """The page's policy: :data:`BASE_CSP`, plus exactly its inline scripts by hash."""
-    if not scripts:
+def csp(scripts: list[str], external: bool = False) -> str:
+    """The page's policy: :data:`BASE_CSP`, plus exactly its inline scripts by hash, and with
+    ``external`` the scripts of files beside the page (``'self'``)."""
+    allowed = (["'self'"] if external else []) + [script_hash(s) for s in scripts]
+    if not allowed:
         return BASE_CSP
-    return BASE_CSP + "; script-src " + " ".join(script_hash(s) for s in scripts)
+    return BASE_CSP + "; script-src " + " ".join(allowed)
+
+
+@dataclass(frozen=True)
+class Site:
+    """A page's place in a site of pages (``flightlab report DIR --pages``).
+
+    Attributes
+    ----------
+    asset : str
+        URL, relative to the page, of the shared script file (:func:`flightlab.report.interactive.write_asset`).
+    links : tuple of (str, str)
+        ``(href, text)`` of the links above the page's title (to the other pages of the site).
+    columns : int
+        Pixel columns every drawn line is reduced to (its min/max envelope,
+        :func:`flightlab.report.decimate.decimated_book`), which bounds a page's size.
+    """
+
+    asset: str
+    links: tuple[tuple[str, str], ...] = ()
+    columns: int = PLOT_COLUMNS
 
 
 @dataclass
 class RenderedCharts:
-    """Charts ready for a page: HTML per chart key, the inline scripts, and a data block."""
+    """Charts ready for a page: HTML per chart key, the inline scripts, a data block, and the URL
+    of the script file that replaces the inline scripts on a site's page."""
 
     bodies: dict[str, str]
     scripts: list[str] = field(default_factory=list)
     data: str = ""
+    asset: str | None = None
 
 
 def render_charts(charts: list[Chart], book: Book, interactive: bool,
-                  progress: Callable[[int, int], None] | None = None) -> RenderedCharts:
-    """Interactive (BokehJS, scripts and a JSON data block) or static (inline SVG, no script)."""
+                  progress: Callable[[int, int], None] | None = None, site: Site | None = None) -> RenderedCharts:
+    """Interactive (BokehJS, scripts and a JSON data block) or static (inline SVG, no script).
+
+    On a ``site``'s page the interactive figures draw each line's min/max envelope of
+    ``site.columns`` columns and load their scripts from ``site.asset``.
+    """
     if interactive:
         from flightlab.report import interactive as bokeh_charts
 
-        return RenderedCharts(*bokeh_charts.render(charts, book))
+        if site is None:
+            return RenderedCharts(*bokeh_charts.render(charts, book))
+        from flightlab.report.decimate import decimated_book
+
+        bodies, _, data = bokeh_charts.render(charts, decimated_book(book, charts, site.columns))
+        return RenderedCharts(bodies, [], data, site.asset)
     from flightlab.report.static import chart_svg
 
     out = {}
@@ -87,18 +122,28 @@ def figure_html(key: str, label: str, caption: str, body: str) -> str:
             f"<figcaption><b>{escape(label)}.</b> {escape(caption)}</figcaption></figure>")
 
 
-def page(title: str, intro: str, sections: list[str], rendered: RenderedCharts) -> str:
+def links_html(links: Sequence[tuple[str, str]]) -> str:
+    """The site's links above a page's title (none: nothing)."""
+    if not links:
+        return ""
+    return "<nav class='site'>" + " · ".join(f"<a href='{escape(href)}'>{escape(text)}</a>"
+                                              for href, text in links) + "</nav>"
+
+
+def page(title: str, intro: str, sections: list[str], rendered: RenderedCharts, site: Site | None = None) -> str:
     """The whole document: ``title`` is escaped here; ``intro`` and ``sections`` are HTML.
 
-    The scripts come last, after the figures' placeholders and their data.
+    The scripts come last, after the figures' placeholders and their data: the inline ones,
+    then the script file of ``rendered.asset``. A ``site``'s links sit above the title.
     """
     scripts = rendered.scripts
+    loaded = f"<script src='{escape(rendered.asset)}'></script>" if rendered.asset else ""
     return ("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
-            f"<meta http-equiv='Content-Security-Policy' content=\"{csp(scripts)}\">"
+            f"<meta http-equiv='Content-Security-Policy' content=\"{csp(scripts, bool(rendered.asset))}\">"
             "<meta name='viewport' content='width=device-width, initial-scale=1'>"
             f"<title>{escape(title)}</title><style>{CSS}</style></head><body>"
-            f"<h1>{escape(title)}</h1>{intro}" + "".join(sections) + rendered.data
-            + "".join(f"<script>{s}</script>" for s in scripts) + "</body></html>")
+            + links_html(site.links if site else ()) + f"<h1>{escape(title)}</h1>{intro}" + "".join(sections)
+            + rendered.data + "".join(f"<script>{s}</script>" for s in scripts) + loaded + "</body></html>")
 
 
 def provenance(command_line: str | None = None) -> dict[str, str]:

@@ -22,7 +22,7 @@ from flightlab.flight import Flight
 from flightlab.io.cache import load_cached
 from flightlab.registry import controller_for
 from flightlab.report.charts import REFERENCE_STYLE, Book, Chart, Line, Panel, group_style
-from flightlab.report.page import figure_html, page, provenance, provenance_html, render_charts
+from flightlab.report.page import Site, figure_html, page, provenance, provenance_html, render_charts
 from flightlab.report.spectrum import welch_psd
 
 LOGGED, SETPOINT, REPLAYED = "#1f4e79", "#c0392b", "#2e7d32"
@@ -326,7 +326,7 @@ def _summary(flight: Flight, controller: str, replay_summary: dict | None) -> st
 
 def build_flight_report(log: str | Path, output: str | Path | None = None, controller: str | None = None, *,
                         settings: TaskSettings | None = None, interactive: bool = True,
-                        command_line: str | None = None, **overrides: Any) -> Path:
+                        command_line: str | None = None, site: Site | None = None, **overrides: Any) -> Path:
     """Write the single-flight report of one log.
 
     Parameters
@@ -345,6 +345,8 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
         Bokeh figures; False: static SVG and no script.
     command_line : str, optional
         Shown under provenance.
+    site : Site, optional
+        The page's place in a site of pages (shared script file, links, decimation).
     **overrides
         Fields of ``settings`` to replace (:func:`flightlab.analysis.task.settings_with`).
 
@@ -375,8 +377,9 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
     _estimator(s, flight)
     _metrics(s, flight, settings.window)
     _parameters(s, flight)
-    rendered = render_charts(s.charts(), s.book, interactive)
+    rendered = render_charts(s.charts(), s.book, interactive, site=site)
     made = provenance_html(provenance(command_line))
     intro = _summary(flight, controller, replay_summary)
-    html = page(f"flightlab flight report: {log.name}", intro, s.render(rendered.bodies) + [made], rendered)
+    html = page(f"flightlab flight report: {log.name}", intro, s.render(rendered.bodies) + [made], rendered,
+                site)
     return write_atomic(output, lambda p: p.write_text(html, encoding="utf-8"))
