@@ -44,7 +44,7 @@ DatasetOption = Annotated[Optional[str], typer.Option(
 VerifyOption = Annotated[bool, typer.Option(
     "--verify", help="Download and hash every remote object instead of trusting the source index.")]
 
-FOLDER_ONLY = ("manifest", "jobs", "workers", "engine", "scheduler", "out_dataset", "verify", "mode")
+FOLDER_ONLY = ("manifest", "jobs", "workers", "engine", "scheduler", "out_dataset", "verify", "mode", "pages")
 """Options (by parameter name) that apply to a batch of logs only; given for one log, they are an error."""
 
 ONE_LOG_ONLY = ("controller",)

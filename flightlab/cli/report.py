@@ -1,4 +1,5 @@
-"""`flightlab report`: the comparison report of a folder, or the report of one flight."""
+"""`flightlab report`: the comparison report of a folder (or a site of its flights), the report of one
+flight, or chosen flights overlaid."""
 
 import contextlib
 import hashlib
@@ -7,19 +8,27 @@ import shutil
 import sys
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, List, Optional
 
 import typer
 
 from flightlab.cli.app import MappingOption, ReaderOption, UlogReader, app, check_output, progress_bar, user_errors
 from flightlab.cli.batch_options import (CacheOption, DatasetOption, EngineName, EngineOption, JobsOption,
                                          ManifestOption, SchedulerOption, VerifyOption, WindowOption, WorkersOption,
-                                         batch_settings, reject_options)
+                                         batch_settings, given, reject_options)
+from flightlab.errors import ConfigError
 from flightlab.registry import FALLBACK, SIMULATED
 from flightlab.samples import SAMPLE_CAMPAIGN
 
 SAMPLE_FOLDER = Path("sample_logs")
 REPORT_SUFFIXES = (".html", ".htm")
+
+
+class Align(str, Enum):
+    """``--align``: the event at t = 0 of overlaid flights."""
+
+    takeoff = "takeoff"
+    setpoint = "setpoint"
 
 
 class ReportMode(str, Enum):
@@ -65,17 +74,45 @@ def reference_campaign(cache_root: Path) -> Path:
     return target
 
 
+def is_log_file(source: str) -> bool:
+    """Whether a SOURCE argument names one log file (not a folder, glob, manifest or URL)."""
+    from flightlab.sources import is_url
+    from flightlab.sources.manifest import MANIFEST_SUFFIXES
+
+    return not is_url(source) and Path(source).is_file() and Path(source).suffix not in MANIFEST_SUFFIXES
+
+
+def check_overlay(ctx: typer.Context, sources: list[str]) -> None:
+    """Raise ConfigError unless every SOURCE of an overlay is a log file and no option is given
+    that applies to one log or a folder only."""
+    if bad := next((s for s in sources if not is_log_file(s)), None):
+        what = "a folder" if Path(bad).is_dir() else "not a log file"
+        raise ConfigError(bad, f"{what}: with more than one SOURCE, each must be a log file (flights overlaid)")
+    reject_options(ctx, True)
+    for name, flag in (("controller", "-c"), ("pages", "--pages")):
+        if given(ctx, name):
+            raise ConfigError(None, f"{flag} does not apply to flights overlaid (more than one log)")
+
+
 @app.command()
 @user_errors
 def report(
     ctx: typer.Context,
-    source: Annotated[Optional[str], typer.Argument(
+    sources: Annotated[Optional[List[str]], typer.Argument(
+        metavar="[SOURCE]...",
         help="Folder of logs (searched recursively), glob, manifest (.toml/.csv) or URL (s3://, gs://, "
-             "memory://, file://) for the comparison or fleet report, or one log file (.ulg, .ulg.gz, .mcap) "
-             "for its flight report. Default: ./sample_logs, else the bundled reference campaign (generated "
-             "once into the cache).")] = None,
+             "memory://, file://) for the comparison or fleet report; one log file (.ulg, .ulg.gz, .mcap) "
+             "for its flight report; two or more log files for the flights overlaid. Default: ./sample_logs, "
+             "else the bundled reference campaign (generated once into the cache).")] = None,
     output: Annotated[Optional[Path], typer.Option(
-        "-o", "--output", help="HTML file (default: reports/NAME-report.html in the current folder).")] = None,
+        "-o", "--output", help="HTML file (default: reports/NAME-report.html in the current folder); with "
+                               "--pages, the site's folder (default: reports/NAME-site).")] = None,
+    pages: Annotated[bool, typer.Option(
+        "--pages", help="A folder: write a static site (index, a page per flight, the comparison report); a "
+                        "rerun rebuilds only the pages whose log changed.")] = False,
+    align: Annotated[Align, typer.Option(
+        help="Flights overlaid: t = 0 at each flight's take-off (first climb) or first position setpoint.")]
+    = Align.takeoff,
     manifest: ManifestOption = None,
     window: WindowOption = "reference",
     controller: Annotated[Optional[str], typer.Option(
@@ -98,16 +135,22 @@ def report(
     report."""
     from flightlab.io.cache import default_cache_dir
     from flightlab.report.build import default_report_path
-    from flightlab.sources import is_url
-    from flightlab.sources.manifest import MANIFEST_SUFFIXES
 
-    one_log = source is not None and not is_url(source) and Path(source).is_file() \
-        and Path(source).suffix not in MANIFEST_SUFFIXES
+    sources = sources or []
+    command_line = "flightlab " + " ".join(sys.argv[1:])
+    if len(sources) > 1:
+        check_overlay(ctx, sources)
+        return overlay(sources, output, align.value, batch_settings(ctx), static, command_line)
+    if given(ctx, "align"):
+        raise ConfigError(None, "--align applies to flights overlaid (two or more logs)")
+    source = sources[0] if sources else None
+    one_log = source is not None and is_log_file(source)
     reject_options(ctx, one_log)
     settings = batch_settings(ctx)
     if source is None:
         source = str(SAMPLE_FOLDER if SAMPLE_FOLDER.is_dir() else reference_campaign(default_cache_dir()))
-    command_line = "flightlab " + " ".join(sys.argv[1:])
+    if pages:
+        return site(source, output, manifest, settings, static, command_line)
     target = check_output(output or default_report_path(source), inputs=[source] if one_log else [],
                           suffixes=REPORT_SUFFIXES)
     if one_log:
@@ -130,3 +173,34 @@ def report(
         path = build_report(listing, target, settings=settings, mode=mode.value, progress=advance,
                             command_line=command_line, interactive=not static)
     typer.echo(f"wrote {path}")
+
+
+def overlay(logs: list[str], output: Path | None, align: str, settings, static: bool, command_line: str) -> None:
+    """``report A.ulg B.ulg ...``: the flights overlaid, aligned at ``align``."""
+    from flightlab.report.overlay import build_overlay_report
+
+    target = check_output(output or Path("reports") / f"{Path(logs[0]).name}-overlay.html", inputs=logs,
+                          suffixes=REPORT_SUFFIXES)
+    path = build_overlay_report(logs, target, align=align, settings=settings, interactive=not static,
+                                command_line=command_line)
+    typer.echo(f"wrote {path}")
+
+
+def site(source: str, output: Path | None, manifest: Path | None, settings, static: bool,
+         command_line: str) -> None:
+    """``report DIR --pages``: the site of a folder's flights, brought up to date."""
+    from flightlab.report.site import build_site
+    from flightlab.sources import resolve_source, source_name
+
+    target = check_output(output or Path("reports") / f"{source_name(source)}-site", folder=True)
+    listing = resolve_source(source, manifest)
+    with progress_bar(counts=True) as progress:
+        task = progress.add_task("pages", total=None)
+
+        def advance(stage, done, total):
+            progress.update(task, description=stage, completed=done, total=total)
+
+        result = build_site(listing, target, settings=settings, interactive=not static, progress=advance,
+                            command_line=command_line)
+    typer.echo(f"wrote {result.index}: {len(result.built)} flight pages built, {len(result.kept)} unchanged, "
+               f"{len(result.skipped)} logs skipped, {len(result.removed)} pages removed")

@@ -1,0 +1,345 @@
+"""A static site of a folder's flights: an index, one page per flight, the comparison page.
+
+``flightlab report DIR --pages -o SITE`` writes::
+
+    SITE/index.html                 one row per flight, sortable and filterable in the page
+    SITE/flights/<log>.html         the flight report of each log (flightlab.report.single)
+    SITE/comparison.html            the comparison (or fleet) report of the folder
+    SITE/assets/flightlab-<hash>.js the scripts every interactive page loads, named by their hash
+    SITE/site.json                  what each page was built from
+
+Every page works from ``file://`` under a policy that allows no network access. A rerun
+rebuilds only the pages whose key changed: a flight page's key covers the SHA-256 of its
+log's bytes, :meth:`~flightlab.analysis.task.TaskSettings.key` (flightlab's code, the cache
+format, window, mapping and parser: what the parse cache's key covers), the renderer and the
+script file; the comparison page's key covers every flight's. Pages of logs no longer in
+the folder are removed. The index is rebuilt every time.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from html import escape
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flightlab.analysis.batch import file_hash
+from flightlab.analysis.metrics import flight_metrics
+from flightlab.analysis.task import TaskSettings, settings_with
+from flightlab.atomic import write_atomic
+from flightlab.errors import ConfigError, FlightlabError, FlightlabWarning
+from flightlab.flight import Flight
+from flightlab.io.cache import load_cached
+from flightlab.report.page import RenderedCharts, Site, page, provenance, provenance_html
+from flightlab.sources import Listing, SourceEntry
+
+INDEX, COMPARISON, STATE = "index.html", "comparison.html", "site.json"
+FLIGHTS, ASSETS = "flights", "assets"
+STATE_FORMAT = 1
+"""Version of ``site.json``; a file of another version is ignored (every page is rebuilt)."""
+
+IAE_COLUMNS = (("iae_paper_x", "IAE x"), ("iae_paper_y", "IAE y"), ("iae_paper_z", "IAE z"))
+
+INDEX_SCRIPT = """(function () {
+  "use strict";
+  const table = document.getElementById("flights"), body = table.tBodies[0];
+  const filter = document.getElementById("filter"), shown = document.getElementById("shown");
+  const heads = Array.from(table.tHead.rows[0].cells);
+  let sorted = -1, ascending = true;
+  const value = (row, i) => row.cells[i].dataset.v ?? row.cells[i].textContent.trim();
+  function compare(i, numeric) {
+    return (a, b) => {
+      const x = value(a, i), y = value(b, i);
+      if (x === "" || y === "") return (x === "") - (y === "");
+      const order = numeric ? Number(x) - Number(y) : x.localeCompare(y);
+      return ascending ? order : -order;
+    };
+  }
+  heads.forEach((th, i) => th.addEventListener("click", () => {
+    ascending = sorted === i ? !ascending : true;
+    sorted = i;
+    Array.from(body.rows).sort(compare(i, th.dataset.type === "num")).forEach((row) => body.appendChild(row));
+    heads.forEach((h) => h.removeAttribute("aria-sort"));
+    th.setAttribute("aria-sort", ascending ? "ascending" : "descending");
+  }));
+  function apply() {
+    const terms = filter.value.toLowerCase().split(/\\s+/).filter((t) => t);
+    let count = 0;
+    for (const row of body.rows) {
+      const text = row.textContent.toLowerCase();
+      row.hidden = !terms.every((t) => text.includes(t));
+      count += row.hidden ? 0 : 1;
+    }
+    shown.textContent = count + " of " + body.rows.length + " flights";
+  }
+  filter.addEventListener("input", apply);
+  apply();
+})();
+"""
+"""Sorts the index by a clicked column (again: the other way) and shows only the rows holding
+every word typed into the filter."""
+
+INDEX_CSS = ("<style>#flights th { cursor: pointer; user-select: none; } "
+             "#flights th[aria-sort=ascending]::after { content: ' ▲'; } "
+             "#flights th[aria-sort=descending]::after { content: ' ▼'; } "
+             "#filter { font-size: 1rem; padding: 0.2rem 0.4rem; width: 22rem; } "
+             "nav.site { font-size: 0.9rem; margin-top: 0.6rem; }</style>")
+
+
+def page_path(name: str) -> str:
+    """A flight page's path in the site for the log at ``name`` (below the folder): readable,
+    and unique by a short hash of the name."""
+    readable = re.sub(r"[^A-Za-z0-9._-]+", "_", name.replace("/", "__"))
+    return f"{FLIGHTS}/{readable}-{hashlib.sha256(name.encode()).hexdigest()[:8]}.html"
+
+
+@dataclass(frozen=True)
+class PageJob:
+    """One flight page to write: the log, its page's path in the site, and the page's key."""
+
+    entry: SourceEntry
+    page: str
+    key: str
+
+
+def mode_times(flight: Flight) -> list[tuple[str, float]]:
+    """Seconds spent in each flight mode, in the order the modes first occur."""
+    times: dict[str, float] = {}
+    for m in flight.meta.modes:
+        times[m.name] = times.get(m.name, 0.0) + m.end - m.start
+    return list(times.items())
+
+
+def index_row(flight: Flight, settings: TaskSettings) -> dict[str, Any]:
+    """What the index shows of a flight: date, vehicle, duration, controller, firmware, time per
+    mode, warnings, and the IAE per axis where the window has a reference (else None)."""
+    m = flight.meta
+    iae: dict[str, float | None] = {c: None for c, _ in IAE_COLUMNS}
+    if settings.window.kind != "reference" or m.reference_segments:
+        try:
+            metrics = flight_metrics(flight, settings.window)
+        except FlightlabError:
+            metrics = {}
+        for column, _ in IAE_COLUMNS:
+            value = metrics.get(column)
+            iae[column] = float(value) if value is not None and np.isfinite(value) else None
+    return {"date": m.start_time_utc, "vehicle": m.vehicle_type, "duration_s": float(m.duration_s),
+            "controller": m.controller, "firmware": m.firmware, "modes": mode_times(flight),
+            "warnings": list(m.warnings), **iae}
+
+
+def flight_page_task(job: PageJob, settings: TaskSettings, site_dir: str, asset: str, interactive: bool,
+                     command_line: str | None) -> dict[str, Any]:
+    """On a worker: write one flight's page (linked to the index) and return its index row.
+
+    Raises
+    ------
+    FlightlabError
+        The log cannot be read (the engine records it as skipped with the reason).
+    """
+    from flightlab.report.single import build_flight_report
+
+    flight = load_cached(Path(job.entry.url), settings.cache_dir, settings.mapping, settings.reader)
+    row = index_row(flight, settings)
+    site = Site(f"../{ASSETS}/{asset}", ((f"../{INDEX}", "all flights"),))
+    build_flight_report(job.entry.url, Path(site_dir) / job.page, settings=settings, interactive=interactive,
+                        command_line=command_line, site=site)
+    return row
+
+
+def read_state(path: Path) -> dict[str, Any]:
+    """The site's ``site.json`` (empty if absent, of another format, or damaged: with a warning)."""
+    empty: dict[str, Any] = {"format": STATE_FORMAT, "flights": {}, "skipped": {}, "comparison": None}
+    if not path.is_file():
+        return empty
+    try:
+        state = json.loads(path.read_text(encoding="utf-8"))
+        if state.get("format") == STATE_FORMAT and isinstance(state.get("flights"), dict):
+            return {**empty, **state}
+    except (OSError, ValueError, AttributeError):
+        warnings.warn(FlightlabWarning(f"{path}: damaged, every page is rebuilt"), stacklevel=2)
+    return empty
+
+
+@dataclass
+class SiteResult:
+    """What a build did: the index written, the flight pages rebuilt and kept, the logs skipped
+    (with reasons), the pages removed, and whether the comparison page was rebuilt."""
+
+    index: Path
+    built: list[str]
+    kept: list[str]
+    skipped: dict[str, str]
+    removed: list[str]
+    comparison: bool
+
+
+def _fmt(value: float | None, digits: int = 1) -> tuple[str, str]:
+    """A number's cell text and sort value (empty for none)."""
+    return ("–", "") if value is None else (f"{value:.{digits}f}", repr(value))
+
+
+def index_html(flights: dict[str, dict], skipped: dict[str, str], comparison: str | None, folder: str,
+               made: dict) -> str:
+    """The index page: the flights table (sortable, filterable), the skipped logs, provenance."""
+    heads = [("flight", "text"), ("date (UTC)", "text"), ("vehicle", "text"), ("duration [s]", "num"),
+             ("controller", "text"), ("firmware", "text"), ("mode time", "text"), ("warnings", "num"),
+             *((label, "num") for _, label in IAE_COLUMNS)]
+    rows = []
+    for name, f in sorted(flights.items()):
+        r = f["row"]
+        warns = r["warnings"]
+        cells = [f"<td class='name'><a href='{escape(f['page'])}'>{escape(name)}</a></td>",
+                 f"<td class='name'>{escape(r['date'] or '–')}</td>", f"<td class='name'>{escape(r['vehicle'])}</td>",
+                 "<td data-v='{1}'>{0}</td>".format(*_fmt(r["duration_s"])),
+                 f"<td class='name'>{escape(r['controller'] or 'own')}</td>",
+                 f"<td class='name'>{escape(r['firmware'] or '–')}</td>",
+                 "<td class='name'>" + escape(", ".join(f"{m} {s:.0f} s" for m, s in r["modes"]) or "–") + "</td>",
+                 f"<td data-v='{len(warns)}' title='{escape('; '.join(warns))}'>{len(warns)}</td>",
+                 *("<td data-v='{1}'>{0}</td>".format(*_fmt(r[c])) for c, _ in IAE_COLUMNS)]
+        rows.append("<tr>" + "".join(cells) + "</tr>")
+    head = "".join(f"<th data-type='{kind}'{' class=name' if kind == 'text' else ''}>{escape(label)}</th>"
+                   for label, kind in heads)
+    links = (("<p><a id='comparison' href='" + COMPARISON + "'>comparison report</a> of the folder's flights</p>")
+             if comparison is None else f"<p class='note'>No comparison report: {escape(comparison)}.</p>")
+    table = (f"<p><input id='filter' type='search' placeholder='filter: words in any column' "
+             f"aria-label='filter the flights'> <span id='shown' class='note'></span></p>"
+             f"<div class='scroll'><table id='flights'><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}"
+             "</tbody></table></div><p class='note'>Click a column's heading to sort by it (again: the other way). "
+             "IAE in the paper's convention over the report's window, where the flight has a reference; "
+             "a warning count's tooltip lists them.</p>")
+    bad = "".join(f"<li><code>{escape(n)}</code>: {escape(r)}</li>" for n, r in sorted(skipped.items()))
+    sections = [INDEX_CSS, links, "<h2>Flights</h2>", table,
+                f"<h2>Skipped files</h2><ul id='skipped'>{bad or '<li>none</li>'}</ul>",
+                provenance_html(made, [f"folder: <code>{escape(folder)}</code>"])]
+    intro = f"<p class='note'>{len(flights)} flights, {len(skipped)} logs skipped.</p>"
+    return page(f"flightlab flights: {folder}", intro, sections, RenderedCharts({}, [INDEX_SCRIPT]))
+
+
+def _remove(path: Path) -> None:
+    try:
+        path.unlink()
+    except FileNotFoundError:
+        pass
+    except OSError as exc:
+        raise ConfigError(str(path), f"cannot remove a page of a log no longer in the folder ({exc.strerror})")
+
+
+def build_site(listing: Listing, site_dir: str | Path, *, settings: TaskSettings | None = None,
+               interactive: bool = True, progress: Callable[[str, int, int], None] | None = None,
+               command_line: str | None = None, **overrides: Any) -> SiteResult:
+    """Write (or bring up to date) the site of a folder's flights.
+
+    Parameters
+    ----------
+    listing : Listing
+        The folder's logs (local files; :func:`flightlab.sources.resolve_source`).
+    site_dir : str or Path
+        The site's folder (created).
+    settings : TaskSettings, optional
+        As for :func:`flightlab.report.build.build_report`; the engine builds the flight pages.
+    interactive : bool
+        Bokeh figures; False: static SVG and no script but the index's.
+    progress : callable, optional
+        ``progress(stage, done, total)``.
+    command_line : str, optional
+        Shown under provenance.
+    **overrides
+        Fields of ``settings`` to replace.
+
+    Returns
+    -------
+    SiteResult
+
+    Raises
+    ------
+    ConfigError
+        A SOURCE that is not local files, or a site folder that cannot be written.
+    """
+    from flightlab.errors import MissingDataError
+    from flightlab.report.build import build_report
+    from flightlab.report.interactive import write_asset
+
+    settings = settings_with(settings, **overrides)
+    if remote := next((e.url for e in listing.entries if not e.local), None):
+        raise ConfigError(remote, "--pages builds a site of local log files only")
+    site_dir = Path(site_dir)
+    step = progress or (lambda *_: None)
+    state = read_state(site_dir / STATE)
+    asset = write_asset(site_dir / ASSETS)
+    for old in (site_dir / ASSETS).glob("flightlab-*.js"):
+        if old.name != asset:
+            _remove(old)
+    settings_key = settings.key()
+    flights: dict[str, dict] = {}
+    skipped: dict[str, str] = {}
+    jobs, kept = [], []
+    for entry in listing.entries:
+        digest = file_hash(entry.url) or "unreadable"
+        key = hashlib.sha256(repr((digest, settings_key, interactive, asset)).encode()).hexdigest()[:32]
+        old = state["flights"].get(entry.name)
+        if old and old["key"] == key and (site_dir / old["page"]).is_file():
+            flights[entry.name] = old
+            kept.append(entry.name)
+        elif digest != "unreadable" and state["skipped"].get(entry.name, {}).get("key") == key:
+            skipped[entry.name] = state["skipped"][entry.name]["reason"]
+        else:
+            jobs.append(PageJob(entry, page_path(entry.name), key))
+    built, skipped_state = [], {n: state["skipped"][n] for n in skipped}
+    total = len(jobs)
+    step("flight pages", 0, total)
+    try:
+        if jobs:
+            with settings.open_engine() as engine:
+                for done, outcome in enumerate(engine.map(flight_page_task, jobs, settings, str(site_dir), asset,
+                                                          interactive, command_line), start=1):
+                    job = jobs[outcome.index]
+                    if outcome.ok:
+                        flights[job.entry.name] = {"key": job.key, "page": job.page, "row": outcome.value}
+                        built.append(job.entry.name)
+                    else:
+                        skipped[job.entry.name] = outcome.value
+                        skipped_state[job.entry.name] = {"key": job.key, "reason": outcome.value}
+                    step("flight pages", done, total)
+    finally:
+        state = {"format": STATE_FORMAT, "flights": flights, "skipped": skipped_state,
+                 "comparison": state.get("comparison")}
+        _write_json(site_dir / STATE, state)
+    wanted = {f["page"] for f in flights.values()}
+    removed = []
+    for stale in sorted((site_dir / FLIGHTS).glob("*.html")):
+        if f"{FLIGHTS}/{stale.name}" not in wanted:
+            _remove(stale)
+            removed.append(stale.name)
+    comparison_key = hashlib.sha256(repr(sorted((n, f["key"]) for n, f in flights.items())).encode()).hexdigest()
+    comparison = state.get("comparison") or {}
+    rebuilt = False
+    if comparison.get("key") != comparison_key or (comparison.get("reason") is None
+                                                   and not (site_dir / COMPARISON).is_file()):
+        step("comparison", 0, 1)
+        reason = None
+        try:
+            build_report(listing, site_dir / COMPARISON, settings=settings, command_line=command_line,
+                         interactive=interactive, site=Site(f"{ASSETS}/{asset}", ((INDEX, "all flights"),)))
+        except MissingDataError as exc:
+            reason = exc.problem
+            _remove(site_dir / COMPARISON)
+        comparison = {"key": comparison_key, "reason": reason}
+        rebuilt = True
+        _write_json(site_dir / STATE, {**state, "comparison": comparison})
+        step("comparison", 1, 1)
+    html = index_html(flights, skipped, comparison.get("reason"), listing.root, provenance(command_line))
+    index = write_atomic(site_dir / INDEX, lambda p: p.write_text(html, encoding="utf-8"))
+    return SiteResult(index, built, kept, skipped, removed, rebuilt)
+
+
+def _write_json(path: Path, value: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(value, indent=1, sort_keys=True, allow_nan=False)
+    write_atomic(path, lambda p: p.write_text(text, encoding="utf-8"))
