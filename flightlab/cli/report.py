@@ -15,7 +15,8 @@ import typer
 from flightlab.cli.app import MappingOption, ReaderOption, UlogReader, app, check_output, progress_bar, user_errors
 from flightlab.cli.batch_options import (CacheOption, DatasetOption, EngineName, EngineOption, JobsOption,
                                          ManifestOption, SchedulerOption, VerifyOption, WindowOption, WorkersOption,
-                                         batch_settings, given, reject_options)
+                                         FOLDER_ONLY, ONE_LOG_ONLY, batch_settings, given, option_name,
+                                         reject_options)
 from flightlab.errors import ConfigError
 from flightlab.registry import FALLBACK, SIMULATED
 from flightlab.samples import SAMPLE_CAMPAIGN
@@ -86,12 +87,11 @@ def check_overlay(ctx: typer.Context, sources: list[str]) -> None:
     """Raise ConfigError unless every SOURCE of an overlay is a log file and no option is given
     that applies to one log or a folder only."""
     if bad := next((s for s in sources if not is_log_file(s)), None):
-        what = "a folder" if Path(bad).is_dir() else "not a log file"
+        what = "a folder" if Path(bad).is_dir() else "not a log file" if Path(bad).exists() else "no such file"
         raise ConfigError(bad, f"{what}: with more than one SOURCE, each must be a log file (flights overlaid)")
-    reject_options(ctx, True)
-    for name, flag in (("controller", "-c"), ("pages", "--pages")):
-        if given(ctx, name):
-            raise ConfigError(None, f"{flag} does not apply to flights overlaid (more than one log)")
+    for name in FOLDER_ONLY + ONE_LOG_ONLY:
+        if name in ctx.params and given(ctx, name):
+            raise ConfigError(None, f"{option_name(ctx, name)} does not apply to flights overlaid (more than one log)")
 
 
 @app.command()

@@ -74,7 +74,7 @@ def setpoint_time(flight: Flight) -> float | None:
     reference = flight.streams.get("reference")
     if reference is None:
         return None
-    full = np.isfinite(reference[["x", "y", "z"]].to_numpy(dtype=np.float64)).all(axis=1)
+    full = np.isfinite(reference[["x_ref", "y_ref", "z_ref"]].to_numpy(dtype=np.float64)).all(axis=1)
     return float(reference["t"].to_numpy()[full][0]) if full.any() else None
 
 
