@@ -150,7 +150,7 @@ def report(
     if source is None:
         source = str(SAMPLE_FOLDER if SAMPLE_FOLDER.is_dir() else reference_campaign(default_cache_dir()))
     if pages:
-        return site(source, output, manifest, settings, static, command_line)
+        return site(source, output, manifest, settings, static, mode.value, command_line)
     target = check_output(output or default_report_path(source), inputs=[source] if one_log else [],
                           suffixes=REPORT_SUFFIXES)
     if one_log:
@@ -186,7 +186,7 @@ def overlay(logs: list[str], output: Path | None, align: str, settings, static: 
     typer.echo(f"wrote {path}")
 
 
-def site(source: str, output: Path | None, manifest: Path | None, settings, static: bool,
+def site(source: str, output: Path | None, manifest: Path | None, settings, static: bool, mode: str,
          command_line: str) -> None:
     """``report DIR --pages``: the site of a folder's flights, brought up to date."""
     from flightlab.report.site import build_site
@@ -200,7 +200,7 @@ def site(source: str, output: Path | None, manifest: Path | None, settings, stat
         def advance(stage, done, total):
             progress.update(task, description=stage, completed=done, total=total)
 
-        result = build_site(listing, target, settings=settings, interactive=not static, progress=advance,
-                            command_line=command_line)
+        result = build_site(listing, target, settings=settings, interactive=not static, mode=mode,
+                            progress=advance, command_line=command_line)
     typer.echo(f"wrote {result.index}: {len(result.built)} flight pages built, {len(result.kept)} unchanged, "
                f"{len(result.skipped)} logs skipped, {len(result.removed)} pages removed")

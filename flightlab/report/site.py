@@ -33,9 +33,10 @@ from flightlab.analysis.batch import file_hash
 from flightlab.analysis.metrics import flight_metrics
 from flightlab.analysis.task import TaskSettings, settings_with
 from flightlab.atomic import write_atomic
-from flightlab.errors import ConfigError, FlightlabError, FlightlabWarning
+from flightlab.errors import ConfigError, FlightlabError, FlightlabWarning, MissingDataError
 from flightlab.flight import Flight
 from flightlab.io.cache import load_cached
+from flightlab.report.interactive import write_asset
 from flightlab.report.page import RenderedCharts, Site, page, provenance, provenance_html
 from flightlab.sources import Listing, SourceEntry
 
@@ -232,7 +233,7 @@ def _remove(path: Path) -> None:
 
 
 def build_site(listing: Listing, site_dir: str | Path, *, settings: TaskSettings | None = None,
-               interactive: bool = True, progress: Callable[[str, int, int], None] | None = None,
+               interactive: bool = True, mode: str = "auto", progress: Callable[[str, int, int], None] | None = None,
                command_line: str | None = None, **overrides: Any) -> SiteResult:
     """Write (or bring up to date) the site of a folder's flights.
 
@@ -243,9 +244,12 @@ def build_site(listing: Listing, site_dir: str | Path, *, settings: TaskSettings
     site_dir : str or Path
         The site's folder (created).
     settings : TaskSettings, optional
-        As for :func:`flightlab.report.build.build_report`; the engine builds the flight pages.
+        As for :func:`flightlab.report.build.build_report`; its engine builds the flight pages
+        (one task per log) and analyses the folder for the comparison page.
     interactive : bool
         Bokeh figures; False: static SVG and no script but the index's.
+    mode : {"auto", "comparison", "fleet"}
+        The comparison page's kind (:data:`flightlab.report.build.REPORT_MODES`).
     progress : callable, optional
         ``progress(stage, done, total)``.
     command_line : str, optional
@@ -260,83 +264,109 @@ def build_site(listing: Listing, site_dir: str | Path, *, settings: TaskSettings
     Raises
     ------
     ConfigError
-        A SOURCE that is not local files, or a site folder that cannot be written.
+        A SOURCE that is not local files, or a page of a removed log that cannot be removed.
+    OutputError
+        A page the file system refused.
     """
-    from flightlab.errors import MissingDataError
-    from flightlab.report.build import build_report
-    from flightlab.report.interactive import write_asset
-
     settings = settings_with(settings, **overrides)
     if remote := next((e.url for e in listing.entries if not e.local), None):
         raise ConfigError(remote, "--pages builds a site of local log files only")
     site_dir = Path(site_dir)
+    (site_dir / FLIGHTS).mkdir(parents=True, exist_ok=True)
     step = progress or (lambda *_: None)
     state = read_state(site_dir / STATE)
     asset = write_asset(site_dir / ASSETS)
     for old in (site_dir / ASSETS).glob("flightlab-*.js"):
         if old.name != asset:
             _remove(old)
-    settings_key = settings.key()
-    flights: dict[str, dict] = {}
-    skipped: dict[str, str] = {}
-    jobs, kept = [], []
-    for entry in listing.entries:
-        digest = file_hash(entry.url) or "unreadable"
-        key = hashlib.sha256(repr((digest, settings_key, interactive, asset)).encode()).hexdigest()[:32]
-        old = state["flights"].get(entry.name)
-        if old and old["key"] == key and (site_dir / old["page"]).is_file():
-            flights[entry.name] = old
-            kept.append(entry.name)
-        elif digest != "unreadable" and state["skipped"].get(entry.name, {}).get("key") == key:
-            skipped[entry.name] = state["skipped"][entry.name]["reason"]
-        else:
-            jobs.append(PageJob(entry, page_path(entry.name), key))
-    built, skipped_state = [], {n: state["skipped"][n] for n in skipped}
-    total = len(jobs)
-    step("flight pages", 0, total)
-    try:
-        if jobs:
-            with settings.open_engine() as engine:
-                for done, outcome in enumerate(engine.map(flight_page_task, jobs, settings, str(site_dir), asset,
-                                                          interactive, command_line), start=1):
-                    job = jobs[outcome.index]
-                    if outcome.ok:
-                        flights[job.entry.name] = {"key": job.key, "page": job.page, "row": outcome.value}
-                        built.append(job.entry.name)
-                    else:
-                        skipped[job.entry.name] = outcome.value
-                        skipped_state[job.entry.name] = {"key": job.key, "reason": outcome.value}
-                    step("flight pages", done, total)
-    finally:
-        state = {"format": STATE_FORMAT, "flights": flights, "skipped": skipped_state,
-                 "comparison": state.get("comparison")}
-        _write_json(site_dir / STATE, state)
-    wanted = {f["page"] for f in flights.values()}
-    removed = []
-    for stale in sorted((site_dir / FLIGHTS).glob("*.html")):
-        if f"{FLIGHTS}/{stale.name}" not in wanted:
-            _remove(stale)
-            removed.append(stale.name)
-    comparison_key = hashlib.sha256(repr(sorted((n, f["key"]) for n, f in flights.items())).encode()).hexdigest()
-    comparison = state.get("comparison") or {}
-    rebuilt = False
-    if comparison.get("key") != comparison_key or (comparison.get("reason") is None
-                                                   and not (site_dir / COMPARISON).is_file()):
-        step("comparison", 0, 1)
-        reason = None
+    plan = _plan(listing, site_dir, state, settings.key(), interactive, asset)
+    with settings.open_engine() as engine:
         try:
-            build_report(listing, site_dir / COMPARISON, settings=settings, command_line=command_line,
-                         interactive=interactive, site=Site(f"{ASSETS}/{asset}", ((INDEX, "all flights"),)))
-        except MissingDataError as exc:
-            reason = exc.problem
-            _remove(site_dir / COMPARISON)
-        comparison = {"key": comparison_key, "reason": reason}
-        rebuilt = True
-        _write_json(site_dir / STATE, {**state, "comparison": comparison})
-        step("comparison", 1, 1)
-    html = index_html(flights, skipped, comparison.get("reason"), listing.root, provenance(command_line))
+            built = _flight_pages(plan, engine, settings, site_dir, asset, interactive, command_line, step)
+        finally:
+            state = {**state, "flights": plan.flights, "skipped": plan.skipped_state}
+            _write_json(site_dir / STATE, state)
+        removed = []
+        wanted = {f["page"] for f in plan.flights.values()}
+        for stale in sorted((site_dir / FLIGHTS).glob("*.html")):
+            if f"{FLIGHTS}/{stale.name}" not in wanted:
+                _remove(stale)
+                removed.append(stale.name)
+        key = hashlib.sha256(repr(sorted((n, f["key"]) for n, f in plan.flights.items())).encode()).hexdigest()
+        comparison = state.get("comparison") or {}
+        rebuilt = comparison.get("key") != key or (comparison.get("reason") is None
+                                                   and not (site_dir / COMPARISON).is_file())
+        if rebuilt:
+            step("comparison", 0, 1)
+            comparison = {"key": key, "reason": _comparison(listing, site_dir, settings, engine, mode, interactive,
+                                                            asset, command_line)}
+            _write_json(site_dir / STATE, {**state, "comparison": comparison})
+            step("comparison", 1, 1)
+    html = index_html(plan.flights, plan.skipped, comparison.get("reason"), listing.root, provenance(command_line))
     index = write_atomic(site_dir / INDEX, lambda p: p.write_text(html, encoding="utf-8"))
-    return SiteResult(index, built, kept, skipped, removed, rebuilt)
+    return SiteResult(index, built, plan.kept, plan.skipped, removed, rebuilt)
+
+
+@dataclass
+class _Plan:
+    """What a build starts from: the pages kept (with their index rows), the logs skipped before
+    whose bytes did not change, and the pages to build."""
+
+    flights: dict[str, dict]
+    skipped: dict[str, str]
+    skipped_state: dict[str, dict]
+    kept: list[str]
+    jobs: list[PageJob]
+
+
+def _plan(listing: Listing, site_dir: Path, state: dict, settings_key: str, interactive: bool, asset: str) -> _Plan:
+    plan = _Plan({}, {}, {}, [], [])
+    for entry in listing.entries:
+        digest = file_hash(entry.url)
+        key = hashlib.sha256(repr((digest, settings_key, interactive, asset)).encode()).hexdigest()[:32]
+        old, bad = state["flights"].get(entry.name), state["skipped"].get(entry.name)
+        if old and old["key"] == key and (site_dir / old["page"]).is_file():
+            plan.flights[entry.name] = old
+            plan.kept.append(entry.name)
+        elif digest is not None and bad and bad["key"] == key:
+            plan.skipped[entry.name] = bad["reason"]
+            plan.skipped_state[entry.name] = bad
+        else:
+            plan.jobs.append(PageJob(entry, page_path(entry.name), key))
+    return plan
+
+
+def _flight_pages(plan: _Plan, engine, settings: TaskSettings, site_dir: Path, asset: str, interactive: bool,
+                  command_line: str | None, step: Callable[[str, int, int], None]) -> list[str]:
+    """Build the planned pages on ``engine``, recording each in ``plan``; the names built."""
+    built = []
+    step("flight pages", 0, len(plan.jobs))
+    outcomes = engine.map(flight_page_task, plan.jobs, settings, str(site_dir), asset, interactive, command_line)
+    for done, outcome in enumerate(outcomes, start=1):
+        job = plan.jobs[outcome.index]
+        if outcome.ok:
+            plan.flights[job.entry.name] = {"key": job.key, "page": job.page, "row": outcome.value}
+            built.append(job.entry.name)
+        else:
+            plan.skipped[job.entry.name] = outcome.value
+            plan.skipped_state[job.entry.name] = {"key": job.key, "reason": outcome.value}
+        step("flight pages", done, len(plan.jobs))
+    return built
+
+
+def _comparison(listing: Listing, site_dir: Path, settings: TaskSettings, engine, mode: str, interactive: bool,
+                asset: str, command_line: str | None) -> str | None:
+    """Write the comparison page; None, or why there is none (and no page)."""
+    from flightlab.report.build import build_report
+
+    try:
+        build_report(listing, site_dir / COMPARISON, settings=settings, engine=engine, mode=mode,
+                     command_line=command_line, interactive=interactive,
+                     site=Site(f"{ASSETS}/{asset}", ((INDEX, "all flights"),)))
+    except MissingDataError as exc:
+        _remove(site_dir / COMPARISON)
+        return exc.problem
+    return None
 
 
 def _write_json(path: Path, value: dict) -> None:
