@@ -85,7 +85,8 @@ def main() -> None:
         median = statistics.median(stamps.pages)
         print(f"warm build (--jobs 1): {warm:.1f} s; per flight page median {median:.3f} s, "
               f"p90 {statistics.quantiles(stamps.pages, n=10)[-1]:.3f} s, max {max(stamps.pages):.3f} s "
-              f"(goal <= 0.5 s median: {'met' if median <= 0.5 else 'NOT met'}); comparison {comparison_s(stamps):.1f} s")
+              f"(goal <= 0.5 s median: {'met' if median <= 0.5 else 'NOT met'}); "
+              f"comparison {comparison_s(stamps):.1f} s")
         sizes = [p.stat().st_size for p in (site / FLIGHTS).iterdir()]
         print(f"flight page size: median {statistics.median(sizes) / 2**20:.2f} MB, max {max(sizes) / 2**20:.2f} MB "
               f"(goal <= 1 MB: {'met' if max(sizes) <= 2**20 else 'NOT met'}); shared script file "

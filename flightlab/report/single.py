@@ -324,15 +324,15 @@ def _summary(flight: Flight, controller: str, replay_summary: dict | None) -> st
     return f"<table id='summary'>{body}</table>"
 
 
-def build_flight_report(log: str | Path, output: str | Path | None = None, controller: str | None = None, *,
+def build_flight_report(log: str | Path | Flight, output: str | Path | None = None, controller: str | None = None, *,
                         settings: TaskSettings | None = None, interactive: bool = True,
                         command_line: str | None = None, site: Site | None = None, **overrides: Any) -> Path:
     """Write the single-flight report of one log.
 
     Parameters
     ----------
-    log : str or Path
-        ULog (``.ulg``, ``.ulg.gz``) or MCAP file.
+    log : str, Path or Flight
+        ULog (``.ulg``, ``.ulg.gz``) or MCAP file, or its flight read already.
     output : str or Path, optional
         HTML file (default ``reports/<log name>-report.html``).
     controller : str, optional
@@ -355,10 +355,13 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
     Path
         The report written.
     """
-    log = Path(log)
     settings = settings_with(settings, **overrides)
     cache_dir = settings.cache_dir
-    flight = load_cached(log, cache_dir, settings.mapping, settings.reader)
+    if isinstance(log, Flight):
+        flight, log = log, Path(log.meta.source)
+    else:
+        log = Path(log)
+        flight = load_cached(log, cache_dir, settings.mapping, settings.reader)
     controller = controller or controller_for(flight.meta.controller)
     output = Path(output) if output else Path("reports") / f"{log.name}-report.html"
     s = _Sections(Book())

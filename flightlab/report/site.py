@@ -147,9 +147,10 @@ def flight_page_task(job: PageJob, settings: TaskSettings, site_dir: str, asset:
     from flightlab.report.single import build_flight_report
 
     flight = load_cached(Path(job.entry.url), settings.cache_dir, settings.mapping, settings.reader)
+    flight.meta.source = job.entry.url  # a parse cached from a copy at another path names that path
     row = index_row(flight, settings)
     site = Site(f"../{ASSETS}/{asset}", ((f"../{INDEX}", "all flights"),))
-    build_flight_report(job.entry.url, Path(site_dir) / job.page, settings=settings, interactive=interactive,
+    build_flight_report(flight, Path(site_dir) / job.page, settings=settings, interactive=interactive,
                         command_line=command_line, site=site)
     return row
 
