@@ -33,7 +33,7 @@ th:first-child, td:first-child { text-align: left; } th { background: #f3f3f3; }
 td.pub { color: #777; } td.name, th.name { white-space: nowrap; text-align: left; } .note { color: #555; font-size: 0.88rem; }
 figure { margin: 1.2rem 0; page-break-inside: avoid; } figure svg { width: 100%; height: auto; }
 figcaption { font-size: 0.88rem; color: #333; } code { font-size: 0.85rem; word-break: break-all; }
-.scroll { overflow-x: auto; } .chart { min-height: 120px; }
+.scroll { overflow-x: auto; } .chart { min-height: 120px; } nav.site { font-size: 0.9rem; margin-top: 0.6rem; }
 .glance { display: flex; flex-wrap: wrap; gap: 1rem; align-items: flex-start; }
 .glance figure { flex: 1 1 34rem; min-width: 0; margin-top: 0; }
 .glance table { flex: 0 1 25rem; margin-top: 0; font-size: 0.8rem; } .glance th { white-space: nowrap; }

@@ -89,8 +89,7 @@ every word typed into the filter."""
 INDEX_CSS = ("<style>#flights th { cursor: pointer; user-select: none; } "
              "#flights th[aria-sort=ascending]::after { content: ' ▲'; } "
              "#flights th[aria-sort=descending]::after { content: ' ▼'; } "
-             "#filter { font-size: 1rem; padding: 0.2rem 0.4rem; width: 22rem; } "
-             "nav.site { font-size: 0.9rem; margin-top: 0.6rem; }</style>")
+             "#filter { font-size: 1rem; padding: 0.2rem 0.4rem; width: 22rem; }</style>")
 
 
 def page_path(name: str) -> str:
@@ -225,12 +224,13 @@ def index_html(flights: dict[str, dict], skipped: dict[str, str], comparison: st
 
 
 def _remove(path: Path) -> None:
+    """Remove a file the site no longer needs (a page of a removed log, an outdated script file)."""
     try:
         path.unlink()
     except FileNotFoundError:
         pass
     except OSError as exc:
-        raise ConfigError(str(path), f"cannot remove a page of a log no longer in the folder ({exc.strerror})")
+        raise ConfigError(str(path), f"cannot remove this file the site no longer needs ({exc.strerror})")
 
 
 def build_site(listing: Listing, site_dir: str | Path, *, settings: TaskSettings | None = None,
