@@ -21,9 +21,10 @@ from flightlab.paper import PUBLISHED, STATES, TABLE_AXES
 from flightlab.sources import Listing, resolve_source
 from flightlab.sources.manifest import read_manifest  # noqa: F401 - public API
 
-TABLE2_METRICS = ("runs",) + tuple(f"{kind}_{axis}" for axis in TABLE_AXES
-                                   for kind in ("iae", "iae_sd", "ci95", "sigma"))
-"""The columns of :func:`table2`: run count, then per axis mean IAE, its spread, 95 % CI, sigma."""
+TABLE2_METRICS = ("runs", "crashed") + tuple(f"{kind}_{axis}" for axis in TABLE_AXES
+                                              for kind in ("iae", "iae_sd", "ci95", "sigma"))
+"""The columns of :func:`table2`: the runs that flew the mission and those that crashed, then per
+axis mean IAE, its spread, 95 % CI, sigma (``--fail-if "crashed > 0"`` fails a campaign with a crash)."""
 
 
 @dataclass
