@@ -77,6 +77,11 @@ class LogView:
         tables = self.topics.get(name, [])
         return tables[instance] if instance < len(tables) else None
 
+    def tables(self, *names: str) -> tuple[list[dict | None], list[str]]:
+        """The first instance of each topic ``names`` (None where not logged) and the names not logged."""
+        found = [self.table(name) for name in names]
+        return found, [name for name, table in zip(names, found) if table is None]
+
     def seconds(self, t_us: np.ndarray) -> np.ndarray:
         return (np.asarray(t_us, dtype=np.int64) - self.t0_us) * 1e-6
 

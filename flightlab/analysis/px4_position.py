@@ -154,10 +154,8 @@ def replay_thrust(log: LogView, t: np.ndarray, acc: np.ndarray, hover: np.ndarra
 def position_stage(log: LogView) -> Stage:
     """position -> thrust (v1.13 and later): PositionControl's three laws on their logged inputs."""
     stage = Stage("position", "vehicle_local_position_setpoint")
-    lp, lps, traj = (log.table(n) for n in ("vehicle_local_position", "vehicle_local_position_setpoint",
-                                             "trajectory_setpoint"))
-    missing = [n for n, tb in (("vehicle_local_position", lp), ("vehicle_local_position_setpoint", lps),
-                               ("trajectory_setpoint", traj)) if tb is None]
+    (lp, lps, traj), missing = log.tables("vehicle_local_position", "vehicle_local_position_setpoint",
+                                          "trajectory_setpoint")
     if not missing and "acceleration[0]" not in lps:
         missing.append("vehicle_local_position_setpoint.acceleration (firmware before v1.13)")
     if missing:

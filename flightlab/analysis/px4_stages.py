@@ -128,9 +128,7 @@ def attitude_stage(log: LogView) -> Stage:
     from flightlab.control.px4.attitude import legacy_yaw_weight, rates_setpoint
 
     stage = Stage("attitude", "vehicle_rates_setpoint")
-    att, asp, rsp = log.table("vehicle_attitude"), log.table("vehicle_attitude_setpoint"), log.table("vehicle_rates_setpoint")
-    missing = [n for n, t in (("vehicle_attitude", att), ("vehicle_attitude_setpoint", asp),
-                              ("vehicle_rates_setpoint", rsp)) if t is None]
+    (att, asp, rsp), missing = log.tables("vehicle_attitude", "vehicle_attitude_setpoint", "vehicle_rates_setpoint")
     if not missing and "q_d[0]" not in asp:
         missing.append("vehicle_attitude_setpoint.q_d")
     if missing:
@@ -174,10 +172,8 @@ def rate_stage(log: LogView) -> Stage:
     legacy = tq is None and log.table("actuator_controls_0") is not None
     out_topic, out_field = ("actuator_controls_0", "control") if legacy else ("vehicle_torque_setpoint", "xyz")
     stage = Stage("rate", out_topic)
-    out = log.table(out_topic)
-    av, sp, st = log.table("vehicle_angular_velocity"), log.table("vehicle_rates_setpoint"), log.table("rate_ctrl_status")
-    missing = [name for name, t in (("vehicle_angular_velocity", av), (out_topic, out),
-                                    ("vehicle_rates_setpoint", sp), ("rate_ctrl_status", st)) if t is None]
+    (av, out, sp, st), missing = log.tables("vehicle_angular_velocity", out_topic, "vehicle_rates_setpoint",
+                                            "rate_ctrl_status")
     if not missing and "timestamp_sample" not in out:
         missing.append(f"{out_topic}.timestamp_sample")
     if missing:
