@@ -105,14 +105,14 @@ def check_conditions(model: str = "full", campaign: str | None = None, estimator
         raise ConfigError(None, "the onboard estimator needs the full 6-DOF model (--model full)")
     check_delay(control_delay)
     if campaign:
-        from flightlab.campaign.spec import load_campaign
+        from flightlab.campaign.spec import Campaign, load_campaign
 
         if wind is not None or noise is not None or mean_wind is not None:
             raise ConfigError(None, "--wind, --mean-wind and --noise go with --campaign none; "
                                     "a campaign draws the wind and the sensors")
         if estimator == "raw":
             raise ConfigError(None, "a campaign's sensors need an estimator: use ekf or ideal")
-        return estimator, load_campaign(campaign)
+        return estimator, campaign if isinstance(campaign, Campaign) else load_campaign(campaign)
     if not isinstance(wind, WindSpec):
         wind_preset(wind or "light", mean_wind or 0.0)
     if not isinstance(noise, NoiseSpec):
@@ -154,8 +154,8 @@ def simulate(controller: str = FALLBACK, gains: str | GainSet | None = None, mis
         Mean wind speed [m/s] added to a named wind condition (default 0).
     wind_direction_deg : float
         Direction the mean wind blows from [deg] (0 = North).
-    campaign : str, optional
-        A shipped campaign name or a campaign TOML file.
+    campaign : str or Campaign, optional
+        A shipped campaign name, a campaign TOML file or a loaded Campaign.
     estimator : str, optional
         ``ekf`` (the onboard estimator; default with a campaign), ``ideal`` (the true state) or
         ``raw`` (true state plus the ``noise`` error series; default without a campaign).

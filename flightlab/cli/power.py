@@ -1,0 +1,1 @@
+"""`flightlab power`: flights needed to detect an effect, from a study's observed variances."""
