@@ -23,9 +23,11 @@ def study(
 ) -> None:
     """Fly a study's cells (both controllers per seed), resumable; print the per-cell findings and crossovers."""
     from flightlab.analysis.task import TaskSettings
+    from flightlab.study.plan import plan_cells
     from flightlab.study.spec import load_study
 
     spec = load_study(study_file)
+    plan_cells(spec)
     settings = TaskSettings(engine=getattr(engine, "value", engine), jobs=jobs, scheduler=scheduler)
     check_output(out, folder=True)
     flown = _fly(spec, out, settings)

@@ -90,10 +90,9 @@ def pair_table(rows: list[dict], study: Study) -> pd.DataFrame:
     frame = pd.DataFrame(rows)
     (a, _), (b, _) = study.controllers
     keys = ["cell", "pair", "seed", *(f"f_{f.name}" for f in study.factors)]
-    left = frame[frame.controller == a].set_index(keys)
-    right = frame[frame.controller == b].set_index(keys)
     metrics = ["crashed", *(m.column for m in study_metrics(study))]
-    return left[metrics].join(right[metrics], lsuffix="_a", rsuffix="_b", how="inner").reset_index()
+    left, right = (frame[frame.controller == c][keys + metrics] for c in (a, b))
+    return left.merge(right, on=keys, suffixes=("_a", "_b"), how="inner")
 
 
 def mcnemar_p(a_only: int, b_only: int) -> float:
@@ -132,7 +131,7 @@ def _band(table: pd.DataFrame) -> pd.DataFrame:
     """The Sidak-simultaneous percent interval of every shown cell, per metric."""
     table["band_low"] = np.nan
     table["band_high"] = np.nan
-    for (metric, state), group in table[table["shown"]].groupby(["metric", "state"]):
+    for (metric, state), group in table[table["shown"].astype(bool)].groupby(["metric", "state"]):
         level = (1.0 - ALPHA) ** (1.0 / len(group))
         for index, row in group.iterrows():
             n = row["flown"]
@@ -159,13 +158,31 @@ def _verdict(row: pd.Series, a: str, b: str) -> tuple[str, str]:
     return "inconclusive", f"{where}: inconclusive; {effect}"
 
 
-def _fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, grid: np.ndarray) -> np.ndarray:
-    """The smoothing spline (GCV) of y over x at ``grid``; linear interpolation below 5 points."""
-    if len(x) < 5:
-        return np.interp(grid, x, y)
+LAMBDAS = np.logspace(-6, 4, 41)
+"""Candidate smoothing parameters of the spline, searched by GCV (relative to the levels' span cubed)."""
+
+
+def smoother(x: np.ndarray, y: np.ndarray, w: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """The linear map (len(grid), len(x)) from values at ``x`` to the fitted curve at ``grid``.
+
+    A cubic smoothing spline whose parameter minimises the generalised cross-validation score of
+    ``y`` (weights ``w``, e.g. the pairs behind each value); linear interpolation below 5 points.
+    Linear in the values, so one map fits every resample at once.
+    """
+    n = len(x)
+    if n < 5:
+        return np.stack([np.interp(grid, x, column) for column in np.eye(n)], axis=1)
     from scipy.interpolate import make_smoothing_spline
 
-    return make_smoothing_spline(x, y, w=w)(grid)
+    span = float(x[-1] - x[0]) ** 3
+    best, best_lam = np.inf, LAMBDAS[0]
+    for lam in LAMBDAS * span:
+        hat = make_smoothing_spline(x, np.eye(n), w=w, lam=lam)(x)     # (n, n): fitted values per unit value
+        residual = y - hat @ y
+        score = n * float(np.sum(w * residual**2)) / max(n - float(np.trace(hat)), 1e-9) ** 2
+        if score < best:
+            best, best_lam = score, lam
+    return make_smoothing_spline(x, np.eye(n), w=w, lam=best_lam)(grid)
 
 
 def _crossings(grid: np.ndarray, curve: np.ndarray) -> list[float]:
@@ -191,27 +208,23 @@ def factor_curve(pairs: pd.DataFrame, factor: str, column: str, resamples: int =
         return None
     x = matrix.index.to_numpy(float)
     values = matrix.to_numpy(float)                    # (levels, seeds), NaN where a pair crashed
-    grid = np.linspace(x.min(), x.max(), GRID_POINTS)
-
-    def fit(v: np.ndarray) -> np.ndarray:
-        counts = np.sum(np.isfinite(v), axis=1)
+    counts = np.sum(np.isfinite(values), axis=1)
+    if np.any(counts == 0):
         keep = counts > 0
-        return _fit(x[keep], np.nanmean(v[keep], axis=1), counts[keep].astype(float), grid)
-
-    curve = fit(values)
-    rng = np.random.default_rng(seed)
-    boots, crossings = [], []
+        x, values, counts = x[keep], values[keep], counts[keep]
+        if len(x) < 2:
+            return None
+    grid = np.linspace(x.min(), x.max(), GRID_POINTS)
     with np.errstate(all="ignore"):
-        for _ in range(resamples):
-            sample = values[:, rng.integers(0, values.shape[1], values.shape[1])]
-            if np.any(np.sum(np.isfinite(sample), axis=1) == 0):
-                continue
-            b = fit(sample)
-            boots.append(b)
-            found = _crossings(grid, b)
-            if found:
-                crossings.append(found[0])
-    boots = np.array(boots)
+        means = np.nanmean(values, axis=1)
+        fit = smoother(x, means, counts.astype(float), grid)
+        curve = fit @ means
+        rng = np.random.default_rng(seed)
+        picks = rng.integers(0, values.shape[1], (resamples, values.shape[1]))
+        resampled = np.nanmean(values[:, picks], axis=2)            # (levels, resamples)
+        ok = np.all(np.isfinite(resampled), axis=0)
+        boots = (fit @ resampled[:, ok]).T                           # (resamples, grid)
+    crossings = [found[0] for found in (_crossings(grid, b) for b in boots) if found]
     sd = boots.std(axis=0, ddof=1)
     sd = np.where(sd > 0, sd, np.nan)
     c = float(np.nanquantile(np.nanmax(np.abs(boots - curve) / sd, axis=1), 1.0 - ALPHA))
@@ -234,7 +247,8 @@ def study_effects(rows: list[dict], study: Study, resamples: int = RESAMPLES) ->
     metrics = study_metrics(study)
     pairs = pair_table(rows, study)
     cell_rows, crash_rows = _cell_rows(pairs, study, metrics)
-    table = pd.DataFrame(cell_rows)
+    table = pd.DataFrame(cell_rows, columns=None if cell_rows else ["cell", "metric", "state", "pairs", "flown",
+                                                                    "shown"])
     for column in ("p", "rank_p", "tost_p", "pct", "pct_low", "pct_high", "hl", "hl_low", "hl_high", "sd_log"):
         if column not in table:
             table[column] = np.nan

@@ -118,7 +118,8 @@ def plan_cells(study: Study) -> list[Cell]:
             campaign = parse_campaign(data, study.campaign.source)
         except ConfigError as exc:
             where = ", ".join(f"factors.{f.name}" for f in study.factors)
-            raise ConfigError(study.source, f"{where}: the cell {values} makes an invalid campaign "
+            label = ", ".join(f"{k}={v:g}" for k, v in values.items())
+            raise ConfigError(study.source, f"{where}: the cell {label} makes an invalid campaign "
                                             f"({exc.problem})") from None
         cells.append(Cell(index, values, campaign, delay, cell_key(campaign, study.mission, study.estimator, delay)))
     return cells

@@ -124,6 +124,9 @@ class _Committer:
     """Fresh rows committed at most every ``max(2 s, 5 % of the elapsed time)`` and at least every
     30 s while they arrive (the cadence of :class:`~flightlab.analysis.dataset.RunDataset`)."""
 
+    MIN_INTERVAL_S = 2.0
+    MAX_INTERVAL_S = 30.0
+
     def __init__(self, store: RowStore) -> None:
         self.store = store
         self.pending: dict[str, dict] = {}
@@ -132,7 +135,7 @@ class _Committer:
     def add(self, rows: dict[str, dict]) -> None:
         self.pending.update(rows)
         now = time.monotonic()
-        if now - self.last >= min(30.0, max(2.0, (now - self.start) / 20)):
+        if now - self.last >= min(self.MAX_INTERVAL_S, max(self.MIN_INTERVAL_S, (now - self.start) / 20)):
             self.flush()
 
     def flush(self) -> None:

@@ -19,9 +19,10 @@ closest valid one)::
     levels = [0, 1, 2, 3, 4, 5, 6, 7, 8]   # (section.key.sigma), an event's (events.mass_step.ratio)
                                            # or control_delay [s]; lhs: low and high instead of levels
 
-Every level is checked against its quantity's domain (:data:`DOMAINS`) and the cell's campaign
-against the campaign schema (:func:`flightlab.campaign.spec.parse_campaign`), so a bad study
-fails before any flight, with one line naming the file and the key.
+Every level is checked against its quantity's domain (:data:`DOMAINS`) here, and every cell's
+campaign against the campaign schema when the cells are planned
+(:func:`flightlab.study.plan.plan_cells`), so a bad study fails before any flight, with one line
+naming the file and the key.
 """
 from __future__ import annotations
 
@@ -289,10 +290,10 @@ def parse_study(text: str, source: str) -> Study:
 
 
 def _check_flyable(study: Study) -> None:
-    """Every cell's campaign validates, the mission and the gain sets load (before any flight)."""
+    """The mission and the gain sets load (every cell's campaign is checked by
+    :func:`flightlab.study.plan.plan_cells`, before any flight)."""
     from flightlab.control.controllers import Controller
     from flightlab.mission import get_mission
-    from flightlab.study.plan import plan_cells
 
     try:
         get_mission(study.mission)
@@ -303,7 +304,6 @@ def _check_flyable(study: Study) -> None:
             Controller.for_name(name, gains)
         except ConfigError as exc:
             raise ConfigError(study.source, f"controllers.{name}: {exc}") from None
-    plan_cells(study)
 
 
 def example_names() -> list[str]:
