@@ -283,3 +283,18 @@ def crossover_text(curve: dict, a: str, b: str) -> str:
     ci_text = f"95 % CI {ci[0]:.2f} to {ci[1]:.2f}" if ci else "CI undefined"
     return (f"{where} along {curve['factor']}: the sign changes at {curve['crossover']:.2f} ({ci_text}; "
             f"{100 * curve['crossover_share']:.0f} % of resamples cross); {span}")
+
+
+def power_samples(rows: list[dict], study: Study) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """Per metric, the pairs of every cell where both flew, each cell's log metric centred on its
+    own mean and moved to the study's (so the factors' effects do not count as run-to-run
+    variance): ``(name, a, b)`` for :func:`flightlab.analysis.power.power_table`."""
+    pairs = pair_table(rows, study)
+    flew = pairs[~pairs["crashed_a"].astype(bool) & ~pairs["crashed_b"].astype(bool)]
+    out = []
+    for metric in study_metrics(study):
+        logs = {s: np.log(flew[f"{metric.column}_{s}"].astype(float)) for s in ("a", "b")}
+        centred = {s: v - v.groupby(flew["cell"]).transform("mean") + v.mean() for s, v in logs.items()}
+        name = metric.name + (f" ({metric.state})" if metric.state != "-" else "")
+        out.append((name, np.exp(centred["a"].to_numpy()), np.exp(centred["b"].to_numpy())))
+    return out
