@@ -77,7 +77,7 @@ def _samples(source: str):
         from flightlab.study.spec import parse_study
 
         spec = parse_study((folder / STUDY_FILE).read_text(encoding="utf-8"), str(folder / STUDY_FILE))
-        rows = read_study_rows(folder)
+        rows = read_study_rows(folder, spec)
         (a, _), (b, _) = spec.controllers
         return (power_samples(rows, spec), True, spec.runs,
                 f"study {spec.name}: {a} vs {b}, within-cell variances pooled over {len(rows) // 2} pairs")

@@ -110,6 +110,11 @@ def report(
     command_line = "flightlab " + " ".join(sys.argv[1:])
     target = check_output(output or default_report_path(source), inputs=[source] if one_log else [],
                           suffixes=REPORT_SUFFIXES)
+    from flightlab.report.study_page import build_study_report, is_study
+
+    if is_study(source):
+        typer.echo(f"wrote {build_study_report(Path(source), target, interactive=not static, command_line=command_line)}")
+        return
     if one_log:
         from flightlab.report.single import build_flight_report
 

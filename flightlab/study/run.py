@@ -221,6 +221,11 @@ def fly_study(study: Study, out: Path, settings=None,
     return Flown(len(jobs), reused, rows, time.monotonic() - started)
 
 
-def read_study_rows(out: Path) -> list[dict]:
-    """Every committed row of the study folder ``out``."""
-    return list(RowStore(out / DATASET, partition="controller").read().values())
+def read_study_rows(out: Path, study: Study | None = None) -> list[dict]:
+    """The committed rows of the study folder ``out``: of ``study``'s cells and seeds only, if given
+    (a study killed after its file changed may hold rows of cells it no longer has)."""
+    rows = list(RowStore(out / DATASET, partition="controller").read().values())
+    if study is None:
+        return rows
+    keys, seeds = {c.key for c in plan_cells(study)}, set(study.seeds)
+    return [r for r in rows if r["cell_key"] in keys and r["seed"] in seeds]
