@@ -228,3 +228,20 @@ def test_crashed_pairs_leave_the_effect_and_hide_a_cell():
     assert (cells.loc[1, "verdict"] == "not shown").all() and cells.loc[1, "pct"].isna().all()
     assert np.allclose(cells.loc[0, "pct"], 100 * np.expm1(np.mean(np.log(pairs[pairs.cell == 0].m_a / 100.0))))
     assert "only 7 of 10 pairs flew" in cells.loc[1, "finding"].iloc[0]
+
+
+def test_delay_margin_is_the_last_rung_the_flight_tolerates():
+    from flightlab.sim.runner import fly_run, prepare_run
+    from flightlab.study.run import AXES, DELAY_IAE_RATIO, DELAY_LADDER, _reduce, delay_margin
+
+    run = prepare_run(seed=3, campaign="paper-outdoor")
+    nominal = _reduce(fly_run("pd", None, run))
+    margin = delay_margin("pd", None, run, 0.0, nominal)
+    assert margin in DELAY_LADDER
+    reference = sum(nominal[f"iae_true_{a}"] for a in AXES)
+    held = _reduce(fly_run("pd", None, run, margin))
+    assert not held["crashed"] and sum(held[f"iae_true_{a}"] for a in AXES) <= DELAY_IAE_RATIO * reference
+    rung = DELAY_LADDER.index(margin)
+    if rung + 1 < len(DELAY_LADDER):
+        failed = _reduce(fly_run("pd", None, run, DELAY_LADDER[rung + 1]))
+        assert failed["crashed"] or sum(failed[f"iae_true_{a}"] for a in AXES) > DELAY_IAE_RATIO * reference

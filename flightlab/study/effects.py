@@ -57,6 +57,8 @@ def study_metrics(study: Study) -> list[Metric]:
         out += [Metric(f"IAE {axis}", state, prefix + axis) for state, prefix in STATES.items() for axis in AXES]
     if "chattering" in study.metrics:
         out.append(Metric("chattering", "-", "chattering"))
+    if "delay_margin" in study.metrics:
+        out.append(Metric("delay margin", "-", "delay_margin"))
     return out
 
 
@@ -200,7 +202,9 @@ def factor_curve(pairs: pd.DataFrame, factor: str, column: str, resamples: int =
     Returns None when the factor has fewer than 2 distinct values with flown pairs.
     """
     flew = pairs[~pairs["crashed_a"].astype(bool) & ~pairs["crashed_b"].astype(bool)]
-    ratio = np.log(flew[f"{column}_a"].to_numpy(float) / flew[f"{column}_b"].to_numpy(float))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.log(flew[f"{column}_a"].to_numpy(float) / flew[f"{column}_b"].to_numpy(float))
+    ratio[~np.isfinite(ratio)] = np.nan     # a zero (a delay margin of 0) has no log-ratio
     table = pd.DataFrame({"x": flew[f"f_{factor}"].to_numpy(float), "seed": flew["seed"].to_numpy(), "r": ratio})
     # x by seed: the mean log-ratio of pair `seed` at level x (over the other factors' levels)
     matrix = table.groupby(["x", "seed"])["r"].mean().unstack("seed")
@@ -293,6 +297,8 @@ def power_samples(rows: list[dict], study: Study) -> list[tuple[str, np.ndarray,
     flew = pairs[~pairs["crashed_a"].astype(bool) & ~pairs["crashed_b"].astype(bool)]
     out = []
     for metric in study_metrics(study):
+        if not (flew[[f"{metric.column}_a", f"{metric.column}_b"]].astype(float) > 0).all().all():
+            continue    # no log-ratio: power is stated for ratios of geometric means
         logs = {s: np.log(flew[f"{metric.column}_{s}"].astype(float)) for s in ("a", "b")}
         centred = {s: v - v.groupby(flew["cell"]).transform("mean") + v.mean() for s, v in logs.items()}
         name = metric.name + (f" ({metric.state})" if metric.state != "-" else "")

@@ -4,7 +4,9 @@ A task is one pair: run i of a cell, drawn once (:func:`flightlab.sim.runner.pre
 flown by both controllers, so they share the conditions and the noise. A flight is reduced on
 the worker to one row of metrics (no log is written): IAE per axis of the true and of the
 estimated state (the sum of abs(e_k) at 100 Hz over the mission, the tuner's measure), the
-chattering of the four Fig. 7 channels, whether and when it crashed.
+chattering of the four Fig. 7 channels, whether and when it crashed, and with the metric
+``delay_margin`` the largest extra loop delay it tolerates (:func:`delay_margin`: up to 8 more
+flights).
 
 Resumable: rows go to ``DIR/dataset`` (a :class:`~flightlab.analysis.dataset.RowStore`:
 immutable parts made visible by one atomic commit, under the writers' lock), keyed by the
@@ -37,6 +39,11 @@ PROVENANCE = "provenance.json"
 AXES = ("x", "y", "z")
 STATES = {"true": "iae_true_", "estimated": "iae_est_"}
 """Row column prefixes of the IAE of the true and of the estimated state."""
+DELAY_LADDER = (0.02, 0.04, 0.06, 0.08, 0.10, 0.12, 0.16, 0.20)
+"""Extra loop delays [s] of the delay margin, tried in this order until one fails."""
+DELAY_IAE_RATIO = 1.5
+"""Largest ratio of the delayed flight's true-state IAE to the flight's that still counts as stable
+(:attr:`flightlab.tune.objective.Objective.delay_iae_ratio`)."""
 
 
 @dataclass(frozen=True)
@@ -91,6 +98,25 @@ def _reduce(result) -> dict:
     return row
 
 
+def delay_margin(name: str, gains: str | None, run, base_delay: float, nominal: dict) -> float:
+    """The largest extra loop delay of :data:`DELAY_LADDER` [s] the flight tolerates: it completes
+    with a true-state IAE (x + y + z) at most :data:`DELAY_IAE_RATIO` times the flight's without
+    it (the tuner's stability criterion), at that delay and every smaller one; 0 if the flight
+    itself crashed."""
+    from flightlab.sim.runner import fly_run
+
+    if nominal["crashed"]:
+        return 0.0
+    reference = sum(nominal[f"iae_true_{a}"] for a in AXES)
+    margin = 0.0
+    for extra in DELAY_LADDER:
+        row = _reduce(fly_run(name, gains, run, base_delay + extra))
+        if row["crashed"] or sum(row[f"iae_true_{a}"] for a in AXES) > DELAY_IAE_RATIO * reference:
+            break
+        margin = extra
+    return margin
+
+
 def fly_pair(job: PairJob, study: Study) -> list[dict]:
     """Fly one pair with both controllers (runs on a worker); one row per controller."""
     from flightlab.sim.runner import fly_run, prepare_run
@@ -100,9 +126,11 @@ def fly_pair(job: PairJob, study: Study) -> list[dict]:
     rows = []
     for name, gains in study.controllers:
         result = fly_run(name, gains, run, cell.control_delay)
-        rows.append({"controller": name, "gains": gains or "default", "cell": cell.index, "cell_key": cell.key,
-                     "pair": job.pair, "seed": job.seed, **{f"f_{k}": v for k, v in cell.values.items()},
-                     **_reduce(result)})
+        row = {"controller": name, "gains": gains or "default", "cell": cell.index, "cell_key": cell.key,
+               "pair": job.pair, "seed": job.seed, **{f"f_{k}": v for k, v in cell.values.items()}, **_reduce(result)}
+        if "delay_margin" in study.metrics:
+            row["delay_margin"] = delay_margin(name, gains, run, cell.control_delay, row)
+        rows.append(row)
     return rows
 
 

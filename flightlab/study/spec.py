@@ -42,9 +42,11 @@ DESIGNS = ("grid", "levels", "lhs")
 """``grid``: every combination of the factors' levels; ``levels``: cell i takes level i of every
 factor; ``lhs``: a Latin hypercube of ``samples`` cells over each factor's [low, high]."""
 
-METRICS = ("iae", "chattering", "crash")
+METRICS = ("iae", "chattering", "delay_margin", "crash")
 """``iae``: IAE per axis (x, y, z), of the true and of the estimated state; ``chattering``: the
-summed chattering index of the four Fig. 7 channels [%/s]; ``crash``: the crash share (always kept)."""
+summed chattering index of the four Fig. 7 channels [%/s]; ``delay_margin``: the largest extra
+loop delay a flight tolerates [s] (:func:`flightlab.study.run.delay_margin`); ``crash``: the
+crash share (always kept)."""
 
 CONTROL_DELAY = "control_delay"
 """The factor quantity of an added loop delay between the controller and the motors [s]."""
