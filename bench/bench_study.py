@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import signal
 import subprocess
 import sys
@@ -53,15 +54,22 @@ def committed_rows(out: Path) -> int:
         return 0
 
 
-def timed(name: str, out: Path) -> tuple[float, str]:
+def children_cpu() -> float:
+    """User + system time of the reaped child processes (a study and its workers) [s]."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def timed(name: str, out: Path) -> tuple[float, float, str]:
+    """Wall and CPU time [s] of ``flightlab study NAME`` in a fresh process with an empty cache, and its stdout."""
     with tempfile.TemporaryDirectory() as cache:
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), children_cpu()
         proc = study(name, out, Path(cache))
         stdout, stderr = proc.communicate()
-        wall = time.perf_counter() - start
+        wall, cpu = time.perf_counter() - start, children_cpu() - cpu
     if proc.returncode != 0:
         raise SystemExit(f"{name} failed: {stderr}")
-    return wall, stdout
+    return wall, cpu, stdout
 
 
 def pairs(target: Path) -> None:
@@ -91,9 +99,11 @@ def main() -> None:
         pairs(args.pairs)
         return
     root = args.out or Path(tempfile.mkdtemp(prefix="bench-study-"))
-    wall, stdout = timed("wind", root / "wind")
+    load = os.getloadavg()[0]
+    wall, cpu, stdout = timed("wind", root / "wind")
     print(f"wind study, clean flightlab cache: {wall:.1f} s whole process (goal {GOAL_S:.0f} s: "
-          f"{'met' if wall <= GOAL_S else 'MISSED'}); {stdout.splitlines()[0]}")
+          f"{'met' if wall <= GOAL_S else 'MISSED'}), {cpu:.1f} s CPU of the study and its workers, "
+          f"on {os.cpu_count()} CPUs at load average {load:.1f} -> {os.getloadavg()[0]:.1f}; {stdout.splitlines()[0]}")
 
     resumed = root / "wind-resumed"
     with tempfile.TemporaryDirectory() as cache:
@@ -119,8 +129,8 @@ def main() -> None:
     print(f"  pairs flown twice: {flew + kept // 2 - 180}; rows equal to the uninterrupted run's: {'yes' if same else 'NO'}")
     print(stdout)
     if not args.skip_gps:
-        wall, stdout = timed("wind-gps", root / "wind-gps")
-        print(f"wind-gps study: {wall:.1f} s whole process")
+        wall, cpu, stdout = timed("wind-gps", root / "wind-gps")
+        print(f"wind-gps study: {wall:.1f} s whole process, {cpu:.1f} s CPU")
         print(stdout)
 
 

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from flightlab.analysis.power import (flights_needed, log_effect, paired_t_power, power_check, power_table,
-                                      signed_rank_power, smallest_effect, welch_power)
+                                      signed_rank_curve, signed_rank_power, smallest_effect, welch_power)
 
 PAIRS = Path(__file__).parent / "data" / "power_pairs.csv"
 
@@ -41,7 +41,7 @@ def test_signed_rank_needs_pi_over_3_more_pairs_for_normal_differences():
     assert signed_rank_power(d, 0.0, 40) == pytest.approx(0.05, abs=1e-3)
     delta = log_effect(0.5)
     n_t = flights_needed(lambda n: paired_t_power(delta, float(np.std(d, ddof=1)), n), 0.8)
-    n_rank = flights_needed(lambda n: signed_rank_power(d, delta, n), 0.8)
+    n_rank = flights_needed(signed_rank_curve(d, delta), 0.8)
     assert n_rank / n_t == pytest.approx(np.pi / 3, abs=0.015)
 
 

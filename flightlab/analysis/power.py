@@ -94,20 +94,30 @@ class WalshMoments:
         return cls(float(np.mean(d > 0)), float(p2), p3, p4)
 
 
-def signed_rank_power(d: np.ndarray, delta: float, n: int, alpha: float = ALPHA) -> float:
-    """Power of the two-sided Wilcoxon signed-rank test at n pairs, for the observed paired
-    log-ratios ``d`` centred and shifted by ``delta`` (see the module docstring)."""
-    if n < 2:
-        return 0.0
+def signed_rank_curve(d: np.ndarray, delta: float, alpha: float = ALPHA) -> Callable[[int], float]:
+    """Power of the two-sided Wilcoxon signed-rank test as a function of the pairs n, for the
+    observed paired log-ratios ``d`` centred and shifted by ``delta`` (see the module docstring);
+    the moments are estimated once."""
     shifted = np.asarray(d, float) - np.mean(d) + abs(delta)
     w = WalshMoments.of(shifted)
-    mean = n * w.p1 + n * (n - 1) / 2.0 * w.p2
-    var = (n * w.p1 * (1 - w.p1) + n * (n - 1) / 2.0 * w.p2 * (1 - w.p2) + 2.0 * n * (n - 1) * (w.p3 - w.p1 * w.p2)
-           + n * (n - 1) * (n - 2) * (w.p4 - w.p2**2))
-    mean0, sd0 = n * (n + 1) / 4.0, np.sqrt(n * (n + 1) * (2 * n + 1) / 24.0)
     z = stats.norm.ppf(1.0 - alpha / 2.0)
-    sd = np.sqrt(max(var, 1e-12))
-    return float(stats.norm.sf((mean0 + z * sd0 - mean) / sd) + stats.norm.cdf((mean0 - z * sd0 - mean) / sd))
+
+    def power(n: int) -> float:
+        if n < 2:
+            return 0.0
+        mean = n * w.p1 + n * (n - 1) / 2.0 * w.p2
+        var = (n * w.p1 * (1 - w.p1) + n * (n - 1) / 2.0 * w.p2 * (1 - w.p2) + 2.0 * n * (n - 1) * (w.p3 - w.p1 * w.p2)
+               + n * (n - 1) * (n - 2) * (w.p4 - w.p2**2))
+        mean0, sd0 = n * (n + 1) / 4.0, np.sqrt(n * (n + 1) * (2 * n + 1) / 24.0)
+        sd = np.sqrt(max(var, 1e-12))
+        return float(stats.norm.sf((mean0 + z * sd0 - mean) / sd) + stats.norm.cdf((mean0 - z * sd0 - mean) / sd))
+
+    return power
+
+
+def signed_rank_power(d: np.ndarray, delta: float, n: int, alpha: float = ALPHA) -> float:
+    """Power of the two-sided Wilcoxon signed-rank test at n pairs (:func:`signed_rank_curve`)."""
+    return signed_rank_curve(d, delta, alpha)(n)
 
 
 def flights_needed(power: Callable[[int], float], target: float) -> int | None:
@@ -184,7 +194,7 @@ def power_table(metric: str, a: np.ndarray, b: np.ndarray, effect: float, paired
         d = np.log(a / b)
         sd = float(np.std(d, ddof=1))
         tests["paired_t"] = (lambda k: paired_t_power(delta, sd, k), lambda x: paired_t_power(x, sd, n))
-        tests["signed_rank"] = (lambda k: signed_rank_power(d, delta, k), lambda x: signed_rank_power(d, x, n))
+        tests["signed_rank"] = (signed_rank_curve(d, delta), lambda x: signed_rank_power(d, x, n))
     out = {name: {**{p: flights_needed(power_at, p) for p in POWERS}, "smallest": smallest_effect(power_of, 0.8)}
            for name, (power_at, power_of) in tests.items()}
     return PowerRow(metric, effect, n, sd, sd_a, sd_b, out.get("paired_t"), out.get("signed_rank"), out["unpaired"])
@@ -236,7 +246,7 @@ def power_check(d: np.ndarray, effects: list[float], campaigns: int = 2000, targ
     for i, effect in enumerate(effects):
         delta = log_effect(effect)
         tests = {"paired t-test": lambda k: paired_t_power(delta, sd, k),
-                 "Wilcoxon signed-rank": lambda k: signed_rank_power(d, delta, k)}
+                 "Wilcoxon signed-rank": signed_rank_curve(d, delta)}
         for j, (test, power) in enumerate(tests.items()):
             n = flights_needed(power, target)
             if n is None:

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from flightlab.analysis.power import log_effect, paired_t_power, signed_rank_power, welch_power
+from flightlab.analysis.power import log_effect, paired_t_power, signed_rank_curve, welch_power
 from flightlab.analysis.stats import ALPHA, EQUIVALENCE_MARGIN
 from flightlab.atomic import write_atomic
 from flightlab.report.charts import OUTCOME_COLORS, SPREAD_COLOR, Book, Chart, Line, Panel, forest_chart, group_style
@@ -114,8 +114,9 @@ def power_chart(key: str, book: Book, rows: list[dict], study: Study) -> Chart:
             continue
         d = np.log(a / b)
         sd, sd_a, sd_b = (float(np.std(v, ddof=1)) for v in (d, np.log(a), np.log(b)))
+        rank = signed_rank_curve(d, delta)
         source = book.add(f"{key}/{mi}", {"n": n, "t": [100 * paired_t_power(delta, sd, k) for k in n],
-                                          "rank": [100 * signed_rank_power(d, delta, k) for k in n],
+                                          "rank": [100 * rank(k) for k in n],
                                           "welch": [100 * welch_power(delta, sd_a, sd_b, k) for k in n]})
         target = book.add(f"{key}/{mi}/80", {"n": [2, POWER_MAX_PAIRS], "p": [80.0, 80.0]})
         panels.append(Panel("power [%]", [Line(source, "n", "t", "paired t", *group_style(0), 1.5),
