@@ -107,10 +107,10 @@ def main() -> None:
 
     resumed = root / "wind-resumed"
     with tempfile.TemporaryDirectory() as cache:
-        proc = study("wind", resumed, Path(cache))
+        proc = study("wind", resumed, Path(cache), start_new_session=True)
         while proc.poll() is None and committed_rows(resumed) < 180:
             time.sleep(0.05)
-        proc.send_signal(signal.SIGKILL)
+        os.killpg(proc.pid, signal.SIGKILL)   # the study and its workers, as when its machine goes
         proc.communicate()
         kept = committed_rows(resumed)
         again = study("wind", resumed, Path(cache))

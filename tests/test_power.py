@@ -75,3 +75,16 @@ def test_paired_campaign_needs_fewer_flights_than_an_unpaired_one(pairs):
     assert row.paired_t["smallest"] < 8.2   # 200 pairs detect less than the paper's difference
     unpaired = power_table("IAE x", pairs.iae_true_x_a.to_numpy(), pairs.iae_true_x_b.to_numpy(), 8.2, paired=False)
     assert unpaired.paired_t is None and unpaired.unpaired == row.unpaired
+
+
+def test_equivalence_needs_about_61_pairs_in_true_state_x(pairs):
+    """TOST within ±5 % at no true difference: (z_0.05 + z_0.10)^2 (s / log 1.05)^2 pairs, about 61
+    for the sample campaign's true-state x spread (s = 0.128) and more the larger s."""
+    from flightlab.analysis.power import equivalence_power
+
+    n = flights_needed(lambda k: equivalence_power(0.128, k), 0.8)
+    assert 58 <= n <= 64
+    assert equivalence_power(0.128, n) >= 0.8 > equivalence_power(0.128, n - 1)
+    assert flights_needed(lambda k: equivalence_power(0.2, k), 0.8) > n
+    # a true difference at the margin is never shown equivalent more often than alpha
+    assert equivalence_power(0.128, 500, delta=np.log(1.05)) <= 0.05 + 1e-9

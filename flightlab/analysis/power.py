@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize, stats
 
-from flightlab.analysis.stats import ALPHA
+from flightlab.analysis.stats import ALPHA, EQUIVALENCE_MARGIN
 
 MAX_FLIGHTS = 100_000
 """Largest count searched: an effect that needs more is reported as out of reach (None)."""
@@ -64,6 +64,20 @@ def _t_power(nc: float, df: float, alpha: float) -> float:
     crit = stats.t.ppf(1.0 - alpha / 2.0, df)
     value = float(stats.nct.sf(crit, df, nc) + stats.nct.cdf(-crit, df, nc))
     return value if np.isfinite(value) else 1.0
+
+
+def equivalence_power(sd: float, n: int, delta: float = 0.0, alpha: float = ALPHA) -> float:
+    """Power of the paired TOST (the mean log-ratio within ±log(1 + EQUIVALENCE_MARGIN)) at n
+    pairs when the true shift is ``delta``: P(both one-sided t-tests reject), approximated as
+    the sum of each one's power minus 1 (floored at 0)."""
+    if n < 2:
+        return 0.0
+    df, se, bound = n - 1, sd / np.sqrt(n), float(np.log1p(EQUIVALENCE_MARGIN))
+    crit = stats.t.ppf(1.0 - alpha, df)
+    low = stats.nct.sf(crit, df, (delta + bound) / se)
+    high = stats.nct.cdf(-crit, df, (delta - bound) / se)
+    value = float(low + high - 1.0)
+    return max(0.0, value) if np.isfinite(value) else 1.0
 
 
 @dataclass(frozen=True)
@@ -164,6 +178,9 @@ class PowerRow:
         ``{power: flights needed}`` at 80 and 90 % (pairs; runs per controller for unpaired; None
         when out of reach), and ``smallest`` (the smallest effect [%] detectable at 80 % with the
         flights at hand); the paired ones are None for unpaired runs.
+    equivalence : dict or None
+        ``{power: pairs needed}`` for the paired TOST to show equivalence within the margin when
+        the true effect is 0 (None for unpaired runs).
     """
 
     metric: str
@@ -172,9 +189,10 @@ class PowerRow:
     sd_paired: float
     sd_a: float
     sd_b: float
-    paired_t: dict
-    signed_rank: dict
+    paired_t: dict | None
+    signed_rank: dict | None
     unpaired: dict
+    equivalence: dict | None = None
 
 
 POWERS = (0.8, 0.9)
@@ -197,7 +215,9 @@ def power_table(metric: str, a: np.ndarray, b: np.ndarray, effect: float, paired
         tests["signed_rank"] = (signed_rank_curve(d, delta), lambda x: signed_rank_power(d, x, n))
     out = {name: {**{p: flights_needed(power_at, p) for p in POWERS}, "smallest": smallest_effect(power_of, 0.8)}
            for name, (power_at, power_of) in tests.items()}
-    return PowerRow(metric, effect, n, sd, sd_a, sd_b, out.get("paired_t"), out.get("signed_rank"), out["unpaired"])
+    equivalence = {p: flights_needed(lambda k: equivalence_power(sd, k), p) for p in POWERS} if paired else None
+    return PowerRow(metric, effect, n, sd, sd_a, sd_b, out.get("paired_t"), out.get("signed_rank"), out["unpaired"],
+                    equivalence)
 
 
 @dataclass(frozen=True)

@@ -32,9 +32,10 @@ def power(
     samples, paired, at_hand, what = _samples(source)
     lines = [f"{what}; two-sided tests at 5 %; flights needed for 80 % / 90 % power "
              f"({'pairs' if paired else 'runs per group'}); smallest effect detectable at 80 % with "
-             f"{at_hand} {'pairs' if paired else 'runs per group'}"]
+             f"{at_hand} {'pairs' if paired else 'runs per group'}; equivalence: pairs for the paired TOST "
+             "to show ±5 % when there is no difference"]
     header = f"{'metric':<24}{'effect':>8}{'sd pair':>9}{'paired t':>12}{'signed-rank':>13}{'unpaired':>12}" \
-             f"{'smallest t / rank / unp. %':>30}"
+             f"{'smallest t / rank / unp. %':>30}{'equivalence':>13}"
     lines.append(header)
     for name, a, b in samples:
         for size in effects:
@@ -42,7 +43,7 @@ def power(
             cells = [_needed(getattr(row, t)) for t in ("paired_t", "signed_rank", "unpaired")]
             smallest = " / ".join(_pct(getattr(row, t)) for t in ("paired_t", "signed_rank", "unpaired"))
             lines.append(f"{name:<24}{size:>7.1f}%{row.sd_paired:>9.3f}{cells[0]:>12}{cells[1]:>13}{cells[2]:>12}"
-                         f"{smallest:>30}")
+                         f"{smallest:>30}{_needed(row.equivalence):>13}")
     if check and paired:
         lines.append(f"Monte Carlo check: {campaigns} campaigns of n pairs resampled from the observed log-ratios; "
                      "n = the pairs needed for 80 % power; tolerance max(3 points, 2.5 MC standard errors)")
