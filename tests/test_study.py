@@ -15,8 +15,7 @@ from typer.testing import CliRunner
 
 from flightlab.analysis.dataset import KILL_ENV, RowStore
 from flightlab.cli import app
-from flightlab.errors import ConfigError
-from flightlab.study.effects import factor_curve, mcnemar_p, pair_table, study_effects
+from flightlab.study.effects import factor_curve, mcnemar_p, study_effects
 from flightlab.study.plan import plan_cells
 from flightlab.study.run import DATASET, PROVENANCE, fly_study, read_study_rows
 from flightlab.study.spec import example_names, load_study, parse_study

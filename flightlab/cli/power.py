@@ -51,7 +51,8 @@ def power(
 
         for name, a, b in samples:
             for c in power_check(np.log(a / b), effects, campaigns):
-                lines.append(f"{name:<24}{c.effect:>7.1f}% {c.test:<22} n = {c.n:<5} analytic {100 * c.analytic:5.1f} % "
+                lines.append(f"{name:<24}{c.effect:>7.1f}% {c.test:<22} n = {c.n:<5} "
+                             f"analytic {100 * c.analytic:5.1f} % "
                              f"Monte Carlo {100 * c.monte_carlo:5.1f} % (tolerance {100 * c.tolerance:.1f}): "
                              f"{'agree' if c.agrees else 'DISAGREE'}")
     echo_whole("\n".join(lines) + "\n")
@@ -86,8 +87,6 @@ def _samples(source: str):
 
 
 def _log_samples(source: str):
-    import numpy as np
-
     from flightlab.analysis.analyse import analyse
     from flightlab.analysis.findings import pairing
     from flightlab.errors import ConfigError

@@ -99,7 +99,8 @@ def crash_chart(key: str, book: Book, effects: StudyEffects, study: Study, facto
     source = book.add(f"{key}/crash", {"x": crashes[f"f_{factor.name}"].to_numpy(float),
                                        "a": 100.0 * crashes["crash_a"].to_numpy(float),
                                        "b": 100.0 * crashes["crash_b"].to_numpy(float)})
-    lines = [Line(source, "x", "a", effects.a, *group_style(0), 1.6), Line(source, "x", "b", effects.b, *group_style(1), 1.6)]
+    lines = [Line(source, "x", "a", effects.a, *group_style(0), 1.6),
+             Line(source, "x", "b", effects.b, *group_style(1), 1.6)]
     return Chart(key, [Panel("crashed pairs [%]", lines)], xlabel=factor.label, panel_height=170)
 
 
@@ -157,7 +158,8 @@ def heat_maps_html(effects: StudyEffects, study: Study) -> str:
                 r = row.iloc[0]
                 significant = r["p_holm"] < ALPHA
                 text = f"{r['pct']:+.1f}" + ("" if significant else " ns")
-                style = f"background:{_color(r['pct'], limit)}" + ("" if significant else ";text-decoration:line-through")
+                style = f"background:{_color(r['pct'], limit)}" + (
+                    "" if significant else ";text-decoration:line-through")
                 cells.append(f"<td class='heat' style='{style}' title='Holm p {r['p_holm']:.3g}'>{text}</td>")
             body.append(f"<tr><th class='name'>{escape(f1.name)} = {v1:g}</th>{''.join(cells)}</tr>")
         title = metric + (f", {state} state" if state != "-" else "")
@@ -186,7 +188,8 @@ def cells_table_html(effects: StudyEffects, study: Study) -> str:
 
 def crash_table_html(effects: StudyEffects, study: Study) -> str:
     rows = "".join(f"<tr><td class='name'>{escape(_cell_label(r, study))}</td><td>{r['pairs']}</td>"
-                   f"<td>{100 * r['crash_a']:.0f}</td><td>{100 * r['crash_b']:.0f}</td><td>{r['mcnemar_p']:.3g}</td></tr>"
+                   f"<td>{100 * r['crash_a']:.0f}</td><td>{100 * r['crash_b']:.0f}</td>"
+                   f"<td>{r['mcnemar_p']:.3g}</td></tr>"
                    for _, r in effects.crashes.iterrows())
     return (f"<table id='crashes'><tr><th class='name'>cell</th><th>pairs</th><th>{escape(effects.a)} crashed %</th>"
             f"<th>{escape(effects.b)} crashed %</th><th>McNemar p</th></tr>{rows}</table>")
@@ -258,7 +261,8 @@ def study_page(study: Study, rows: list[dict], made: dict, interactive: bool) ->
     return page(f"flightlab study report: {study.name}", intro, sections, rendered)
 
 
-def build_study_report(folder: Path, output: Path, *, interactive: bool = True, command_line: str | None = None) -> Path:
+def build_study_report(folder: Path, output: Path, *, interactive: bool = True,
+                       command_line: str | None = None) -> Path:
     """Write the study report of a study folder.
 
     Raises

@@ -26,6 +26,7 @@ naming the file and the key.
 """
 from __future__ import annotations
 
+import difflib
 import hashlib
 import math
 from dataclasses import dataclass
@@ -188,10 +189,9 @@ def _quantity(source: str, where: str, quantity: str, campaign: Campaign) -> tup
             raise ConfigError(source, f"{where}: {base} is {what} in the campaign {campaign.name!r}; "
                                       f"it has no parameter {parts[2]!r}")
         return unit, (_NONNEG if parts[2] == "sigma" else domain)
-    import difflib
-
     close = difflib.get_close_matches(quantity, known, n=1)
-    hint = f" (did you mean {close[0]!r}?)" if close else " (a campaign section.key, events.TYPE.FIELD or control_delay)"
+    hint = (f" (did you mean {close[0]!r}?)" if close
+            else " (a campaign section.key, events.TYPE.FIELD or control_delay)")
     raise ConfigError(source, f"{where}: unknown quantity {quantity!r}{hint}")
 
 
@@ -222,7 +222,8 @@ def _factor(source: str, name: str, table: dict, campaign: Campaign, design: str
     else:
         for key in ("low", "high"):
             if key in table:
-                raise ConfigError(source, f"{prefix}{key}: only a Latin hypercube (design = \"lhs\") takes low and high")
+                raise ConfigError(source, f"{prefix}{key}: only a Latin hypercube (design = \"lhs\") "
+                                          "takes low and high")
         if "levels" not in table:
             raise ConfigError(source, f"{prefix}levels: missing (expected a list of numbers)")
         if not table["levels"]:
@@ -251,20 +252,17 @@ def parse_study(text: str, source: str) -> Study:
     metrics = doc.get("metrics", ["iae", "crash"])
     for i, m in enumerate(metrics):
         if m not in METRICS:
-            import difflib
-
             close = difflib.get_close_matches(str(m), METRICS, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else f" (expected one of: {', '.join(METRICS)})"
             raise ConfigError(source, f"metrics[{i}]: unknown metric {m!r}{hint}")
     if "crash" not in metrics:
         metrics = [*metrics, "crash"]
     if len(doc["controllers"]) != 2:
-        raise ConfigError(source, f"controllers: a study compares exactly two controllers, got {len(doc['controllers'])}")
+        raise ConfigError(source, "controllers: a study compares exactly two controllers, "
+                                  f"got {len(doc['controllers'])}")
     controllers = []
     for name, gains in doc["controllers"].items():
         if name not in SIMULATED:
-            import difflib
-
             close = difflib.get_close_matches(name, SIMULATED, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else f" (simulated: {', '.join(SIMULATED)})"
             raise ConfigError(source, f"controllers.{name}: unknown controller{hint}")
