@@ -244,3 +244,29 @@ def test_delay_margin_is_the_last_rung_the_flight_tolerates():
     if rung + 1 < len(DELAY_LADDER):
         failed = _reduce(fly_run("pd", None, run, DELAY_LADDER[rung + 1]))
         assert failed["crashed"] or sum(failed[f"iae_true_{a}"] for a in AXES) > DELAY_IAE_RATIO * reference
+
+
+def test_a_failing_pair_keeps_the_pairs_flown_before_it(tmp_path, monkeypatch):
+    """A pair that fails stops the study with one error naming it; the pairs flown before it are
+    committed, and the next run flies only the others."""
+    import flightlab.study.run as run_module
+    from flightlab.analysis.task import TaskSettings
+    from flightlab.errors import FlightlabError, MissingDataError
+
+    fly = run_module.fly_pair
+    calls = []
+
+    def failing(job, study):
+        calls.append(job.pair)
+        if len(calls) == 3:
+            raise MissingDataError(None, "the simulator refused")
+        return fly(job, study)
+
+    monkeypatch.setattr(run_module, "fly_pair", failing)
+    study = parse_study(SMALL, "small.toml")
+    with pytest.raises(FlightlabError, match=r"small.toml: pair \d of cell wind=\d+: the simulator refused"):
+        fly_study(study, tmp_path / "out", TaskSettings(jobs=1))
+    assert len(RowStore(tmp_path / "out" / DATASET, "controller").read()) == 4
+    monkeypatch.setattr(run_module, "fly_pair", fly)
+    again = fly_study(study, tmp_path / "out", TaskSettings(jobs=1))
+    assert (again.flown, again.reused) == (4, 2)

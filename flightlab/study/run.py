@@ -28,6 +28,7 @@ import numpy as np
 import flightlab
 from flightlab.analysis.dataset import RowStore
 from flightlab.atomic import write_atomic
+from flightlab.errors import FlightlabError
 from flightlab.study.plan import Cell, plan_cells
 from flightlab.study.spec import Study
 
@@ -230,18 +231,19 @@ def fly_study(study: Study, out: Path, settings=None,
         if on_pair:
             on_pair(job.cell, len(rows))
 
-    if jobs:
-        keep(jobs[0], fly_pair(jobs[0], study))  # compiled code loaded here before any worker starts
-    if len(jobs) > 1:
-        with settings.open_engine() as engine:
-            for outcome in engine.map(fly_pair, jobs[1:], study):
-                if not outcome.ok:
-                    from flightlab.errors import FlightlabError
-
-                    raise FlightlabError(study.source, f"pair {jobs[1 + outcome.index].pair} of cell "
-                                                       f"{jobs[1 + outcome.index].cell.label()}: {outcome.value}")
-                keep(jobs[1 + outcome.index], outcome.value)
-    committer.flush()
+    try:
+        if jobs:
+            keep(jobs[0], fly_pair(jobs[0], study))  # compiled code loaded here before any worker starts
+        if len(jobs) > 1:
+            with settings.open_engine() as engine:
+                for outcome in engine.map(fly_pair, jobs[1:], study):
+                    job = jobs[1 + outcome.index]
+                    if not outcome.ok:
+                        raise FlightlabError(study.source, f"pair {job.pair} of cell {job.cell.label()}: "
+                                                           f"{outcome.value}")
+                    keep(job, outcome.value)
+    finally:  # an error or an interrupt keeps the pairs flown so far
+        committer.flush()
     stored = store.read()
     rows = [stored[i] for i in wanted if i in stored]
     if set(stored) != set(wanted) or not store.record().get("compacted"):
