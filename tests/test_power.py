@@ -88,3 +88,19 @@ def test_equivalence_needs_about_61_pairs_in_true_state_x(pairs):
     assert flights_needed(lambda k: equivalence_power(0.2, k), 0.8) > n
     # a true difference at the margin is never shown equivalent more often than alpha
     assert equivalence_power(0.128, 500, delta=np.log(1.05)) <= 0.05 + 1e-9
+
+
+def test_power_section_of_a_comparison_report(pairs):
+    """Two paired groups of runs: one row per metric with the paired, rank and unpaired figures;
+    one group, or unpaired runs without IAE, give no section."""
+    from flightlab.report.power_section import power_html
+
+    head = pairs.head(30)
+    runs = pd.concat([pd.DataFrame({"group": g, "pair_key": "flightlab_pair_id", "pair_id": head.seed.astype(str),
+                                    "iae_paper_x": head[f"iae_est_x_{s}"], "true_iae_paper_x": head[f"iae_true_x_{s}"]})
+                      for g, s in (("bs-smc", "a"), ("pd", "b"))])
+    html = power_html(runs)
+    assert html.count("<tr><td class='name'>IAE") == 2 and "paired: run i of both groups" in html
+    row = power_table("x", head.iae_true_x_a.to_numpy(), head.iae_true_x_b.to_numpy(), 8.2)
+    assert f"<td>{row.paired_t[0.8]} / {row.paired_t[0.9]}</td>" in html
+    assert power_html(runs[runs.group == "pd"]) == ""

@@ -276,3 +276,24 @@ def power_check(d: np.ndarray, effects: list[float], campaigns: int = 2000, targ
             out.append(PowerCheck(test, effect, n, power(n), rate, float(np.sqrt(rate * (1 - rate) / campaigns)),
                                   campaigns))
     return out
+
+
+def run_samples(runs, groups: list[str]) -> tuple[list[tuple[str, np.ndarray, np.ndarray]], bool, str]:
+    """The IAE per axis and state of two groups of an analysis's run table, for :func:`power_table`:
+    ``(samples, paired, reason)``, each sample ``(name, a, b)`` (sorted by pair when paired)."""
+    from flightlab.analysis.findings import pairing
+    from flightlab.paper import STATES, TABLE_AXES
+
+    a, b = (runs[runs.group == g] for g in groups)
+    paired, reason = pairing(a, b)
+    if paired:
+        a, b = a.sort_values("pair_id"), b.sort_values("pair_id")
+    samples = []
+    for state, prefix in STATES.items():
+        for axis in TABLE_AXES:
+            column = f"{prefix}iae_paper_{axis}"
+            if column in runs and len(a) > 2 and len(b) > 2:
+                xa, xb = a[column].to_numpy(float), b[column].to_numpy(float)
+                if np.all(np.isfinite(xa)) and np.all(np.isfinite(xb)) and np.all(xa > 0) and np.all(xb > 0):
+                    samples.append((f"IAE {axis} ({state})", xa, xb))
+    return samples, paired, reason

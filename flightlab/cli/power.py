@@ -88,24 +88,14 @@ def _samples(source: str):
 
 def _log_samples(source: str):
     from flightlab.analysis.analyse import analyse
-    from flightlab.analysis.findings import pairing
+    from flightlab.analysis.power import run_samples
     from flightlab.errors import ConfigError
-    from flightlab.paper import STATES, TABLE_AXES
     from flightlab.registry import ordered
 
     runs = analyse(source).runs
     groups = ordered(runs["group"].unique()) if not runs.empty else []
     if len(groups) != 2:
         raise ConfigError(source, f"power compares two groups of runs, found {len(groups)}")
-    a, b = (runs[runs.group == g] for g in groups)
-    paired, reason = pairing(a, b)
-    if paired:
-        a, b = a.sort_values("pair_id"), b.sort_values("pair_id")
-    samples = []
-    for state, prefix in STATES.items():
-        for axis in TABLE_AXES:
-            column = f"{prefix}iae_paper_{axis}"
-            if column in runs and a[column].notna().all() and b[column].notna().all():
-                samples.append((f"IAE {axis} ({state})", a[column].to_numpy(float), b[column].to_numpy(float)))
-    at_hand = min(len(a), len(b))
+    samples, paired, reason = run_samples(runs, groups)
+    at_hand = min(int((runs.group == g).sum()) for g in groups)
     return samples, paired, at_hand, f"{source}: {groups[0]} vs {groups[1]}, {reason}"

@@ -26,6 +26,7 @@ from flightlab.report.charts import REFERENCE_STYLE, SPREAD_COLOR, Book, Chart, 
 from flightlab.report.fleet import QUANTILES, FleetBands, fleet_columns
 from flightlab.report.html import RUN_COLUMNS, findings_html, fmt, table2_html, with_forest
 from flightlab.report.page import figure_html, page, provenance, provenance_html, render_charts
+from flightlab.report.power_section import power_html
 from flightlab.sources import Listing
 
 FLEET_THRESHOLD = 100
@@ -149,6 +150,7 @@ def fleet_page(analysis: Analysis, bands: FleetBands, labels: list[str], provena
     figures = "".join(figure_html(key, label, caption, rendered.bodies[key]) for key, label, caption, _ in specs)
     sections = [findings_html(analysis.findings, rendered.bodies["forest"])] if analysis.findings else []
     sections.append(f"<h2>Table 2</h2>{table2_html(analysis)}")
+    sections.append(power_html(analysis.runs))
     sections.append(f"<h2>Distributions</h2>{summary_html(analysis.runs, labels)}")
     sections.append(f"<h2>Quantile bands</h2>{figures}")
     sections.append(f"<h2>Runs</h2>{paged_runs_html(analysis.runs)}")

@@ -12,6 +12,7 @@ import numpy as np
 from flightlab.analysis.analyse import STATE_LABELS
 from flightlab.paper import PUBLISHED, TABLE_AXES
 from flightlab.report.charts import Book, forest_chart, forest_label
+from flightlab.report.power_section import power_html
 from flightlab.report.page import figure_html, page, provenance_html, render_charts
 
 
@@ -151,6 +152,7 @@ def comparison_page(data, book: Book, interactive: bool,
     sections = [findings_html(findings, rendered.bodies["forest"])] if findings else []
     sections.append(f"<h2>Table 2</h2>{table2_html(a)}" if not a.table2.empty else
                     "<h2>Table 2</h2><p>No log could be analysed.</p>")
+    sections.append(power_html(a.runs))
     paper = [s for s in data.figures if s.key.startswith("fig-")]
     for gi, group in enumerate(data.groups):
         first = 2 + 6 * gi
