@@ -13,6 +13,7 @@ from flightlab.analysis.analyse import STATE_LABELS, crash_note
 from flightlab.paper import PUBLISHED, TABLE_AXES
 from flightlab.report.charts import Book, forest_chart, forest_label
 from flightlab.report.page import Site, figure_html, page, provenance_html, render_charts
+from flightlab.report.power_section import power_html
 
 
 def fmt(value, digits=1) -> str:
@@ -155,6 +156,7 @@ def comparison_page(data, book: Book, interactive: bool,
     sections = [findings_html(findings, rendered.bodies["forest"])] if findings else []
     sections.append(f"<h2>Table 2</h2>{table2_html(a)}" if not a.table2.empty else
                     "<h2>Table 2</h2><p>No log could be analysed.</p>")
+    sections.append(power_html(a.runs))
     paper = [s for s in data.figures if s.key.startswith("fig-")]
     for gi, group in enumerate(data.groups):
         first = 2 + 6 * gi
