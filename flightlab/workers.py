@@ -15,6 +15,7 @@ import multiprocessing
 import multiprocessing.pool
 import os
 import signal
+import sys
 import threading
 import time
 from collections.abc import Iterable, Iterator
@@ -56,9 +57,31 @@ def completed(results: Iterator[Any]) -> Iterator[Any]:
 
 
 def init_worker() -> None:
-    """The initializer of every worker process: SIGINT ignored, SIGTERM removes partial writes and exits."""
+    """The initializer of every worker process: SIGINT ignored, SIGTERM removes partial writes and
+    exits, and (on Linux) SIGTERM comes when the process that started the worker dies, so a main
+    process killed with SIGKILL leaves no worker behind."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _exit_now)
+    parent = os.getppid()
+    if _terminate_with_parent() and os.getppid() != parent:  # it died before the request was made
+        _exit_now(signal.SIGTERM, None)
+
+
+PR_SET_PDEATHSIG = 1
+"""``prctl`` option: the signal this process gets when its parent thread exits (Linux)."""
+
+
+def _terminate_with_parent() -> bool:
+    """Ask the kernel for SIGTERM when the parent dies; False where it cannot (not Linux)."""
+    if not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
 
 
 def _exit_now(signum: int, frame) -> None:

@@ -152,6 +152,16 @@ def test_analyse(logs, reference, work, tmp_path, name):
     _assert_cache_serves(logs, cache, reference)
 
 
+def test_a_killed_command_takes_its_workers_with_it(logs, reference, work, tmp_path):
+    """SIGKILL cannot be handled: the kernel stops the workers, whose parent asked for SIGTERM at its death."""
+    cache = tmp_path / "cache"
+    code, _, stdout, alive = interrupt(["analyse", str(logs), "--jobs", "2", "--format", "json"], work, cache,
+                                       signal.SIGKILL, workers=2, reads_logs=True)
+    assert code == -signal.SIGKILL and stdout == ""
+    assert alive == [], alive
+    _assert_cache_serves(logs, cache, reference)
+
+
 @pytest.mark.parametrize("name", SIGNALS)
 def test_analyse_on_dask(logs, reference, work, tmp_path, name):
     pytest.importorskip("distributed")
