@@ -83,6 +83,9 @@ class ControllerSpec:
         How the report's figure captions name it.
     loop_rates : str
         At what rates its loops run in the simulator (findings state it beside a comparison).
+    sliding_surface : tuple of (str, str) or None
+        For a sliding-mode law: the logged signal that is its sliding variable S and the gain-set
+        field (dotted path) of its boundary layer Phi, in the units of S (None: no sliding mode).
     """
 
     name: str
@@ -93,6 +96,7 @@ class ControllerSpec:
     free_gains: tuple[tuple[str, tuple[str, ...]], ...]
     phrase: str
     loop_rates: str = "every loop at the control rate, 100 Hz"
+    sliding_surface: tuple[str, str] | None = None
 
     @property
     def kernel_id(self) -> int | None:
@@ -165,7 +169,7 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
         gain_sections=("backstepping", "sliding_mode"), default_gains="fair-bs-smc",
         free_gains=tuple((f, (f"backstepping.x.{f}", f"backstepping.y.{f}")) for f in _CHAIN_GAINS)
         + tuple((f, (f"sliding_mode.{f}",)) for f in ("rho", "R", "boundary_layer")),
-        phrase="the BS and SM controllers"),
+        phrase="the BS and SM controllers", sliding_surface=("smc_surface", "sliding_mode.boundary_layer")),
     ControllerSpec(
         name="pd", parameters=KernelVector(1, PD_PARAMETERS),
         signals=("roll_desired", "pitch_desired", "accel_x_desired", "accel_y_desired"),

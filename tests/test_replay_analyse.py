@@ -12,6 +12,7 @@ from typer.testing import CliRunner
 import flightlab
 from flightlab.analysis.analyse import analyse
 from flightlab.analysis.replay import replay
+from flightlab.analysis.stats import holm
 from flightlab.cli import app
 
 from conftest import REPO
@@ -84,7 +85,19 @@ def test_analyse_table2_numbers():
     assert estimated.loc["x", "p"] == pytest.approx(8.9570e-08, rel=1e-3)
     assert estimated.loc["x", "welch_p"] == pytest.approx(0.000369, abs=1e-5)
     assert estimated.loc["y", "p"] == pytest.approx(1.6717e-05, rel=1e-3)
-    assert set(a.tests["state"]) == {"estimated", "true"} and len(a.findings) == 12
+    assert set(a.tests["state"]) == {"estimated", "true"} and len(a.findings) == 14
+    # the motor commands' power above 10 Hz, and the replayed sliding variable of every BS+SMC run
+    (chatter,) = [f for f in a.findings if f["kind"] == "chattering"]
+    assert chatter["lower"] == "pd" and chatter["p_holm"] < 1e-6
+    (regime,) = [f for f in a.findings if f["kind"] == "regime"]
+    assert regime["groups"] == ["bs-smc"] and regime["verdict"] == "linear" and regime["outside_share"] == 0.0
+    assert "linear inside the boundary layer (Phi = 1.058) 100 % of the time" in regime["text"]
+    # the repeatability verdicts rest on Pitman-Morgan with Holm over the three axes
+    sigma = a.repeatability[a.repeatability.state == "estimated"]
+    np.testing.assert_allclose(sigma["pm_p_holm"], holm(sigma["pm_p"]))
+    assert [f["test"] for f in a.findings if f["kind"] == "repeatability"] == ["Pitman-Morgan (paired variances)"] * 6
+    inconclusive = [f for f in a.findings if f["verdict"] == "inconclusive" and f["kind"] in ("iae", "repeatability")]
+    assert inconclusive and all("at 80 % power" in f["text"] and f["n_unpaired"] >= 2 for f in inconclusive)
     assert a.table2.loc["bs-smc", "true_iae_x"] > 2 * a.table2.loc["bs-smc", "iae_x"]  # the GPS slow error
     assert set(a.runs["label_source"]) == {"log metadata"}
 

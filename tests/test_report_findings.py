@@ -58,8 +58,13 @@ def report(request, tmp_path_factory):
 def test_every_finding_carries_one_effect_test_and_outcome(analysed):
     from flightlab.analysis.findings import OUTCOMES
 
-    findings = analysed["findings"]
-    assert len(findings) == 12 and {f["kind"] for f in findings} == {"iae", "repeatability"}
+    everything = analysed["findings"]
+    assert [f["kind"] for f in everything[12:]] == ["chattering", "regime"]
+    for f in everything[12:]:   # what the controllers did: the same keys, on their own effect scales
+        assert f["outcome"] in OUTCOMES and f["test"] and f["effect"]["unit"] == "%"
+        assert f["effect"]["ci"][0] <= f["effect"]["estimate"] <= f["effect"]["ci"][1]
+    findings = everything[:12]
+    assert {f["kind"] for f in findings} == {"iae", "repeatability"}
     for f in findings:
         e = f["effect"]
         assert f["outcome"] in OUTCOMES and f["test"] and f["metric"].endswith(f["axis"])
@@ -71,11 +76,20 @@ def test_every_finding_carries_one_effect_test_and_outcome(analysed):
         else:
             assert e["estimate"] == pytest.approx(100 * (f["ratio"] - 1))
             assert e["ci"] == pytest.approx([100 * (r - 1) for r in f["ratio_ci"]])
-            assert f["p"] is None and f["test"] == "bootstrap of sigma ratio over pairs"
+            assert f["p_holm"] >= f["p"] and f["test"] == "Pitman-Morgan (paired variances)"
     outcome = {(f["metric"], f["state"]): f["outcome"] for f in findings}
     # the sample campaign: pd lower on x (estimated) contradicts the claim, bs-smc lower on z supports it
     assert outcome[("IAE x", "estimated")] == "contradicts" and outcome[("IAE z", "estimated")] == "supports"
     assert outcome[("IAE y", "true")] == "equivalent" and outcome[("IAE x", "true")] == "inconclusive"
+
+
+def page_text_has_controller_section(path, findings) -> bool:
+    """The controller findings appear in the report's controller section, not in the forest plot."""
+    from html import escape
+
+    text = path.read_text()
+    section = text[text.index("What the controllers did"):]
+    return bool(findings) and all(escape(f["text"]) in section for f in findings)
 
 
 def test_forest_plot_and_tables_in_chromium(report, analysed):
@@ -83,7 +97,8 @@ def test_forest_plot_and_tables_in_chromium(report, analysed):
     from playwright.sync_api import sync_playwright
 
     mode, path = report
-    findings = analysed["findings"]
+    findings = analysed["findings"][:12]   # Table 2's; the controller findings have their own section
+    assert page_text_has_controller_section(path, analysed["findings"][12:])
     with sync_playwright() as p:
         browser = launch(p)
         loaded = LoadedPage(browser, path)

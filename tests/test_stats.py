@@ -10,8 +10,8 @@ import pytest
 from scipy import stats
 
 from flightlab.analysis.findings import compare_groups, pairing
-from flightlab.analysis.stats import (EQUIVALENCE_MARGIN, compare_paired, compare_unpaired, holm,
-                                      sigma_ratio)
+from flightlab.analysis.stats import (EQUIVALENCE_MARGIN, compare_paired, compare_unpaired, flights_needed,
+                                      flights_needed_sd, holm, pitman_morgan, sigma_ratio)
 
 # IAE of run i of two controllers flying the same conditions (a about 6 % below b)
 A = np.array([942.1, 1065.8, 1141.2, 846.6, 894.7, 1287.6, 892.9, 891.5, 1271.7, 1151.1])
@@ -156,3 +156,62 @@ def test_holm_family_is_axes_times_states():
     assert list(zip(tests.index, tests["state"])) == [(a, s) for s in ("estimated", "true") for a in "xyz"]
     np.testing.assert_allclose(tests["p_holm"], holm(tests["p"]))
     assert (tests["p_holm"] >= tests["p"]).all() and (tests["test"] == "paired t-test").all()
+
+
+def test_pitman_morgan_matches_its_variance_form_and_pearson():
+    """t = r sqrt((n-2)/(1-r^2)) of corr(a+b, a-b) equals the variance-ratio form
+    (F - 1) sqrt(n - 2) / (2 sqrt(F (1 - r_ab^2))), F = var a / var b (Pitman 1939)."""
+    pm = pitman_morgan(A, B)
+    n, f = len(A), np.var(A, ddof=1) / np.var(B, ddof=1)
+    r_ab = np.corrcoef(A, B)[0, 1]
+    t = (f - 1.0) * np.sqrt(n - 2) / (2.0 * np.sqrt(f * (1.0 - r_ab**2)))
+    assert pm.t == pytest.approx(t, rel=1e-10)
+    reference = stats.pearsonr(A + B, A - B)
+    assert pm.correlation == pytest.approx(reference.statistic, rel=1e-12)
+    assert pm.p == pytest.approx(reference.pvalue, rel=1e-10)
+    assert pm.p == pytest.approx(0.155244, abs=1e-6)
+    assert pm.ratio == pytest.approx(0.93867, abs=1e-5)
+    swapped = pitman_morgan(B, A)
+    assert swapped.p == pytest.approx(pm.p, rel=1e-12) and swapped.t == pytest.approx(-pm.t, rel=1e-12)
+    assert pitman_morgan(A, A).p == 1.0
+
+
+def test_pitman_morgan_holds_its_level_on_paired_equal_variances():
+    rng = np.random.default_rng(11)
+    common = rng.normal(size=(4000, 10))
+    a, b = common + 0.5 * rng.normal(size=(4000, 10)), common + 0.5 * rng.normal(size=(4000, 10))
+    rejected = np.mean([pitman_morgan(x, y).p < 0.05 for x, y in zip(a, b)])
+    assert 0.04 < rejected < 0.06
+
+
+def _t_power(n: int, d: float, paired: bool) -> float:
+    """Exact power of the two-sided t-test (noncentral t) at level 0.05 for standardised effect d."""
+    df, nc = (n - 1, d * np.sqrt(n)) if paired else (2 * n - 2, d * np.sqrt(n / 2.0))
+    crit = stats.t.ppf(0.975, df)
+    return stats.nct.sf(crit, df, nc) + stats.nct.cdf(-crit, df, nc)
+
+
+@pytest.mark.parametrize("d", [0.5, 0.8, 1.0])
+@pytest.mark.parametrize("paired", [True, False])
+def test_flights_needed_reaches_80_percent_power(d, paired):
+    n = int(flights_needed(d * 0.2, 0.2, paired))
+    assert _t_power(n, d, paired) >= 0.79 and _t_power(n - 1, d, paired) < 0.8
+    assert flights_needed(0.5, 1.0, True) == 34 and flights_needed(0.5, 1.0, False) == 64  # Cohen's tables
+    assert flights_needed(0.0, 1.0, True) == np.inf
+
+
+def test_flights_needed_sd_reaches_80_percent_power():
+    """Unpaired: against the exact F-test power; paired: by simulation of the Pitman-Morgan test."""
+    ratio = 0.5
+    n = int(flights_needed_sd(ratio, False))
+    crit = stats.f.ppf([0.025, 0.975], n - 1, n - 1)
+    exact = stats.f.cdf(crit[0] / ratio**2, n - 1, n - 1) + stats.f.sf(crit[1] / ratio**2, n - 1, n - 1)
+    assert 0.75 < exact < 0.85
+    n = int(flights_needed_sd(ratio, True, correlation=0.6))
+    rng = np.random.default_rng(3)
+    z = rng.normal(size=(3000, 2, n))
+    a = ratio * z[:, 0]
+    b = 0.6 * z[:, 0] + 0.8 * z[:, 1]
+    power = np.mean([pitman_morgan(x, y).p < 0.05 for x, y in zip(a, b)])
+    assert 0.72 < power < 0.88
+    assert flights_needed_sd(ratio, True, correlation=0.6) < flights_needed_sd(ratio, False)

@@ -221,8 +221,41 @@ def table2_text(analysis: Analysis) -> str:
                          f"{row['p_holm']:>10.3g}{row['rank_test']:>22}{row['rank_p']:>10.3g}"
                          f"{row['rank_p_holm']:>10.3g}{row['pct']:>+9.1f}{ci:>18}")
         lines.append("(diff % = a / b - 1 of the geometric means, for the groups a vs b of the row)")
+    lines.extend(controller_text(analysis.runs))
     if analysis.findings:
         lines.append("")
         lines.append("Findings (generated from the tests above):")
         lines.extend(f"- {f['text']}" for f in analysis.findings)
     return "\n".join(lines)
+
+
+CONTROLLER_COLUMNS = (("chatter_motors", "chattering [%^2]", "{:.4g}"),
+                      ("smc_outside_share", "|S| > Phi [%]", "{:.1%}"),
+                      ("smc_sign_changes_per_s", "S sign changes [1/s]", "{:.2f}"))
+"""The controller metrics :func:`controller_text` and the report tabulate: column, heading, format."""
+
+
+def controller_summary(runs: pd.DataFrame) -> pd.DataFrame:
+    """Per group, the mean over its runs of each of :data:`CONTROLLER_COLUMNS` the runs carry."""
+    columns = [c for c, _, _ in CONTROLLER_COLUMNS if c in runs]
+    if runs.empty or not columns:
+        return pd.DataFrame()
+    return runs.groupby("group", sort=True)[columns].mean()
+
+
+def controller_text(runs: pd.DataFrame) -> list[str]:
+    """Lines of the controller metrics per group (none without them)."""
+    from flightlab.analysis.control_metrics import CHATTER_BAND_HZ
+
+    summary = controller_summary(runs)
+    if summary.empty:
+        return []
+    shown = [(c, h, f) for c, h, f in CONTROLLER_COLUMNS if c in summary]
+    lines = ["", f"Controller metrics (mean over runs): chattering = power of each motor command [% of the "
+                 f"PWM range] in {CHATTER_BAND_HZ[0]:g}-{CHATTER_BAND_HZ[1]:g} Hz, mean of the motors; "
+                 "|S| > Phi = share of samples outside the sliding-mode boundary layer (replayed S)",
+             f"{'group':<12}" + "".join(f"{h:>24}" for _, h, _ in shown)]
+    for group, row in summary.iterrows():
+        lines.append(f"{str(group):<12}" + "".join(f"{'–' if pd.isna(row[c]) else f.format(row[c]):>24}"
+                                                    for c, _, f in shown))
+    return lines

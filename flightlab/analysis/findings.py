@@ -21,16 +21,31 @@ import numpy as np
 import pandas as pd
 
 from flightlab.analysis.run import PAIR_KEYS
+from flightlab.analysis.control_metrics import CHATTER_BAND_HZ
 from flightlab.analysis.stats import (ALPHA, EQUIVALENCE_MARGIN, GroupComparison, compare_paired,
-                                      compare_unpaired, holm, sigma_ratio)
+                                      compare_unpaired, flights_needed, flights_needed_sd, holm, pitman_morgan,
+                                      sigma_ratio)
 from flightlab.paper import PAPER_CLAIM, PUBLISHED, STATES, TABLE_AXES
 from flightlab.registry import NAMES, controller, names_text, ordered
 
 
-OUTCOMES = ("supports", "contradicts", "equivalent", "inconclusive", "difference")
+OUTCOMES = ("supports", "contradicts", "equivalent", "inconclusive", "difference", "regime")
 """A finding's outcome: it supports or contradicts the paper's claim (a difference, between the
-paper's two controllers), shows equivalence, shows neither, or shows a difference between
-groups the paper's claim does not speak of."""
+paper's two controllers), shows equivalence, shows neither, shows a difference between
+groups the paper's claim does not speak of, or states the regime a sliding-mode law acted in."""
+
+TABLE2_KINDS = ("iae", "repeatability")
+"""The kinds of finding on Table 2's indicators: the reports' forest plot and statistics tables
+draw these; the controller findings (``chattering``, ``regime``) have their own section."""
+
+
+def table2_findings(findings: list[dict]) -> list[dict]:
+    """The findings of :data:`TABLE2_KINDS`, in order."""
+    return [f for f in findings if f.get("kind") in TABLE2_KINDS]
+
+
+POWER = 0.8
+"""Power at which an inconclusive finding states the flights needed to detect the paper's effect."""
 
 
 @dataclass
@@ -89,15 +104,19 @@ def _canonical(conditions: str) -> str:
 def compare_groups(runs: pd.DataFrame) -> Comparison:
     """Tests, repeatability and findings between every pair of two or more groups, in display
     order (fewer than two groups: an empty Comparison)."""
-    if runs.empty or runs["group"].nunique() < 2:
+    if runs.empty:
         return Comparison()
+    regimes = _regime_findings(runs)
+    if runs["group"].nunique() < 2:
+        return Comparison(findings=regimes)
     pairs = list(combinations(ordered(runs["group"].unique()), 2))
-    tests, repeat = [], []
+    tests, repeat, chatter = [], [], []
     for ga, gb in pairs:
         a, b = runs[runs.group == ga], runs[runs.group == gb]
         paired, reason = pairing(a, b)
         if paired:
             a, b = a.sort_values("pair_id"), b.sort_values("pair_id")
+        chatter += _chatter_rows(ga, gb, a, b, paired, reason)
         for state, prefix in STATES.items():
             for axis in TABLE_AXES:
                 column = f"{prefix}iae_paper_{axis}"
@@ -112,7 +131,7 @@ def compare_groups(runs: pd.DataFrame) -> Comparison:
                 repeat.append(_repeat_row(axis, state, ga, gb, paired, a[spread].to_numpy(float),
                                           b[spread].to_numpy(float)))
     if not tests:
-        return Comparison()
+        return Comparison(findings=regimes)
     table = pd.DataFrame(tests)
     table["p_holm"] = holm(table["p"])
     table["rank_p_holm"] = holm(table["rank_p"])
@@ -122,11 +141,15 @@ def compare_groups(runs: pd.DataFrame) -> Comparison:
     for column in ("verdict", "lower", "paper_claim", "finding"):
         table[column] = [f[column if column != "finding" else "text"] for f in iae_findings]
     spread = pd.DataFrame(repeat)
+    spread["pm_p_holm"] = np.nan
+    for _, rows in spread.groupby(["group_a", "group_b", "state"]).groups.items():
+        spread.loc[rows, "pm_p_holm"] = holm(spread.loc[rows, "pm_p"])
     sigma_findings = [_sigma_finding(row) for _, row in spread.iterrows()]
     for column in ("verdict", "lower", "paper_claim", "finding"):
         spread[column] = [f[column if column != "finding" else "text"] for f in sigma_findings]
     return Comparison(table.set_index("axis"), spread.set_index("axis"),
-                      iae_findings + sigma_findings + _rate_findings([g for pair in pairs for g in pair]), family)
+                      iae_findings + sigma_findings + _chatter_findings(chatter) + regimes
+                      + _rate_findings([g for pair in pairs for g in pair]), family)
 
 
 def _rate_findings(groups: list[str]) -> list[dict]:
@@ -159,16 +182,55 @@ def _test_row(axis, state, ga, gb, reason, r: GroupComparison, xa, xb) -> dict:
             "welch_p": r.welch_p, "mannwhitney_p": r.mannwhitney_p, "mean_a": float(np.mean(xa)),
             "mean_b": float(np.mean(xb)), "hl": r.difference.estimate, "hl_low": r.difference.low,
             "hl_high": r.difference.high, "pct": r.percent.estimate, "pct_low": r.percent.low,
-            "pct_high": r.percent.high, "tost_p": r.tost_p}
+            "pct_high": r.percent.high, "tost_p": r.tost_p, **_iae_power(axis, xa, xb, r.paired)}
+
+
+def paper_effect(metric: str) -> float:
+    """The paper's effect on a Table 2 metric (``iae_x``, ``sigma_z`` ...): the log of the ratio of its
+    two controllers' published values (first / second of :data:`~flightlab.paper.PAPER_CLAIM`)."""
+    a, b = PAPER_CLAIM
+    return float(np.log(PUBLISHED[a][metric] / PUBLISHED[b][metric]))
+
+
+def _iae_power(axis: str, xa: np.ndarray, xb: np.ndarray, paired: bool) -> dict:
+    """Flights needed to detect the paper's IAE effect on ``axis`` at :data:`POWER`, with the
+    spread of these runs' log IAE: ``n_paired`` (pairs; NaN for unpaired runs) and ``n_unpaired``
+    (runs per group)."""
+    if not (np.all(xa > 0) and np.all(xb > 0)):
+        return {"n_paired": np.nan, "n_unpaired": np.nan}
+    la, lb = np.log(xa), np.log(xb)
+    effect = paper_effect(f"iae_{axis}")
+    pooled = float(np.sqrt((np.var(la, ddof=1) + np.var(lb, ddof=1)) / 2.0))
+    return {"n_paired": flights_needed(effect, float(np.std(la - lb, ddof=1)), True, POWER) if paired else np.nan,
+            "n_unpaired": flights_needed(effect, pooled, False, POWER)}
 
 
 def _repeat_row(axis, state, ga, gb, paired, sa, sb) -> dict:
     ci = sigma_ratio(sa, sb, paired)
     narrow = sigma_ratio(sa, sb, paired, confidence=1.0 - 2.0 * ALPHA)
+    k = float(np.exp(paper_effect(f"sigma_{axis}")))
+    if paired and len(sa) >= 3:
+        pm = pitman_morgan(sa, sb)
+        correlation = float(np.corrcoef(sa, sb)[0, 1]) if np.std(sa) > 0 and np.std(sb) > 0 else 0.0
+        pm_r, pm_p, n_paired = pm.correlation, pm.p, flights_needed_sd(k, True, correlation, POWER)
+    else:
+        pm_r = pm_p = n_paired = np.nan
     return {"axis": axis, "state": state, "group_a": ga, "group_b": gb, "paired": paired,
             "sigma_a": float(np.std(sa, ddof=1)), "sigma_b": float(np.std(sb, ddof=1)),
             "ratio": ci.estimate, "ratio_low": ci.low, "ratio_high": ci.high,
-            "ratio90_low": narrow.low, "ratio90_high": narrow.high}
+            "ratio90_low": narrow.low, "ratio90_high": narrow.high, "pm_r": pm_r, "pm_p": pm_p,
+            "n_paired": n_paired, "n_unpaired": flights_needed_sd(k, False, power=POWER)}
+
+
+def _power_text(row, of: str) -> str:
+    """The sentence of an inconclusive finding on the flights needed to detect the paper's effect."""
+    if not np.isfinite(row["n_unpaired"]):
+        return ""
+    paired = "" if not np.isfinite(row["n_paired"]) else f"{row['n_paired']:.0f} pairs (paired), "
+    return (f" Detecting the paper's effect on {of} ({PAPER_CLAIM[0]} / {PAPER_CLAIM[1]} - 1 = "
+            f"{100.0 * np.expm1(paper_effect(row['metric_key'])):+.1f} %) at {100 * POWER:.0f} % power and "
+            f"alpha {ALPHA:g} would need about {paired}{row['n_unpaired']:.0f} runs per group (unpaired), "
+            f"with the spread of these runs.")
 
 
 def _claim(lower: str | None, ga: str, gb: str, verdict: str) -> tuple[str | None, str]:
@@ -247,7 +309,7 @@ def _iae_finding(row: pd.Series) -> dict:
         text = (f"{where}: inconclusive: {ga} vs {gb} {row['pct']:+.1f} % (95 % CI {_fmt(row['pct_low'])} to "
                 f"{_fmt(row['pct_high'])} %), neither a difference (Holm p = {row['p_holm']:.3g}) nor "
                 f"equivalence within ±{100 * EQUIVALENCE_MARGIN:.0f} % (TOST p = {row['tost_p']:.3g}) is shown; "
-                f"{tests}.")
+                f"{tests}." + _power_text({**row, "metric_key": f"iae_{row['axis']}"}, "the mean IAE"))
     claim, sentence = _claim(lower, ga, gb, verdict)
     published = None
     if claim is not None:
@@ -263,6 +325,8 @@ def _iae_finding(row: pd.Series) -> dict:
             "percent": float(row["pct"]), "percent_ci": [float(row["pct_low"]), float(row["pct_high"])],
             "hodges_lehmann": float(row["hl"]), "hodges_lehmann_ci": [float(row["hl_low"]), float(row["hl_high"])],
             "published_percent": published, "pairing": row["pairing"], "paper_claim": claim,
+            "n_paired": None if not np.isfinite(row["n_paired"]) else float(row["n_paired"]),
+            "n_unpaired": None if not np.isfinite(row["n_unpaired"]) else float(row["n_unpaired"]),
             "effect": _effect(ga, gb, "the geometric mean IAE", row["pct"], (row["pct_low"], row["pct_high"]),
                               published),
             "text": text + sentence}
@@ -279,26 +343,133 @@ def _sigma_finding(row: pd.Series) -> dict:
     if {ga, gb} == set(PAPER_CLAIM):
         pub = PUBLISHED[ga][f"sigma_{row['axis']}"] / PUBLISHED[gb][f"sigma_{row['axis']}"]
         ratio += f"; published {pub:.2f}"
+    paired = bool(np.isfinite(row["pm_p"]))
+    if paired:
+        ratio += (f"; Pitman-Morgan p = {row['pm_p']:.3g} (Holm over the three axes {row['pm_p_holm']:.3g}, "
+                  f"r of sums and differences {row['pm_r']:+.2f})")
+        differs = row["pm_p_holm"] < ALPHA and row["ratio"] != 1.0
+    else:
+        differs = row["ratio_high"] < 1.0 or row["ratio_low"] > 1.0
     lower = higher = None
-    if row["ratio_high"] < 1.0 or row["ratio_low"] > 1.0:
+    if differs:
         verdict = "lower"
-        lower, higher = (ga, gb) if row["ratio_high"] < 1.0 else (gb, ga)
+        lower, higher = (ga, gb) if row["ratio"] < 1.0 else (gb, ga)
         text = f"{where}: {lower} varies less from run to run than {higher}: {ratio}."
     elif 1.0 / (1.0 + EQUIVALENCE_MARGIN) < row["ratio90_low"] and row["ratio90_high"] < 1.0 + EQUIVALENCE_MARGIN:
         verdict = "no difference"
         text = (f"{where}: no difference: the 90 % CI lies within ±{100 * EQUIVALENCE_MARGIN:.0f} %; {ratio}.")
     else:
         verdict = "inconclusive"
-        text = f"{where}: inconclusive: {ratio}."
+        text = (f"{where}: inconclusive: {ratio}."
+                + _power_text({**row, "metric_key": f"sigma_{row['axis']}"}, "sigma"))
     claim, sentence = _claim(lower, ga, gb, verdict)
     sentence = sentence.replace("is lower", "has the lower sigma")
     return {"kind": "repeatability", "metric": f"sigma {row['axis']}", "axis": row["axis"],
             "state": row["state"], "groups": [ga, gb], "verdict": verdict, "outcome": _outcome(verdict, claim),
             "lower": lower, "higher": higher, "paired": bool(row["paired"]),
-            "test": f"bootstrap of sigma ratio over {over}", "p": None, "p_holm": None,
+            "test": "Pitman-Morgan (paired variances)" if paired else f"bootstrap of sigma ratio over {over}",
+            "p": float(row["pm_p"]) if paired else None, "p_holm": float(row["pm_p_holm"]) if paired else None,
+            "n_paired": None if not np.isfinite(row["n_paired"]) else float(row["n_paired"]),
+            "n_unpaired": float(row["n_unpaired"]),
             "ratio": float(row["ratio"]), "ratio_ci": [float(row["ratio_low"]), float(row["ratio_high"])],
             "paper_claim": claim,
             "effect": _effect(ga, gb, "sigma", _percent_of_ratio(row["ratio"]),
                               (_percent_of_ratio(row["ratio_low"]), _percent_of_ratio(row["ratio_high"])),
                               None if pub is None else _percent_of_ratio(pub)),
             "text": text + sentence}
+
+
+CHATTER = "chatter_motors"
+"""The run-table column the chattering comparison tests (:mod:`flightlab.analysis.control_metrics`)."""
+
+
+def _chatter_rows(ga: str, gb: str, a: pd.DataFrame, b: pd.DataFrame, paired: bool, reason: str) -> list[dict]:
+    """The chattering test of one group pair (none without the column or with a missing value)."""
+    if CHATTER not in a or CHATTER not in b or len(a) < 2 or len(b) < 2:
+        return []
+    xa, xb = a[CHATTER].to_numpy(float), b[CHATTER].to_numpy(float)
+    if not (np.isfinite(xa).all() and np.isfinite(xb).all()):
+        return []
+    r = (compare_paired if paired else compare_unpaired)(xa, xb)
+    return [{"group_a": ga, "group_b": gb, "pairing": reason, "result": r,
+             "mean_a": float(np.mean(xa)), "mean_b": float(np.mean(xb))}]
+
+
+def _chatter_findings(rows: list[dict]) -> list[dict]:
+    """Findings on the motor commands' chattering power, Holm over the group pairs."""
+    if not rows:
+        return []
+    adjusted = holm([row["result"].p for row in rows])
+    band = f"{CHATTER_BAND_HZ[0]:g}-{CHATTER_BAND_HZ[1]:g} Hz"
+    out = []
+    for row, p_holm in zip(rows, adjusted):
+        ga, gb, r = row["group_a"], row["group_b"], row["result"]
+        pct = r.percent
+        where = f"Chattering (motor-command power in {band}, mean of the four motors)"
+        numbers = (f"{row['mean_a']:.4g} vs {row['mean_b']:.4g} %^2; {ga} / {gb} - 1 = {pct.estimate:+.1f} % "
+                   f"(95 % CI {_fmt(pct.low)} to {_fmt(pct.high)} %); {r.test} p = {r.p:.3g} (Holm over "
+                   f"{len(rows)} group pair{'s' if len(rows) > 1 else ''} {p_holm:.3g})")
+        lower = higher = None
+        if p_holm < ALPHA and row["mean_a"] != row["mean_b"]:
+            verdict = "lower"
+            lower, higher = (ga, gb) if row["mean_a"] < row["mean_b"] else (gb, ga)
+            text = f"{where}: {lower} chatters less than {higher}: {numbers}."
+        elif r.tost_p < ALPHA:
+            verdict = "no difference"
+            text = f"{where}: no difference (TOST p = {r.tost_p:.3g}): {numbers}."
+        else:
+            verdict = "inconclusive"
+            text = f"{where}: inconclusive: {numbers}."
+        out.append({"kind": "chattering", "metric": "chattering", "state": "logged commands",
+                    "groups": [ga, gb], "verdict": verdict, "outcome": _outcome(verdict, None),
+                    "lower": lower, "higher": higher, "paired": r.paired, "pairing": row["pairing"],
+                    "test": r.test, "p": float(r.p), "p_holm": float(p_holm), "paper_claim": None,
+                    "effect": _effect(ga, gb, "the geometric mean chattering power", pct.estimate,
+                                      (pct.low, pct.high), None),
+                    "text": text})
+    return out
+
+
+def _regime_findings(runs: pd.DataFrame) -> list[dict]:
+    """Per group with a sliding variable: in which regime its sliding-mode law acted."""
+    if "smc_outside_share" not in runs:
+        return []
+    from scipy import stats
+
+    out = []
+    for group in ordered(runs["group"].unique()):
+        frame = runs[(runs.group == group) & runs["smc_outside_share"].notna()]
+        if frame.empty:
+            continue
+        share = 100.0 * frame["smc_outside_share"].to_numpy(float)
+        rate = frame["smc_sign_changes_per_s"].to_numpy(float)
+        phi = float(frame["smc_boundary_layer"].iloc[0])
+        n = len(share)
+        half = float(stats.t.ppf(1.0 - ALPHA / 2.0, n - 1) * np.std(share, ddof=1) / np.sqrt(n)) if n > 1 else np.inf
+        mean = float(np.mean(share))
+        spread = f"{n} runs, {share.min():.1f} to {share.max():.1f} %"
+        signs = (f"S changes sign {np.mean(rate):.2f} times per second (runs {rate.min():.2f} to {rate.max():.2f})")
+        if phi == 0.0:
+            regime = "switching"
+            text = (f"Sliding-mode regime of {group}: no boundary layer (sign(S)): the law switches at every "
+                    f"sample; {signs}.")
+        elif share.max() == 0.0:
+            regime = "linear"
+            text = (f"Sliding-mode regime of {group}: linear inside the boundary layer (Phi = {phi:.4g}) 100 % of "
+                    f"the time ({spread} outside): sign(S) never acted, so the altitude law is a linear "
+                    f"feedback, not a sliding mode; {signs}.")
+        else:
+            regime = "switching" if mean > 50.0 else "mostly linear"
+            text = (f"Sliding-mode regime of {group}: |S| outside the boundary layer (Phi = {phi:.4g}), where the "
+                    f"law switches, in {mean:.1f} % of the samples ({spread}); {signs}.")
+        out.append({"kind": "regime", "metric": "share outside the boundary layer", "state": "estimated",
+                    "groups": [group], "verdict": regime, "outcome": "regime", "lower": None, "higher": None,
+                    "paired": False, "test": "replay of the logged states", "p": None, "p_holm": None,
+                    "paper_claim": None,
+                    "effect": {"quantity": f"share of {group}'s samples with |S| > Phi", "of": "samples outside "
+                               "the boundary layer", "unit": "%", "estimate": mean,
+                               "ci": [max(0.0, mean - half), min(100.0, mean + half)], "confidence": 1.0 - ALPHA,
+                               "published": None, "equivalence": [0.0, 0.0]},
+                    "outside_share": mean / 100.0, "sign_changes_per_s": float(np.mean(rate)),
+                    "boundary_layer": phi, "text": text})
+    return out

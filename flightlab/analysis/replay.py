@@ -31,7 +31,8 @@ class ReplayResult:
     ----------
     table : DataFrame
         t, thrust [N], tau_roll/pitch/yaw [N m], motor_thrust_1..4 [N], pwm_1..4 [us]
-        (reconstructed), pwm_logged_1..4, pct_altitude/pitch/yaw/roll [%].
+        (reconstructed), pwm_logged_1..4, pct_altitude/pitch/yaw/roll [%], and the controller's
+        four signals by their registry names (``smc_surface`` ... for BS+SMC).
     comparison : DataFrame or None
         One row per motor (PWM [us]) and per Fig. 7 channel (altitude, pitch, yaw, roll [%]):
         unit, samples, rmse, max_error, correlation, and the shares of samples within 1 % and
@@ -115,6 +116,8 @@ def replay(flight: Flight, controller: str, gains: str | None = None, vehicle: V
         result[f"pwm_{i + 1}"] = pwm[:, i]
     for name, values in channel_percent(outs[:, 0], outs[:, 1], outs[:, 2], outs[:, 3], vehicle).items():
         result[f"pct_{name}"] = values
+    for j, name in enumerate(ctrl.signal_names):
+        result[name] = outs[:, 4 + j]
     pairs = []
     if all(f"pwm_{i}" in table for i in range(1, 5)):
         for i in range(1, 5):

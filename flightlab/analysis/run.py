@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path, PurePosixPath
 
+from flightlab.analysis.control_metrics import controller_metrics
 from flightlab.analysis.metrics import flight_metrics
 from flightlab.analysis.window import Window
 from flightlab.errors import FlightlabError
@@ -54,5 +55,6 @@ def flight_row(flight: Flight, name: str, manifest: dict[str, str], window: Wind
         raise FlightlabError(name, "the evaluation window holds no samples")
     group, source = label_of(name, meta.controller, manifest)
     return {"file": name, "group": group, "label_source": source,
-            "sha256": meta.sha256, "mapping": meta.mapping, **pair_columns(meta.info), **metrics}
+            "sha256": meta.sha256, "mapping": meta.mapping, **pair_columns(meta.info), **metrics,
+            **controller_metrics(flight, window)}
 

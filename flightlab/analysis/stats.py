@@ -1,5 +1,6 @@
 """Two-group statistics on per-run metrics: paired and unpaired tests, effect sizes with
-confidence intervals, equivalence (TOST), Holm's correction and bootstrap CIs of a sigma ratio.
+confidence intervals, equivalence (TOST), Holm's correction, bootstrap CIs of a sigma ratio, the
+Pitman-Morgan test of paired variances, and the flights a test needs for a given power.
 
 Pure functions on arrays; :mod:`flightlab.analysis.findings` applies them to an analysis.
 Effects are stated for group ``a`` against group ``b``; swapping the groups mirrors every
@@ -262,3 +263,107 @@ def sigma_ratio(a, b, paired: bool, confidence: float = 1.0 - ALPHA) -> Interval
     if len(samples) == 0:
         return Interval(estimate, np.nan, np.nan)
     return _percentile_interval(estimate, samples, confidence)
+
+
+@dataclass(frozen=True)
+class VarianceTest:
+    """Pitman-Morgan test of equal variances of paired samples.
+
+    Attributes
+    ----------
+    ratio : float
+        std(a) / std(b).
+    correlation : float
+        Pearson correlation of the sums a + b and the differences a - b (0 when the variances
+        are equal: cov(a + b, a - b) = var(a) - var(b)).
+    t : float
+        ``r sqrt((n - 2) / (1 - r^2))``, t-distributed with n - 2 degrees of freedom under equal variances.
+    p : float
+        Two-sided p-value.
+    """
+
+    ratio: float
+    correlation: float
+    t: float
+    p: float
+
+
+def pitman_morgan(a, b) -> VarianceTest:
+    """Pitman-Morgan test of var(a) = var(b) for paired samples (a[i] pairs with b[i], n >= 3).
+
+    The test of zero correlation between a + b and a - b (Pitman 1939, Morgan 1939); unlike an F
+    test it allows for the correlation within pairs, and unlike a percentile bootstrap at small n
+    it holds its level (it is exact for bivariate normal pairs).
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    n = len(a)
+    ratio = float(np.std(a, ddof=1) / np.std(b, ddof=1))
+    s, d = a + b, a - b
+    if np.std(s) == 0.0 or np.std(d) == 0.0:
+        return VarianceTest(ratio, 0.0, 0.0, 1.0)
+    r = float(np.clip(np.corrcoef(s, d)[0, 1], -1.0, 1.0))
+    if abs(r) == 1.0:
+        return VarianceTest(ratio, r, float(np.copysign(np.inf, r)), 0.0)
+    t = r * np.sqrt((n - 2) / (1.0 - r * r))
+    return VarianceTest(ratio, r, float(t), float(2.0 * stats.t.sf(abs(t), n - 2)))
+
+
+def flights_needed(effect: float, sd: float, paired: bool, power: float = 0.8, alpha: float = ALPHA) -> float:
+    """Flights needed for a two-sided t-test at level ``alpha`` to detect a mean difference
+    ``effect`` with probability ``power``.
+
+    Parameters
+    ----------
+    effect : float
+        The difference to detect, on the metric's scale (for IAE: the log of a ratio of means).
+    sd : float
+        Paired: the standard deviation of the within-pair differences; unpaired: the standard
+        deviation within each group (the same scale as ``effect``).
+    paired : bool
+        Paired t-test (n pairs) or two-sample t-test (n runs per group).
+    power, alpha : float
+
+    Returns
+    -------
+    float
+        n: pairs (paired) or runs per group (unpaired), at least 2; ``inf`` for a zero effect.
+        The t approximation ``n = k (t_{1-alpha/2, df} + t_{power, df})^2 (sd / effect)^2``
+        (k = 1 paired, 2 per group unpaired; df = n - 1 or 2 n - 2): the smallest whole n that
+        satisfies it, searched upwards from the normal approximation's.
+    """
+    if effect == 0.0 or not np.isfinite(effect) or not np.isfinite(sd):
+        return float("inf")
+    k = 1.0 if paired else 2.0
+    ratio = (sd / effect) ** 2
+
+    def required(n: float) -> float:
+        df = n - 1.0 if paired else 2.0 * n - 2.0
+        return k * (stats.t.ppf(1.0 - alpha / 2.0, df) + stats.t.ppf(power, df)) ** 2 * ratio
+
+    n = max(2, int(np.floor(k * (stats.norm.ppf(1.0 - alpha / 2.0) + stats.norm.ppf(power)) ** 2 * ratio)))
+    while n < required(n):
+        n += 1
+    return float(n)
+
+
+def flights_needed_sd(ratio: float, paired: bool, correlation: float = 0.0, power: float = 0.8,
+                      alpha: float = ALPHA) -> float:
+    """Flights needed to detect a ratio of standard deviations ``ratio`` with probability ``power``
+    at level ``alpha`` (two-sided).
+
+    Paired (Pitman-Morgan, n pairs whose values correlate by ``correlation``): the test's
+    correlation is ``rho = (k^2 - 1) / sqrt((k^2 + 1)^2 - 4 k^2 c^2)`` (k = ``ratio``, c =
+    ``correlation``), detected by Fisher's z: ``n = ((z_{1-alpha/2} + z_power) / atanh(rho))^2 + 3``.
+    Unpaired (runs per group): the log of a sample variance is nearly normal with variance
+    2 / (n - 1), so ``n = ((z_{1-alpha/2} + z_power) / ln k)^2 + 1``. At least 3; ``inf`` for k = 1.
+    """
+    if ratio <= 0.0 or ratio == 1.0 or not np.isfinite(ratio):
+        return float("inf")
+    z = stats.norm.ppf(1.0 - alpha / 2.0) + stats.norm.ppf(power)
+    k2 = ratio * ratio
+    if paired:
+        rho = min((k2 - 1.0) / np.sqrt((k2 + 1.0) ** 2 - 4.0 * k2 * correlation**2), 1.0 - 1e-12)
+        n = (z / np.arctanh(abs(rho))) ** 2 + 3.0
+    else:
+        n = (z / np.log(ratio)) ** 2 + 1.0
+    return float(max(3, int(np.ceil(n - 1e-9))))

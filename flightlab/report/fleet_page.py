@@ -24,6 +24,7 @@ from flightlab.engine import Engine
 from flightlab.registry import ordered
 from flightlab.report.charts import REFERENCE_STYLE, SPREAD_COLOR, Book, Chart, Line, Panel, group_style
 from flightlab.report.fleet import QUANTILES, FleetBands, fleet_columns
+from flightlab.analysis.findings import table2_findings
 from flightlab.report.html import RUN_COLUMNS, findings_html, fmt, table2_html, with_forest
 from flightlab.report.page import figure_html, page, provenance, provenance_html, render_charts
 from flightlab.sources import Listing
@@ -144,10 +145,11 @@ def fleet_page(analysis: Analysis, bands: FleetBands, labels: list[str], provena
                           "5-95 % (grey) of the runs.", band_chart(key, source, family, group_style(gi)[0])))
     specs.append(("distributions", "Distributions", "Runs per bin of each run's metric, per group.",
                   distribution_chart(book, analysis.runs, labels)))
-    rendered = render_charts(with_forest([c for *_, c in specs], book, analysis.findings), book, interactive,
+    findings = table2_findings(analysis.findings)
+    rendered = render_charts(with_forest([c for *_, c in specs], book, findings), book, interactive,
                              progress)
     figures = "".join(figure_html(key, label, caption, rendered.bodies[key]) for key, label, caption, _ in specs)
-    sections = [findings_html(analysis.findings, rendered.bodies["forest"])] if analysis.findings else []
+    sections = [findings_html(findings, rendered.bodies["forest"])] if findings else []
     sections.append(f"<h2>Table 2</h2>{table2_html(analysis)}")
     sections.append(f"<h2>Distributions</h2>{summary_html(analysis.runs, labels)}")
     sections.append(f"<h2>Quantile bands</h2>{figures}")

@@ -9,7 +9,8 @@ from html import escape
 
 import numpy as np
 
-from flightlab.analysis.analyse import STATE_LABELS
+from flightlab.analysis.analyse import CONTROLLER_COLUMNS, STATE_LABELS, controller_summary
+from flightlab.analysis.findings import table2_findings
 from flightlab.paper import PUBLISHED, TABLE_AXES
 from flightlab.report.charts import Book, forest_chart, forest_label
 from flightlab.report.page import figure_html, page, provenance_html, render_charts
@@ -84,13 +85,38 @@ def table2_html(analysis) -> str:
             "± is the 95 % confidence half-width of the mean across runs. σ is the standard deviation "
             "across runs of each run's mean absolute error [m] (the paper's \"standard deviation of the mean "
             "error\"). Published values (grey) are the paper's, measured on its estimated state.</p>"
-            + statistics_html(getattr(analysis, "findings", []) or []))
+            + statistics_html(table2_findings(getattr(analysis, "findings", []) or [])))
 
 
 RUN_COLUMNS = [("iae_paper_x", "IAE x", 1), ("iae_paper_y", "IAE y", 1), ("iae_paper_z", "IAE z", 1),
                ("true_iae_paper_x", "true IAE x", 1), ("true_iae_paper_y", "true IAE y", 1),
                ("true_iae_paper_z", "true IAE z", 1), ("rmse_x", "RMSE x [m]", 3), ("max_z", "max |e z| [m]", 3),
-               ("chattering_altitude", "chattering alt. [%/s]", 1), ("mean_pwm_pct", "mean PWM [%]", 1)]
+               ("chattering_altitude", "chattering alt. [%/s]", 1), ("chatter_motors", "motor power 10-50 Hz [%²]", 4),
+               ("mean_pwm_pct", "mean PWM [%]", 1)]
+
+
+def controller_html(analysis) -> str:
+    """What the controllers did: chattering power per group and the sliding-mode regime ("" without
+    those metrics)."""
+    from flightlab.analysis.control_metrics import CHATTER_BAND_HZ
+
+    summary = controller_summary(analysis.runs)
+    if summary.empty:
+        return ""
+    shown = [(c, h, f) for c, h, f in CONTROLLER_COLUMNS if c in summary]
+    head = "".join(f"<th>{escape(h)}</th>" for _, h, _ in shown)
+    body = "".join(f"<tr><td class='name'>{escape(str(g))}</td>"
+                   + "".join(f"<td>{'–' if not np.isfinite(row[c]) else escape(f.format(row[c]))}</td>"
+                             for c, _, f in shown) + "</tr>" for g, row in summary.iterrows())
+    regimes = "".join(f"<li>{escape(f['text'])}</li>" for f in getattr(analysis, "findings", []) or []
+                      if f.get("kind") in ("regime", "chattering"))
+    return (f"<h2>What the controllers did</h2><table id='controller-metrics'><tr><th class='name'>group</th>"
+            f"{head}</tr>{body}</table><p class='note'>Mean over runs. Chattering: power of each motor command "
+            f"(percent of the 1000-2000 us range) in {CHATTER_BAND_HZ[0]:g}-{CHATTER_BAND_HZ[1]:g} Hz of its Welch "
+            "spectrum, mean of the four motors [%<sup>2</sup>]. |S| &gt; Phi: share of samples where the "
+            "sliding variable, replayed from the logged states with the log's gains, lies outside the boundary "
+            "layer (where sign(S) acts); S sign changes per second.</p>"
+            + (f"<ul id='regime'>{regimes}</ul>" if regimes else ""))
 
 
 def runs_html(runs) -> str:
@@ -141,7 +167,7 @@ def comparison_page(data, book: Book, interactive: bool,
                     progress: Callable[[int, int], None] | None = None) -> str:
     """The whole comparison page."""
     a = data.analysis
-    findings = getattr(a, "findings", None) or []
+    findings = table2_findings(getattr(a, "findings", None) or [])
     rendered = render_charts(with_forest([s.chart for s in data.figures], book, findings), book, interactive,
                              progress)
 
@@ -157,6 +183,7 @@ def comparison_page(data, book: Book, interactive: bool,
         figs = "".join(fig(s) for s in paper[6 * gi:6 * gi + 6])
         sections.append(f"<h2>Figures {first}-{first + 5}: {escape(group.label)} "
                         f"({len(group.runs)} runs)</h2>{figs}")
+    sections.append(controller_html(a))
     extra = [s for s in data.figures if not s.key.startswith("fig-")]
     if extra:
         sections.append("<h2>Beyond the paper</h2>" + "".join(fig(s) for s in extra))

@@ -23,7 +23,7 @@ from flightlab.io.cache import load_cached
 from flightlab.registry import controller_for
 from flightlab.report.charts import REFERENCE_STYLE, Book, Chart, Line, Panel, group_style
 from flightlab.report.page import figure_html, page, provenance, provenance_html, render_charts
-from flightlab.report.spectrum import welch_psd
+from flightlab.analysis.spectrum import welch_psd
 
 LOGGED, SETPOINT, REPLAYED = "#1f4e79", "#c0392b", "#2e7d32"
 

@@ -36,3 +36,32 @@ def welch_psd(t: np.ndarray, values: np.ndarray, segment: int = 512) -> tuple[np
     power = np.mean(np.abs(np.fft.rfft(blocks, axis=1)) ** 2, axis=0) / (rate * np.sum(window**2))
     power[1:-1] *= 2.0
     return np.fft.rfftfreq(n, 1.0 / rate), power
+
+
+def band_power(t: np.ndarray, values: np.ndarray, low_hz: float, high_hz: float | None = None,
+               segment: int = 512) -> float:
+    """Power of ``values`` in the band ``low_hz`` <= f <= ``high_hz`` [unit^2]: the integral of
+    :func:`welch_psd` over the band (a sinusoid of amplitude A inside it gives A^2 / 2).
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times [s].
+    values : ndarray
+        Samples.
+    low_hz, high_hz : float
+        Band edges [Hz]; ``high_hz`` None: up to the Nyquist frequency.
+    segment : int
+        Welch segment length [samples].
+
+    Returns
+    -------
+    float
+        [unit^2]; NaN for fewer than 16 finite samples.
+    """
+    frequency, psd = welch_psd(t, values, segment)
+    if len(frequency) < 2:
+        return float("nan")
+    high = frequency[-1] if high_hz is None else high_hz
+    band = (frequency >= low_hz) & (frequency <= high)
+    return float(psd[band].sum() * (frequency[1] - frequency[0]))
