@@ -7,7 +7,7 @@ compiled and evaluated then, on every run (about 20 ms of ``flightlab --help``).
 
 import sys
 
-from flightlab.cli import analyse, convert, export, info, replay, report, simulate, tune  # noqa: F401  (register commands)
+from flightlab.cli import analyse, convert, export, info, margin, replay, report, simulate, tune  # noqa: F401  (register commands)
 from flightlab.cli.app import app
 
 __all__ = ["app", "run"]
