@@ -2,8 +2,13 @@
 and one simulated case."""
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
+from typer.testing import CliRunner
+
+from flightlab.cli import app
 
 from flightlab.tune.delay_margin import TOLERANCE, bisect_margin, delay_margin, margin_of
 
@@ -47,7 +52,17 @@ def test_bisection_finds_the_analytic_margin_of_a_delayed_integrator():
 
 def test_fair_pd_margin_on_one_simulated_seed():
     """Seed 0 of the reference campaign: the PD's body-rate power stays within 4x up to 30 ms of
-    added delay and not at 40 ms (the simulator adds the delay in 10 ms control periods)."""
+    added delay (the delay 2 ms below re-checked), not beyond."""
     (seed,) = delay_margin("pd", "fair-pd", [0], campaign="paper-outdoor", mission="paper-smooth")
-    assert seed.margin == pytest.approx(0.03) and seed.reference_power > 0.0 and 2 <= seed.flights <= 8
+    assert seed.margin == pytest.approx(0.030) and seed.reference_power > 0.0 and 2 <= seed.flights <= 10
     assert margin_of([seed]) == seed.margin
+
+
+def test_margin_command_json():
+    result = CliRunner().invoke(app, ["margin", "-c", "pd", "--seeds", "1", "--json"])
+    assert result.exit_code == 0, result.output
+    out = json.loads(result.stdout)
+    assert out["gains"] == "fair-pd" and out["margin_s"] == pytest.approx(0.030)
+    assert [s["seed"] for s in out["seeds"]] == [0]
+    bad = CliRunner().invoke(app, ["margin", "-c", "nope"])
+    assert bad.exit_code == 2 and "unknown controller" in bad.output

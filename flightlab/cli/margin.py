@@ -31,6 +31,7 @@ def margin(
         return
     for m in margins:
         typer.echo(f"seed {m.seed}: {1000 * m.margin:.0f} ms ({m.flights} delayed flights; body-rate power "
-                   f"without delay {m.reference_power:.4g} rad^2/s^2)")
+                   f"without delay {m.reference_power:.4g} rad^2/s^2)" if m.flies_without_delay else
+                   f"seed {m.seed}: 0 ms (crashed without added delay)")
     typer.echo(f"delay margin of {controller} ({gains or spec.default_gains}): {1000 * margin_of(margins):.0f} ms "
                f"(smallest over {seeds} seeds)")

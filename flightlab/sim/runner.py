@@ -160,7 +160,7 @@ def simulate(controller: str = FALLBACK, gains: str | GainSet | None = None, mis
         ``ekf`` (the onboard estimator; default with a campaign), ``ideal`` (the true state) or
         ``raw`` (true state plus the ``noise`` error series; default without a campaign).
     control_delay : float
-        Added loop delay between the controller and the motors [s].
+        Added loop delay between the controller and the motors [s], in whole physics steps (1 ms).
     """
     run = prepare_run(mission, wind, noise, seed, model, vehicle, mean_wind, wind_direction_deg, campaign, estimator)
     return fly_run(controller, gains, run, control_delay)
@@ -245,7 +245,7 @@ def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, co
                           q_seen=np.zeros((n, 4)), reference=np.zeros((n, 12)), control=np.zeros((n, 8)),
                           motor_thrust=np.zeros((n, 4)), battery=np.zeros((n, 3)))
     schedule = PlantSchedule(mass_scale=inputs.mass_scale, motor_gain=inputs.motor_gain,
-                             delay_steps=int(round(control_delay * CONTROL_HZ)))
+                             delay_steps=int(round(control_delay * PHYSICS_HZ)))
     steps, crashed = fly(MODELS[model], state, ctrl.kernel_id, ctrl.params, ctrl.memory, refs, inputs.wind,
                          physics_parameters(inputs.plant), substeps, 1.0 / PHYSICS_HZ, view, inputs.errors,
                          inputs.sensors, inputs.preflight, PX4_DEFAULTS, mem, schedule, inputs.battery, record)

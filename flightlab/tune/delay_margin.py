@@ -8,8 +8,8 @@ not a tracking cost. Stability need not be monotone in the delay, so the delay
 ``margin - TOLERANCE`` is checked again; if it fails, the bisection runs again below it. The
 margin of the gain set is the smallest over the seeds.
 
-The simulator adds the delay in whole control periods (:data:`flightlab.sim.runner.CONTROL_HZ`:
-10 ms), so a margin is a multiple of 10 ms: the bisection's 2 ms steps land on the period grid.
+The simulator adds the delay in whole physics steps (:data:`flightlab.sim.runner.PHYSICS_HZ`:
+1 ms), so each delay the bisection tries is rounded to the millisecond.
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ import numpy as np
 
 from flightlab.analysis.spectrum import band_power
 from flightlab.control.gains import GainSet
-from flightlab.sim.runner import CONTROL_HZ, RunConditions, fly_run, prepare_run
+from flightlab.sim.runner import PHYSICS_HZ, RunConditions, fly_run, prepare_run
 
 MAX_DELAY = 0.2
 """Upper end of the bisection [s]."""
@@ -70,30 +70,35 @@ def body_rate_power(result) -> float:
 @dataclass(frozen=True)
 class SeedMargin:
     """The delay margin of one seed: ``margin`` [s], ``reference_power`` (body-rate power without
-    added delay [rad^2/s^2]) and ``flights`` (delayed runs flown)."""
+    added delay [rad^2/s^2]), ``flights`` (delayed runs flown) and ``flies_without_delay`` (False:
+    the run crashed without added delay, so its margin is 0 and no delay was tried)."""
 
     seed: int
     margin: float
     reference_power: float
     flights: int
+    flies_without_delay: bool = True
 
 
 def seed_margin(controller: str, gains: str | GainSet | None, run: RunConditions) -> SeedMargin:
     """:func:`bisect_margin` of one prepared run (the criterion of the module docstring)."""
-    reference = body_rate_power(fly_run(controller, gains, run))
+    plain = fly_run(controller, gains, run)
+    reference = body_rate_power(plain)
+    if plain.crashed_at is not None:
+        return SeedMargin(run.seed, 0.0, reference, 0, False)
     flown: dict[int, bool] = {}
 
     def stable(delay: float) -> bool:
-        steps = int(round(delay * CONTROL_HZ))
+        steps = int(round(delay * PHYSICS_HZ))
         if steps == 0:
             return True
         if steps not in flown:
-            result = fly_run(controller, gains, run, steps / CONTROL_HZ)
+            result = fly_run(controller, gains, run, steps / PHYSICS_HZ)
             flown[steps] = result.crashed_at is None and body_rate_power(result) <= GROWTH * reference
         return flown[steps]
 
     margin = bisect_margin(stable)
-    return SeedMargin(run.seed, round(int(round(margin * CONTROL_HZ)) / CONTROL_HZ, 6), reference, len(flown))
+    return SeedMargin(run.seed, round(int(round(margin * PHYSICS_HZ)) / PHYSICS_HZ, 6), reference, len(flown))
 
 
 def delay_margin(controller: str, gains: str | GainSet | None, seeds, **conditions) -> list[SeedMargin]:
