@@ -18,6 +18,7 @@ from functools import reduce
 
 import numpy as np
 
+from flightlab.analysis.replay import STATE_COLUMNS
 from flightlab.analysis.spectrum import band_power
 from flightlab.analysis.window import Window
 from flightlab.errors import FlightlabError
@@ -87,8 +88,8 @@ def sliding_regime(s: np.ndarray, boundary_layer: float, rate_hz: float) -> dict
 
 def controller_metrics(flight: Flight, window: Window = Window(), rate_hz: float = 100.0) -> dict[str, float]:
     """:func:`command_chattering` of the logged motor commands and, for a log flown by a
-    sliding-mode law, its :func:`sliding_regime`, over ``window`` (left out when the log's gain
-    set cannot be loaded or replayed)."""
+    sliding-mode law, its :func:`sliding_regime`, over ``window`` (left out when the log lacks a
+    state the replay needs, or its gain set cannot be loaded or replayed)."""
     table = flight.table(rate_hz)
     mask = window.mask(table)
     out: dict[str, float] = {}
@@ -96,7 +97,7 @@ def controller_metrics(flight: Flight, window: Window = Window(), rate_hz: float
         out.update(command_chattering(table["t"].to_numpy()[mask], table[list(MOTORS)].to_numpy()[mask]))
     name = flight.meta.controller
     surface = controller(name).sliding_surface if name in NAMES else None
-    if surface is None:
+    if surface is None or not all(c in table for c in STATE_COLUMNS):
         return out
     from flightlab.analysis.replay import replay
     from flightlab.control.gains import load_gains
