@@ -58,6 +58,13 @@ def test_fair_pd_margin_on_one_simulated_seed():
     assert margin_of([seed]) == seed.margin
 
 
+def test_the_added_delay_is_resolved_to_the_millisecond():
+    """Seed 0 of fair-bs-smc stays within 4x of its body-rate power up to 23 ms: a delay between
+    two control periods reaches the motors as such (physics steps of 1 ms), not rounded to 20 ms."""
+    (seed,) = delay_margin("bs-smc", "fair-bs-smc", [0], campaign="paper-outdoor", mission="paper-smooth")
+    assert seed.margin == pytest.approx(0.023)
+
+
 def test_margin_command_json():
     result = CliRunner().invoke(app, ["margin", "-c", "pd", "--seeds", "1", "--json"])
     assert result.exit_code == 0, result.output
