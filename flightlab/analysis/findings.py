@@ -1,10 +1,14 @@
 """Compare groups of runs pair by pair: which tests apply (paired or not), the tests per pair,
 axis and state with Holm's correction over all of them (the family: group pairs x axes x
-states), repeatability, and findings worded from those numbers only.
+states), repeatability (Pitman-Morgan on paired runs, Holm over the three axes), the motor
+commands' chattering, the regime of each sliding-mode group, and findings worded from those
+numbers only.
 
-A finding names a lower group only when the Holm-adjusted mean test rejects equality; it says
-"no difference" only when the equivalence test (TOST within
-:data:`~flightlab.analysis.stats.EQUIVALENCE_MARGIN`) passes; otherwise it is "inconclusive".
+A finding names a lower group only when the Holm-adjusted test rejects equality (the mean test;
+for sigma of paired runs Pitman-Morgan, of unpaired runs the bootstrap CI); it says "no
+difference" only when the equivalence test (TOST within
+:data:`~flightlab.analysis.stats.EQUIVALENCE_MARGIN`) passes; otherwise it is "inconclusive", and
+it states the flights needed to detect the paper's effect at :data:`POWER`.
 
 Every finding, whatever its kind, carries the same keys for a reader that draws or tabulates
 them without knowing the kind (the reports' forest plot and statistics table): ``metric``,
@@ -103,7 +107,7 @@ def _canonical(conditions: str) -> str:
 
 def compare_groups(runs: pd.DataFrame) -> Comparison:
     """Tests, repeatability and findings between every pair of two or more groups, in display
-    order (fewer than two groups: an empty Comparison)."""
+    order (fewer than two groups: only the regime findings)."""
     if runs.empty:
         return Comparison()
     regimes = _regime_findings(runs)
