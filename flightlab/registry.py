@@ -123,14 +123,17 @@ BS_SMC_PARAMETERS = (
     + tuple(f"x_{f}" for f in CHAIN_FIELDS) + tuple(f"y_{f}" for f in CHAIN_FIELDS)
     + ("yaw_alpha", "yaw_k", "tilt_saturation", "angle_limit", "heading_frame",
        "rho", "big_r", "gamma", "eps", "boundary_layer", "cos_floor", "feedforward", "surface",
-       "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max"))
+       "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max",
+       "ki_xy", "integral_limit_xy", "ki_z", "integral_limit_z"))
 """Layout of :func:`~flightlab.control.controllers.bs_smc_step`'s parameter vector (units as in
-the gain set and Vehicle)."""
+the gain set and Vehicle; the integral gains are 0 with ``integral = "off"``)."""
 
 PD_PARAMETERS = ("mass", "gravity", "ixx", "iyy", "izz", "kp_xy", "kd_xy", "kp_z", "kd_z",
                  "kp_att", "kd_att", "kp_yaw", "kd_yaw", "tilt_limit", "cos_floor",
-                 "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max")
-"""Layout of :func:`~flightlab.control.controllers.pd_step`'s parameter vector."""
+                 "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max",
+                 "dt", "ki_xy", "ki_z", "integral_limit")
+"""Layout of :func:`~flightlab.control.controllers.pd_step`'s parameter vector (the integral gains
+are 0 with ``integral = "off"``)."""
 
 _CHAIN_GAINS = ("alpha1", "k1", "alpha2", "k2", "alpha3", "k3")
 

@@ -27,7 +27,7 @@ def test_an_entry_builds_its_controller(spec):
     assert ctrl.params.shape == (len(spec.parameters.layout),)
     assert np.isfinite(ctrl.params).all()
     assert len(spec.signals) == N_OUT - 4 and ctrl.signal_names == spec.signals
-    assert set(GAIN_SCHEMAS[spec.name]) - {"name", "controller", "description"} == set(spec.gain_sections)
+    assert set(GAIN_SCHEMAS[spec.name]) - {"name", "controller", "description", "integral"} == set(spec.gain_sections)
     assert all(getattr(ctrl.gains, s) is not None for s in spec.gain_sections)
     assert len(start_values(ctrl.gains)) == len(FREE_PARAMETERS[spec.name]) == len(spec.free_gains)
 

@@ -45,11 +45,15 @@ B_YAW_ALPHA, B_YAW_K, B_TILT, B_LIMIT, B_HEADING = (
 B_RHO, B_R, B_GAMMA, B_EPS, B_PHI, B_CC, B_FF, B_SURFACE = (
     _B[k] for k in ("rho", "big_r", "gamma", "eps", "boundary_layer", "cos_floor", "feedforward", "surface"))
 B_UMIN, B_UMAX, B_TRP, B_TYAW = (_B[k] for k in ("thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max"))
+B_KI_XY, B_ILIM_XY, B_KI_Z, B_ILIM_Z = (_B[k] for k in ("ki_xy", "integral_limit_xy", "ki_z", "integral_limit_z"))
 P_MASS, P_G, P_IXX, P_IYY, P_IZZ = (_P[k] for k in ("mass", "gravity", "ixx", "iyy", "izz"))
 P_KP_XY, P_KD_XY, P_KP_Z, P_KD_Z, P_KP_ATT, P_KD_ATT, P_KP_YAW, P_KD_YAW = (
     _P[k] for k in ("kp_xy", "kd_xy", "kp_z", "kd_z", "kp_att", "kd_att", "kp_yaw", "kd_yaw"))
 P_TILT, P_CC, P_UMIN, P_UMAX, P_TRP, P_TYAW = (
     _P[k] for k in ("tilt_limit", "cos_floor", "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max"))
+P_DT, P_KI_XY, P_KI_Z, P_ILIM = (_P[k] for k in ("dt", "ki_xy", "ki_z", "integral_limit"))
+M_IX, M_IY, M_IZ = 2, 3, 4
+"""Memory slots of the integrators (bs-smc and pd): x and y (world frame) and z."""
 
 
 @jit
@@ -89,11 +93,23 @@ def _reference_missing(rf):
 
 
 @jit
+def _integrate_xy(st, rf, mem, dt, bound, heading):
+    """Add this period's x and y errors to their integrals (world frame, each within +- ``bound``
+    [m s]) and return the integrals in the frame of :func:`_heading_errors`."""
+    mem[M_IX] = _clip(mem[M_IX] + dt * (st[0] - rf[0]), bound)
+    mem[M_IY] = _clip(mem[M_IY] + dt * (st[1] - rf[1]), bound)
+    c, s = (math.cos(st[8]), math.sin(st[8])) if heading else (1.0, 0.0)
+    return c * mem[M_IX] + s * mem[M_IY], -s * mem[M_IX] + c * mem[M_IY]
+
+
+@jit
 def bs_smc_step(st, rf, prm, mem, out):
     """One step of backstepping (x-theta, y-phi, yaw) + sliding-mode altitude control.
 
     ``prm`` is laid out by :func:`bs_smc_parameters`; ``mem[0]`` holds the low-passed
-    thrust [N]. A missing position or yaw reference gives NaN outputs.
+    thrust [N], ``mem[M_IX]``, ``mem[M_IY]``, ``mem[M_IZ]`` the integrals of the x, y (world
+    frame) and z errors [m s] when the integral gains are positive. A missing position or yaw
+    reference gives NaN outputs.
     """
     if _reference_missing(rf):
         out[:] = np.nan
@@ -103,12 +119,21 @@ def bs_smc_step(st, rf, prm, mem, out):
     roll, pitch = st[6], st[7]
     roll_dot, pitch_dot, yaw_dot = euler_rates(roll, pitch, st[9], st[10], st[11])
     xi1, xi2 = st[2] - rf[2], st[5] - rf[5]
+    z_acc = rf[8]
+    ki_z, ki_xy = prm[B_KI_Z], prm[B_KI_XY]
+    if ki_z > 0.0:   # the integral surface: xi1 + ki int(xi1), its rate xi2 + ki xi1, drift ki xi2
+        mem[M_IZ] = _clip(mem[M_IZ] + dt * xi1, prm[B_ILIM_Z] / ki_z)
+        xi1, xi2, z_acc = xi1 + ki_z * mem[M_IZ], xi2 + ki_z * xi1, z_acc - ki_z * xi2
     kind = int(prm[B_SURFACE])
-    u = smc_thrust(xi1, xi2, rf[8], roll, pitch, m, g, prm[B_R], prm[B_GAMMA], prm[B_RHO], prm[B_EPS],
+    u = smc_thrust(xi1, xi2, z_acc, roll, pitch, m, g, prm[B_R], prm[B_GAMMA], prm[B_RHO], prm[B_EPS],
                    prm[B_PHI], prm[B_CC], prm[B_FF] > 0.5, prm[B_UMIN], prm[B_UMAX], kind)
     mem[0] += dt / (prm[B_FILTER] + dt) * (u - mem[0])
     u_used = max(mem[0], prm[B_FLOOR] * m * g)
     ex, ey, evx, evy, axr, ayr = _heading_errors(st, rf, prm[B_HEADING] > 0.5)
+    if ki_xy > 0.0:   # each chain on e + ki int(e), its rate e' + ki e, drift - ki e'
+        ix, iy = _integrate_xy(st, rf, mem, dt, prm[B_ILIM_XY] / ki_xy, prm[B_HEADING] > 0.5)
+        ex, ey, evx, evy, axr, ayr = (ex + ki_xy * ix, ey + ki_xy * iy, evx + ki_xy * ex, evy + ki_xy * ey,
+                                      axr - ki_xy * evx, ayr - ki_xy * evy)
     theta = _clip(pitch, prm[B_LIMIT])
     phi = _clip(roll, prm[B_LIMIT])
     x, y, sat = B_X, B_Y, prm[B_TILT]
@@ -132,10 +157,28 @@ def bs_smc_step(st, rf, prm, mem, out):
 
 
 @jit
+def _velocity_integrators(st, rf, prm, mem):
+    """PX4-style velocity-loop integrators of the PD: ``I' = ki kd (v_sp - v)`` per axis with
+    ``v_sp = v_ref - (kp / kd) e``, each within +- ``integral_limit`` [m/s^2]; x and y are kept in
+    the world frame and returned in the heading frame with z."""
+    dt, lim = prm[P_DT], prm[P_ILIM]
+    kp, kd, kpz, kdz = prm[P_KP_XY], prm[P_KD_XY], prm[P_KP_Z], prm[P_KD_Z]
+    for slot, axis in ((M_IX, 0), (M_IY, 1)):
+        miss = -(kp / kd) * (st[axis] - rf[axis]) - (st[axis + 3] - rf[axis + 3])
+        mem[slot] = _clip(mem[slot] + dt * prm[P_KI_XY] * kd * miss, lim)
+    miss_z = -(kpz / kdz) * (st[2] - rf[2]) - (st[5] - rf[5])
+    mem[M_IZ] = _clip(mem[M_IZ] + dt * prm[P_KI_Z] * kdz * miss_z, lim)
+    c, s = math.cos(st[8]), math.sin(st[8])
+    return c * mem[M_IX] + s * mem[M_IY], -s * mem[M_IX] + c * mem[M_IY], mem[M_IZ]
+
+
+@jit
 def pd_step(st, rf, prm, mem, out):
     """One step of the cascaded PD baseline (position -> attitude -> torque).
 
-    ``prm`` is laid out by :func:`pd_parameters`; ``mem`` is unused (stateless).
+    ``prm`` is laid out by :func:`pd_parameters`; ``mem[M_IX]``, ``mem[M_IY]``, ``mem[M_IZ]``
+    hold the velocity-loop integrators [m/s^2] (x, y in the world frame) when the integral gains
+    are positive, else it is stateless.
     """
     if _reference_missing(rf):
         out[:] = np.nan
@@ -149,6 +192,9 @@ def pd_step(st, rf, prm, mem, out):
     ax = axr - prm[P_KP_XY] * ex - prm[P_KD_XY] * evx
     ay = ayr - prm[P_KP_XY] * ey - prm[P_KD_XY] * evy
     az = rf[8] - prm[P_KP_Z] * (st[2] - rf[2]) - prm[P_KD_Z] * (st[5] - rf[5])
+    if prm[P_KI_XY] > 0.0 or prm[P_KI_Z] > 0.0:
+        ix, iy, iz = _velocity_integrators(st, rf, prm, mem)
+        ax, ay, az = ax + ix, ay + iy, az + iz
     lift = max(g + az, 0.1 * g)
     pitch_d = _clip(-math.atan2(ax, lift), tilt)
     roll_d = _clip(math.atan2(ay * math.cos(pitch_d), lift), tilt)
@@ -232,7 +278,9 @@ def bs_smc_parameters(gains: GainSet, vehicle: Vehicle, dt: float) -> np.ndarray
         "angle_limit": math.radians(bs.angle_limit_deg), "heading_frame": bs.heading_frame,
         "rho": smc.rho, "big_r": smc.R, "gamma": smc.p / smc.q, "eps": smc.eps,
         "boundary_layer": smc.boundary_layer, "cos_floor": smc.cos_floor,
-        "feedforward": smc.form == "feedforward", "surface": SURFACES[smc.surface]}
+        "feedforward": smc.form == "feedforward", "surface": SURFACES[smc.surface],
+        "ki_xy": bs.ki if gains.integral == "on" else 0.0, "integral_limit_xy": bs.integral_limit,
+        "ki_z": smc.ki if gains.integral == "on" else 0.0, "integral_limit_z": smc.integral_limit}
     for axis, chain in (("x", bs.x), ("y", bs.y)):
         beta1, beta2, beta3 = lyapunov_weights(chain.alpha2, chain.alpha3, bs.lyapunov_weights)
         gains_in_order = (chain.alpha1, chain.k1, beta1, chain.k2, beta2, chain.k3, beta3)
@@ -246,7 +294,9 @@ def pd_parameters(gains: GainSet, vehicle: Vehicle, dt: float) -> np.ndarray:
     values = _common(vehicle) | {
         "kp_xy": g.kp_xy, "kd_xy": g.kd_xy, "kp_z": g.kp_z, "kd_z": g.kd_z, "kp_att": g.kp_att,
         "kd_att": g.kd_att, "kp_yaw": g.kp_yaw, "kd_yaw": g.kd_yaw,
-        "tilt_limit": math.radians(g.tilt_limit_deg), "cos_floor": PD_COS_FLOOR}
+        "tilt_limit": math.radians(g.tilt_limit_deg), "cos_floor": PD_COS_FLOOR, "dt": dt,
+        "ki_xy": g.ki_xy if gains.integral == "on" else 0.0, "ki_z": g.ki_z if gains.integral == "on" else 0.0,
+        "integral_limit": g.integral_limit}
     return _vector(PD_PARAMETERS, values)
 
 
@@ -259,8 +309,9 @@ KERNEL_PARAMETERS = (bs_smc_parameters, pd_parameters, px4_parameters)
 
 
 def hover_memory(vehicle: Vehicle) -> np.ndarray:
-    """Memory of the BS+SMC kernel at hover: the thrust filter at m g [N]."""
-    return np.array([vehicle.mass * GRAVITY, 0.0])
+    """Memory of the BS+SMC and PD kernels at hover: the thrust filter at m g [N] (BS+SMC), the
+    integrators at 0 (slots :data:`M_IX`, :data:`M_IY`, :data:`M_IZ`)."""
+    return np.array([vehicle.mass * GRAVITY, 0.0, 0.0, 0.0, 0.0])
 
 
 KERNEL_MEMORY = (hover_memory, hover_memory, lambda vehicle: np.zeros(MEMORY_SIZE))

@@ -13,6 +13,9 @@ PRESETS = ("fair-bs-smc", "fair-pd", "paper", "tuned", "pd", "px4-default")
 """Shipped gain sets: ``fair-*`` from the tuning protocol (docs/tuning.md), ``paper`` (Table 1
 as printed), ``tuned`` (placed at chosen hover poles), ``pd`` (tuned by step response) and
 ``px4-default`` (PX4's parameter defaults)."""
+INTEGRAL_SETTINGS = ("off", "on")
+"""A gain set's ``integral``: without (the paper's laws) or with integral action."""
+
 DEFAULT_GAINS = {name: controller_spec(name).default_gains for name in SIMULATED}
 """Gain set used when none is given, per controller (the registry's ``default_gains``)."""
 
@@ -50,6 +53,12 @@ class BacksteppingGains:
         |zeta| is clipped to this inside the law [deg].
     heading_frame : bool
         Rotate horizontal errors into the yaw frame.
+    ki : float
+        Integral action of the x and y chains [1/s] (used with ``integral = "on"``): each chain
+        acts on ``e + ki int(e) dt`` and its rate ``e' + ki e``, so a constant disturbance leaves
+        no position offset.
+    integral_limit : float
+        Bound of ``ki int(e) dt`` [m] (anti-windup).
     """
 
     x: ChainGains
@@ -62,6 +71,8 @@ class BacksteppingGains:
     thrust_floor: float
     angle_limit_deg: float
     heading_frame: bool
+    ki: float = 0.0
+    integral_limit: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -88,6 +99,12 @@ class SlidingModeGains:
     surface : str
         ``terminal`` (the paper's eq. 9) or ``nonsingular`` (Feng, Yu and Man 2002; needs
         p/q < 1/2).
+    ki : float
+        Integral sliding surface [1/s] (used with ``integral = "on"``, feedforward form): the
+        surface of ``xi1 + ki int(xi1) dt`` and ``xi2 + ki xi1``, whose equivalent control
+        cancels ``ki xi2``; a constant disturbance leaves no altitude offset.
+    integral_limit : float
+        Bound of ``ki int(xi1) dt`` [m] (anti-windup).
     """
 
     form: str
@@ -99,11 +116,19 @@ class SlidingModeGains:
     boundary_layer: float
     cos_floor: float
     surface: str = "terminal"
+    ki: float = 0.0
+    integral_limit: float = 2.0
 
 
 @dataclass(frozen=True)
 class PDGains:
-    """Cascaded PD gains: outer [1/s^2, 1/s] per axis, inner attitude and yaw."""
+    """Cascaded PD gains: outer [1/s^2, 1/s] per axis, inner attitude and yaw.
+
+    With ``integral = "on"``, a PX4-style velocity-loop integrator per axis: the PD's acceleration
+    is ``a_ref + kd (v_sp - v)`` with the velocity setpoint ``v_sp = v_ref - (kp / kd) e``, and
+    ``I' = ki kd (v_sp - v)`` is added to it (``ki_xy``, ``ki_z`` [1/s]), bounded by
+    ``integral_limit`` [m/s^2].
+    """
 
     kp_xy: float
     kd_xy: float
@@ -114,6 +139,9 @@ class PDGains:
     kp_yaw: float
     kd_yaw: float
     tilt_limit_deg: float
+    ki_xy: float = 0.0
+    ki_z: float = 0.0
+    integral_limit: float = 3.0
 
 
 Px4Gains = make_dataclass("Px4Gains", [(name, float) for name in PX4_GAINS], frozen=True)
@@ -124,12 +152,14 @@ PX4 names and in PX4's units (deg, deg/s, normalised thrust and torque, Hz)."""
 
 @dataclass(frozen=True)
 class GainSet:
-    """A named gain set for one controller."""
+    """A named gain set for one controller; ``integral`` (``on`` or ``off``) switches the integral
+    action of the bs-smc and pd laws."""
 
     name: str
     controller: str
     description: str
     source: str
+    integral: str = "off"
     backstepping: BacksteppingGains | None = None
     sliding_mode: SlidingModeGains | None = None
     pd: PDGains | None = None
@@ -138,7 +168,8 @@ class GainSet:
 
 _CHAIN = schema_of(ChainGains)
 _COMMON: Schema = {"name": Field(str, required=False), "controller": Field(str, choices=SIMULATED),
-                   "description": Field(str, required=False)}
+                   "description": Field(str, required=False),
+                   "integral": Field(str, required=False, choices=INTEGRAL_SETTINGS)}
 SECTION_SCHEMAS: dict[str, Schema] = {
     "backstepping": schema_of(BacksteppingGains, x=_CHAIN, y=_CHAIN, yaw_alpha=None, yaw_k=None,
                               yaw={"alpha": Field(float), "k": Field(float)},
@@ -177,6 +208,26 @@ _SECTION_BUILDERS = {"backstepping": _backstepping, "sliding_mode": _sliding_mod
                      "px4": lambda section, source: build(Px4Gains, section)}
 
 
+_INTEGRAL_GAINS = {"bs-smc": (("backstepping", "ki"), ("sliding_mode", "ki")), "pd": (("pd", "ki_xy"), ("pd", "ki_z"))}
+"""By controller: the gain-set fields its integral action needs positive."""
+
+
+def _integral(integral: str, controller: str, sections: dict, source: str) -> str:
+    """``integral`` once checked: "on" needs a controller with integral gains, all positive, and
+    for bs-smc the feed-forward form (the integral surface's equivalent control enters through it)."""
+    if integral == "off":
+        return integral
+    if controller not in _INTEGRAL_GAINS:
+        raise ConfigError(source, f"integral: {controller!r} has no integral action to switch on "
+                                  f"(only {', '.join(_INTEGRAL_GAINS)})")
+    if controller == "bs-smc" and sections["sliding_mode"].form != "feedforward":
+        raise ConfigError(source, "integral = 'on' needs sliding_mode.form = 'feedforward'")
+    unset = [f"{sec}.{name}" for sec, name in _INTEGRAL_GAINS[controller] if not getattr(sections[sec], name) > 0.0]
+    if unset:
+        raise ConfigError(source, f"integral = 'on' needs positive integral gains: {', '.join(unset)}")
+    return integral
+
+
 def parse_gains(text: str, source: str) -> GainSet:
     """Parse and check a gain-set TOML document (see control/presets/*.toml for the format)."""
     doc = parse_toml(text, source)
@@ -185,8 +236,9 @@ def parse_gains(text: str, source: str) -> GainSet:
     controller = doc["controller"]
     check(doc, GAIN_SCHEMAS[controller], source)
     sections = {s: _SECTION_BUILDERS[s](doc[s], source) for s in controller_spec(controller).gain_sections}
+    integral = _integral(doc.get("integral", "off"), controller, sections, source)
     return GainSet(name=doc.get("name", Path(source).stem), controller=controller,
-                   description=doc.get("description", ""), source=source, **sections)
+                   description=doc.get("description", ""), source=source, integral=integral, **sections)
 
 
 def load_gains(name_or_path: str | Path) -> GainSet:

@@ -36,7 +36,8 @@ def gains_toml(gains: GainSet, header: list[str]) -> str:
     """A gain-set TOML document (the format of control/presets/*.toml) with comment lines first."""
     lines = [f"# {h}" if h else "#" for h in header]
     lines += [f"name = {_value(gains.name)}", f"controller = {_value(gains.controller)}",
-              f"description = {_value(gains.description)}", ""]
+              f"description = {_value(gains.description)}"]
+    lines += ([f"integral = {_value(gains.integral)}"] if gains.integral != "off" else []) + [""]
     for flat in ("pd", "px4"):   # sections of plain values
         section = getattr(gains, flat)
         if section is not None:
@@ -49,7 +50,8 @@ def gains_toml(gains: GainSet, header: list[str]) -> str:
               f"x = {_inline(bs.x, chain)}", f"y = {_inline(bs.y, chain)}",
               f"yaw = {{ alpha = {_value(bs.yaw_alpha)}, k = {_value(bs.yaw_k)} }}"]
     lines += [f"{k} = {_value(getattr(bs, k))}" for k in
-              ("tilt_saturation_deg", "thrust_filter_s", "thrust_floor", "angle_limit_deg", "heading_frame")]
+              ("tilt_saturation_deg", "thrust_filter_s", "thrust_floor", "angle_limit_deg", "heading_frame",
+               "ki", "integral_limit")]
     lines += ["", "[sliding_mode]"] + [f"{k} = {_value(v)}" for k, v in vars(smc).items()]
     return "\n".join(lines) + "\n"
 
