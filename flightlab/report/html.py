@@ -60,7 +60,8 @@ def statistics_html(findings: list[dict]) -> str:
     for f in findings:
         e = f["effect"]
         published = "–" if e["published"] is None else f"{e['published']:+.1f}"
-        rows.append(f"<tr><td class='name'>{escape(' vs '.join(f['groups']))}</td><td>{escape(f['metric'])}</td>"
+        groups = " vs ".join(f["groups"]) + (f" [{f['scenario']}]" if f.get("scenario") else "")
+        rows.append(f"<tr><td class='name'>{escape(groups)}</td><td>{escape(f['metric'])}</td>"
                     f"<td class='name'>{escape(f['state'])}</td><td class='name'>{escape(f['test'])}</td>"
                     f"<td>{_p(f['p'])}</td><td>{_p(f['p_holm'])}</td>"
                     f"<td>{fmt(e['estimate'])} ({fmt(e['ci'][0])} to {fmt(e['ci'][1])})</td>"
@@ -112,8 +113,8 @@ def controller_html(analysis) -> str:
                       if f.get("kind") in ("regime", "chattering"))
     return (f"<h2>What the controllers did</h2><table id='controller-metrics'><tr><th class='name'>group</th>"
             f"{head}</tr>{body}</table><p class='note'>Mean over runs. Chattering: power of each motor command "
-            f"(percent of the 1000-2000 us range) in {CHATTER_BAND_HZ[0]:g}-{CHATTER_BAND_HZ[1]:g} Hz of its Welch "
-            "spectrum, mean of the four motors [%<sup>2</sup>]. |S| &gt; Phi: share of samples where the "
+            f"(percent of the 1000-2000 us range) in {CHATTER_BAND_HZ[0]:g}-{CHATTER_BAND_HZ[1]:g} Hz of its power "
+            "spectral density (Hann-windowed segments), mean of the four motors [%<sup>2</sup>]. |S| &gt; Phi: share of samples where the "
             "sliding variable, replayed from the logged states with the log's gains, lies outside the boundary "
             "layer (where sign(S) acts); S sign changes per second.</p>"
             + (f"<ul id='regime'>{regimes}</ul>" if regimes else ""))

@@ -50,13 +50,14 @@ class PlantSchedule(NamedTuple):
         Mass relative to the simulated vehicle's (payload steps).
     motor_gain : ndarray (n, 4)
         Thrust produced per thrust commanded, per motor (thrust-constant spread, motor failures).
-    delay_steps : int
-        Added loop delay: a command reaches the motors this many physics steps after it is computed.
+    delay_steps : ndarray (n,) of int
+        Added loop delay in physics steps: a command queued at a physics step of period k reaches
+        the motors ``delay_steps[k]`` physics steps later (before the flight: the hover command).
     """
 
     mass_scale: np.ndarray
     motor_gain: np.ndarray
-    delay_steps: int
+    delay_steps: np.ndarray
 
 
 class FlightRecord(NamedTuple):
@@ -143,13 +144,13 @@ def _command(out, scale, lever, ypn, tmax, cmd):
 
 
 @jit_inline
-def _motors_now(cmd, gain, motor_gain, pending, step, thrust):
-    """Queue ``cmd`` at physics step ``step`` behind the added delay (the ring ``pending`` holds
-    delay + 1 steps) and set the rotors' thrust from the command due now."""
+def _motors_now(cmd, gain, motor_gain, pending, step, delay, thrust):
+    """Queue ``cmd`` at physics step ``step`` in the ring ``pending`` (longer than any delay) and
+    set the rotors' thrust from the command queued ``delay`` physics steps before."""
     ring = pending.shape[0]
     pending[step % ring] = cmd
     for i in range(4):
-        thrust[i] = pending[(step + 1) % ring, i] * motor_gain[i] * gain
+        thrust[i] = pending[(step - delay) % ring, i] * motor_gain[i] * gain
 
 
 @jit
@@ -203,7 +204,9 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
     rate_m, f_m, gps_pos, gps_vel = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
     f_imu, w_imu, q_start, gyro = np.zeros(3), np.zeros(3), np.zeros(4), np.zeros(3)
     lever, ypn, tmax = veh[V_LEVER], veh[V_YPN], veh[V_TMAX]
-    ring = plant.delay_steps + 1
+    ring = 1
+    for k in range(refs.shape[0]):
+        ring = max(ring, plant.delay_steps[k] + 1)
     pending = np.zeros((ring, 4))
     for j in range(ring):
         pending[j] = s[13:17]
@@ -267,7 +270,7 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
                     gyro[i] = _f32(gyro[i] + (sensors.gyro[first + k, i] if view == VIEW_ONBOARD else errors[k, 9 + i]))
                 inner_step(kind, gyro, dt * every, ctrl_params, ctrl_mem, out)
                 _command(out, scale, lever, ypn, tmax, cmd)
-            _motors_now(cmd, gain, plant.motor_gain[k], pending, k * substeps + j, thrust)
+            _motors_now(cmd, gain, plant.motor_gain[k], pending, k * substeps + j, plant.delay_steps[k], thrust)
             for i in range(4):
                 q_start[i] = s[6 + i]
             for i in range(3):
