@@ -83,6 +83,9 @@ class ControllerSpec:
         How the report's figure captions name it.
     loop_rates : str
         At what rates its loops run in the simulator (findings state it beside a comparison).
+    sliding_surface : tuple of (str, str) or None
+        For a sliding-mode law: the logged signal that is its sliding variable S and the gain-set
+        field (dotted path) of its boundary layer Phi, in the units of S (None: no sliding mode).
     """
 
     name: str
@@ -93,6 +96,7 @@ class ControllerSpec:
     free_gains: tuple[tuple[str, tuple[str, ...]], ...]
     phrase: str
     loop_rates: str = "every loop at the control rate, 100 Hz"
+    sliding_surface: tuple[str, str] | None = None
 
     @property
     def kernel_id(self) -> int | None:
@@ -119,14 +123,17 @@ BS_SMC_PARAMETERS = (
     + tuple(f"x_{f}" for f in CHAIN_FIELDS) + tuple(f"y_{f}" for f in CHAIN_FIELDS)
     + ("yaw_alpha", "yaw_k", "tilt_saturation", "angle_limit", "heading_frame",
        "rho", "big_r", "gamma", "eps", "boundary_layer", "cos_floor", "feedforward", "surface",
-       "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max"))
+       "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max",
+       "ki_xy", "integral_limit_xy", "ki_z", "integral_limit_z"))
 """Layout of :func:`~flightlab.control.controllers.bs_smc_step`'s parameter vector (units as in
-the gain set and Vehicle)."""
+the gain set and Vehicle; the integral gains are 0 with ``integral = "off"``)."""
 
 PD_PARAMETERS = ("mass", "gravity", "ixx", "iyy", "izz", "kp_xy", "kd_xy", "kp_z", "kd_z",
                  "kp_att", "kd_att", "kp_yaw", "kd_yaw", "tilt_limit", "cos_floor",
-                 "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max")
-"""Layout of :func:`~flightlab.control.controllers.pd_step`'s parameter vector."""
+                 "thrust_min", "thrust_max", "torque_rp_max", "torque_yaw_max",
+                 "dt", "ki_xy", "ki_z", "integral_limit")
+"""Layout of :func:`~flightlab.control.controllers.pd_step`'s parameter vector (the integral gains
+are 0 with ``integral = "off"``)."""
 
 _CHAIN_GAINS = ("alpha1", "k1", "alpha2", "k2", "alpha3", "k3")
 
@@ -165,7 +172,7 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
         gain_sections=("backstepping", "sliding_mode"), default_gains="fair-bs-smc",
         free_gains=tuple((f, (f"backstepping.x.{f}", f"backstepping.y.{f}")) for f in _CHAIN_GAINS)
         + tuple((f, (f"sliding_mode.{f}",)) for f in ("rho", "R", "boundary_layer")),
-        phrase="the BS and SM controllers"),
+        phrase="the BS and SM controllers", sliding_surface=("smc_surface", "sliding_mode.boundary_layer")),
     ControllerSpec(
         name="pd", parameters=KernelVector(1, PD_PARAMETERS),
         signals=("roll_desired", "pitch_desired", "accel_x_desired", "accel_y_desired"),

@@ -14,7 +14,7 @@ from flightlab.campaign.draw import draw_conditions
 from flightlab.campaign.spec import load_campaign
 from flightlab.cli import app
 from flightlab.sim.dynamics import motor_wrench, physics_parameters
-from flightlab.sim.loop import _command
+from flightlab.sim.loop import _command, _motors_now
 from flightlab.sim.runner import simulate
 from flightlab.sim.wind import wind_field
 from flightlab.vehicle import Vehicle
@@ -95,8 +95,9 @@ def test_crosswind_is_a_steady_six_metres_per_second_from_the_north():
 
 
 def test_delay_event_lags_the_motor_command_by_sixty_milliseconds():
-    """The loop's command ring: before 30 s the motors get the command of the same period, after
-    it the one computed six periods (60 ms) before; before the flight the hover command."""
+    """The loop's command ring (queued here once per period; the loop queues every physics step):
+    before 30 s the motors get the command of the same period, after it the one computed six
+    periods (60 ms) before; before the flight the hover command."""
     t = np.arange(7301) / 100.0
     setup = run_setup(draw_conditions(load_campaign("delay-60ms"), 0, 73.0), Vehicle())
     delay = plant_schedule_arrays(setup, t)[2]
@@ -110,8 +111,9 @@ def test_delay_event_lags_the_motor_command_by_sixty_milliseconds():
     cmd, thrust = np.zeros(4), np.zeros(4)
     for k in range(len(t)):
         total = 4 * vehicle.hover_thrust * (1.0 + 0.1 * np.sin(k / 7.0))   # a command that varies
-        _command.py_func(np.array([total, 0.0, 0.0, 0.0]), 1.0, 1.0, np.ones(4), vehicle.lever,
-                         vehicle.yaw_per_newton, vehicle.thrust_max, cmd, pending, k, delay[k], ring, thrust)
+        _command.py_func(np.array([total, 0.0, 0.0, 0.0]), 1.0, vehicle.lever, vehicle.yaw_per_newton,
+                         vehicle.thrust_max, cmd)
+        _motors_now.py_func(cmd, 1.0, np.ones(4), pending, k, delay[k], thrust)   # one queue step per period
         sent[k], applied[k] = cmd, thrust
     late = np.flatnonzero(t >= 30.0)
     np.testing.assert_array_equal(applied[late], sent[late - 6])

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path, PurePosixPath
 
+from flightlab.analysis.control_metrics import controller_metrics
 from flightlab.analysis.metrics import flight_metrics
 from flightlab.analysis.window import Window
 from flightlab.errors import FlightlabError
@@ -68,5 +69,5 @@ def flight_row(flight: Flight, name: str, manifest: dict[str, str], window: Wind
     group, source = label_of(name, meta.controller, manifest)
     return {"file": name, "group": group, "label_source": source,
             "sha256": meta.sha256, "mapping": meta.mapping, **pair_columns(meta.info),
-            "crashed_at": crashed_at(meta.info), **metrics}
+            "crashed_at": crashed_at(meta.info), **metrics, **controller_metrics(flight, window)}
 

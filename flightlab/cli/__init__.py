@@ -7,8 +7,8 @@ compiled and evaluated then, on every run (about 20 ms of ``flightlab --help``).
 
 import sys
 
-from flightlab.cli import (analyse, calibrate, convert, export, info, power, replay, report, simulate,  # noqa: F401
-                           study, tune)  # (register commands)
+from flightlab.cli import (analyse, calibrate, convert, export, info, margin, power, replay, report,  # noqa: F401
+                           simulate, study, tune)  # (register commands)
 from flightlab.cli.app import app
 
 __all__ = ["app", "run"]

@@ -51,8 +51,8 @@ class PlantSchedule(NamedTuple):
     motor_gain : ndarray (n, 4)
         Thrust produced per thrust commanded, per motor (thrust-constant spread, motor failures).
     delay_steps : ndarray (n,) of int
-        Added loop delay: the command the motors receive in period k was computed
-        ``delay_steps[k]`` periods earlier (before the flight: the hover command).
+        Added loop delay in physics steps: a command queued at a physics step of period k reaches
+        the motors ``delay_steps[k]`` physics steps later (before the flight: the hover command).
     """
 
     mass_scale: np.ndarray
@@ -138,14 +138,19 @@ def align(steps, truth0, sensors, est_prm, est_mem):
 
 
 @jit_inline
-def _command(out, scale, gain, motor_gain, lever, ypn, tmax, cmd, pending, k, delay, ring, thrust):
-    """Mix command ``out`` (battery-compensated by ``scale``) into ``cmd``, queue it in the ring
-    ``pending`` of the last ``ring`` periods' commands and set the rotors' thrust from the command
-    of period ``k - delay``."""
+def _command(out, scale, lever, ypn, tmax, cmd):
+    """Mix command ``out`` (battery-compensated by ``scale``) into ``cmd``."""
     allocate(out[0] * scale, out[1] * scale, out[2] * scale, out[3] * scale, lever, ypn, tmax, cmd)
-    pending[k % ring] = cmd
+
+
+@jit_inline
+def _motors_now(cmd, gain, motor_gain, pending, step, delay, thrust):
+    """Queue ``cmd`` at physics step ``step`` in the ring ``pending`` (longer than any delay) and
+    set the rotors' thrust from the command queued ``delay`` physics steps before."""
+    ring = pending.shape[0]
+    pending[step % ring] = cmd
     for i in range(4):
-        thrust[i] = pending[(k - delay) % ring, i] * motor_gain[i] * gain
+        thrust[i] = pending[(step - delay) % ring, i] * motor_gain[i] * gain
 
 
 @jit
@@ -243,8 +248,7 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
         scale = compensation_scale(battery, volts)
         gain = thrust_factor(battery, volts)
         if not inner:
-            _command(out, scale, gain, plant.motor_gain[k], lever, ypn, tmax, cmd, pending, k,
-                     plant.delay_steps[k], ring, thrust)
+            _command(out, scale, lever, ypn, tmax, cmd)
         veh[V_INV_M] = veh0[V_INV_M] / plant.mass_scale[k]
         for i in range(12):
             rec.true[k, i] = paper[i]
@@ -265,8 +269,8 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
                 for i in range(3):
                     gyro[i] = _f32(gyro[i] + (sensors.gyro[first + k, i] if view == VIEW_ONBOARD else errors[k, 9 + i]))
                 inner_step(kind, gyro, dt * every, ctrl_params, ctrl_mem, out)
-                _command(out, scale, gain, plant.motor_gain[k], lever, ypn, tmax, cmd, pending, k,
-                         plant.delay_steps[k], ring, thrust)
+                _command(out, scale, lever, ypn, tmax, cmd)
+            _motors_now(cmd, gain, plant.motor_gain[k], pending, k * substeps + j, plant.delay_steps[k], thrust)
             for i in range(4):
                 q_start[i] = s[6 + i]
             for i in range(3):
