@@ -10,8 +10,8 @@ import pytest
 from scipy import stats
 
 from flightlab.analysis.findings import compare_groups, pairing
-from flightlab.analysis.stats import (EQUIVALENCE_MARGIN, compare_paired, compare_unpaired, flights_needed,
-                                      flights_needed_sd, holm, pitman_morgan, sigma_ratio)
+from flightlab.analysis.power import flights_needed_sd, t_test_flights
+from flightlab.analysis.stats import EQUIVALENCE_MARGIN, compare_paired, compare_unpaired, holm, pitman_morgan, sigma_ratio
 
 # IAE of run i of two controllers flying the same conditions (a about 6 % below b)
 A = np.array([942.1, 1065.8, 1141.2, 846.6, 894.7, 1287.6, 892.9, 891.5, 1271.7, 1151.1])
@@ -194,10 +194,10 @@ def _t_power(n: int, d: float, paired: bool) -> float:
 @pytest.mark.parametrize("d", [0.5, 0.8, 1.0])
 @pytest.mark.parametrize("paired", [True, False])
 def test_flights_needed_reaches_80_percent_power(d, paired):
-    n = int(flights_needed(d * 0.2, 0.2, paired))
-    assert _t_power(n, d, paired) >= 0.79 and _t_power(n - 1, d, paired) < 0.8
-    assert flights_needed(0.5, 1.0, True) == 34 and flights_needed(0.5, 1.0, False) == 64  # Cohen's tables
-    assert flights_needed(0.0, 1.0, True) == np.inf
+    n = int(t_test_flights(d * 0.2, 0.2, paired))
+    assert _t_power(n, d, paired) >= 0.8 > _t_power(n - 1, d, paired)
+    assert t_test_flights(0.5, 1.0, True) == 34 and t_test_flights(0.5, 1.0, False) == 64  # Cohen's tables
+    assert t_test_flights(0.0, 1.0, True) == np.inf
 
 
 def test_flights_needed_sd_reaches_80_percent_power():

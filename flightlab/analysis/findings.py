@@ -29,12 +29,12 @@ from itertools import combinations
 import numpy as np
 import pandas as pd
 
-from flightlab.analysis.run import PAIR_KEYS
 from flightlab.analysis.control_metrics import CHATTER_BAND_HZ
+from flightlab.analysis.power import flights_needed_sd, t_test_flights
+from flightlab.analysis.run import PAIR_KEYS
 from flightlab.analysis.stats import (ALPHA, EQUIVALENCE_MARGIN, AirframeComparison, GroupComparison,
                                       benjamini_hochberg, compare_airframes, compare_paired, compare_unpaired,
-                                      flights_needed, flights_needed_sd, holm, pitman_morgan,
-                                      sigma_ratio)
+                                      holm, pitman_morgan, sigma_ratio)
 from flightlab.paper import PAPER_CLAIM, PUBLISHED, STATES, TABLE_AXES
 from flightlab.registry import NAMES, controller, names_text, ordered
 
@@ -249,8 +249,8 @@ def _iae_power(axis: str, xa: np.ndarray, xb: np.ndarray, paired: bool) -> dict:
     la, lb = np.log(xa), np.log(xb)
     effect = paper_effect(f"iae_{axis}")
     pooled = float(np.sqrt((np.var(la, ddof=1) + np.var(lb, ddof=1)) / 2.0))
-    return {"n_paired": flights_needed(effect, float(np.std(la - lb, ddof=1)), True, POWER) if paired else np.nan,
-            "n_unpaired": flights_needed(effect, pooled, False, POWER)}
+    return {"n_paired": t_test_flights(effect, float(np.std(la - lb, ddof=1)), True, POWER) if paired else np.nan,
+            "n_unpaired": t_test_flights(effect, pooled, False, POWER)}
 
 
 def _repeat_row(axis, state, ga, gb, paired, sa, sb) -> dict:
@@ -583,3 +583,21 @@ def _airframe_finding(axis: str, state: str, ga: str, gb: str, xb: np.ndarray, r
             "paper_claim": claim,
             "effect": _effect(ga, gb, "the mean IAE over airframes", pct, (pct_low, pct_high), None),
             "text": text + sentence}
+
+
+def run_samples(runs, groups: list[str]) -> tuple[list[tuple[str, np.ndarray, np.ndarray]], bool, str]:
+    """The IAE per axis and state of two groups of an analysis's run table, for :func:`flightlab.analysis.power.power_table`:
+    ``(samples, paired, reason)``, each sample ``(name, a, b)`` (sorted by pair when paired)."""
+    a, b = (runs[runs.group == g] for g in groups)
+    paired, reason = pairing(a, b)
+    if paired:
+        a, b = a.sort_values("pair_id"), b.sort_values("pair_id")
+    samples = []
+    for state, prefix in STATES.items():
+        for axis in TABLE_AXES:
+            column = f"{prefix}iae_paper_{axis}"
+            if column in runs and len(a) > 2 and len(b) > 2:
+                xa, xb = a[column].to_numpy(float), b[column].to_numpy(float)
+                if np.all(np.isfinite(xa)) and np.all(np.isfinite(xb)) and np.all(xa > 0) and np.all(xb > 0):
+                    samples.append((f"IAE {axis} ({state})", xa, xb))
+    return samples, paired, reason

@@ -150,6 +150,41 @@ def flights_needed(power: Callable[[int], float], target: float) -> int | None:
     return high
 
 
+def t_test_flights(effect: float, sd: float, paired: bool, power: float = 0.8, alpha: float = ALPHA) -> float:
+    """Flights needed for the two-sided t-test to detect a shift ``effect`` of the log metric with
+    probability ``power``: pairs (paired t, ``sd`` of the within-pair differences) or runs per
+    group (Welch, ``sd`` within each group); ``inf`` for a zero effect or one out of reach."""
+    if effect == 0.0 or not np.isfinite(effect) or not np.isfinite(sd) or sd <= 0.0:
+        return float("inf")
+    curve = ((lambda n: paired_t_power(effect, sd, n, alpha)) if paired
+             else (lambda n: welch_power(effect, sd, sd, n, alpha)))
+    n = flights_needed(curve, power)
+    return float("inf") if n is None else float(n)
+
+
+def flights_needed_sd(ratio: float, paired: bool, correlation: float = 0.0, power: float = 0.8,
+                      alpha: float = ALPHA) -> float:
+    """Flights needed to detect a ratio of standard deviations ``ratio`` with probability ``power``
+    at level ``alpha`` (two-sided).
+
+    Paired (Pitman-Morgan, n pairs whose values correlate by ``correlation``): the test's
+    correlation is ``rho = (k^2 - 1) / sqrt((k^2 + 1)^2 - 4 k^2 c^2)`` (k = ``ratio``, c =
+    ``correlation``), detected by Fisher's z: ``n = ((z_{1-alpha/2} + z_power) / atanh(rho))^2 + 3``.
+    Unpaired (runs per group): the log of a sample variance is nearly normal with variance
+    2 / (n - 1), so ``n = ((z_{1-alpha/2} + z_power) / ln k)^2 + 1``. At least 3; ``inf`` for k = 1.
+    """
+    if ratio <= 0.0 or ratio == 1.0 or not np.isfinite(ratio):
+        return float("inf")
+    z = stats.norm.ppf(1.0 - alpha / 2.0) + stats.norm.ppf(power)
+    k2 = ratio * ratio
+    if paired:
+        rho = min((k2 - 1.0) / np.sqrt((k2 + 1.0) ** 2 - 4.0 * k2 * correlation**2), 1.0 - 1e-12)
+        n = (z / np.arctanh(abs(rho))) ** 2 + 3.0
+    else:
+        n = (z / np.log(ratio)) ** 2 + 1.0
+    return float(max(3, int(np.ceil(n - 1e-9))))
+
+
 def smallest_effect(power: Callable[[float], float], target: float) -> float | None:
     """The smallest effect [%] whose ``power(delta)`` reaches ``target`` (None if none up to +900 %)."""
     top = log_effect(900.0)
@@ -276,24 +311,3 @@ def power_check(d: np.ndarray, effects: list[float], campaigns: int = 2000, targ
             out.append(PowerCheck(test, effect, n, power(n), rate, float(np.sqrt(rate * (1 - rate) / campaigns)),
                                   campaigns))
     return out
-
-
-def run_samples(runs, groups: list[str]) -> tuple[list[tuple[str, np.ndarray, np.ndarray]], bool, str]:
-    """The IAE per axis and state of two groups of an analysis's run table, for :func:`power_table`:
-    ``(samples, paired, reason)``, each sample ``(name, a, b)`` (sorted by pair when paired)."""
-    from flightlab.analysis.findings import pairing
-    from flightlab.paper import STATES, TABLE_AXES
-
-    a, b = (runs[runs.group == g] for g in groups)
-    paired, reason = pairing(a, b)
-    if paired:
-        a, b = a.sort_values("pair_id"), b.sort_values("pair_id")
-    samples = []
-    for state, prefix in STATES.items():
-        for axis in TABLE_AXES:
-            column = f"{prefix}iae_paper_{axis}"
-            if column in runs and len(a) > 2 and len(b) > 2:
-                xa, xb = a[column].to_numpy(float), b[column].to_numpy(float)
-                if np.all(np.isfinite(xa)) and np.all(np.isfinite(xb)) and np.all(xa > 0) and np.all(xb > 0):
-                    samples.append((f"IAE {axis} ({state})", xa, xb))
-    return samples, paired, reason

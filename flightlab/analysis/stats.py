@@ -324,66 +324,6 @@ def pitman_morgan(a, b) -> VarianceTest:
     return VarianceTest(ratio, r, float(t), float(2.0 * stats.t.sf(abs(t), n - 2)))
 
 
-def flights_needed(effect: float, sd: float, paired: bool, power: float = 0.8, alpha: float = ALPHA) -> float:
-    """Flights needed for a two-sided t-test at level ``alpha`` to detect a mean difference
-    ``effect`` with probability ``power``.
-
-    Parameters
-    ----------
-    effect : float
-        The difference to detect, on the metric's scale (for IAE: the log of a ratio of means).
-    sd : float
-        Paired: the standard deviation of the within-pair differences; unpaired: the standard
-        deviation within each group (the same scale as ``effect``).
-    paired : bool
-        Paired t-test (n pairs) or two-sample t-test (n runs per group).
-    power, alpha : float
-
-    Returns
-    -------
-    float
-        n: pairs (paired) or runs per group (unpaired), at least 2; ``inf`` for a zero effect.
-        The t approximation ``n = k (t_{1-alpha/2, df} + t_{power, df})^2 (sd / effect)^2``
-        (k = 1 paired, 2 per group unpaired; df = n - 1 or 2 n - 2): the smallest whole n that
-        satisfies it, searched upwards from the normal approximation's.
-    """
-    if effect == 0.0 or not np.isfinite(effect) or not np.isfinite(sd):
-        return float("inf")
-    k = 1.0 if paired else 2.0
-    ratio = (sd / effect) ** 2
-
-    def required(n: float) -> float:
-        df = n - 1.0 if paired else 2.0 * n - 2.0
-        return k * (stats.t.ppf(1.0 - alpha / 2.0, df) + stats.t.ppf(power, df)) ** 2 * ratio
-
-    n = max(2, int(np.floor(k * (stats.norm.ppf(1.0 - alpha / 2.0) + stats.norm.ppf(power)) ** 2 * ratio)))
-    while n < required(n):
-        n += 1
-    return float(n)
-
-
-def flights_needed_sd(ratio: float, paired: bool, correlation: float = 0.0, power: float = 0.8,
-                      alpha: float = ALPHA) -> float:
-    """Flights needed to detect a ratio of standard deviations ``ratio`` with probability ``power``
-    at level ``alpha`` (two-sided).
-
-    Paired (Pitman-Morgan, n pairs whose values correlate by ``correlation``): the test's
-    correlation is ``rho = (k^2 - 1) / sqrt((k^2 + 1)^2 - 4 k^2 c^2)`` (k = ``ratio``, c =
-    ``correlation``), detected by Fisher's z: ``n = ((z_{1-alpha/2} + z_power) / atanh(rho))^2 + 3``.
-    Unpaired (runs per group): the log of a sample variance is nearly normal with variance
-    2 / (n - 1), so ``n = ((z_{1-alpha/2} + z_power) / ln k)^2 + 1``. At least 3; ``inf`` for k = 1.
-    """
-    if ratio <= 0.0 or ratio == 1.0 or not np.isfinite(ratio):
-        return float("inf")
-    z = stats.norm.ppf(1.0 - alpha / 2.0) + stats.norm.ppf(power)
-    k2 = ratio * ratio
-    if paired:
-        rho = min((k2 - 1.0) / np.sqrt((k2 + 1.0) ** 2 - 4.0 * k2 * correlation**2), 1.0 - 1e-12)
-        n = (z / np.arctanh(abs(rho))) ** 2 + 3.0
-    else:
-        n = (z / np.log(ratio)) ** 2 + 1.0
-    return float(max(3, int(np.ceil(n - 1e-9))))
-
 # -- airframes as a blocking factor -------------------------------------------------------------
 
 @dataclass(frozen=True)

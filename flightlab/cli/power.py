@@ -88,7 +88,7 @@ def _samples(source: str):
 
 def _log_samples(source: str):
     from flightlab.analysis.analyse import analyse
-    from flightlab.analysis.power import run_samples
+    from flightlab.analysis.findings import run_samples
     from flightlab.errors import ConfigError
     from flightlab.registry import ordered
 

@@ -6,7 +6,8 @@ from html import escape
 
 import pandas as pd
 
-from flightlab.analysis.power import POWERS, power_table, run_samples
+from flightlab.analysis.findings import run_samples
+from flightlab.analysis.power import POWERS, power_table
 from flightlab.registry import ordered
 
 EFFECT = 8.2
