@@ -43,12 +43,15 @@ class Line:
     hover : bool
         Whether the hover read-out reports this line.
     kind : str
-        ``line`` (NaN breaks it into pieces), ``step`` (held values), ``points`` or ``patch`` (a
-        filled polygon).
+        ``line`` (NaN breaks it into pieces), ``step`` (held values), ``points``, ``patch`` (a
+        filled polygon) or ``image`` (a grid of cells coloured by ``z``: ``x`` and ``y`` hold the
+        uniformly spaced cell centres, ``z`` the ``len(y) * len(x)`` values row by row).
     marker : str
         Marker of ``points``: ``circle`` or ``diamond``.
     key : str, optional
         Id of the drawn element (SVG group id, Bokeh renderer name), for a reader of the page.
+    z : str, optional
+        The value column of an ``image``.
     """
 
     source: str
@@ -62,6 +65,7 @@ class Line:
     kind: str = "line"
     marker: str = "circle"
     key: str | None = None
+    z: str | None = None
 
 
 @dataclass
@@ -120,6 +124,14 @@ class Book:
     def column(self, line: Line, axis: str) -> np.ndarray:
         """The x or y values of a line."""
         return self.sources[line.source][line.x if axis == "x" else line.y]
+
+    def image(self, line: Line) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+        """The grid of an ``image`` line (rows along y) and its extent (x0, x1, y0, y1) to the cells' edges."""
+        x, y = self.column(line, "x"), self.column(line, "y")
+        grid = self.sources[line.source][line.z].reshape(len(y), len(x))
+        dx = float(x[1] - x[0]) if len(x) > 1 else 1.0
+        dy = float(y[1] - y[0]) if len(y) > 1 else 1.0
+        return grid, (float(x[0]) - dx / 2, float(x[-1]) + dx / 2, float(y[0]) - dy / 2, float(y[-1]) + dy / 2)
 
     def used_by(self, charts: list[Chart]) -> Book:
         """A book with only the sources the charts draw."""

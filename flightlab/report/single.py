@@ -22,6 +22,7 @@ from flightlab.flight import Flight
 from flightlab.io.cache import load_cached
 from flightlab.registry import controller_for
 from flightlab.report.charts import REFERENCE_STYLE, Book, Chart, Line, Panel, group_style
+from flightlab.report.flight_sections import flight_review_sections
 from flightlab.report.page import figure_html, page, provenance, provenance_html, render_charts
 from flightlab.report.spectrum import welch_psd
 
@@ -373,6 +374,7 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
     _vibration(s, flight)
     _modes(s, flight)
     _estimator(s, flight)
+    flight_review_sections(s, flight)
     _metrics(s, flight, settings.window)
     _parameters(s, flight)
     rendered = render_charts(s.charts(), s.book, interactive)

@@ -74,6 +74,10 @@ def draw(chart: Chart, book: Book):
                 if line.kind == "points":
                     artist = ax.scatter(x, y, s=10 if line.marker == "circle" else 28, color=line.color, zorder=4,
                                         marker=MARKERS[line.marker])
+                elif line.kind == "image":
+                    grid, extent = book.image(line)
+                    artist = ax.imshow(grid, extent=extent, origin="lower", aspect="auto", cmap="viridis",
+                                       interpolation="nearest", zorder=0)
                 elif line.kind == "patch":
                     (artist,) = ax.fill(x, y, color=line.color, lw=0, zorder=0)
                 elif line.kind == "step":

@@ -9,6 +9,7 @@ that cannot be decoded or whose schema is beyond the bounds are skipped with a w
 """
 from __future__ import annotations
 
+from collections.abc import Collection
 from pathlib import Path
 
 import numpy as np
@@ -64,9 +65,11 @@ def px4_topic_of(channel) -> str:
     return channel.metadata.get("ulog_topic") or canonical_topic(channel.topic)
 
 
-def px4_topics(content: McapContent, warnings: list[str], fast: bool = True):
-    """PX4 topic tables of the file: ``{canonical topic: [instance tables]}``."""
-    wanted = set(all_topics())
+def px4_topics(content: McapContent, warnings: list[str], fast: bool = True,
+               names: Collection[str] | None = None):
+    """PX4 topic tables of the file: ``{canonical topic: [instance tables]}``, of the topics
+    flightlab maps or of ``names``."""
+    wanted = set(all_topics() if names is None else names)
     topics: dict[str, list[dict[str, np.ndarray]]] = {}
     for cid in sorted(content.channels):
         data = content.channels[cid]

@@ -35,6 +35,11 @@ class RawTopics:
         Initial parameter values.
     changed_parameters : list of (int, str, value)
         Parameter changes in the data section: (timestamp [us], name, value), in file order.
+    log_lines : list of (int, int, int, str)
+        Logged strings: (level, tag or -1, timestamp [us], text), in file order.
+    info_multiple : dict
+        Multi-part info messages (``boot_console_output``, ``perf_top_preflight`` ...): key -> list of
+        messages, each a list of parts.
     """
 
     source: str
@@ -42,6 +47,8 @@ class RawTopics:
     info: dict[str, Any] = field(default_factory=dict)
     parameters: dict[str, Any] = field(default_factory=dict)
     changed_parameters: list[tuple[int, str, Any]] = field(default_factory=list)
+    log_lines: list[tuple[int, int, int, str]] = field(default_factory=list)
+    info_multiple: dict[str, list[list[Any]]] = field(default_factory=dict)
 
     def table(self, name: str, instance: int = 0) -> dict[str, np.ndarray] | None:
         """One instance of a topic, or None where the log has no such data."""
@@ -72,7 +79,8 @@ def read_topics(path: str | Path, names: Collection[str]) -> RawTopics:
         c = parse_ulog(path, data, names)
     except ReaderRefused:
         return _read_with_pyulog(path, data, names)
-    return RawTopics(str(path), c.topics, dict(c.info), dict(c.parameters), list(c.changed_parameters))
+    return RawTopics(str(path), c.topics, dict(c.info), dict(c.parameters), list(c.changed_parameters),
+                     list(c.log_lines), dict(c.info_multiple))
 
 
 def _read_with_pyulog(path: Path, data: bytes, names: Collection[str]) -> RawTopics:
@@ -83,4 +91,6 @@ def _read_with_pyulog(path: Path, data: bytes, names: Collection[str]) -> RawTop
     for d in sorted(ulog.data_list, key=lambda d: (d.name, d.multi_id)):
         topics.setdefault(d.name, []).append(d.data)
     changed = [(int(t), k, v) for t, k, v in ulog.changed_parameters]
-    return RawTopics(str(path), topics, dict(ulog.msg_info_dict), dict(ulog.initial_parameters), changed)
+    lines = [(int(m.log_level), -1, int(m.timestamp), m.message) for m in ulog.logged_messages]
+    return RawTopics(str(path), topics, dict(ulog.msg_info_dict), dict(ulog.initial_parameters), changed, lines,
+                     dict(ulog.msg_info_multiple_dict))
