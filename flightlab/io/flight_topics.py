@@ -13,15 +13,14 @@ from pathlib import Path
 from flightlab.io.ulog.topics import RawTopics
 
 FLIGHT_PAGE_TOPICS = (
-    "vehicle_local_position", "vehicle_local_position_setpoint", "vehicle_gps_position", "vehicle_global_position",
-    "vehicle_air_data", "sensor_combined", "sensor_accel", "sensor_baro", "sensor_accel_fifo", "sensor_gyro_fifo",
-    "vehicle_imu_status", "vehicle_magnetometer", "vehicle_angular_velocity", "vehicle_angular_acceleration",
-    "vehicle_torque_setpoint", "vehicle_thrust_setpoint", "actuator_controls_0", "actuator_controls_1",
-    "estimator_status", "estimator_status_flags", "estimator_innovation_test_ratios", "vehicle_status",
-    "failsafe_flags", "vehicle_status_flags", "cpuload", "battery_status", "system_power", "manual_control_setpoint",
-    "input_rc", "rc_channels", "manual_control_switches", "actuator_motors", "actuator_servos", "actuator_outputs",
-    "esc_status", "distance_sensor", "airspeed", "airspeed_validated", "tecs_status",
-    "vehicle_visual_odometry", "vehicle_local_position_groundtruth")
+    "vehicle_local_position", "vehicle_local_position_setpoint", "position_setpoint_triplet", "vehicle_gps_position",
+    "vehicle_global_position", "vehicle_air_data", "rate_ctrl_status", "vehicle_visual_odometry", "airspeed",
+    "airspeed_validated", "tecs_status", "manual_control_setpoint", "manual_control_switches", "input_rc",
+    "rc_channels", "actuator_controls_0", "actuator_controls_1", "actuator_motors", "actuator_servos",
+    "actuator_outputs", "esc_status", "vehicle_torque_setpoint", "vehicle_thrust_setpoint", "vehicle_angular_velocity",
+    "vehicle_angular_acceleration", "sensor_combined", "sensor_accel", "sensor_baro", "sensor_accel_fifo",
+    "sensor_gyro_fifo", "vehicle_imu_status", "vehicle_magnetometer", "distance_sensor", "battery_status",
+    "system_power", "estimator_status", "estimator_status_flags", "vehicle_status", "failsafe_flags", "cpuload")
 """Every topic a section of the flight page reads."""
 
 

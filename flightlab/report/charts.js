@@ -67,14 +67,16 @@
           renderer = fig.scatter(Object.assign(args, {color: line.color, size: line.marker === "circle" ? 6 : 9,
             marker: line.marker}));
         } else if (line.kind === "image") {
-          // cells centred on the x and y columns, z row by row along y
-          const data = sources[line.source].data, xs = data[line.x], ys = data[line.y], z = data[line.z];
+          // cells centred on the x and y columns, z row by row along y: one 2-D array as BokehJS's ndarray
+          const data = sources[line.source].data, xs = data[line.x], ys = data[line.y], grid = data[line.z].slice();
           const dx = xs.length > 1 ? xs[1] - xs[0] : 1, dy = ys.length > 1 ? ys[1] - ys[0] : 1;
-          const rows = Array.from(ys, (_, i) => Array.from(z.subarray(i * xs.length, (i + 1) * xs.length)));
-          const low = Math.min(...z.filter(Number.isFinite)), high = Math.max(...z.filter(Number.isFinite));
-          renderer = fig.image({image: [rows], x: xs[0] - dx / 2, y: ys[0] - dy / 2, dw: dx * xs.length,
-            dh: dy * ys.length, level: "image", name: line.label || "",
-            color_mapper: new M.LinearColorMapper({palette: Bokeh.Palettes.viridis(256), low: low, high: high})});
+          grid.shape = [ys.length, xs.length];
+          grid.dimension = 2;
+          const finite = grid.filter(Number.isFinite);
+          const mapper = new M.LinearColorMapper({palette: Bokeh.Palettes.viridis(256),
+            low: Math.min(...finite), high: Math.max(...finite)});
+          renderer = fig.image({image: [grid], x: [xs[0] - dx / 2], y: [ys[0] - dy / 2], dw: [dx * xs.length],
+            dh: [dy * ys.length], color_mapper: mapper, level: "image", name: line.label || ""});
         } else if (line.kind === "patch") {
           renderer = fig.patch(Object.assign(args, {fill_color: line.color, line_alpha: 0, level: "underlay"}));
         } else {

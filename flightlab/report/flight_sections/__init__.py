@@ -38,7 +38,7 @@ def flight_review_sections(s, flight: Flight) -> None:
     raw = read_flight_topics(flight.meta.source)
     t0 = flight.meta.t0_us
     map_section(s, raw)
-    for section in (table.ALTITUDE, table.VELOCITY, table.VISUAL_ODOMETRY, table.AIRSPEED, table.TECS,
+    for section in (table.ALTITUDE, table.RATE_INTEGRAL, table.VELOCITY, table.VISUAL_ODOMETRY, table.AIRSPEED, table.TECS,
                     table.MANUAL_CONTROL, table.CONTROLS_1, table.ACTUATOR_OUTPUTS, table.ESC_RPM):
         draw_series(s, raw, t0, section)
     spectrum_section(s, raw, "actuator-fft", "Actuator controls spectrum", "1", TORQUE, ROLL_PITCH_YAW)

@@ -9,7 +9,7 @@ LEVELS = {ord("0"): "EMERGENCY", ord("1"): "ALERT", ord("2"): "CRITICAL", ord("3
           ord("5"): "NOTICE", ord("6"): "INFO", ord("7"): "DEBUG"}
 """ULog log levels (ASCII digits, syslog order)."""
 
-FOLDED = (("boot_console_output", "Console output"), ("perf_top_preflight", "Processes before the flight"),
+FOLDED = (("boot_console_output", "Console output"), ("hardfault_plain", "Hard fault"), ("perf_top_preflight", "Processes before the flight"),
           ("perf_top_postflight", "Processes after the flight"), ("perf_top_watchdog", "Processes at the watchdog"),
           ("perf_counter_preflight", "Performance counters before the flight"),
           ("perf_counter_postflight", "Performance counters after the flight"))

@@ -65,7 +65,7 @@ def spectrogram(t: np.ndarray, axes: list[np.ndarray], segment: int = SPECTROGRA
     Returns
     -------
     times : ndarray
-        Centre of each time bin [s], uniformly spaced.
+        Centre of each time bin [s], uniformly spaced (to a sample).
     frequency : ndarray
         [Hz], 0 to the Nyquist frequency.
     grid : ndarray
@@ -74,8 +74,8 @@ def spectrogram(t: np.ndarray, axes: list[np.ndarray], segment: int = SPECTROGRA
     t = np.asarray(t, dtype=np.float64)
     rate = 1.0 / float(np.median(np.diff(t)))
     n = min(segment, 2 ** int(np.log2(len(t))))
-    step = max(n // 2, int(np.ceil((len(t) - n) / max(columns - 1, 1))))
-    starts = np.arange(0, len(t) - n + 1, step)
+    span = len(t) - n
+    starts = np.linspace(0, span, min(columns, span // (n // 2) + 1)).astype(np.int64)
     window = np.hanning(n)
     power = np.zeros((len(starts), n // 2 + 1))
     for values in axes:

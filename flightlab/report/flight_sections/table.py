@@ -31,7 +31,16 @@ ALTITUDE = SeriesSection(
                                   Series("vehicle_gps_position", "altitude_msl_m", "GPS altitude (MSL)"),
                                   Series("vehicle_air_data", "baro_alt_meter", "barometer altitude"),
                                   Series("sensor_combined", "baro_alt_meter", "barometer altitude"),
-                                  Series("vehicle_global_position", "alt", "fused altitude"))),), 220)
+                                  Series("vehicle_global_position", "alt", "fused altitude"),
+                                  Series("position_setpoint_triplet", "current.alt", "altitude setpoint"))),), 220)
+
+RATE_INTEGRAL = SeriesSection(
+    "rate-integral", "Rate controller integrals", "The integral terms of the roll, pitch and yaw rate controllers "
+    "(rate_ctrl_status; PX4 limits them with MC_RR_INT_LIM, MC_PR_INT_LIM, MC_YR_INT_LIM).",
+    "No rate-controller state in this log (rate_ctrl_status).",
+    (SeriesPanel("integral [-]", (Series("rate_ctrl_status", "rollspeed_integ", "roll"),
+                                  Series("rate_ctrl_status", "pitchspeed_integ", "pitch"),
+                                  Series("rate_ctrl_status", "yawspeed_integ", "yaw"))),), 190)
 
 VELOCITY = SeriesSection(
     "velocity", "Velocity", "Estimated velocity and its setpoint per axis, NED (vehicle_local_position, "
