@@ -1,0 +1,84 @@
+"""The flight page (``flightlab report LOG``) of real logs: size and time, against the flight page
+before its Flight Review sections (commit f3a69b8, extracted with ``git archive``) in the same run.
+
+Per log and mode: the page's size, the whole process with a warm parse cache (best of 3), and the
+build inside one process (best of 3, imports excluded).
+
+Run:  python bench/bench_flight_page.py [LOG ...]   (default: three real logs of $FLIGHTLAB_REAL_LOGS)
+Goals: every page <= 5 MB and <= 3 s whole process warm.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+OLD_COMMIT = "f3a69b8"
+LOGS = ("quadrotor_local.ulg", "sample.ulg", "sample_log_small.ulg")
+"""The v1.16 log with GPS interference, the largest file, and the longest flight (20 min)."""
+
+IN_PROCESS = """
+import sys, time
+from flightlab.report.single import build_flight_report
+log, out, cache, interactive = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4] == "1"
+build_flight_report(log, out, cache_dir=cache, interactive=interactive, command_line="bench")
+best = float("inf")
+for _ in range(3):
+    start = time.perf_counter()
+    build_flight_report(log, out, cache_dir=cache, interactive=interactive, command_line="bench")
+    best = min(best, time.perf_counter() - start)
+print(best)
+"""
+
+
+def whole(tree: Path, args: list[str], cache: Path) -> float:
+    """Wall time [s] of ``python -m flightlab ARGS`` (run outside the checkout, so ``tree`` is imported)."""
+    env = dict(os.environ, PYTHONPATH=str(tree), FLIGHTLAB_CACHE=str(cache))
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "flightlab", *args], check=True, env=env, capture_output=True,
+                   cwd=cache.parent)
+    return time.perf_counter() - start
+
+
+def in_process(tree: Path, log: Path, out: Path, cache: Path, interactive: bool) -> float:
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    done = subprocess.run([sys.executable, "-c", IN_PROCESS, str(log), str(out), str(cache), "1" if interactive else "0"],
+                          check=True, env=env, capture_output=True, text=True, cwd=cache.parent)
+    return float(done.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    real = Path(os.environ.get("FLIGHTLAB_REAL_LOGS", REPO.parent / "shared" / "real_logs")) / "ulog"
+    logs = [Path(a) for a in sys.argv[1:]] or [real / name for name in LOGS]
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        old = tmp / "old"
+        old.mkdir()
+        archive = subprocess.run(["git", "-C", str(REPO), "archive", OLD_COMMIT, "flightlab"], check=True,
+                                 capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(old)], input=archive, check=True)
+        trees = {"before": old, "now": REPO}
+        for log in logs:
+            for mode, extra in (("interactive", []), ("static", ["--static"])):
+                figures = {}
+                for name, tree in trees.items():
+                    cache = tmp / f"cache-{name}"
+                    cache.mkdir(exist_ok=True)
+                    out = tmp / f"{log.stem}-{name}-{mode}.html"
+                    args = ["report", str(log), "-o", str(out), *extra]
+                    whole(tree, args, cache)   # warm the parse and replay caches
+                    seconds = min(whole(tree, args, cache) for _ in range(3))
+                    build = in_process(tree, log, out, cache, mode == "interactive")
+                    figures[name] = (seconds, build, out.stat().st_size / 2**20)
+                (b_s, b_build, b_mb), (n_s, n_build, n_mb) = figures["before"], figures["now"]
+                print(f"{log.name} {mode}: {n_mb:.2f} MB (before {b_mb:.2f} MB; goal <= 5 MB); whole process "
+                      f"{n_s:.2f} s (before {b_s:.2f} s, {n_s / b_s:.2f}x; goal <= 3 s); build {n_build:.2f} s "
+                      f"(before {b_build:.2f} s, +{n_build - b_build:.2f} s)")
+
+
+if __name__ == "__main__":
+    main()
