@@ -22,6 +22,7 @@ from flightlab.flight import Flight
 from flightlab.io.cache import load_cached
 from flightlab.registry import controller_for
 from flightlab.report.charts import REFERENCE_STYLE, Book, Chart, Line, Panel, group_style
+from flightlab.io.flight_topics import read_flight_topics
 from flightlab.report.flight_sections import flight_review_sections
 from flightlab.report.page import figure_html, page, provenance, provenance_html, render_charts
 from flightlab.report.spectrum import welch_psd
@@ -277,7 +278,7 @@ def _parameters(s: _Sections, flight: Flight) -> None:
     s.heading("Parameters that differ from their defaults", "parameters")
     params, defaults = flight.meta.parameters, flight.meta.parameter_defaults
     if not defaults:
-        s.missing(f"The log carries no default parameter values (older PX4 or another writer): "
+        s.missing(f"Defaults not in log. The log carries no default parameter values (older PX4 or another writer): "
                   f"{len(params)} parameters logged, none can be compared.")
         return
     changed = [(k, _value(v), _value(defaults[k])) for k, v in sorted(params.items())
@@ -358,6 +359,8 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
     settings = settings_with(settings, **overrides)
     cache_dir = settings.cache_dir
     flight = load_cached(log, cache_dir, settings.mapping, settings.reader)
+    # before the replay imports numba, after which a ULog walk starts numba's compiled code
+    raw = read_flight_topics(log)
     controller = controller or controller_for(flight.meta.controller)
     output = Path(output) if output else Path("reports") / f"{log.name}-report.html"
     s = _Sections(Book())
@@ -374,7 +377,7 @@ def build_flight_report(log: str | Path, output: str | Path | None = None, contr
     _vibration(s, flight)
     _modes(s, flight)
     _estimator(s, flight)
-    flight_review_sections(s, flight)
+    flight_review_sections(s, flight, raw)
     _metrics(s, flight, settings.window)
     _parameters(s, flight)
     rendered = render_charts(s.charts(), s.book, interactive)

@@ -8,7 +8,7 @@ parsed for this page only; docs/flight-review-parity.md maps them to Flight Revi
 from __future__ import annotations
 
 from flightlab.flight import Flight
-from flightlab.io.flight_topics import read_flight_topics
+from flightlab.io.ulog.topics import RawTopics
 from flightlab.report.flight_sections import table
 from flightlab.report.flight_sections.flags import estimator_flags, failsafe_flags
 from flightlab.report.flight_sections.map import map_section
@@ -26,20 +26,22 @@ TORQUE = (("vehicle_torque_setpoint", XYZ), ("actuator_controls_0", ("control[0]
 ROLL_PITCH_YAW = ("roll", "pitch", "yaw")
 
 
-def flight_review_sections(s, flight: Flight) -> None:
+def flight_review_sections(s, flight: Flight, raw: RawTopics) -> None:
     """Add the sections to the page's section list ``s`` (:class:`flightlab.report.single._Sections`).
 
     Parameters
     ----------
     s : _Sections
     flight : Flight
-        The flight whose file (``meta.source``) is read again for the raw topics.
+        Its ``t0_us`` is the pages's time origin; its dropouts and format are stated.
+    raw : RawTopics
+        The flight's file read for the page
+        (:func:`flightlab.io.flight_topics.read_flight_topics`).
     """
-    raw = read_flight_topics(flight.meta.source)
     t0 = flight.meta.t0_us
     map_section(s, raw)
-    for section in (table.ALTITUDE, table.RATE_INTEGRAL, table.VELOCITY, table.VISUAL_ODOMETRY, table.AIRSPEED, table.TECS,
-                    table.MANUAL_CONTROL, table.CONTROLS_1, table.ACTUATOR_OUTPUTS, table.ESC_RPM):
+    for section in (table.ALTITUDE, table.RATE_INTEGRAL, table.VELOCITY, table.VISUAL_ODOMETRY, table.AIRSPEED,
+                    table.TECS, table.MANUAL_CONTROL, table.CONTROLS_1, table.ACTUATOR_OUTPUTS, table.ESC_RPM):
         draw_series(s, raw, t0, section)
     spectrum_section(s, raw, "actuator-fft", "Actuator controls spectrum", "1", TORQUE, ROLL_PITCH_YAW)
     spectrum_section(s, raw, "rate-fft", "Angular velocity spectrum", "rad/s", RATES, ROLL_PITCH_YAW)

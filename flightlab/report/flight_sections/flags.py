@@ -56,7 +56,8 @@ def estimator_flags(s, raw: RawTopics, t0_us: int) -> None:
                   if f.startswith(("fs_", "reject_")) and np.max(v) > 0]
     if set_faults:
         _flag_chart(s, "estimator-faults", "Estimator faults and rejections",
-                    "Fault and measurement-rejection flags of the estimator set at some point (estimator_status_flags).",
+                    "Fault and measurement-rejection flags of the estimator set at some point "
+                    "(estimator_status_flags).",
                     "estimator_status_flags/set", faults["timestamp"], t0_us, set_faults)
     else:
         s.missing("No estimator fault or rejection flag is set in this flight (estimator_status_flags).")

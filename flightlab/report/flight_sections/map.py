@@ -4,17 +4,17 @@ from __future__ import annotations
 import numpy as np
 
 from flightlab.io.ulog.topics import RawTopics
-from flightlab.report.charts import REFERENCE_STYLE, Chart, Line, Panel, group_style
-from flightlab.report.flight_sections.series import store
+from flightlab.report.charts import REFERENCE_STYLE, Book, Chart, Line, Panel, group_style
 
 EARTH_RADIUS_M = 6_371_000.0
 PATH_POINTS = 4000
 """Points of a drawn path at most (every k-th sample beyond)."""
 
 
-def _path(book, name: str, east: np.ndarray, north: np.ndarray) -> str:
+def _path(book: Book, name: str, east: np.ndarray, north: np.ndarray) -> str:
+    """Store a path as columns ``t`` (East [m], the x axis) and ``n`` (North [m])."""
     step = max(1, int(np.ceil(len(east) / PATH_POINTS)))
-    return store(book, name, np.asarray(east, np.float64)[::step], {"n": np.asarray(north, np.float64)[::step]})
+    return book.add(name, {"t": np.asarray(east, np.float64)[::step], "n": np.asarray(north, np.float64)[::step]})
 
 
 def gps_track_m(table: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:

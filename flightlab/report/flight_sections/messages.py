@@ -9,8 +9,9 @@ LEVELS = {ord("0"): "EMERGENCY", ord("1"): "ALERT", ord("2"): "CRITICAL", ord("3
           ord("5"): "NOTICE", ord("6"): "INFO", ord("7"): "DEBUG"}
 """ULog log levels (ASCII digits, syslog order)."""
 
-FOLDED = (("boot_console_output", "Console output"), ("hardfault_plain", "Hard fault"), ("perf_top_preflight", "Processes before the flight"),
-          ("perf_top_postflight", "Processes after the flight"), ("perf_top_watchdog", "Processes at the watchdog"),
+FOLDED = (("boot_console_output", "Console output"), ("hardfault_plain", "Hard fault"),
+          ("perf_top_preflight", "Processes before the flight"), ("perf_top_postflight", "Processes after the flight"),
+          ("perf_top_watchdog", "Processes at the watchdog"),
           ("perf_counter_preflight", "Performance counters before the flight"),
           ("perf_counter_postflight", "Performance counters after the flight"))
 """Multi-part info messages shown folded: (key, title)."""
@@ -27,8 +28,9 @@ def messages_section(s, raw: RawTopics, t0_us: int, is_mcap: bool) -> None:
         s.missing("Logged messages are read from ULog files only (an MCAP file keeps them on /rosout).")
         return
     if raw.log_lines:
-        rows = "".join(f"<tr><td>{(stamp - t0_us) / 1e6:.2f}</td><td class='name'>{LEVELS.get(level, str(level))}</td>"
-                       f"<td style='text-align:left'>{escape(text)}</td></tr>" for level, _, stamp, text in raw.log_lines)
+        rows = "".join(f"<tr><td>{(stamp - t0_us) / 1e6:.2f}</td><td class='name'>{LEVELS.get(level, str(level))}"
+                       f"</td><td style='text-align:left'>{escape(text)}</td></tr>"
+                       for level, _, stamp, text in raw.log_lines)
         s.html("<table id='messages'><tr><th>time [s]</th><th class='name'>level</th><th class='name'>message</th></tr>"
                f"{rows}</table>")
     else:

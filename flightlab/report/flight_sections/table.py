@@ -15,7 +15,7 @@ AXES = ("x", "y", "z")
 
 
 def _xyz(topic: str, base: str, label: str, scale: float = 1.0) -> tuple[Series, ...]:
-    return tuple(Series(topic, f"{base}[{i}]", f"{label} {a}", scale) for i, a in enumerate(AXES))
+    return tuple(Series(topic, f"{base}[{i}]", f"{label} {a}".strip(), scale) for i, a in enumerate(AXES))
 
 
 def _channels(topic: str, base: str, label: str, count: int, instance: int = 0, first: int = 1) -> tuple[Series, ...]:
@@ -52,10 +52,10 @@ VELOCITY = SeriesSection(
 VISUAL_ODOMETRY = SeriesSection(
     "visual-odometry", "Visual odometry", "Position and velocity from an external vision system, NED "
     "(vehicle_visual_odometry).", "No visual odometry in this log (vehicle_visual_odometry).",
-    (SeriesPanel("position [m]", tuple(Series("vehicle_visual_odometry", f, f"{a}") for a, f in
-                                       zip(AXES, ("x", "y", "z"))) + _xyz("vehicle_visual_odometry", "position", "")),
-     SeriesPanel("velocity [m/s]", tuple(Series("vehicle_visual_odometry", f, f"v{a}") for a, f in
-                                         zip(AXES, ("vx", "vy", "vz"))) + _xyz("vehicle_visual_odometry", "velocity", "v"))))
+    (SeriesPanel("position [m]", tuple(Series("vehicle_visual_odometry", a, a) for a in AXES)
+                 + _xyz("vehicle_visual_odometry", "position", "")),
+     SeriesPanel("velocity [m/s]", tuple(Series("vehicle_visual_odometry", f"v{a}", f"v{a}") for a in AXES)
+                 + _xyz("vehicle_visual_odometry", "velocity", "v"))))
 
 AIRSPEED = SeriesSection(
     "airspeed", "Airspeed", "True and indicated airspeed, and the ground speed from GPS (airspeed_validated, "
@@ -179,10 +179,9 @@ THRUST_AND_MAG = SeriesSection(
     "field that follows the thrust shows interference from the motor currents (vehicle_magnetometer, "
     "vehicle_thrust_setpoint or actuator_controls_0).",
     "No magnetometer data in this log (vehicle_magnetometer, sensor_combined).",
-    (SeriesPanel("field norm [gauss]", (Series("vehicle_magnetometer", tuple(f"magnetometer_ga[{i}]" for i in range(3)),
-                                               "field norm"),
-                                        Series("sensor_combined", tuple(f"magnetometer_ga[{i}]" for i in range(3)),
-                                               "field norm"))),
+    (SeriesPanel("field norm [gauss]", tuple(Series(topic, tuple(f"magnetometer_ga[{i}]" for i in range(3)),
+                                                    "field norm")
+                                             for topic in ("vehicle_magnetometer", "sensor_combined"))),
      SeriesPanel("thrust [0..1]", (Series("vehicle_thrust_setpoint", tuple(f"xyz[{i}]" for i in range(3)), "thrust"),
                                    Series("actuator_controls_0", "control[3]", "thrust")))))
 
