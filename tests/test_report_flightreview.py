@@ -185,6 +185,17 @@ def test_logged_messages_and_folded_text(pages, real_logs):
     assert "<details id='hardfault_plain'>" in pages["sample_appended_multiple.ulg"][0]
 
 
+def test_text_of_the_log_is_the_same_from_either_parser(real_logs):
+    from flightlab.io.ulog.file import read_bytes
+    from flightlab.io.ulog.topics import _read_with_pyulog, read_topics
+
+    for name in (GPS_LOG, "sample_px4_events.ulg"):
+        path = real_logs / "ulog" / name
+        fast, slow = read_topics(path, ()), _read_with_pyulog(path, read_bytes(path), ())
+        assert fast.log_lines == slow.log_lines and fast.log_lines, name
+        assert fast.info_multiple.keys() == slow.info_multiple.keys(), name
+
+
 def test_spectrogram_of_a_tone_peaks_at_its_frequency():
     rate, tone = 400.0, 80.0
     t = np.arange(0, 120, 1 / rate)

@@ -92,5 +92,8 @@ def _read_with_pyulog(path: Path, data: bytes, names: Collection[str]) -> RawTop
         topics.setdefault(d.name, []).append(d.data)
     changed = [(int(t), k, v) for t, k, v in ulog.changed_parameters]
     lines = [(int(m.log_level), -1, int(m.timestamp), m.message) for m in ulog.logged_messages]
+    lines += [(int(m.log_level), int(tag), int(m.timestamp), m.message)
+              for tag, messages in ulog.logged_messages_tagged.items() for m in messages]
+    lines.sort(key=lambda line: line[2])
     return RawTopics(str(path), topics, dict(ulog.msg_info_dict), dict(ulog.initial_parameters), changed, lines,
                      dict(ulog.msg_info_multiple_dict))
