@@ -11,15 +11,18 @@ from __future__ import annotations
 
 from html import escape
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from flightlab.analysis.px4_motors import SPEED_LIMITS, WINDOW_S, MotorDivergence
-from flightlab.analysis.px4_replay import GOALS, Px4Replay, replay_px4
-from flightlab.analysis.px4_stages import SEGMENT_S, Stage
 from flightlab.errors import FlightlabError
+from flightlab.registry import PX4_CASCADE
 from flightlab.report.charts import REFERENCE_STYLE, Book, Chart, Line, Panel, group_style
+
+if TYPE_CHECKING:  # the replay (and PX4's laws) are imported only for a log PX4's cascade flew
+    from flightlab.analysis.px4_motors import MotorDivergence
+    from flightlab.analysis.px4_replay import Px4Replay
+    from flightlab.analysis.px4_stages import Stage
 
 LOGGED, REPLAYED, DIVERGING = "#1f4e79", "#2e7d32", "#f5c6c6"
 
@@ -47,6 +50,8 @@ def _percent(value: float | None) -> str:
 
 
 def agreement_table(result: Px4Replay) -> str:
+    from flightlab.analysis.px4_stages import SEGMENT_S
+
     """One row per stage and channel: samples, NRMSE, correlation, matched share, worst segment;
     a stage that did not run gets one row with its note."""
     rows = []
@@ -70,6 +75,8 @@ def _diverging(stage: Stage, name: str, goal: float) -> bool:
 
 
 def stage_chart(book: Book, stage: Stage, goals: dict) -> Chart:
+    from flightlab.analysis.px4_stages import SEGMENT_S
+
     """Logged and replayed per channel over the in-air samples; a channel's worst segment shaded
     where it is a finding (more than twice the stage's goal)."""
     panels = []
@@ -92,6 +99,8 @@ def stage_chart(book: Book, stage: Stage, goals: dict) -> Chart:
 
 
 def motor_chart(book: Book, motors: MotorDivergence) -> Chart:
+    from flightlab.analysis.px4_motors import SPEED_LIMITS
+
     """Each motor's relative speed per window with the divergence limits."""
     columns = {"t": motors.t, **{f"motor_{m}": motors.speed[:, i] for i, m in enumerate(motors.labels)}}
     source = book.add("px4/motors", columns)
@@ -103,9 +112,16 @@ def motor_chart(book: Book, motors: MotorDivergence) -> Chart:
     return Chart("px4-motors", [Panel("speed per command / peers' median", lines)], panel_height=200)
 
 
-def replay_section(s: Sections, log: Path) -> None:
-    """Write the "Controller replay" section of one log into ``s`` (PX4 ULogs; one line otherwise)."""
+def replay_section(s: Sections, log: Path, controller: str | None = None) -> None:
+    """Write the "Controller replay" section of one log into ``s`` (PX4 ULogs; one line otherwise,
+    also for a simulated log of another ``controller``, without loading the replay)."""
     s.heading("Controller replay", "controller-replay")
+    if controller and controller != PX4_CASCADE:
+        s.missing(f"No PX4 stage replay: not compared (simulated with {controller}, not PX4's cascade).")
+        return
+    from flightlab.analysis.px4_motors import WINDOW_S
+    from flightlab.analysis.px4_replay import GOALS, replay_px4
+
     try:
         result = replay_px4(log)
     except FlightlabError as exc:

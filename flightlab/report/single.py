@@ -378,7 +378,7 @@ def build_flight_report(log: str | Path | Flight, output: str | Path | None = No
                       (("p", "p_sp", "roll rate"), ("q", "q_sp", "pitch rate"), ("r", "r_sp", "yaw rate")),
                       "deg/s", "vehicle_rates_setpoint")
     replay_summary = _motors(s, flight, controller, cache_dir)
-    replay_section(s, log)
+    replay_section(s, log, flight.meta.controller)
     _setpoints(s, flight)
     _battery(s, flight)
     _vibration(s, flight)
