@@ -23,6 +23,18 @@ PANEL_JS = """(name) => {
           start: model.x_range.start, end: model.x_range.end};
 }"""
 
+CHART_FRAMES_JS = """(charts) => charts.map(([key, panels]) => {
+  const box = document.getElementById(key + '-chart').getBoundingClientRect();
+  const frames = [];
+  for (let i = 0; i < panels; i++) {
+    const view = Bokeh.index.find_one(window.flightlabDocument.get_model_by_name(key + '-p' + i));
+    frames.push([view.frame.bbox.width, view.frame.bbox.height]);
+  }
+  return {key: key, width: box.width, height: box.height, frames: frames};
+})"""
+"""Every chart's box and its panels' plot-frame sizes [px] in one call: ``charts`` is a list of
+(chart key, panel count)."""
+
 LEGEND_JS = """(name) => {
   const model = window.flightlabDocument.get_model_by_name(name);
   const legend = model.above[0], view = Bokeh.index.find_one(model), legendView = Bokeh.index.find_one(legend);

@@ -5,7 +5,7 @@ import re
 
 from typer.testing import CliRunner
 
-from browser import ARTIFACTS, PANEL_JS, LoadedPage, launch, need_chromium
+from browser import ARTIFACTS, CHART_FRAMES_JS, LoadedPage, launch, need_chromium
 from flightlab.cli import app
 from flightlab.report.single import build_flight_report
 from flightlab.io.simlog import write_sim_log
@@ -73,13 +73,11 @@ def test_every_real_ulog_renders(real_logs, tmp_path):
             charts = page.evaluate("JSON.parse(document.getElementById('flightlab-charts').textContent)"
                                    ".charts.map((c) => [c.key, c.panels.length])")
             assert charts, log.name
-            for key, panels in charts:
-                box = page.locator(f"#{key}-chart").bounding_box()
-                assert box and box["width"] > 300 and box["height"] > 100, (log.name, key)
-                for i in range(panels):
-                    frame = page.evaluate(PANEL_JS, f"{key}-p{i}")
-                    assert frame["x1"] - frame["x0"] > 200 and frame["y1"] - frame["y0"] > 40, (log.name, key, i)
-            page.screenshot(path=str(ARTIFACTS / f"flight-{log.stem}.png"), full_page=True)
+            for chart in page.evaluate(CHART_FRAMES_JS, charts):
+                assert chart["width"] > 300 and chart["height"] > 100, (log.name, chart["key"])
+                for i, (width, height) in enumerate(chart["frames"]):
+                    assert width > 200 and height > 40, (log.name, chart["key"], i)
+            page.screenshot(path=str(ARTIFACTS / f"flight-{log.stem}.png"))
             assert loaded.violations() == [], log.name
             assert loaded.requests == [out.as_uri()], log.name
             assert loaded.problems == [], (log.name, loaded.problems[:3])
