@@ -28,13 +28,19 @@ def _axes(raw: RawTopics, alternatives: tuple[tuple[str, tuple[str, str, str]], 
     return None
 
 
-def spectrum_section(s, raw: RawTopics, key: str, title: str, unit: str,
-                     alternatives: tuple[tuple[str, tuple[str, str, str]], ...], labels: tuple[str, str, str]) -> None:
-    """The PSD per axis of the first alternative topic the log has."""
+def _section_axes(s, raw: RawTopics, key: str, title: str, alternatives: tuple[tuple[str, tuple[str, str, str]], ...]):
+    """Open the section ``title`` and return :func:`_axes`; without data, say so in one line and return None."""
     s.heading(title, key)
     found = _axes(raw, alternatives)
     if found is None:
         s.missing(f"No data for the {title.lower()} in this log ({', '.join(t for t, _ in alternatives)}).")
+    return found
+
+
+def spectrum_section(s, raw: RawTopics, key: str, title: str, unit: str,
+                     alternatives: tuple[tuple[str, tuple[str, str, str]], ...], labels: tuple[str, str, str]) -> None:
+    """The PSD per axis of the first alternative topic the log has."""
+    if (found := _section_axes(s, raw, key, title, alternatives)) is None:
         return
     topic, stamps, axes = found
     columns, lines = {}, []
@@ -90,10 +96,7 @@ def spectrogram(t: np.ndarray, axes: list[np.ndarray], segment: int = SPECTROGRA
 def spectrogram_section(s, raw: RawTopics, t0_us: int, key: str, title: str, unit: str,
                         alternatives: tuple[tuple[str, tuple[str, str, str]], ...]) -> None:
     """The spectrogram of the first alternative topic the log has."""
-    s.heading(title, key)
-    found = _axes(raw, alternatives)
-    if found is None:
-        s.missing(f"No data for the {title.lower()} in this log ({', '.join(t for t, _ in alternatives)}).")
+    if (found := _section_axes(s, raw, key, title, alternatives)) is None:
         return
     topic, stamps, axes = found
     times, freq, grid = spectrogram(seconds(stamps, t0_us), axes)
