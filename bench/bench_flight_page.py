@@ -29,6 +29,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from timing import extract_package
+
 REPO = Path(__file__).resolve().parents[1]
 OLD_COMMIT = "f3a69b8"
 LOGS = ("quadrotor_local.ulg", "sample.ulg", "sample_log_small.ulg")
@@ -69,11 +71,7 @@ def main() -> None:
     logs = [Path(a) for a in sys.argv[1:]] or [real / name for name in LOGS]
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        old = tmp / "old"
-        old.mkdir()
-        archive = subprocess.run(["git", "-C", str(REPO), "archive", OLD_COMMIT, "flightlab"], check=True,
-                                 capture_output=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(old)], input=archive, check=True)
+        old = extract_package(REPO, OLD_COMMIT, tmp / "old")
         trees = {"before": old, "now": REPO}
         for log in logs:
             for mode, extra in (("interactive", []), ("static", ["--static"])):

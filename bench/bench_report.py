@@ -17,6 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from timing import extract_package
+
 REPO = Path(__file__).resolve().parents[1]
 OLD_COMMIT = "be00c6d"
 SAMPLES = REPO / "sample_logs"
@@ -63,11 +65,7 @@ def peak_child_mib() -> float:
 def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        old = tmp / "old"
-        old.mkdir()
-        archive = subprocess.run(["git", "-C", str(REPO), "archive", OLD_COMMIT, "flightlab"], check=True,
-                                 capture_output=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(old)], input=archive, check=True)
+        old = extract_package(REPO, OLD_COMMIT, tmp / "old")
         caches = {"old": tmp / "cache-old", "new": tmp / "cache-new"}
         for cache in caches.values():
             cache.mkdir()
