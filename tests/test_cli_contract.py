@@ -112,7 +112,7 @@ def test_fail_if_exit_codes(four_runs):
     (["--fail-if", "iae_x > 0x10"], "use METRIC OP NUMBER"),
     (["--fail-if", "iae_x >> 1"], "use METRIC OP NUMBER"),
     (["--fail-if", "iae_x > 1e999"], "is not a finite number"),
-    (["--fail-if", "iae_q > 1"], "unknown metric (one of runs, iae_x"),
+    (["--fail-if", "iae_q > 1"], "unknown metric (one of runs, crashed, iae_x"),
     (["--jobs", "0"], "--jobs"),
 ])
 def test_analyse_options_checked_before_reading(args, fragment):

@@ -141,7 +141,7 @@ def test_report_of_one_log_rejects_folder_only_options(name, tmp_path):
     flag = {"out_dataset": "--out-dataset"}.get(name, f"--{name}")
     value = {"manifest": [str(tmp_path / "m.toml")], "jobs": ["2"], "workers": ["2"], "engine": ["local"],
              "scheduler": ["tcp://h:8786"], "out_dataset": [str(tmp_path / "runs")], "verify": [],
-             "mode": ["fleet"]}[name]
+             "mode": ["fleet"], "pages": []}[name]
     result = CliRunner().invoke(app, ["report", str(LOG), "-o", str(tmp_path / "f.html"), flag, *value])
     assert result.exit_code == 2 and result.stdout == ""
     assert one_line_error(result.stderr) == f"flightlab: error: {flag} applies to a folder, not to one log"
