@@ -216,7 +216,7 @@ def test_an_interrupt_python_swallows_still_stops_the_command(tmp_path, capsys):
 
     from flightlab.atomic import write_atomic
     from flightlab.cli.app import stop_on_signals
-    from flightlab.errors import Interrupted
+    from flightlab.errors import Interrupted, check_interrupt
 
     @ctypes.CFUNCTYPE(None)
     def callback():
@@ -230,3 +230,4 @@ def test_an_interrupt_python_swallows_still_stops_the_command(tmp_path, capsys):
         write_atomic(target, lambda path: path.write_text("written after the interrupt"))
     assert not target.exists() and list(tmp_path.iterdir()) == []
     assert "Exception ignored" not in capsys.readouterr().err
+    check_interrupt()  # the block's interrupt is not left behind for later library calls

@@ -104,7 +104,9 @@ def stop_on_signals() -> Iterator[None]:
     sys.unraisablehook = quiet_interrupt
     try:
         yield
+        check_interrupt()  # one Python swallowed after the block's last check
     finally:
+        note_interrupt(None)  # nothing left for library calls after the block
         sys.unraisablehook = unraisable
         for number, handler in previous.items():
             signal.signal(number, handler)
