@@ -30,3 +30,15 @@ def real_logs() -> Path:
             pytest.fail(reason)
         pytest.skip(reason)
     return folder
+
+
+LONGEST_FIRST = ("test_report_install.py", "test_report_single.py", "test_dataset_commit.py", "test_interrupts.py",
+                 "test_os_faults.py", "test_report.py", "test_report_flightreview.py", "test_report_findings.py",
+                 "test_cli_contract.py", "test_scale.py", "test_remote_faults.py", "test_concurrency.py")
+"""The test files that take longest, longest first (measured with ``--durations``): the workers
+take files in collection order, so these start first and the short ones fill in around them."""
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order

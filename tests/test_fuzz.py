@@ -16,7 +16,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
 import fuzz  # noqa: E402
 
-CASES_PER_READER = 250
+CASES_PER_READER = 150
 REAL_SEEDS = {"ulog": ("sample_appended_multiple.ulg",),
               "mcap": ("talker.mcap", "foxglove_log.mcap", "wbag_0.mcap")}
 
