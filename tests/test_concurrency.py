@@ -18,7 +18,8 @@ import pandas as pd
 import pytest
 
 from flightlab.analysis.dataset import RowStore
-from flightlab.io.cache import read_flight
+from flightlab.analysis.replay_cache import BLOBS
+from flightlab.io.cache import read_checked_table, read_flight
 from test_scale import SAMPLE_FILES, make_fleet
 
 REPO = Path(__file__).resolve().parent.parent
@@ -52,11 +53,16 @@ def test_two_runs_at_once_on_one_cache_and_one_dataset_give_one_runs_results(tmp
     assert all(json.loads(out) == json.loads(reference_out) for out in outputs)
     pd.testing.assert_frame_equal(frame(RowStore(dataset, "group").read()),
                                   frame(RowStore(tmp_path / "reference", "group").read()), check_exact=True)
-    entries = sorted(cache.iterdir())
+    entries = sorted(p for p in cache.iterdir() if p.name != "replays")
     assert [p.name for p in entries if not p.name.endswith(".parquet") or p.name.startswith(".")] == []
     assert len(entries) == len(SAMPLE_FILES)  # one entry per content
     for entry in entries:
         read_flight(entry)  # every checksum verified: no torn entry
+    replays = sorted((cache / "replays").iterdir())  # the sliding surface of each BS+SMC content, once
+    assert [p.name for p in replays if not p.name.endswith(".parquet") or p.name.startswith(".")] == []
+    assert len(replays) == sum(p.name.startswith("bs-smc") for p in SAMPLE_FILES)
+    for entry in replays:
+        read_checked_table(entry, BLOBS)
 
 
 PARSE_ONCE = textwrap.dedent("""

@@ -132,4 +132,6 @@ def test_a_warm_report_loads_neither_numba_nor_the_controllers(tmp_path, command
                              capture_output=True, text=True, check=True, cwd=tmp_path).stdout
         loaded.append(json.loads(out.strip().splitlines()[-1]))
     assert "numba" in loaded[0] and loaded[1] == []
-    assert len(_entries(tmp_path / "cache")) == (2 if command == "comparison" else 1)
+    # comparison: the sliding surface of each of the 10 BS+SMC runs (controller metrics), one of
+    # which is the report's BS+SMC replay, and the report's PD replay
+    assert len(_entries(tmp_path / "cache")) == (11 if command == "comparison" else 1)

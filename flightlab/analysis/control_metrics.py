@@ -15,6 +15,7 @@ sliding surface (:attr:`flightlab.registry.ControllerSpec.sliding_surface`).
 from __future__ import annotations
 
 from functools import reduce
+from pathlib import Path
 
 import numpy as np
 
@@ -86,10 +87,13 @@ def sliding_regime(s: np.ndarray, boundary_layer: float, rate_hz: float) -> dict
             "smc_boundary_layer": float(boundary_layer)}
 
 
-def controller_metrics(flight: Flight, window: Window = Window(), rate_hz: float = 100.0) -> dict[str, float]:
+def controller_metrics(flight: Flight, window: Window = Window(), rate_hz: float = 100.0,
+                       cache_dir: Path | None = None) -> dict[str, float]:
     """:func:`command_chattering` of the logged motor commands and, for a log flown by a
     sliding-mode law, its :func:`sliding_regime`, over ``window`` (left out when the log lacks a
-    state the replay needs, or its gain set cannot be loaded or replayed)."""
+    state the replay needs, or its gain set cannot be loaded or replayed). The replay is read
+    from and kept in ``cache_dir`` (:func:`flightlab.analysis.replay_cache.cached_replay`), where
+    the report finds it too."""
     table = flight.table(rate_hz)
     mask = window.mask(table)
     out: dict[str, float] = {}
@@ -99,14 +103,14 @@ def controller_metrics(flight: Flight, window: Window = Window(), rate_hz: float
     surface = controller(name).sliding_surface if name in NAMES else None
     if surface is None or not all(c in table for c in STATE_COLUMNS):
         return out
-    from flightlab.analysis.replay import replay
+    from flightlab.analysis.replay_cache import cached_replay
     from flightlab.control.gains import load_gains
 
     gains = flight.meta.info.get("flightlab_gains") or controller(name).default_gains
     signal, field = surface
     try:
         phi = float(reduce(getattr, field.split("."), load_gains(gains)))
-        s = replay(flight, name, gains, rate_hz=rate_hz).table[signal].to_numpy()
+        s = cached_replay(flight, name, cache_dir, gains, rate_hz).table[signal].to_numpy()
     except FlightlabError:
         return out
     out.update(sliding_regime(s[mask], phi, rate_hz))

@@ -52,8 +52,10 @@ def group_of(path: Path, root: Path, controller: str | None, manifest: dict[str,
     return label_of(Path(path).relative_to(root).as_posix(), controller, manifest)
 
 
-def flight_row(flight: Flight, name: str, manifest: dict[str, str], window: Window) -> dict:
-    """The run-table row of a flight read from ``name``, or FlightlabError saying why it has none."""
+def flight_row(flight: Flight, name: str, manifest: dict[str, str], window: Window,
+               cache_dir: Path | None = None) -> dict:
+    """The run-table row of a flight read from ``name``, or FlightlabError saying why it has none
+    (the replays its controller metrics need are kept in ``cache_dir``)."""
     meta = flight.meta
     if not meta.is_quadrotor:
         fix = ""
@@ -69,5 +71,5 @@ def flight_row(flight: Flight, name: str, manifest: dict[str, str], window: Wind
     group, source = label_of(name, meta.controller, manifest)
     return {"file": name, "group": group, "label_source": source,
             "sha256": meta.sha256, "mapping": meta.mapping, **pair_columns(meta.info),
-            "crashed_at": crashed_at(meta.info), **metrics, **controller_metrics(flight, window)}
+            "crashed_at": crashed_at(meta.info), **metrics, **controller_metrics(flight, window, cache_dir=cache_dir)}
 

@@ -177,5 +177,5 @@ def analyse_log(job: LogJob, settings: TaskSettings, extract: Callable[[Flight],
         The log cannot be read or analysed (the engine records it as skipped with the reason).
     """
     flight, content_hash = load_entry(job.entry, settings, job.sha256)
-    row = flight_row(flight, job.entry.name, job.labels, settings.window)
+    row = flight_row(flight, job.entry.name, job.labels, settings.window, settings.cache_dir)
     return LogResult(row, content_hash, extract(flight) if extract else None)
