@@ -124,5 +124,20 @@ def stop(processes: Iterable[multiprocessing.Process]) -> None:
 
 
 def stop_pool(pool: multiprocessing.pool.Pool) -> None:
-    """Abandon the work of ``pool`` and stop its workers (SIGTERM: they exit at once)."""
-    pool.terminate()
+    """Abandon the work of ``pool`` and stop its workers: :meth:`~multiprocessing.pool.Pool.terminate`
+    (SIGTERM: they exit at once), and SIGKILL for any worker still alive after
+    :data:`STOP_GRACE_S`.
+
+    ``terminate`` waits for each worker without a time limit, and a worker can miss its SIGTERM:
+    one that gets it just before it blocks on the pool's task queue lock (which ``terminate``
+    holds) runs its handler only once the wait ends, which it never does. So ``terminate`` runs
+    in a thread of its own, and the workers it has not stopped in time are killed."""
+    workers = list(pool._pool)  # the pool's worker processes: multiprocessing has no public accessor
+    stopping = threading.Thread(target=pool.terminate, name="stop-pool", daemon=True)
+    stopping.start()
+    stopping.join(STOP_GRACE_S)
+    if stopping.is_alive():
+        for worker in workers:
+            if worker.is_alive():
+                worker.kill()
+        stopping.join(STOP_GRACE_S)

@@ -14,6 +14,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -231,3 +232,35 @@ def test_an_interrupt_python_swallows_still_stops_the_command(tmp_path, capsys):
     assert not target.exists() and list(tmp_path.iterdir()) == []
     assert "Exception ignored" not in capsys.readouterr().err
     check_interrupt()  # the block's interrupt is not left behind for later library calls
+
+
+def _deaf_to_sigterm() -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+def _busy(seconds: float) -> None:
+    time.sleep(seconds)
+
+
+def test_an_abandoned_pool_stops_even_when_a_worker_misses_its_sigterm():
+    """A worker that does not act on SIGTERM (as one that gets it just before it blocks on the
+    pool's queue lock) is killed after the grace time; the pool does not wait for it for ever."""
+    import multiprocessing
+
+    from flightlab.workers import STOP_GRACE_S, stop_pool
+
+    pool = multiprocessing.get_context("fork").Pool(2, initializer=_deaf_to_sigterm)
+    pool.map_async(_busy, [30.0])  # one worker busy, one idle on the queue
+    time.sleep(0.5)
+    workers = list(pool._pool)
+    stopping = threading.Thread(target=stop_pool, args=(pool,), daemon=True)
+    stopping.start()
+    stopping.join(2 * STOP_GRACE_S + 1.0)
+    try:
+        assert not stopping.is_alive(), "stop_pool still waits for its workers"
+        for worker in workers:
+            worker.join(1.0)
+        assert [w.is_alive() for w in workers] == [False, False]
+    finally:
+        for worker in workers:
+            worker.kill()
