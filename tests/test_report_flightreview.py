@@ -2,8 +2,6 @@
 the same topics, the parity table against Flight Review's plot list, and both renderings in Chromium."""
 from __future__ import annotations
 
-import base64
-import json
 import re
 from pathlib import Path
 
@@ -18,6 +16,7 @@ from flightlab.report.decimate import envelope, envelope_time
 from flightlab.report.flight_sections import table
 from flightlab.report.flight_sections.series import SeriesSection
 from flightlab.report.flight_sections.spectra import SPECTROGRAM_COLUMNS, spectrogram
+from flightlab.report.interactive import read_chart_data
 from flightlab.report.single import build_flight_report
 
 PARITY = REPO / "docs" / "flight-review-parity.md"
@@ -27,16 +26,19 @@ PAGE_LOGS = (GPS_LOG, "sample_log_small.ulg", "motor_failure.ulg", "sample_px4_e
              "sample_appended_multiple.ulg")
 
 
-def _floats(b64: str) -> np.ndarray:
-    return np.frombuffer(base64.b64decode(b64), dtype="<f4")
-
-
 def page_data(html: str) -> tuple[dict, dict]:
     """The interactive page's charts by key and its sources (decoded float32 columns)."""
-    text = html.split("<script type='application/json' id='flightlab-charts'>")[1].split("</script>")[0]
-    doc = json.loads(text)
-    sources = {name: {c: _floats(v) for c, v in cols.items()} for name, cols in doc["sources"].items()}
-    return {c["key"]: c for c in doc["charts"]}, sources
+    charts, sources = read_chart_data(html)
+    return {c["key"]: c for c in charts}, sources
+
+
+def assert_drawn(drawn: np.ndarray, values: np.ndarray, atol: float = 0.0) -> None:
+    """``drawn`` is ``values`` as a page carries them: within half a 16-bit step of their range
+    (:func:`flightlab.report.interactive.pack_sources`) and float32 rounding, NaN where they are."""
+    values = np.asarray(values, dtype=np.float64)
+    finite = values[np.isfinite(values)]
+    step = (finite.max() - finite.min()) / 65534 if len(finite) else 0.0
+    np.testing.assert_allclose(drawn, values, rtol=2e-7, atol=max(step / 2 * 1.001, atol))
 
 
 @pytest.fixture(scope="module")
@@ -74,15 +76,15 @@ def test_gps_noise_and_uncertainty_equal_the_topic(pages, real_logs):
                                                      "spoofing state"]
     for line, field in zip(_lines(noise), ("noise_per_ms", "jamming_indicator", "jamming_state", "spoofing_state")):
         src = sources[line["source"]]
-        np.testing.assert_array_equal(src["v"], gps[field].astype(np.float32))
-        np.testing.assert_allclose(src["t"], (gps["timestamp"].astype(np.int64) - t0) / 1e6, atol=1e-4)
+        assert_drawn(src["v"], gps[field].astype(np.float32))
+        assert_drawn(src["t"], (gps["timestamp"].astype(np.int64) - t0) / 1e6, atol=1e-4)
     # the interference: noise 60-84 per ms, the jamming indicator 4-32, and no fix at any time
     assert (gps["noise_per_ms"].min(), gps["noise_per_ms"].max()) == (60, 84)
     assert (gps["jamming_indicator"].min(), gps["jamming_indicator"].max()) == (4, 32)
     uncertainty = charts["gps-uncertainty"]
     assert len(_lines(uncertainty)) == 7
     sats = next(ln for ln in _lines(uncertainty) if ln["label"] == "satellites used")
-    np.testing.assert_array_equal(sources[sats["source"]]["v"], gps["satellites_used"].astype(np.float32))
+    assert_drawn(sources[sats["source"]]["v"], gps["satellites_used"].astype(np.float32))
     assert "No GPS fix in this log (vehicle_gps_position): no GPS track." in html
 
 
@@ -92,30 +94,29 @@ def test_series_sections_equal_their_topics(pages, real_logs):
     cpu = u.get_dataset("cpuload").data
     lines = _lines(charts["cpu"])
     assert [ln["label"] for ln in lines] == ["CPU load", "RAM usage"]
-    np.testing.assert_array_equal(sources[lines[0]["source"]]["v"], cpu["load"].astype(np.float32))
-    np.testing.assert_array_equal(sources[lines[1]["source"]]["v"], cpu["ram_usage"].astype(np.float32))
+    assert_drawn(sources[lines[0]["source"]]["v"], cpu["load"].astype(np.float32))
+    assert_drawn(sources[lines[1]["source"]]["v"], cpu["ram_usage"].astype(np.float32))
     battery = u.get_dataset("battery_status").data
     power = charts["power"]
     assert [p["ylabel"] for p in power["panels"]] == ["voltage [V]", "current [A]", "discharged [mAh]",
                                                       "remaining [0..1]", "resistance [mΩ]"]
     resistance = power["panels"][-1]["lines"][0]
-    np.testing.assert_allclose(sources[resistance["source"]]["v"], battery["internal_resistance_estimate"] * 1e3,
-                               rtol=1e-6)
+    assert_drawn(sources[resistance["source"]]["v"], battery["internal_resistance_estimate"] * 1e3)
     # 20,236 accelerometer samples: drawn as their min/max envelope, per axis
     accel = u.get_dataset("sensor_combined").data
     lines = _lines(charts["raw-accel"])
     assert len(lines) == 3 and len(accel["timestamp"]) == 20236
     for i, line in enumerate(lines):
-        np.testing.assert_array_equal(sources[line["source"]]["v"],
-                                      envelope(accel[f"accelerometer_m_s2[{i}]"]).astype(np.float32))
+        assert_drawn(sources[line["source"]]["v"],
+                     envelope(accel[f"accelerometer_m_s2[{i}]"]).astype(np.float32))
     t0 = _t0(real_logs / "ulog" / GPS_LOG)
-    np.testing.assert_allclose(sources[lines[0]["source"]]["t"],
-                               envelope_time((accel["timestamp"].astype(np.int64) - t0) / 1e6), atol=1e-4)
+    assert_drawn(sources[lines[0]["source"]]["t"],
+                 envelope_time((accel["timestamp"].astype(np.int64) - t0) / 1e6), atol=1e-4)
     imus = [d for d in u.data_list if d.name == "vehicle_imu_status"]
     vib = charts["vibration-metrics"]["panels"][0]["lines"]
     assert len(vib) == len(imus) == 2
     for line, d in zip(vib, sorted(imus, key=lambda d: d.multi_id)):
-        np.testing.assert_array_equal(sources[line["source"]]["v"], d.data["accel_vibration_metric"].astype(np.float32))
+        assert_drawn(sources[line["source"]]["v"], d.data["accel_vibration_metric"].astype(np.float32))
 
 
 def test_sampling_regularity_is_the_interval_between_samples(pages, real_logs):
@@ -123,9 +124,9 @@ def test_sampling_regularity_is_the_interval_between_samples(pages, real_logs):
     u = _ulog(real_logs, "sample_log_small.ulg", ["sensor_combined", "estimator_status"])
     stamps = u.get_dataset("sensor_combined").data["timestamp"].astype(np.int64)
     delta, slip = _lines(charts["sampling"])
-    np.testing.assert_array_equal(sources[delta["source"]]["v"], np.append(np.diff(stamps), 0).astype(np.float32))
-    np.testing.assert_allclose(sources[slip["source"]]["v"],
-                               u.get_dataset("estimator_status").data["time_slip"] * 1e6, rtol=1e-6)
+    assert_drawn(sources[delta["source"]]["v"], np.append(np.diff(stamps), 0).astype(np.float32))
+    assert_drawn(sources[slip["source"]]["v"],
+                 u.get_dataset("estimator_status").data["time_slip"] * 1e6)
 
 
 def test_outputs_rc_and_vtol_controls(pages, real_logs):
@@ -134,7 +135,7 @@ def test_outputs_rc_and_vtol_controls(pages, real_logs):
     c1 = u.get_dataset("actuator_controls_1").data
     lines = _lines(charts["controls-1"])
     assert [ln["label"] for ln in lines] == ["roll", "pitch", "yaw", "thrust"]
-    np.testing.assert_array_equal(sources[lines[3]["source"]]["v"], c1["control[3]"].astype(np.float32))
+    assert_drawn(sources[lines[3]["source"]]["v"], c1["control[3]"].astype(np.float32))
     rc = u.get_dataset("input_rc").data
     varying = [i for i in range(18) if f"values[{i}]" in rc and np.any(rc[f"values[{i}]"] != rc[f"values[{i}]"][0])]
     raw_panel = next(p for p in charts["rc"]["panels"] if p["ylabel"] == "raw RC [us]")

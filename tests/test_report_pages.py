@@ -1,9 +1,7 @@
 """``report DIR --pages``: the static site of a folder's flights; ``report A B ...``: flights overlaid."""
 from __future__ import annotations
 
-import base64
 import hashlib
-import json
 import re
 import shutil
 from pathlib import Path
@@ -15,8 +13,9 @@ from typer.testing import CliRunner
 from browser import LoadedPage, launch, need_chromium
 from conftest import REPO
 from flightlab.cli import app
+from flightlab.report.interactive import read_chart_data
 from flightlab.report.overlay import CLIMB_M, LIFT_M
-from flightlab.report.site import build_site
+from flightlab.report.site import build_site, page_path
 from flightlab.sources import resolve_source
 
 SAMPLES = REPO / "sample_logs"
@@ -136,10 +135,7 @@ def test_rerun_rebuilds_only_the_changed_pages(tmp_path):
 
 
 def aligned_columns(html: str) -> dict[str, dict[str, np.ndarray]]:
-    block = re.search(r"<script type='application/json' id='flightlab-charts'>(.*?)</script>", html, re.S).group(1)
-    sources = json.loads(block)["sources"]
-    return {name: {c: np.frombuffer(base64.b64decode(v), "<f4") for c, v in cols.items()}
-            for name, cols in sources.items() if name.startswith("flight")}
+    return {name: cols for name, cols in read_chart_data(html)[1].items() if name.startswith("flight")}
 
 
 def test_two_flights_aligned_at_takeoff_take_off_at_zero(tmp_path):
@@ -235,3 +231,37 @@ def test_browser_index_sorts_and_filters(site):
         assert flight.requests[1:] == [asset.as_uri()]                  # the shared script file, nothing else
         assert flight.page.evaluate("window.flightlabDocument.all_models.size") > 100
         browser.close()
+
+
+def test_a_site_of_object_storage_downloads_each_object_once(tmp_path, monkeypatch):
+    """An fsspec URL as the folder: each object is downloaded once (its hash then comes from the
+    source index), a rerun downloads and rebuilds nothing, and an added object only that one."""
+    import fsspec
+    from fsspec.implementations.memory import MemoryFileSystem
+
+    fs = fsspec.filesystem("memory")
+    upload = lambda name: fs.pipe_file(f"/site-fleet/{name}", (SAMPLES / name).read_bytes())  # noqa: E731
+    reads, cat_file = [], MemoryFileSystem.cat_file
+    monkeypatch.setattr(MemoryFileSystem, "cat_file",
+                        lambda self, path, *args, **kwargs: reads.append(Path(path).name) or cat_file(self, path, *args,
+                                                                                                     **kwargs))
+    site, cache = tmp_path / "site", tmp_path / "cache"
+    run = lambda: build_site(resolve_source("memory://site-fleet"), site, cache_dir=cache, jobs=1,  # noqa: E731
+                             command_line="test")
+    try:
+        for name in LOGS[:2]:
+            upload(name)
+        first = run()
+        assert sorted(first.built) == sorted(LOGS[:2]) and first.comparison
+        assert sorted(reads) == sorted(LOGS[:2])
+        again = run()
+        assert again.built == [] and sorted(again.kept) == sorted(LOGS[:2]) and not again.comparison
+        assert len(reads) == 2
+        upload(LOGS[2])
+        added = run()
+        assert added.built == [LOGS[2]] and added.comparison and reads[2:] == [LOGS[2]]
+        html = (site / "index.html").read_text()
+        assert sorted(index_rows(html)) == sorted(page_path(name) for name in LOGS)
+        assert all((site / link).is_file() for link in hrefs(html))
+    finally:
+        fs.rm("/site-fleet", recursive=True)

@@ -62,6 +62,20 @@ def known_hash(entry: SourceEntry, index: SourceIndex | None, verify: bool, loca
     return None if verify or index is None else index.lookup(entry)
 
 
+def indexed_hashes(listing: Listing, settings: TaskSettings) -> dict[str, str]:
+    """The content hashes the source index knows for the listing's remote objects, by entry name
+    (after a batch: every object it read), so that reading them again from the parse cache
+    downloads nothing."""
+    if settings.cache_dir is None or all(entry.local for entry in listing.entries):
+        return {}
+    index = SourceIndex(settings.cache_dir)
+    try:
+        return {entry.name: known for entry in listing.entries
+                if not entry.local and (known := index.lookup(entry)) is not None}
+    finally:
+        index.close()
+
+
 def run_batch(listing: Listing, settings: TaskSettings, engine: Engine, index: SourceIndex | None = None,
               dataset: RunDataset | None = None,
               extract: Callable[[Flight], Any] | None = None,

@@ -11,6 +11,7 @@ import pandas as pd
 
 import flightlab
 from flightlab.analysis.analyse import Analysis, analyse, require_runs
+from flightlab.analysis.batch import indexed_hashes
 from flightlab.analysis.task import TaskSettings, load_entry, settings_and_engine
 from flightlab.atomic import write_atomic
 from flightlab.engine import Engine
@@ -77,12 +78,13 @@ def collect_groups(analysis: Analysis, listing: Listing, task_settings: TaskSett
     its group's representative) before the next is read.
     """
     entries = {entry.name: entry for entry in listing.entries}
+    known = indexed_hashes(listing, task_settings)
     groups, settings, replays = [], {}, {}
     for label in ordered(analysis.runs["group"].unique()):
         frame = analysis.runs[analysis.runs.group == label]
         group = GroupPlot(label, median_run(frame))
         for name in frame["file"]:
-            flight, _ = load_entry(entries[name], task_settings)
+            flight, _ = load_entry(entries[name], task_settings, known.get(name))
             group.runs.append(RunPlot.from_table(name, flight.table(), bold=name == group.representative))
             if setting := _sim_settings(flight):
                 settings.setdefault(label, set()).add(setting)

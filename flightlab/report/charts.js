@@ -5,17 +5,36 @@
   const spec = JSON.parse(document.getElementById("flightlab-charts").textContent);
   const P = Bokeh.Plotting, M = Bokeh.Models;
 
-  function floats(b64) {
-    const bin = atob(b64), bytes = new Uint8Array(bin.length);
-    for (let i = 0; i < bin.length; i++) bytes[i] = bin.charCodeAt(i);
-    return new Float32Array(bytes.buffer);
-  }
+  // the sources, packed by interactive.pack_sources: per column [offset, count, low, step], into
+  // one deflated array: spec.codes 16-bit code differences (all low bytes, then all high bytes)
+  // for the quantised columns, then float32 values for the exact ones (step null)
+  const GAP = 0xffff;
+  let sources = {};
 
-  const sources = {};
-  for (const [name, columns] of Object.entries(spec.sources)) {
-    const data = {};
-    for (const [column, b64] of Object.entries(columns)) data[column] = floats(b64);
-    sources[name] = new M.ColumnDataSource({data: data});
+  async function unpack() {
+    const deflated = Uint8Array.from(atob(spec.data), (c) => c.charCodeAt(0));
+    const stream = new Blob([deflated]).stream().pipeThrough(new DecompressionStream("deflate"));
+    const bytes = new Uint8Array(await new Response(stream).arrayBuffer()), high = spec.codes;
+    const floats = new Float32Array(bytes.slice(2 * spec.codes).buffer);
+    const out = {};
+    for (const [name, columns] of Object.entries(spec.sources)) {
+      const data = {};
+      for (const [column, [offset, count, low, step]] of Object.entries(columns)) {
+        if (step === null) {
+          data[column] = floats.slice(offset, offset + count);
+          continue;
+        }
+        const values = new Float32Array(count);
+        let code = 0;
+        for (let i = 0; i < count; i++) {
+          code = (code + (bytes[offset + i] | (bytes[high + offset + i] << 8))) & 0xffff;
+          values[i] = code === GAP ? NaN : low + code * step;
+        }
+        data[column] = values;
+      }
+      out[name] = new M.ColumnDataSource({data: data});
+    }
+    return out;
   }
 
   // the legend's rows (LEGEND_COLUMNS entries a row) sit above the first panel
@@ -116,11 +135,14 @@
   }
 
   // one document for the whole page: figures share their sources
-  const doc = new Bokeh.Document();
-  const targets = spec.charts.map((chart) => {
-    doc.add_root(draw(chart));
-    return document.getElementById(chart.key + "-chart");
+  window.flightlabCharts = unpack().then((unpacked) => {
+    sources = unpacked;
+    const doc = new Bokeh.Document();
+    const targets = spec.charts.map((chart) => {
+      doc.add_root(draw(chart));
+      return document.getElementById(chart.key + "-chart");
+    });
+    window.flightlabDocument = doc;
+    return Bokeh.embed.add_document_standalone(doc, targets[0], targets);
   });
-  window.flightlabDocument = doc;
-  window.flightlabCharts = Bokeh.embed.add_document_standalone(doc, targets[0], targets);
 })();

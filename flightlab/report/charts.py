@@ -134,10 +134,12 @@ class Book:
         return grid, (float(x[0]) - dx / 2, float(x[-1]) + dx / 2, float(y[0]) - dy / 2, float(y[-1]) + dy / 2)
 
     def used_by(self, charts: list[Chart]) -> Book:
-        """A book with only the sources the charts draw."""
-        names = {ln.source for c in charts for p in c.panels for ln in p.lines}
+        """A book with only the sources the charts draw, each with only the columns they read."""
+        read: dict[str, set[str]] = {}
+        for line in (ln for c in charts for p in c.panels for ln in p.lines):
+            read.setdefault(line.source, set()).update(c for c in (line.x, line.y, line.z) if c)
         out = Book()
-        out.sources = {n: s for n, s in self.sources.items() if n in names}
+        out.sources = {n: {c: v for c, v in s.items() if c in read[n]} for n, s in self.sources.items() if n in read}
         return out
 
 

@@ -14,31 +14,39 @@ log's bytes, :meth:`~flightlab.analysis.task.TaskSettings.key` (flightlab's code
 format, window, mapping and parser: what the parse cache's key covers), the renderer and the
 script file; the comparison page's key covers every flight's. Pages of logs no longer in
 the folder are removed. The index is rebuilt every time.
+
+The folder may be object storage (``s3://``, any fsspec URL): a remote object's hash comes
+from the source index (:mod:`flightlab.sources.index`, unless ``--verify``), so an unchanged
+object is neither downloaded nor rebuilt; an object the index does not know is downloaded,
+hashed while its page is built, and recorded.
 """
 from __future__ import annotations
 
 import hashlib
 import json
 import re
+import tempfile
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from html import escape
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 import numpy as np
 
-from flightlab.analysis.batch import file_hash
+from flightlab.analysis.batch import known_hash
 from flightlab.analysis.metrics import flight_metrics
 from flightlab.analysis.task import TaskSettings, settings_with
 from flightlab.atomic import write_atomic
 from flightlab.errors import ConfigError, FlightlabError, FlightlabWarning, MissingDataError
 from flightlab.flight import Flight
 from flightlab.io.cache import load_cached
+from flightlab.io.files import sha256_hex
 from flightlab.report.interactive import write_asset
 from flightlab.report.page import RenderedCharts, Site, page, provenance, provenance_html
-from flightlab.sources import Listing, SourceEntry
+from flightlab.sources import Listing, SourceEntry, read_entry
+from flightlab.sources.index import SourceIndex
 
 INDEX, COMPARISON, STATE = "index.html", "comparison.html", "site.json"
 FLIGHTS, ASSETS = "flights", "assets"
@@ -99,13 +107,20 @@ def page_path(name: str) -> str:
     return f"{FLIGHTS}/{readable}-{hashlib.sha256(name.encode()).hexdigest()[:8]}.html"
 
 
+def page_key(sha256: str, settings_key: str, interactive: bool, asset: str) -> str:
+    """A flight page's key: what it is built from (the log's bytes by their SHA-256, the settings,
+    the renderer and the script file)."""
+    return hashlib.sha256(repr((sha256, settings_key, interactive, asset)).encode()).hexdigest()[:32]
+
+
 @dataclass(frozen=True)
 class PageJob:
-    """One flight page to write: the log, its page's path in the site, and the page's key."""
+    """One flight page to write: the log, its page's path in the site, and the SHA-256 of the
+    log's bytes where it is known before reading it (a local file, an object the source index knows)."""
 
     entry: SourceEntry
     page: str
-    key: str
+    sha256: str | None
 
 
 def mode_times(flight: Flight) -> list[tuple[str, float]]:
@@ -135,8 +150,9 @@ def index_row(flight: Flight, settings: TaskSettings) -> dict[str, Any]:
 
 
 def flight_page_task(job: PageJob, settings: TaskSettings, site_dir: str, asset: str, interactive: bool,
-                     command_line: str | None) -> dict[str, Any]:
-    """On a worker: write one flight's page (linked to the index) and return its index row.
+                     command_line: str | None) -> tuple[dict[str, Any], str]:
+    """On a worker: write one flight's page (linked to the index); its index row and the SHA-256
+    of the log's bytes.
 
     Raises
     ------
@@ -145,13 +161,33 @@ def flight_page_task(job: PageJob, settings: TaskSettings, site_dir: str, asset:
     """
     from flightlab.report.single import build_flight_report
 
-    flight = load_cached(Path(job.entry.url), settings.cache_dir, settings.mapping, settings.reader)
-    flight.meta.source = job.entry.url  # a parse cached from a copy at another path names that path
-    row = index_row(flight, settings)
-    site = Site(f"../{ASSETS}/{asset}", ((f"../{INDEX}", "all flights"),))
-    build_flight_report(flight, Path(site_dir) / job.page, settings=settings, interactive=interactive,
-                        command_line=command_line, site=site)
-    return row
+    with tempfile.TemporaryDirectory(prefix="flightlab-page-") as folder:
+        path, sha256 = local_copy(job, Path(folder))
+        flight = load_cached(path, settings.cache_dir, settings.mapping, settings.reader, sha256=sha256)
+        flight.meta.source = str(path)  # a parse cached from a copy at another path names this one
+        row = index_row(flight, settings)
+        site = Site(f"../{ASSETS}/{asset}", ((f"../{INDEX}", "all flights"),))
+        build_flight_report(flight, Path(site_dir) / job.page, settings=settings, interactive=interactive,
+                            command_line=command_line, site=site)
+    return row, sha256
+
+
+def local_copy(job: PageJob, folder: Path) -> tuple[Path, str | None]:
+    """The log of ``job`` as a local file (the flight page reads topics the parse leaves out) and
+    the SHA-256 of its bytes: a local file as it is, a remote object downloaded into ``folder``
+    under its own file name.
+
+    Raises
+    ------
+    LogFormatError
+        The object is missing or cannot be read.
+    """
+    if job.entry.local:
+        return Path(job.entry.url), job.sha256
+    data = read_entry(job.entry)
+    path = folder / PurePosixPath(job.entry.name).name
+    path.write_bytes(data)
+    return path, sha256_hex(data)
 
 
 def read_state(path: Path) -> dict[str, Any]:
@@ -241,7 +277,7 @@ def build_site(listing: Listing, site_dir: str | Path, *, settings: TaskSettings
     Parameters
     ----------
     listing : Listing
-        The folder's logs (local files; :func:`flightlab.sources.resolve_source`).
+        The folder's logs, local or remote (:func:`flightlab.sources.resolve_source`).
     site_dir : str or Path
         The site's folder (created).
     settings : TaskSettings, optional
@@ -265,25 +301,35 @@ def build_site(listing: Listing, site_dir: str | Path, *, settings: TaskSettings
     Raises
     ------
     ConfigError
-        A SOURCE that is not local files, or a page of a removed log that cannot be removed.
+        A page of a removed log that cannot be removed.
     OutputError
         A page the file system refused.
     """
     settings = settings_with(settings, **overrides)
-    if remote := next((e.url for e in listing.entries if not e.local), None):
-        raise ConfigError(remote, "--pages builds a site of local log files only")
-    site_dir = Path(site_dir)
+    remote = settings.cache_dir is not None and any(not e.local for e in listing.entries)
+    index = SourceIndex(settings.cache_dir) if remote else None
+    try:
+        return _build(listing, Path(site_dir), settings, index, interactive, mode, progress or (lambda *_: None),
+                      command_line)
+    finally:
+        if index is not None:
+            index.close()
+
+
+def _build(listing: Listing, site_dir: Path, settings: TaskSettings, index: SourceIndex | None, interactive: bool,
+           mode: str, step: Callable[[str, int, int], None], command_line: str | None) -> SiteResult:
     (site_dir / FLIGHTS).mkdir(parents=True, exist_ok=True)
-    step = progress or (lambda *_: None)
     state = read_state(site_dir / STATE)
     asset = write_asset(site_dir / ASSETS)
     for old in (site_dir / ASSETS).glob("flightlab-*.js"):
         if old.name != asset:
             _remove(old)
-    plan = _plan(listing, site_dir, state, settings.key(), interactive, asset)
+    keyed = lambda sha256: page_key(sha256, settings.key(), interactive, asset)  # noqa: E731
+    plan = _plan(listing, site_dir, state, keyed, index, settings.verify)
     with settings.open_engine() as engine:
         try:
-            built = _flight_pages(plan, engine, settings, site_dir, asset, interactive, command_line, step)
+            built = _flight_pages(plan, engine, settings, site_dir, asset, interactive, command_line, step, keyed,
+                                  index)
         finally:
             state = {**state, "flights": plan.flights, "skipped": plan.skipped_state}
             _write_json(site_dir / STATE, state)
@@ -304,8 +350,8 @@ def build_site(listing: Listing, site_dir: str | Path, *, settings: TaskSettings
             _write_json(site_dir / STATE, {**state, "comparison": comparison})
             step("comparison", 1, 1)
     html = index_html(plan.flights, plan.skipped, comparison.get("reason"), listing.root, provenance(command_line))
-    index = write_atomic(site_dir / INDEX, lambda p: p.write_text(html, encoding="utf-8"))
-    return SiteResult(index, built, plan.kept, plan.skipped, removed, rebuilt)
+    written = write_atomic(site_dir / INDEX, lambda p: p.write_text(html, encoding="utf-8"))
+    return SiteResult(written, built, plan.kept, plan.skipped, removed, rebuilt)
 
 
 @dataclass
@@ -320,37 +366,45 @@ class _Plan:
     jobs: list[PageJob]
 
 
-def _plan(listing: Listing, site_dir: Path, state: dict, settings_key: str, interactive: bool, asset: str) -> _Plan:
+def _plan(listing: Listing, site_dir: Path, state: dict, keyed: Callable[[str], str], index: SourceIndex | None,
+          verify: bool) -> _Plan:
     plan = _Plan({}, {}, {}, [], [])
     for entry in listing.entries:
-        digest = file_hash(entry.url)
-        key = hashlib.sha256(repr((digest, settings_key, interactive, asset)).encode()).hexdigest()[:32]
+        digest = known_hash(entry, index, verify, local=True)
+        key = keyed(digest) if digest is not None else None
         old, bad = state["flights"].get(entry.name), state["skipped"].get(entry.name)
-        if old and old["key"] == key and (site_dir / old["page"]).is_file():
+        if key is not None and old and old["key"] == key and (site_dir / old["page"]).is_file():
             plan.flights[entry.name] = old
             plan.kept.append(entry.name)
-        elif digest is not None and bad and bad["key"] == key:
+        elif key is not None and bad and bad["key"] == key:
             plan.skipped[entry.name] = bad["reason"]
             plan.skipped_state[entry.name] = bad
         else:
-            plan.jobs.append(PageJob(entry, page_path(entry.name), key))
+            plan.jobs.append(PageJob(entry, page_path(entry.name), digest))
     return plan
 
 
 def _flight_pages(plan: _Plan, engine, settings: TaskSettings, site_dir: Path, asset: str, interactive: bool,
-                  command_line: str | None, step: Callable[[str, int, int], None]) -> list[str]:
-    """Build the planned pages on ``engine``, recording each in ``plan``; the names built."""
+                  command_line: str | None, step: Callable[[str, int, int], None], keyed: Callable[[str], str],
+                  index: SourceIndex | None) -> list[str]:
+    """Build the planned pages on ``engine``, recording each in ``plan`` (and each remote object's
+    hash in ``index``); the names built. A log that could not be read keeps the key of its known
+    hash, if any, so that it is tried again only when its bytes change."""
     built = []
     step("flight pages", 0, len(plan.jobs))
     outcomes = engine.map(flight_page_task, plan.jobs, settings, str(site_dir), asset, interactive, command_line)
     for done, outcome in enumerate(outcomes, start=1):
         job = plan.jobs[outcome.index]
         if outcome.ok:
-            plan.flights[job.entry.name] = {"key": job.key, "page": job.page, "row": outcome.value}
+            row, sha256 = outcome.value
+            plan.flights[job.entry.name] = {"key": keyed(sha256), "page": job.page, "row": row}
+            if index is not None and not job.entry.local:
+                index.record(job.entry, sha256)
             built.append(job.entry.name)
         else:
             plan.skipped[job.entry.name] = outcome.value
-            plan.skipped_state[job.entry.name] = {"key": job.key, "reason": outcome.value}
+            plan.skipped_state[job.entry.name] = {"key": keyed(job.sha256) if job.sha256 else None,
+                                                  "reason": outcome.value}
         step("flight pages", done, len(plan.jobs))
     return built
 
