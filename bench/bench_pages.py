@@ -3,7 +3,8 @@ and a rerun after adding one log.
 
 Run:  python bench/bench_pages.py [--runs 100] [--jobs 2]
 Goals: median <= 0.5 s per flight page from a warm cache; a rerun after adding one log rebuilds
-only that page and the index (its other flight pages keep their mtimes); a page <= 1 MB.
+only that page and the index (its other flight pages keep their mtimes); a page <= 1 MB
+(the flight pages and the comparison page).
 Baseline in the same run: the same logs' standalone flight reports (``report LOG``, scripts inline).
 """
 from __future__ import annotations
@@ -91,6 +92,8 @@ def main() -> None:
         print(f"flight page size: median {statistics.median(sizes) / 2**20:.2f} MB, max {max(sizes) / 2**20:.2f} MB "
               f"(goal <= 1 MB: {'met' if max(sizes) <= 2**20 else 'NOT met'}); shared script file "
               f"{sum(p.stat().st_size for p in (site / 'assets').iterdir()) / 2**20:.2f} MB")
+        comparison = (site / "comparison.html").stat().st_size
+        print(f"comparison page: {comparison / 2**20:.2f} MB (goal <= 1 MB: {'met' if comparison <= 2**20 else 'NOT met'})")
 
         sample = sorted(logs.iterdir())[:20]
         base_times, base_sizes = [], []

@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 
 from flightlab.campaign.build import run_setup
 from flightlab.campaign.draw import component_streams, draw_conditions
-from flightlab.campaign.spec import load_campaign
+from flightlab.campaign.spec import campaign_data, load_campaign, parse_campaign, preset_names
 from flightlab.cli import app
 from flightlab.sim.battery import IDEAL_BATTERY, compensation_scale, pack_state, thrust_factor
 from flightlab.sim.runner import simulate
@@ -107,3 +107,9 @@ def test_bad_campaign_files_give_one_line_naming_the_file_and_key(tmp_path, body
     assert result.exit_code == 2
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and str(path) in lines[0] and key in lines[0], result.output
+
+
+def test_every_preset_round_trips_through_its_data():
+    for name in preset_names():
+        campaign = load_campaign(name)
+        assert parse_campaign(campaign_data(campaign), campaign.source) == campaign, name

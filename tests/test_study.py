@@ -14,6 +14,7 @@ import pytest
 from typer.testing import CliRunner
 
 from flightlab.analysis.dataset import KILL_ENV, RowStore
+from flightlab.campaign.draw import airframe_of
 from flightlab.cli import app
 from flightlab.study.effects import factor_curve, mcnemar_p, study_effects
 from flightlab.study.plan import plan_cells
@@ -61,6 +62,9 @@ BAD = {
     "invalid cell campaign": (SMALL.replace('"wind.mean_speed"', '"gps.jitter.low"'),
                               "factors.wind: the cell wind=6 makes an invalid campaign (gps.jitter: low 6.0 is above high 0.5)"),
     "unknown metric": (SMALL.replace('"chattering"]', '"chatering"]'), "metrics[1]: unknown metric 'chatering'"),
+    "airframe count not whole": (SMALL.replace('"wind.mean_speed"', '"airframes"').replace("[0, 6]", "[1, 2.5]"),
+                                 "factors.wind.levels[1]: 2.5 is outside the domain of airframes "
+                                 "(a whole number >= 1)"),
 }
 
 
@@ -77,7 +81,8 @@ def test_bad_study_file_is_one_line_naming_file_and_key(tmp_path, case):
 
 
 def test_examples_load_with_their_cells():
-    assert example_names() == ["wind", "wind-gps"]
+    assert example_names() == ["airframes", "wind", "wind-gps"]
+    assert [c.campaign.airframes for c in plan_cells(load_study("airframes"))] == [1, 2, 3, 5, 10]
     wind, both = load_study("wind"), load_study("wind-gps")
     assert [c.values["wind"] for c in plan_cells(wind)] == list(np.arange(9.0))
     assert wind.runs * len(plan_cells(wind)) * 2 == 360
@@ -94,6 +99,24 @@ def test_cell_keys_change_only_with_what_a_cell_flies(tmp_path):
     assert [c.key for c in plan_cells(parse_study(renamed, "b"))] == keys
     moved = [c.key for c in plan_cells(parse_study(SMALL.replace("[0, 6]", "[0, 5]"), "c"))]
     assert moved[0] == keys[0] and moved[1] != keys[1]
+
+
+AIRFRAMES = SMALL.replace('name = "small"', 'name = "airframes"\ncampaign = "paper-outdoor-airframes"').replace(
+    "[factors.wind]", "[factors.fleet]").replace('"wind.mean_speed"', '"airframes"').replace("[0, 6]", "[1, 2, 5]")
+
+
+def test_airframe_count_is_a_factor_and_a_base_campaigns_airframes_are_kept():
+    cells = plan_cells(parse_study(AIRFRAMES, "airframes.toml"))
+    assert [c.values["fleet"] for c in cells] == [1.0, 2.0, 5.0]
+    assert [c.campaign.airframes for c in cells] == [1, 2, 5] and len({c.key for c in cells}) == 3
+    # run seed s of a cell flies airframe s mod K
+    assert [[airframe_of(c.campaign, seed) for seed in range(5, 8)] for c in cells] == [[0, 0, 0], [1, 0, 1], [0, 1, 2]]
+    unswept = plan_cells(parse_study(AIRFRAMES.replace('"airframes"', '"wind.mean_speed"').replace("[1, 2, 5]", "[0]"),
+                                     "wind.toml"))
+    assert unswept[0].campaign.airframes == 5   # the base campaign's five airframes, not one
+    lhs = AIRFRAMES.replace("levels = [1, 2, 5]", "low = 1.0\nhigh = 6.0").replace("seed = 5", 'seed = 5\ndesign = "lhs"\nsamples = 5')
+    drawn = [c.values["fleet"] for c in plan_cells(parse_study(lhs, "lhs"))]
+    assert all(v.is_integer() and 1 <= v <= 6 for v in drawn) and len(set(drawn)) >= 4
 
 
 def test_latin_hypercube_covers_every_stratum():

@@ -20,6 +20,7 @@ shape (1, 3 axes or 4 motors) and unit; docs/simulator.md gives the sources of t
 """
 from __future__ import annotations
 
+import copy
 import difflib
 import math
 import tomllib
@@ -205,6 +206,15 @@ def parse_campaign(data: dict[str, Any], source: str) -> Campaign:
                     seed=int(data.get("seed", 0)), preflight=preflight, sections=sections,
                     events=_check_events(source, data.get("events", [])), source=source,
                     scenario=data.get("scenario"), airframes=airframes)
+
+
+def campaign_data(campaign: Campaign) -> dict[str, Any]:
+    """A campaign as the TOML data :func:`parse_campaign` takes (every key it reads, so that
+    ``parse_campaign(campaign_data(c), c.source) == c``)."""
+    data = {"name": campaign.name, "description": campaign.description, "seed": campaign.seed,
+            "preflight": campaign.preflight, "airframes": campaign.airframes, **copy.deepcopy(campaign.sections),
+            "events": [dict(e) for e in campaign.events]}
+    return data if campaign.scenario is None else {**data, "scenario": campaign.scenario}
 
 
 def preset_names() -> list[str]:

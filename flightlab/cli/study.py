@@ -14,7 +14,7 @@ from flightlab.cli.batch_options import EngineName, EngineOption, JobsOption, Sc
 @user_errors
 def study(
     study_file: Annotated[str, typer.Argument(metavar="STUDY", help="A study TOML file, or a shipped study "
-                                                                     "(wind, wind-gps).")],
+                                                                     "(airframes, wind, wind-gps).")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Study folder: its dataset, study file and "
                                                           "provenance; flown pairs found there are kept.")],
     engine: EngineOption = EngineName.local,

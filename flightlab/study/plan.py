@@ -10,7 +10,6 @@ of the cells it changes only, and those alone are flown again.
 """
 from __future__ import annotations
 
-import copy
 import hashlib
 import itertools
 import json
@@ -19,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from flightlab.campaign.spec import Campaign, parse_campaign
+from flightlab.campaign.spec import Campaign, campaign_data, parse_campaign
 from flightlab.errors import ConfigError
-from flightlab.study.spec import CONTROL_DELAY, Study
+from flightlab.study.spec import AIRFRAMES, CONTROL_DELAY, Study
 
 
 @dataclass(frozen=True)
@@ -53,16 +52,13 @@ class Cell:
         return ", ".join(f"{k}={v:g}" for k, v in self.values.items())
 
 
-def campaign_data(campaign: Campaign) -> dict[str, Any]:
-    """A campaign as the TOML data :func:`~flightlab.campaign.spec.parse_campaign` takes."""
-    return {"name": campaign.name, "description": campaign.description, "seed": campaign.seed,
-            "preflight": campaign.preflight, **copy.deepcopy(campaign.sections),
-            "events": [dict(e) for e in campaign.events]}
-
-
 def _set(data: dict[str, Any], quantity: str, value: float) -> None:
-    """Set ``quantity`` (``section.key``, ``section.key.param`` or ``events.TYPE.FIELD``) in campaign data."""
+    """Set ``quantity`` (``airframes``, ``section.key``, ``section.key.param`` or ``events.TYPE.FIELD``)
+    in campaign data."""
     parts = quantity.split(".")
+    if quantity == AIRFRAMES:
+        data[AIRFRAMES] = int(value)
+        return
     if parts[0] == "events":
         for event in data["events"]:
             if event["type"] == parts[1]:
@@ -85,6 +81,7 @@ def design_points(study: Study) -> list[dict[str, float]]:
     rng = np.random.default_rng(np.random.SeedSequence(study.seed, spawn_key=(7,)))
     n = study.samples
     columns = [f.low + (rng.permutation(n) + rng.uniform(size=n)) / n * (f.high - f.low) for f in study.factors]
+    columns = [np.rint(col) if f.integer else col for f, col in zip(study.factors, columns)]
     return [{name: float(col[i]) for name, col in zip(names, columns)} for i in range(n)]
 
 

@@ -16,8 +16,9 @@ closest valid one)::
 
     [factors.wind]
     quantity = "wind.mean_speed"   # a campaign quantity (section.key), a distribution's parameter
-    levels = [0, 1, 2, 3, 4, 5, 6, 7, 8]   # (section.key.sigma), an event's (events.mass_step.ratio)
-                                           # or control_delay [s]; lhs: low and high instead of levels
+    levels = [0, 1, 2, 3, 4, 5, 6, 7, 8]   # (section.key.sigma), an event's (events.mass_step.ratio),
+                                           # control_delay [s] or airframes (how many the runs are
+                                           # spread over); lhs: low and high instead of levels
 
 Every level is checked against its quantity's domain (:data:`DOMAINS`) here, and every cell's
 campaign against the campaign schema when the cells are planned
@@ -52,27 +53,36 @@ crash share (always kept)."""
 CONTROL_DELAY = "control_delay"
 """The factor quantity of an added loop delay between the controller and the motors [s]."""
 
-UNITS = {CONTROL_DELAY: "s"}
+AIRFRAMES = "airframes"
+"""The factor quantity of the number of airframes a cell's runs are spread over (the campaign's
+top-level ``airframes``: run seed s flies airframe s mod K; a whole number, rounded in a Latin
+hypercube)."""
+
+UNITS = {CONTROL_DELAY: "s", AIRFRAMES: ""}
 
 
 @dataclass(frozen=True)
 class Domain:
-    """Allowed values of a quantity: ``low <= v <= high`` (``low < v`` when ``open_low``)."""
+    """Allowed values of a quantity: ``low <= v <= high`` (``low < v`` when ``open_low``), whole
+    numbers only when ``integer``."""
 
     low: float = -math.inf
     high: float = math.inf
     open_low: bool = False
+    integer: bool = False
 
     def holds(self, value: float) -> bool:
         """Whether ``value`` lies in the domain."""
         above = value > self.low if self.open_low else value >= self.low
-        return math.isfinite(value) and above and value <= self.high
+        whole = not self.integer or float(value).is_integer()
+        return math.isfinite(value) and above and value <= self.high and whole
 
     def text(self) -> str:
-        """The domain in words, e.g. ``>= 0`` or ``within 0 to 1``."""
+        """The domain in words, e.g. ``>= 0``, ``within 0 to 1`` or ``a whole number >= 1``."""
+        whole = "a whole number " if self.integer else ""
         if math.isinf(self.high):
-            return f"{'>' if self.open_low else '>='} {self.low:g}"
-        return f"within {self.low:g} to {self.high:g}"
+            return f"{whole}{'>' if self.open_low else '>='} {self.low:g}"
+        return f"{whole}within {self.low:g} to {self.high:g}"
 
 
 _NONNEG, _POSITIVE = Domain(0.0), Domain(0.0, open_low=True)
@@ -86,7 +96,7 @@ DOMAINS: dict[str, Domain] = {
     "gps.jitter": _NONNEG, "gps.bias": _NONNEG, "gps.bias_tau": _POSITIVE, "gps.velocity_noise": _NONNEG,
     "gps.velocity_noise_down": _NONNEG, "baro.noise": _NONNEG, "imu.gyro_density": _NONNEG,
     "imu.accel_density": _NONNEG, "imu.gyro_bias_walk": _NONNEG, "imu.accel_bias_walk": _NONNEG,
-    "mag.heading_noise": _NONNEG, CONTROL_DELAY: Domain(0.0, 0.5),
+    "mag.heading_noise": _NONNEG, CONTROL_DELAY: Domain(0.0, 0.5), AIRFRAMES: Domain(1.0, integer=True),
     "events.mass_step.ratio": _POSITIVE, "events.mass_step.time": _NONNEG, "events.motor_loss.share": Domain(0.0, 1.0),
     "events.motor_loss.time": _NONNEG, "events.gust.amplitude": _NONNEG, "events.gust.time": _NONNEG,
     "events.gust.duration": _POSITIVE,
@@ -125,6 +135,8 @@ class Factor:
         Its range (lhs; the levels' range otherwise).
     label : str
         Axis label of the report.
+    integer : bool
+        The quantity takes whole numbers only (a Latin hypercube rounds its draws).
     """
 
     name: str
@@ -134,6 +146,7 @@ class Factor:
     low: float
     high: float
     label: str
+    integer: bool = False
 
 
 @dataclass(frozen=True)
@@ -168,10 +181,10 @@ class Study:
 
 def _quantity(source: str, where: str, quantity: str, campaign: Campaign) -> tuple[str, Domain]:
     """The unit and domain of ``quantity``, which must exist in (or be applicable to) ``campaign``."""
-    if quantity == CONTROL_DELAY:
-        return UNITS[CONTROL_DELAY], DOMAINS[CONTROL_DELAY]
+    if quantity in (CONTROL_DELAY, AIRFRAMES):
+        return UNITS[quantity], DOMAINS[quantity]
     parts = quantity.split(".")
-    known = [CONTROL_DELAY, *(f"{s}.{k}" for s, keys in SCHEMA.items() for k in keys),
+    known = [CONTROL_DELAY, AIRFRAMES, *(f"{s}.{k}" for s, keys in SCHEMA.items() for k in keys),
              *(f"events.{e}.{f}" for e, fields in EVENTS.items() for f in fields)]
     if parts[0] == "events" and len(parts) == 3 and parts[1] in EVENTS and parts[2] in EVENTS[parts[1]]:
         if not any(e["type"] == parts[1] for e in campaign.events):
@@ -191,7 +204,7 @@ def _quantity(source: str, where: str, quantity: str, campaign: Campaign) -> tup
         return unit, (_NONNEG if parts[2] == "sigma" else domain)
     close = difflib.get_close_matches(quantity, known, n=1)
     hint = (f" (did you mean {close[0]!r}?)" if close
-            else " (a campaign section.key, events.TYPE.FIELD or control_delay)")
+            else " (a campaign section.key, events.TYPE.FIELD, control_delay or airframes)")
     raise ConfigError(source, f"{where}: unknown quantity {quantity!r}{hint}")
 
 
@@ -237,7 +250,7 @@ def _factor(source: str, name: str, table: dict, campaign: Campaign, design: str
             raise ConfigError(source, f"{prefix}levels: a level is repeated")
         low, high = min(levels), max(levels)
     label = table.get("label", f"{table['quantity']}" + (f" [{unit}]" if unit else ""))
-    return Factor(name, table["quantity"], unit, levels, low, high, label)
+    return Factor(name, table["quantity"], unit, levels, low, high, label, domain.integer)
 
 
 def parse_study(text: str, source: str) -> Study:
