@@ -12,7 +12,7 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from flightlab.control.gains import DEFAULT_GAINS, PRESETS, load_gains
+from flightlab.control.gains import DEFAULT_GAINS, INTEGRAL_SUFFIX, PRESETS, load_gains
 from flightlab.control.linear import describe_poles, hover_poles
 from flightlab.control.sliding_mode import ultimate_bound
 from flightlab.mission import STEP
@@ -30,6 +30,11 @@ def _header(name: str) -> str:
 
 TUNED = [name for name in PRESETS if "Tuned by flightlab tune" in _header(name)]
 
+RESULTS = [(name, name, "Result") for name in TUNED] + [
+    (name, name + INTEGRAL_SUFFIX, "Integral result") for name in TUNED if "Integral result:" in _header(name)]
+"""(preset, gain set, claim): the tuned result of each preset, and of its integral action where
+its header states one (the same objective, constraints and conditions)."""
+
 
 def _claim(pattern: str, header: str) -> tuple[str, ...]:
     found = re.search(pattern, header)
@@ -43,10 +48,15 @@ def test_the_fair_presets_are_the_defaults_and_were_tuned():
     assert "px4-default" not in TUNED and "PX4's parameter defaults" in _header("px4-default")
 
 
-@pytest.mark.parametrize("name", TUNED)
-def test_objective_constraints_and_result_re_evaluate(name):
+def test_the_fair_presets_state_their_integral_action():
+    assert [(name, claim) for name, _, claim in RESULTS if claim != "Result"] == [
+        ("fair-bs-smc", "Integral result"), ("fair-pd", "Integral result")]
+
+
+@pytest.mark.parametrize("name, gains, claim", RESULTS, ids=[g for _, g, _ in RESULTS])
+def test_objective_constraints_and_result_re_evaluate(name, gains, claim):
     header = _header(name)
-    gains = load_gains(name)
+    gains = load_gains(gains)
     weight, = _claim(r"\+ " + NUMBER + r" x summed chattering", header)
     max_sat, damping, delay_ms, ratio = _claim(
         r"saturation share <= " + NUMBER + r"; every linearised hover pole damped at least " + NUMBER
@@ -54,7 +64,7 @@ def test_objective_constraints_and_result_re_evaluate(name):
     campaign, mission, first, last = _claim(r"Conditions: campaign (\S+), estimator default, mission (\S+); "
                                             r"seeds (\d+)-(\d+)", header)
     value, ix, iy, iz, chat, sat = map(float, _claim(
-        r"Result: objective " + NUMBER + r" \(IAE x " + NUMBER + ", y " + NUMBER + ", z " + NUMBER
+        claim + r": objective " + NUMBER + r" \(IAE x " + NUMBER + ", y " + NUMBER + ", z " + NUMBER
         + "; chattering " + NUMBER + r" %/s; saturation share " + NUMBER + "; feasible True", header))
     objective = Objective(runs=int(last) - int(first) + 1, first_seed=int(first), weight=float(weight),
                           max_saturation=float(max_sat), min_damping=float(damping), delay=float(delay_ms) / 1000,
@@ -82,13 +92,18 @@ def _step_response(gains: str):
     return result.t - 1.0, result.true[:, :3] - result.true[0, :3]
 
 
-@pytest.mark.parametrize("name", [n for n in TUNED if n.startswith("fair-")])
-def test_step_response_as_stated(name):
+STEPS = [(name, gains, "Step response" if claim == "Result" else "Integral step response")
+         for name, gains, claim in RESULTS if name.startswith("fair-")]
+
+
+@pytest.mark.parametrize("name, gains, claim", STEPS, ids=[g for _, g, _ in STEPS])
+def test_step_response_as_stated(name, gains, claim):
     header = _header(name)
-    t, moved = _step_response(name)
+    t, moved = _step_response(gains)
     for axis, k in (("x", 0), ("z", 2)):
         overshoot, settle = map(float, _claim(
-            rf"1 m step in {axis}: overshoot {NUMBER} %, 2 % settling {NUMBER} s", header))
+            rf"{claim} \(full simulator[^)]*\): .*?1 m step in {axis}: overshoot {NUMBER} %, 2 % settling {NUMBER} s",
+            header))
         x = moved[:, k]
         assert 100 * (x.max() - 1.0) == pytest.approx(overshoot, abs=0.06)
         outside = np.nonzero(np.abs(x - 1.0) > 0.02)[0]

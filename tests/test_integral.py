@@ -80,3 +80,45 @@ def test_integral_settings_are_checked():
     with pytest.raises(ConfigError, match="integral: expected one of"):
         parse_gains(base.format("integral = 'yes'", ""), "a.toml")
     assert load_gains("fair-pd").integral == load_gains("fair-bs-smc").integral == "off"
+
+
+def test_a_preset_with_integral_on_is_named_by_the_suffix_and_checked():
+    on = load_gains("fair-pd+integral")
+    assert (on.name, on.integral) == ("fair-pd+integral", "on")
+    assert dataclasses.replace(on, name="fair-pd", integral="off") == load_gains("fair-pd")   # the same laws
+    with pytest.raises(ConfigError, match="has no integral action to switch on"):
+        load_gains("px4-default+integral")
+    with pytest.raises(ConfigError, match="needs positive integral gains: pd.ki_xy, pd.ki_z"):
+        load_gains("pd+integral")
+
+
+def test_tuning_with_integral_on_searches_the_integral_gains_alone():
+    from flightlab.tune.space import INTEGRAL_START, free_parameters, integral_start, start_values
+
+    start = integral_start(load_gains("pd"))   # its integral gains are 0: they start at INTEGRAL_START
+    assert start.integral == "on" and [p.name for p in free_parameters(start)] == ["pd.ki_xy", "pd.ki_z"]
+    np.testing.assert_array_equal(start_values(start), [INTEGRAL_START, INTEGRAL_START])
+    shipped = integral_start(load_gains("fair-bs-smc"))   # the shipped ones are kept
+    assert [p.name for p in free_parameters(shipped)] == ["backstepping.ki", "sliding_mode.ki"]
+    np.testing.assert_array_equal(start_values(shipped), [shipped.backstepping.ki, shipped.sliding_mode.ki])
+
+
+def test_simulate_integral_on_flies_and_replays_the_integral_laws(tmp_path):
+    from typer.testing import CliRunner
+
+    from flightlab.analysis.replay import replay
+    from flightlab.cli import app
+    from flightlab.io import load
+
+    out = tmp_path / "on"
+    result = CliRunner().invoke(app, ["simulate", "--runs", "1", "--integral", "on", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    for log, name in zip(sorted(out.iterdir()), ("bs-smc", "pd")):
+        flight = load(log)
+        assert flight.meta.info["flightlab_gains"] == f"fair-{name}+integral"
+        assert replay(flight, name).summary()["within_0p1pct_all"] == 1.0   # the integral laws, reproduced
+    for args, problem in ((["-c", "px4", "--integral", "on"], "'px4' has no integral action to switch on"),
+                          (["--integral", "yes"], "--integral: expected off or on, got 'yes'")):
+        bad = CliRunner().invoke(app, ["simulate", "--runs", "1", "-o", str(tmp_path / "bad"), *args])
+        assert bad.exit_code == 2 and problem in bad.stderr, bad.stderr
+        assert not (tmp_path / "bad").exists()

@@ -8,7 +8,7 @@ import typer
 
 from flightlab.cli.app import app, check_output, number, progress_bar, user_errors
 from flightlab.errors import ConfigError
-from flightlab.registry import SIMULATED, names_text
+from flightlab.registry import SIMULATED, names_text, simulated
 from flightlab.samples import SAMPLE_CAMPAIGN
 
 
@@ -47,6 +47,9 @@ def simulate(
     setpoints: Annotated[Optional[Path], typer.Option(
         help="Fly a PX4 log's own position setpoints over its flight instead of --mission (flown in a "
              "position mode: POSCTL, AUTO, OFFBOARD).")] = None,
+    integral: Annotated[Optional[str], typer.Option(
+        help="on: fly every controller's gain set with its integral action on (NAME+integral; "
+             "bs-smc and pd); off: the sets as they are, which must have it off. Default: the sets' own.")] = None,
     sensors: Annotated[bool, typer.Option(
         help="Also log the raw sensors (sensor_combined, vehicle_air_data, vehicle_gps_position, "
              "vehicle_land_detected) from the preflight on, for flightlab calibrate; needs the onboard "
@@ -54,12 +57,15 @@ def simulate(
 ) -> None:
     """Simulate the paper's mission and write PX4-style logs (defaults: the sample_logs/ conditions)."""
     from flightlab.control.controllers import Controller
+    from flightlab.control.gains import INTEGRAL_SETTINGS, INTEGRAL_SUFFIX, with_integral
     from flightlab.io.px4_gains import gains_from_log, is_log
     from flightlab.io.simruns import conditions_label, plan_runs
     from flightlab.mission import get_mission
     from flightlab.sim.runner import check_conditions
 
     controllers = controller or list(SAMPLE_CAMPAIGN.controllers)
+    if integral not in (None, *INTEGRAL_SETTINGS):
+        raise ConfigError(None, f"--integral: expected {' or '.join(INTEGRAL_SETTINGS)}, got {integral!r}")
     get_mission(mission)
     if setpoints is not None:
         from flightlab.calibrate.validate import log_mission
@@ -76,10 +82,19 @@ def simulate(
             raise ConfigError(None, f"--sensors needs the onboard estimator (ekf), not {resolved}")
         conditions["keep_sensors"] = True
     for name in controllers:
-        Controller.for_name(name, gains)
+        flown = Controller.for_name(name, gains).gains
+        if integral == "off" and flown.integral == "on":
+            raise ConfigError(flown.source, f"--integral off: the gain set {flown.name!r} has its integral action on")
+        if integral == "on" and not isinstance(gains, (str, type(None))):
+            with_integral(flown)  # a log's PX4 parameters: px4 has no integral action to switch on
+    per_controller = {name: f"{gains or simulated(name).default_gains}{INTEGRAL_SUFFIX}"
+                      for name in controllers} if integral == "on" else {}
+    for name, reference in per_controller.items():
+        Controller.for_name(name, reference)  # its integral gains are positive
     check_output(out, folder=True)
     suffix = ".mcap" if LogFormat(fmt) is LogFormat.mcap else (".ulg.gz" if compress else ".ulg")
-    write_runs(plan_runs(controllers, runs, seed, conditions_label(conditions), out, suffix), conditions, out)
+    write_runs(plan_runs(controllers, runs, seed, conditions_label(conditions), out, suffix, per_controller),
+               conditions, out)
 
 
 def write_runs(specs: list, conditions: dict, out: Path) -> None:

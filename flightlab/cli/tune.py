@@ -6,6 +6,7 @@ from typing import Annotated, Optional
 import typer
 
 from flightlab.cli.app import app, check_output, progress_bar, user_errors
+from flightlab.errors import ConfigError
 from flightlab.registry import SIMULATED, names_text
 
 
@@ -29,6 +30,9 @@ def tune(
     max_restarts: Annotated[int, typer.Option(min=1, help="Most restarts: more run until the best --restarts agree.")] = 6,
     seed: Annotated[int, typer.Option(min=1, help="CMA-ES seed of the first restart.")] = 1,
     jobs: Annotated[Optional[int], typer.Option(min=1, help="Worker processes (default: CPUs).")] = None,
+    integral: Annotated[Optional[str], typer.Option(
+        help="on: switch the set's integral action on and tune its integral gains alone, every other gain "
+             "held (one left at 0 starts at 0.5 1/s); off: the set must have it off. Default: the set's own.")] = None,
 ) -> None:
     """Tune gains by CMA-ES on the true-state IAE over a campaign's runs plus weighted chattering."""
     from flightlab.control.controllers import Controller
@@ -36,14 +40,22 @@ def tune(
     from flightlab.tune.objective import Objective
     from flightlab.tune.output import write_tuned
     from flightlab.tune.search import tune as run_tune
-    from flightlab.tune.space import FREE_PARAMETERS
+    from flightlab.tune.space import free_parameters, integral_start
 
+    from flightlab.control.gains import INTEGRAL_SETTINGS
+
+    if integral not in (None, *INTEGRAL_SETTINGS):
+        raise ConfigError(None, f"--integral: expected {' or '.join(INTEGRAL_SETTINGS)}, got {integral!r}")
     start = Controller.for_name(controller, gains).gains
+    if integral == "on":
+        start = integral_start(start)
+    elif integral == "off" and start.integral == "on":
+        raise ConfigError(start.source, f"--integral off: the gain set {start.name!r} has its integral action on")
     check_output(out, inputs=[gains] if gains else [], suffixes=(".toml",))
     objective = Objective(runs=runs, first_seed=first_seed, weight=weight, max_saturation=max_saturation,
                           min_damping=min_damping, delay=delay, campaign=None if campaign == "none" else campaign,
                           estimator=estimator, mission=mission)
-    total = evals_per_parameter * len(FREE_PARAMETERS[controller]) * restarts
+    total = evals_per_parameter * len(free_parameters(start)) * restarts
     with progress_bar() as progress:
         task = progress.add_task(f"tuning {controller}", total=total)
         result = run_tune(start, objective, evals_per_parameter, restarts, seed, jobs, max_restarts=max_restarts,

@@ -1,7 +1,7 @@
 """Gain sets as TOML data files, chosen by name (``fair-bs-smc``, ``fair-pd``, ``paper``, ``tuned``, ``pd``) or path."""
 from __future__ import annotations
 
-from dataclasses import dataclass, make_dataclass
+from dataclasses import dataclass, make_dataclass, replace
 from importlib import resources
 from pathlib import Path
 
@@ -208,8 +208,12 @@ _SECTION_BUILDERS = {"backstepping": _backstepping, "sliding_mode": _sliding_mod
                      "px4": lambda section, source: build(Px4Gains, section)}
 
 
-_INTEGRAL_GAINS = {"bs-smc": (("backstepping", "ki"), ("sliding_mode", "ki")), "pd": (("pd", "ki_xy"), ("pd", "ki_z"))}
-"""By controller: the gain-set fields its integral action needs positive."""
+INTEGRAL_GAINS = {"bs-smc": (("backstepping", "ki"), ("sliding_mode", "ki")), "pd": (("pd", "ki_xy"), ("pd", "ki_z"))}
+"""By controller: the gain-set fields (section, name) its integral action needs positive."""
+
+INTEGRAL_SUFFIX = "+integral"
+"""Appended to a gain set's name or path: that set with its integral action switched on
+(``fair-pd+integral``). A simulated log records the name, so its replay uses the same laws."""
 
 
 def _integral(integral: str, controller: str, sections: dict, source: str) -> str:
@@ -217,12 +221,12 @@ def _integral(integral: str, controller: str, sections: dict, source: str) -> st
     for bs-smc the feed-forward form (the integral surface's equivalent control enters through it)."""
     if integral == "off":
         return integral
-    if controller not in _INTEGRAL_GAINS:
+    if controller not in INTEGRAL_GAINS:
         raise ConfigError(source, f"integral: {controller!r} has no integral action to switch on "
-                                  f"(only {', '.join(_INTEGRAL_GAINS)})")
+                                  f"(only {', '.join(INTEGRAL_GAINS)})")
     if controller == "bs-smc" and sections["sliding_mode"].form != "feedforward":
         raise ConfigError(source, "integral = 'on' needs sliding_mode.form = 'feedforward'")
-    unset = [f"{sec}.{name}" for sec, name in _INTEGRAL_GAINS[controller] if not getattr(sections[sec], name) > 0.0]
+    unset = [f"{sec}.{name}" for sec, name in INTEGRAL_GAINS[controller] if not getattr(sections[sec], name) > 0.0]
     if unset:
         raise ConfigError(source, f"integral = 'on' needs positive integral gains: {', '.join(unset)}")
     return integral
@@ -241,8 +245,29 @@ def parse_gains(text: str, source: str) -> GainSet:
                    description=doc.get("description", ""), source=source, integral=integral, **sections)
 
 
+def with_integral(gains: GainSet) -> GainSet:
+    """``gains`` with its integral action on, named with :data:`INTEGRAL_SUFFIX` (``gains`` itself
+    if it is on already).
+
+    Raises
+    ------
+    ConfigError
+        As for ``integral = "on"`` in the set's file: no integral action, or an integral gain that
+        is not positive.
+    """
+    if gains.integral == "on":
+        return gains
+    sections = {s: getattr(gains, s) for s in controller_spec(gains.controller).gain_sections}
+    _integral("on", gains.controller, sections, gains.source)
+    return replace(gains, name=gains.name + INTEGRAL_SUFFIX, integral="on")
+
+
 def load_gains(name_or_path: str | Path) -> GainSet:
-    """A preset by name (:data:`PRESETS`) or a gain-set TOML file."""
+    """A preset by name (:data:`PRESETS`) or a gain-set TOML file; either followed by
+    :data:`INTEGRAL_SUFFIX`: that set with its integral action on (:func:`with_integral`)."""
+    text = str(name_or_path)
+    if text.endswith(INTEGRAL_SUFFIX) and text not in PRESETS and not Path(text).exists():
+        return with_integral(load_gains(text[:-len(INTEGRAL_SUFFIX)]))
     if str(name_or_path) in PRESETS:
         text = resources.files("flightlab.control").joinpath(f"presets/{name_or_path}.toml").read_text()
         return parse_gains(text, f"preset:{name_or_path}")

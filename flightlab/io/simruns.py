@@ -33,6 +33,8 @@ class RunSpec:
     run: int
     seed: int
     path: Path
+    gains: str | None = None
+    """The run's gain set (name or file), where it is not the conditions' ``gains``."""
 
 
 def conditions_label(conditions: dict) -> str:
@@ -48,14 +50,17 @@ def run_file_name(controller: str, label: str, run: int, suffix: str = ".ulg.gz"
 
 
 def plan_runs(controllers: list[str], runs: int, seed: int, label: str, out: Path,
-              suffix: str = ".ulg.gz") -> list[RunSpec]:
-    """Runs for each controller; run i of every controller uses seed + i (paired conditions)."""
-    return [RunSpec(c, i, seed + i, out / run_file_name(c, label, i, suffix))
+              suffix: str = ".ulg.gz", gains: dict[str, str] | None = None) -> list[RunSpec]:
+    """Runs for each controller; run i of every controller uses seed + i (paired conditions).
+    ``gains`` names a controller's gain set where it is not the conditions' one."""
+    return [RunSpec(c, i, seed + i, out / run_file_name(c, label, i, suffix), (gains or {}).get(c))
             for c in controllers for i in range(runs)]
 
 
 def _fly_and_write(job: tuple[RunSpec, Path, dict]) -> tuple[RunSpec, float | None]:
     spec, path, conditions = job
+    if spec.gains is not None:
+        conditions = {**conditions, "gains": spec.gains}
     result = simulate(controller=spec.controller, seed=spec.seed, **conditions)
     try:
         write_sim_log(result, path)

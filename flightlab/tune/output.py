@@ -15,7 +15,7 @@ from flightlab.control.sliding_mode import ultimate_bound
 from flightlab.mission import STEP
 from flightlab.tune.objective import Objective
 from flightlab.tune.search import RESTART_AGREEMENT, TuneResult
-from flightlab.tune.space import FREE_PARAMETERS, SEARCH_FACTOR
+from flightlab.tune.space import SEARCH_FACTOR, free_parameters
 
 
 def _value(v) -> str:
@@ -60,7 +60,7 @@ def provenance(result: TuneResult, objective: Objective, start: GainSet, seed: i
     """Comment lines saying how the gain set was made and what it achieved."""
     ev = result.evaluation
     rec = objective.record()
-    free = ", ".join(p.name for p in FREE_PARAMETERS[start.controller])
+    free = ", ".join(p.name for p in free_parameters(start))
     return [
         f"Tuned by flightlab tune {flightlab.__version__} on {datetime.now(timezone.utc).date().isoformat()} "
         f"from the gain set {start.name!r}.",

@@ -12,7 +12,7 @@ from flightlab.control.gains import GainSet
 from flightlab.errors import ConfigError
 from flightlab.tune.objective import (Evaluation, Flight, Objective, delay_violation, fly_once, hover_violation, judge,
                                       underdamped_at_hover)
-from flightlab.tune.space import FREE_PARAMETERS, from_search, search_bounds
+from flightlab.tune.space import free_parameters, from_search, search_bounds
 from flightlab.workers import awaited, fork_pool, stop_pool
 
 SIGMA0 = 0.5
@@ -126,7 +126,7 @@ def tune(start: GainSet, objective: Objective, evals_per_parameter: int = 60, re
          seed: int = 1, jobs: int | None = None, popsize: int | None = None,
          max_restarts: int | None = None,
          progress: Callable[[int, int, float], None] | None = None) -> TuneResult:
-    """Tune ``start``'s free gains (:data:`~flightlab.tune.space.FREE_PARAMETERS`) by CMA-ES.
+    """Tune ``start``'s free gains (:func:`~flightlab.tune.space.free_parameters`) by CMA-ES.
 
     The search runs ``restarts`` independent CMA-ES restarts, then more, up to ``max_restarts``,
     until the ``restarts`` best agree within :data:`RESTART_AGREEMENT`: a restart stuck at a worse
@@ -159,9 +159,9 @@ def tune(start: GainSet, objective: Objective, evals_per_parameter: int = 60, re
     max_restarts = max(restarts, max_restarts or restarts)
     if restarts < 1 or evals_per_parameter < 1 or seed < 1:
         raise ConfigError(None, "tuning needs restarts >= 1, evals-per-parameter >= 1 and seed >= 1")
-    n = len(FREE_PARAMETERS[start.controller])
+    n = len(free_parameters(start))
     budget = evals_per_parameter * n
-    lower, upper = search_bounds(start.controller)
+    lower, upper = search_bounds(start)
     evaluator = Evaluator(start.controller, objective, jobs or os.cpu_count() or 1)
     name = f"{start.name}-tuned"
     best_per_restart: list[tuple[float, np.ndarray, Evaluation]] = []

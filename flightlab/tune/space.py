@@ -6,7 +6,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from flightlab.control.gains import GainSet
+from flightlab.control.gains import INTEGRAL_GAINS, GainSet, with_integral
 from flightlab.registry import SIMULATED, controller
 
 SEARCH_FACTOR = 10.0
@@ -26,6 +26,30 @@ FREE_PARAMETERS = {c: tuple(FreeParameter(name, paths) for name, paths in contro
 """Per controller: the registry's ``free_gains`` (x and y chains tied, the vehicle being
 symmetric; yaw gains, limits, the SMC exponent, eps and the guards stay as in the starting set)."""
 
+INTEGRAL_START = 0.5
+"""Where the search of an integral gain that the starting set leaves at 0 starts [1/s]: the
+centre, on the log scale, of 0.05-5 1/s (an integral corner 0.008-0.8 Hz, below the loops' own
+poles of 0.2-1 Hz)."""
+
+
+def free_parameters(start: GainSet) -> tuple[FreeParameter, ...]:
+    """The gains searched from ``start``: :data:`FREE_PARAMETERS`; for a set with its integral action
+    on, its integral gains alone (:data:`flightlab.control.gains.INTEGRAL_GAINS`), every other gain
+    held, so that the set with and without integral action flies the same laws."""
+    if start.integral == "on":
+        return tuple(FreeParameter(f"{section}.{name}", (f"{section}.{name}",))
+                     for section, name in INTEGRAL_GAINS[start.controller])
+    return FREE_PARAMETERS[start.controller]
+
+
+def integral_start(gains: GainSet) -> GainSet:
+    """``gains`` with integral action on (:func:`~flightlab.control.gains.with_integral`), each
+    integral gain it leaves at 0 set to :data:`INTEGRAL_START`: where tuning its integral gains starts."""
+    for section, name in INTEGRAL_GAINS.get(gains.controller, ()):
+        if _get(gains, f"{section}.{name}") == 0.0:
+            gains = _set(gains, [section, name], INTEGRAL_START)
+    return with_integral(gains)
+
 
 def _get(obj, path: str) -> float:
     for part in path.split("."):
@@ -39,14 +63,14 @@ def _set(obj, parts: list[str], value: float):
 
 
 def start_values(gains: GainSet) -> np.ndarray:
-    """The free gains of ``gains``, in :data:`FREE_PARAMETERS` order."""
-    return np.array([_get(gains, p.paths[0]) for p in FREE_PARAMETERS[gains.controller]])
+    """The free gains of ``gains``, in :func:`free_parameters` order."""
+    return np.array([_get(gains, p.paths[0]) for p in free_parameters(gains)])
 
 
 def with_values(start: GainSet, values, name: str) -> GainSet:
-    """``start`` with the free gains set to ``values`` (in :data:`FREE_PARAMETERS` order)."""
+    """``start`` with the free gains set to ``values`` (in :func:`free_parameters` order)."""
     gains = replace(start, name=name, source=f"tuned from {start.name}")
-    for param, value in zip(FREE_PARAMETERS[start.controller], values):
+    for param, value in zip(free_parameters(start), values):
         for path in param.paths:
             gains = _set(gains, path.split("."), float(value))
     return gains
@@ -57,7 +81,7 @@ def from_search(start: GainSet, x, name: str) -> GainSet:
     return with_values(start, start_values(start) * np.exp(np.asarray(x, dtype=float)), name)
 
 
-def search_bounds(controller: str) -> tuple[list[float], list[float]]:
+def search_bounds(start: GainSet) -> tuple[list[float], list[float]]:
     """Lower and upper bounds of the search point (log of gain over start gain)."""
-    n = len(FREE_PARAMETERS[controller])
+    n = len(free_parameters(start))
     return [-math.log(SEARCH_FACTOR)] * n, [math.log(SEARCH_FACTOR)] * n
