@@ -200,3 +200,16 @@ def test_a_crashed_run_leaves_table2_and_takes_its_pair_out_of_the_tests():
     assert t2.loc["pd", "iae_x"] == pytest.approx(flown["iae_paper_x"].mean())
     assert crash_note(t2).startswith("Crashed before the end of the mission: bs-smc 0 of 6, pd 1 of 6 runs")
     assert crash_note(table2(runs.assign(crashed_at=None))) is None
+
+
+def test_the_gps_error_free_reading_removes_the_gps_error_and_the_static_torque_only():
+    """The same days as paper-outdoor, run for run: only the GPS position error (bias and jitter)
+    and the motor spread are 0 (the bias's time constant, drawn after them from the GPS stream,
+    shapes a bias that is now 0)."""
+    for seed in range(3):
+        base = draw_conditions(load_campaign("paper-outdoor"), seed, 73.0)
+        clean = draw_conditions(load_campaign("gps-error-free"), seed, 73.0)
+        assert clean["scenario"] == clean["campaign"] == "gps-error-free"
+        assert {k for k in base if base[k] != clean[k]} == {"campaign", "vehicle", "gps"}
+        assert clean["vehicle"] == {**base["vehicle"], "motor_spread": [0.0] * 4}
+        assert clean["gps"] == {**base["gps"], "jitter": 0.0, "bias": 0.0, "bias_tau": clean["gps"]["bias_tau"]}
