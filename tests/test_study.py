@@ -205,6 +205,23 @@ def test_effects_per_cell_with_holm_and_band(flown):
     assert (effects.crashes.crash_a == 0).all() and len(effects.curves) == 7
 
 
+def test_a_latin_hypercube_study_flies_its_cells_and_fits_a_curve_per_factor(tmp_path):
+    text = SMALL.replace("levels = [0, 6]", "low = 0.0\nhigh = 8.0").replace(
+        "seed = 5", 'seed = 5\ndesign = "lhs"\nsamples = 4').replace("runs = 3", "runs = 2").replace(
+        '"chattering"]', '"crash"]') + '\n[factors.gps]\nquantity = "gps.bias"\nlow = 0.25\nhigh = 2.0\n'
+    study = parse_study(text, str(tmp_path / "lhs.toml"))
+    result = fly_study(study, tmp_path / "out")
+    rows = pd.DataFrame(result.rows)
+    assert (result.flown, len(rows)) == (8, 16) and sorted(rows.cell.unique()) == [0, 1, 2, 3]
+    cells = plan_cells(study)
+    for cell in cells:   # each cell flew its own sampled conditions
+        flown = rows[rows.cell == cell.index]
+        assert (flown.f_wind == cell.values["wind"]).all() and (flown.f_gps == cell.values["gps"]).all()
+    effects = study_effects(result.rows, study, resamples=100)
+    assert len(effects.cells) == 4 * 6   # 4 cells x 6 IAE
+    assert sorted({c["factor"] for c in effects.curves}) == ["gps", "wind"] and len(effects.curves) == 2 * 6
+
+
 def synthetic_pairs(levels, seeds: int, effect, noise: float = 0.02, crash=None) -> pd.DataFrame:
     """Pairs whose log-ratio is effect(level) plus a per-seed offset shared by every level and noise."""
     rng = np.random.default_rng(1)

@@ -8,7 +8,7 @@ import typer
 
 from flightlab.cli.app import app, check_output, number, progress_bar, user_errors
 from flightlab.errors import ConfigError
-from flightlab.registry import SIMULATED, names_text, simulated
+from flightlab.registry import SIMULATED, names_text
 from flightlab.samples import SAMPLE_CAMPAIGN
 
 
@@ -57,7 +57,7 @@ def simulate(
 ) -> None:
     """Simulate the paper's mission and write PX4-style logs (defaults: the sample_logs/ conditions)."""
     from flightlab.control.controllers import Controller
-    from flightlab.control.gains import INTEGRAL_SETTINGS, INTEGRAL_SUFFIX, with_integral
+    from flightlab.control.gains import INTEGRAL_SETTINGS, with_integral
     from flightlab.io.px4_gains import gains_from_log, is_log
     from flightlab.io.simruns import conditions_label, plan_runs
     from flightlab.mission import get_mission
@@ -81,16 +81,13 @@ def simulate(
         if resolved != "ekf":
             raise ConfigError(None, f"--sensors needs the onboard estimator (ekf), not {resolved}")
         conditions["keep_sensors"] = True
+    per_controller = {}
     for name in controllers:
         flown = Controller.for_name(name, gains).gains
-        if integral == "off" and flown.integral == "on":
+        if integral == "on":
+            per_controller[name] = with_integral(flown)  # named NAME+integral in its logs
+        elif integral == "off" and flown.integral == "on":
             raise ConfigError(flown.source, f"--integral off: the gain set {flown.name!r} has its integral action on")
-        if integral == "on" and not isinstance(gains, (str, type(None))):
-            with_integral(flown)  # a log's PX4 parameters: px4 has no integral action to switch on
-    per_controller = {name: f"{gains or simulated(name).default_gains}{INTEGRAL_SUFFIX}"
-                      for name in controllers} if integral == "on" else {}
-    for name, reference in per_controller.items():
-        Controller.for_name(name, reference)  # its integral gains are positive
     check_output(out, folder=True)
     suffix = ".mcap" if LogFormat(fmt) is LogFormat.mcap else (".ulg.gz" if compress else ".ulg")
     write_runs(plan_runs(controllers, runs, seed, conditions_label(conditions), out, suffix, per_controller),

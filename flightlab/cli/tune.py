@@ -36,13 +36,12 @@ def tune(
 ) -> None:
     """Tune gains by CMA-ES on the true-state IAE over a campaign's runs plus weighted chattering."""
     from flightlab.control.controllers import Controller
+    from flightlab.control.gains import INTEGRAL_SETTINGS
     from flightlab.control.linear import describe_poles, hover_poles
     from flightlab.tune.objective import Objective
     from flightlab.tune.output import write_tuned
     from flightlab.tune.search import tune as run_tune
     from flightlab.tune.space import free_parameters, integral_start
-
-    from flightlab.control.gains import INTEGRAL_SETTINGS
 
     if integral not in (None, *INTEGRAL_SETTINGS):
         raise ConfigError(None, f"--integral: expected {' or '.join(INTEGRAL_SETTINGS)}, got {integral!r}")

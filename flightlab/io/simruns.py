@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from flightlab.atomic import atomic_files
+from flightlab.control.gains import GainSet
 from flightlab.errors import OutputError
 from flightlab.io.simlog import write_sim_log
 from flightlab.samples import SAMPLE_CAMPAIGN, SampleCampaign
@@ -33,8 +34,8 @@ class RunSpec:
     run: int
     seed: int
     path: Path
-    gains: str | None = None
-    """The run's gain set (name or file), where it is not the conditions' ``gains``."""
+    gains: GainSet | None = None
+    """The run's gain set, where it is not the conditions' ``gains``."""
 
 
 def conditions_label(conditions: dict) -> str:
@@ -50,7 +51,7 @@ def run_file_name(controller: str, label: str, run: int, suffix: str = ".ulg.gz"
 
 
 def plan_runs(controllers: list[str], runs: int, seed: int, label: str, out: Path,
-              suffix: str = ".ulg.gz", gains: dict[str, str] | None = None) -> list[RunSpec]:
+              suffix: str = ".ulg.gz", gains: dict[str, GainSet] | None = None) -> list[RunSpec]:
     """Runs for each controller; run i of every controller uses seed + i (paired conditions).
     ``gains`` names a controller's gain set where it is not the conditions' one."""
     return [RunSpec(c, i, seed + i, out / run_file_name(c, label, i, suffix), (gains or {}).get(c))

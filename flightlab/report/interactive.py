@@ -7,7 +7,7 @@ browser, so a page of sixty panels costs milliseconds here rather than seconds o
 building. Everything is inline; BokehJS needs no ``eval`` but inserts ``<style>`` elements.
 
 The sources travel packed (:func:`pack_sources`): each long column quantised to 16 bits over its
-own range, delta-coded, byte-shuffled and deflated, about a fifth of the float32 size. The
+own range, delta-coded, byte-shuffled and deflated: a quarter of their float32 size. The
 quantisation step, 1/65534 of a column's range, is below a pixel at any zoom up to 90x of a
 figure 700 pixels wide, and far below what the min/max envelope of a decimated line resolves
 (:mod:`flightlab.report.decimate`); the hover read-out shows the cursor's position, not a datum.
