@@ -187,6 +187,19 @@ def test_killed_study_resumes_without_flying_a_pair_twice(flown, tmp_path):
     pd.testing.assert_frame_equal(got.drop(columns="study_sha256"), want.drop(columns="study_sha256"))
 
 
+def test_a_study_on_dask_flies_the_local_pools_rows(flown, tmp_path):
+    pytest.importorskip("distributed")
+    from flightlab.analysis.task import TaskSettings
+
+    study, _, result = flown
+    on_dask = fly_study(study, tmp_path / "dask", TaskSettings(engine="dask", jobs=2))
+    assert (on_dask.flown, on_dask.reused) == (6, 0)
+    key = ["cell", "seed", "controller"]
+    got = pd.DataFrame(on_dask.rows).sort_values(key).reset_index(drop=True)
+    want = pd.DataFrame(result.rows).sort_values(key).reset_index(drop=True)
+    pd.testing.assert_frame_equal(got, want)
+
+
 def test_effects_per_cell_with_holm_and_band(flown):
     study, _, result = flown
     effects = study_effects(result.rows, study, resamples=200)
