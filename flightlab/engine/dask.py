@@ -14,6 +14,10 @@ for the imports.
 They ignore SIGINT: Ctrl-C reaches them with this process, which closes the cluster (a Ctrl-C
 while the cluster starts is ignored too; SIGTERM is not).
 
+Dask's own logs below CRITICAL are not printed: what goes wrong reaches the caller as a failed
+item, and the cluster's ERROR lines are connection failures while it closes (a worker's heartbeat
+to a scheduler already gone), which would follow a Ctrl-C's one line.
+
 A worker that dies while running a task fails that item (``KilledWorker``) instead of
 retrying it on the next worker: a log that kills its worker (memory, a crash in compiled
 code) would otherwise take down one worker after the other. Results already gathered are
@@ -81,7 +85,7 @@ class DaskEngine:
                 self.cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                             processes=processes, dashboard_address=None,
                                             scheduler_kwargs={"dashboard_address": SCHEDULER_HTTP_ADDRESS},
-                                            silence_logs=logging.ERROR)
+                                            silence_logs=logging.CRITICAL)
         try:
             if self.cluster is not None:
                 self.client = Client(self.cluster)
