@@ -166,6 +166,18 @@ def test_short_tune_is_deterministic_and_writes_a_gain_file(tmp_path):
     assert "wrote" in result.output and "restarts:" in result.output and "hover poles: x -" in result.output
 
 
+def test_a_tuning_with_no_feasible_result_writes_it_and_exits_1(tmp_path):
+    """No PD set has every hover pole critically damped: every candidate is infeasible (without
+    flying), the best is written for inspection with feasible False, and the exit code says so."""
+    out = tmp_path / "none.toml"
+    result = CliRunner().invoke(app, ["tune", "pd", "--out", str(out), "--runs", "1", "--min-damping", "1.0",
+                                      "--evals-per-parameter", "1", "--restarts", "1", "--max-restarts", "1",
+                                      "--jobs", "1", "--campaign", "none"])
+    assert result.exit_code == 1, result.output
+    assert "no feasible gain set found: a linearised hover pole has a damping ratio below 1" in result.stderr
+    assert "feasible False" in out.read_text()
+
+
 @pytest.mark.parametrize("args, message", [
     (["lqr", "-o", "g.toml"], "unknown controller 'lqr'"),
     (["pd", "-o", "g.txt"], "unsupported output type (use .toml)"),

@@ -5,7 +5,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from flightlab.cli.app import app, check_output, progress_bar, user_errors
+from flightlab.cli.app import EXIT_THRESHOLD, app, check_output, progress_bar, user_errors
 from flightlab.errors import ConfigError
 from flightlab.registry import SIMULATED, names_text
 
@@ -69,5 +69,6 @@ def tune(
                + f"; the {result.agreeing} best spread {100 * result.spread:.2f} % ({verdict} within 2 %)", err=True)
     poles = hover_poles(result.gains)
     typer.echo(f"hover poles: x {describe_poles(poles['x'])}; z {describe_poles(poles['z'])}", err=True)
-    if not ev.feasible:
+    if not ev.feasible:  # written for inspection (its header says feasible False), but not a success
         typer.echo(f"no feasible gain set found: {ev.reason}", err=True)
+        raise typer.Exit(EXIT_THRESHOLD)
