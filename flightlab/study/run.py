@@ -66,16 +66,20 @@ class Flown:
     seconds: float
 
 
-def _gains_fingerprint(controller: str, gains: str | None) -> str:
+def gains_fingerprints(study: Study) -> dict[str, str]:
+    """Controller -> a digest of the gain set it flies in ``study`` (of its values: an edited gain
+    file changes it)."""
     from flightlab.control.controllers import Controller
 
-    return hashlib.sha256(repr(Controller.for_name(controller, gains).gains).encode()).hexdigest()[:16]
+    return {name: hashlib.sha256(repr(Controller.for_name(name, gains).gains).encode()).hexdigest()[:16]
+            for name, gains in study.controllers}
 
 
-def row_ids(study: Study, cell: Cell, seed: int, code: str) -> dict[str, str]:
-    """Controller -> the id of its row for ``seed`` in ``cell``."""
-    return {name: hashlib.sha256(json.dumps([cell.key, name, _gains_fingerprint(name, gains), seed, code])
-                                 .encode()).hexdigest()[:32] for name, gains in study.controllers}
+def row_ids(cell: Cell, seed: int, code: str, fingerprints: dict[str, str]) -> dict[str, str]:
+    """Controller -> the id of its row for ``seed`` in ``cell``, its gains given by ``fingerprints``
+    (:func:`gains_fingerprints`)."""
+    return {name: hashlib.sha256(json.dumps([cell.key, name, fingerprint, seed, code]).encode()).hexdigest()[:32]
+            for name, fingerprint in fingerprints.items()}
 
 
 def _reduce(result) -> dict:
@@ -207,11 +211,13 @@ def fly_study(study: Study, out: Path, settings=None,
     out.mkdir(parents=True, exist_ok=True)
     store = RowStore(out / DATASET, partition="controller")
     committed = store.ids()
+    fingerprints = gains_fingerprints(study)
     wanted: dict[str, tuple[Cell, int]] = {}
+    ids_of: dict[tuple[int, int], dict[str, str]] = {}
     jobs, reused = [], 0
     for cell in cells:
         for pair, seed in enumerate(study.seeds):
-            ids = row_ids(study, cell, seed, code)
+            ids = ids_of[cell.index, seed] = row_ids(cell, seed, code, fingerprints)
             for row_id in ids.values():
                 wanted[row_id] = (cell, pair)
             if all(i in committed for i in ids.values()):
@@ -226,7 +232,7 @@ def fly_study(study: Study, out: Path, settings=None,
     extra = {"study_sha256": study.digest, "flightlab_version": flightlab.__version__, "code_digest": code}
 
     def keep(job: PairJob, rows: list[dict]) -> None:
-        ids = row_ids(study, job.cell, job.seed, code)
+        ids = ids_of[job.cell.index, job.seed]
         committer.add({ids[r["controller"]]: {**r, **extra} for r in rows})
         if on_pair:
             on_pair(job.cell, len(rows))
