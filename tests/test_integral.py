@@ -118,7 +118,9 @@ def test_simulate_integral_on_flies_and_replays_the_integral_laws(tmp_path):
         assert flight.meta.info["flightlab_gains"] == f"fair-{name}+integral"
         assert replay(flight, name).summary()["within_0p1pct_all"] == 1.0   # the integral laws, reproduced
     for args, problem in ((["-c", "px4", "--integral", "on"], "'px4' has no integral action to switch on"),
-                          (["--integral", "yes"], "--integral: expected off or on, got 'yes'")):
+                          (["--integral", "yes"], "--integral: expected off or on, got 'yes'"),
+                          (["-c", "pd", "--gains", "fair-pd+integral", "--integral", "off"],
+                           "--integral off: the gain set 'fair-pd+integral' has its integral action on")):
         bad = CliRunner().invoke(app, ["simulate", "--runs", "1", "-o", str(tmp_path / "bad"), *args])
         assert bad.exit_code == 2 and problem in bad.stderr, bad.stderr
         assert not (tmp_path / "bad").exists()

@@ -57,15 +57,13 @@ def simulate(
 ) -> None:
     """Simulate the paper's mission and write PX4-style logs (defaults: the sample_logs/ conditions)."""
     from flightlab.control.controllers import Controller
-    from flightlab.control.gains import INTEGRAL_SETTINGS, with_integral
+    from flightlab.control.gains import integral_as_asked
     from flightlab.io.px4_gains import gains_from_log, is_log
     from flightlab.io.simruns import conditions_label, plan_runs
     from flightlab.mission import get_mission
     from flightlab.sim.runner import check_conditions
 
     controllers = controller or list(SAMPLE_CAMPAIGN.controllers)
-    if integral not in (None, *INTEGRAL_SETTINGS):
-        raise ConfigError(None, f"--integral: expected {' or '.join(INTEGRAL_SETTINGS)}, got {integral!r}")
     get_mission(mission)
     if setpoints is not None:
         from flightlab.calibrate.validate import log_mission
@@ -84,10 +82,8 @@ def simulate(
     per_controller = {}
     for name in controllers:
         flown = Controller.for_name(name, gains).gains
-        if integral == "on":
-            per_controller[name] = with_integral(flown)  # named NAME+integral in its logs
-        elif integral == "off" and flown.integral == "on":
-            raise ConfigError(flown.source, f"--integral off: the gain set {flown.name!r} has its integral action on")
+        if (asked := integral_as_asked(flown, integral)) is not flown:
+            per_controller[name] = asked  # named NAME+integral in its logs
     check_output(out, folder=True)
     suffix = ".mcap" if LogFormat(fmt) is LogFormat.mcap else (".ulg.gz" if compress else ".ulg")
     write_runs(plan_runs(controllers, runs, seed, conditions_label(conditions), out, suffix, per_controller),

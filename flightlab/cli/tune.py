@@ -6,7 +6,6 @@ from typing import Annotated, Optional
 import typer
 
 from flightlab.cli.app import EXIT_THRESHOLD, app, check_output, progress_bar, user_errors
-from flightlab.errors import ConfigError
 from flightlab.registry import SIMULATED, names_text
 
 
@@ -36,20 +35,15 @@ def tune(
 ) -> None:
     """Tune gains by CMA-ES on the true-state IAE over a campaign's runs plus weighted chattering."""
     from flightlab.control.controllers import Controller
-    from flightlab.control.gains import INTEGRAL_SETTINGS
+    from flightlab.control.gains import integral_as_asked
     from flightlab.control.linear import describe_poles, hover_poles
     from flightlab.tune.objective import Objective
     from flightlab.tune.output import write_tuned
     from flightlab.tune.search import tune as run_tune
     from flightlab.tune.space import free_parameters, integral_start
 
-    if integral not in (None, *INTEGRAL_SETTINGS):
-        raise ConfigError(None, f"--integral: expected {' or '.join(INTEGRAL_SETTINGS)}, got {integral!r}")
     start = Controller.for_name(controller, gains).gains
-    if integral == "on":
-        start = integral_start(start)
-    elif integral == "off" and start.integral == "on":
-        raise ConfigError(start.source, f"--integral off: the gain set {start.name!r} has its integral action on")
+    start = integral_as_asked(integral_start(start) if integral == "on" else start, integral)
     check_output(out, inputs=[gains] if gains else [], suffixes=(".toml",))
     objective = Objective(runs=runs, first_seed=first_seed, weight=weight, max_saturation=max_saturation,
                           min_damping=min_damping, delay=delay, campaign=None if campaign == "none" else campaign,

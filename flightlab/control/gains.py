@@ -262,6 +262,27 @@ def with_integral(gains: GainSet) -> GainSet:
     return replace(gains, name=gains.name + INTEGRAL_SUFFIX, integral="on")
 
 
+def integral_as_asked(gains: GainSet, integral: str | None) -> GainSet:
+    """``gains`` as an ``--integral`` option asks: as it is (None), with its integral action on
+    (``"on"``: :func:`with_integral`), or checked to have it off (``"off"``).
+
+    Raises
+    ------
+    ConfigError
+        ``integral`` is none of :data:`INTEGRAL_SETTINGS`, the set cannot switch its integral
+        action on, or it has it on where ``"off"`` is asked.
+    """
+    if integral is None:
+        return gains
+    if integral not in INTEGRAL_SETTINGS:
+        raise ConfigError(None, f"--integral: expected {' or '.join(INTEGRAL_SETTINGS)}, got {integral!r}")
+    if integral == "on":
+        return with_integral(gains)
+    if gains.integral == "on":
+        raise ConfigError(gains.source, f"--integral off: the gain set {gains.name!r} has its integral action on")
+    return gains
+
+
 def load_gains(name_or_path: str | Path) -> GainSet:
     """A preset by name (:data:`PRESETS`) or a gain-set TOML file; either followed by
     :data:`INTEGRAL_SUFFIX`: that set with its integral action on (:func:`with_integral`)."""
