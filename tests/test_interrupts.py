@@ -176,6 +176,17 @@ def test_analyse_on_dask(logs, reference, work, tmp_path, name):
 
 
 @pytest.mark.parametrize("name", SIGNALS)
+def test_analyse_on_dask_while_its_cluster_starts(logs, work, tmp_path, name):
+    """Signalled as soon as its first child process runs (the fork server of the cluster's workers)."""
+    pytest.importorskip("distributed")
+    code, stderr, stdout, alive = interrupt(["analyse", str(logs), "--engine", "dask", "--jobs", "2",
+                                             "--format", "json"], work, tmp_path / "cache", SIGNALS[name],
+                                            workers=1, reads_logs=False, grace_s=10.0)
+    _assert_stopped(code, stderr, alive, name)
+    assert stdout == ""
+
+
+@pytest.mark.parametrize("name", SIGNALS)
 def test_report(logs, reference, work, tmp_path, name):
     cache = tmp_path / "cache"
     code, stderr, stdout, alive = interrupt(["report", str(logs), "-o", str(work / "report.html"), "--jobs", "2"],

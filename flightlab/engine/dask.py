@@ -11,8 +11,12 @@ threshold, so each of the per-log task's many arrays of a few MB is mapped and u
 (page faults), which made the task 1.5x slower than in a plain process. At start the workers
 import the modules the caller names (``warm``: those of its task), so the first logs do not pay
 for the imports.
-They ignore SIGINT: Ctrl-C reaches them with this process, which closes the cluster (a Ctrl-C
-while the cluster starts is ignored too; SIGTERM is not).
+The workers are forked from a multiprocessing fork server that this engine starts, with
+SIGINT ignored, before the cluster: they inherit that disposition, so a Ctrl-C (sent to the
+terminal's whole process group) reaches only this process, which closes the cluster, at any
+moment, its start included. The fork server has imported Dask and the ``warm`` modules once,
+so every worker starts with them loaded; its environment is this process's with
+:data:`WORKER_ENVIRON` (Dask's per-spawn environment would not reach a forked worker).
 
 Dask's own logs below CRITICAL are not printed: what goes wrong reaches the caller as a failed
 item, and the cluster's ERROR lines are connection failures while it closes (a worker's heartbeat
@@ -25,11 +29,13 @@ kept, and the other items go on on the remaining and restarted workers.
 """
 from __future__ import annotations
 
+import contextlib
 import importlib
 import logging
+import multiprocessing.forkserver
 import os
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
 from flightlab.engine.base import Outcome, forward_warnings, guarded
@@ -79,23 +85,29 @@ class DaskEngine:
 
         started = time.perf_counter()
         self.cluster = self.client = None
-        if scheduler is None:
-            with dask.config.set({"distributed.scheduler.allowed-failures": 0,
-                                  "distributed.nanny.pre-spawn-environ": WORKER_ENVIRON}), sigint_ignored():
-                self.cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                            processes=processes, dashboard_address=None,
-                                            scheduler_kwargs={"dashboard_address": SCHEDULER_HTTP_ADDRESS},
-                                            silence_logs=logging.CRITICAL)
         try:
-            if self.cluster is not None:
-                self.client = Client(self.cluster)
+            if scheduler is None:
+                if processes:
+                    start_forkserver(("distributed", *warm))
+                with dask.config.set({"distributed.scheduler.allowed-failures": 0,
+                                      "distributed.worker.multiprocessing-method": "forkserver",
+                                      "distributed.nanny.pre-spawn-environ": {}}):
+                    self.cluster = LocalCluster(n_workers=0, threads_per_worker=1, processes=processes,
+                                                dashboard_address=None,
+                                                scheduler_kwargs={"dashboard_address": SCHEDULER_HTTP_ADDRESS},
+                                                silence_logs=logging.CRITICAL)
+                    self.client = Client(self.cluster)
+                    # started from here, not by the constructor: an interrupt meanwhile still closes them
+                    n_workers = workers or os.cpu_count() or 1
+                    self.cluster.scale(n_workers)
+                    self.client.wait_for_workers(n_workers)
             else:
                 try:
                     self.client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
                 except (OSError, TimeoutError, ValueError) as exc:
                     raise ConfigError(scheduler, f"cannot reach the Dask scheduler ({exc})") from None
-            for module in warm:
-                self.client.run(importlib.import_module, module)
+                for module in warm:
+                    self.client.run(importlib.import_module, module)
         except BaseException:  # an interrupt while starting: the cluster goes with it
             self.close()
             raise
@@ -122,6 +134,34 @@ class DaskEngine:
             self.client.close()
         if self.cluster is not None:
             self.cluster.close()
+
+
+def start_forkserver(preload: Sequence[str]) -> None:
+    """Start this process's multiprocessing fork server, unless it runs already.
+
+    It starts with SIGINT ignored, which every process it forks inherits, and with
+    :data:`WORKER_ENVIRON` in its environment; it imports the modules ``preload`` names once.
+
+    Parameters
+    ----------
+    preload : sequence of str
+        Modules the fork server imports before it forks the first worker.
+    """
+    multiprocessing.forkserver.set_forkserver_preload(list(preload))
+    with environment(WORKER_ENVIRON), sigint_ignored():
+        multiprocessing.forkserver.ensure_running()
+
+
+@contextlib.contextmanager
+def environment(variables: Mapping[str, object]) -> Iterator[None]:
+    """This process's environment with ``variables`` set, within the block only."""
+    saved = dict(os.environ)
+    os.environ.update({name: str(value) for name, value in variables.items()})
+    try:
+        yield
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
 
 
 def failure_reason(exc: BaseException) -> str:
