@@ -63,6 +63,9 @@ def test_report_contents(sample_report):
     assert "bs-smc: solid; pd: dashed" in html   # overlays: colour and dash per controller
     assert "<td class='name'>bs-smc</td>" in html   # the group cell does not wrap
     assert path.stat().st_size <= 8 * 2**20
+    if mode == "interactive":  # as a site's page, its scripts in the shared asset file: <= 1 MB
+        scripts = re.findall(r"<script>(.*?)</script>", html, flags=re.S)
+        assert len(html.encode()) - sum(len(s.encode()) for s in scripts) <= 2**20
 
 
 def _hostile_folder(tmp_path: Path) -> Path:

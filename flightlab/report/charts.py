@@ -18,6 +18,15 @@ GROUP_STYLES = (("#1f4e79", "solid"), ("#c0392b", "dashed"), ("#2e7d32", "dashdo
 REFERENCE_STYLE = ("#000000", "dotted")
 SPREAD_COLOR = "#bfbfbf"
 
+LINE_LEVELS = 65535
+"""Quantisation levels of a drawn line's column (:func:`flightlab.report.interactive.pack_sources`):
+a step of 1/65534 of its range, below a pixel at any zoom up to 90x of a 700-pixel figure."""
+
+SPREAD_LEVELS = 4096
+"""Quantisation levels of the thin grey lines of a group's other runs: they carry one point per
+pixel column (:data:`flightlab.report.decimate.SPREAD_COLUMNS`) and no hover read-out, and a step
+of 1/4095 of the range is still below a pixel up to 9x zoom of the tallest panel (420 pixels)."""
+
 
 def group_style(index: int) -> tuple[str, str]:
     """(colour, dash) of the i-th controller group."""
@@ -115,10 +124,13 @@ class Book:
 
     def __init__(self) -> None:
         self.sources: dict[str, dict[str, np.ndarray]] = {}
+        self.levels: dict[str, int] = {}
 
-    def add(self, name: str, columns: dict[str, np.ndarray]) -> str:
-        """Store a source (float32, the precision a figure needs) and return its name."""
+    def add(self, name: str, columns: dict[str, np.ndarray], levels: int = LINE_LEVELS) -> str:
+        """Store a source (float32) and return its name; its drawn lines travel quantised to
+        ``levels`` codes over each column's range (:data:`LINE_LEVELS`, :data:`SPREAD_LEVELS`)."""
         self.sources[name] = {k: np.asarray(v, dtype=np.float32) for k, v in columns.items()}
+        self.levels[name] = levels
         return name
 
     def column(self, line: Line, axis: str) -> np.ndarray:
@@ -140,6 +152,7 @@ class Book:
             read.setdefault(line.source, set()).update(c for c in (line.x, line.y, line.z) if c)
         out = Book()
         out.sources = {n: {c: v for c, v in s.items() if c in read[n]} for n, s in self.sources.items() if n in read}
+        out.levels = {n: self.levels[n] for n in out.sources}
         return out
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 
 from flightlab.registry import NAMES, controller
-from flightlab.report.charts import REFERENCE_STYLE, SPREAD_COLOR, Book, Chart, Line, Panel, group_style
+from flightlab.report.charts import REFERENCE_STYLE, SPREAD_COLOR, SPREAD_LEVELS, Book, Chart, Line, Panel, group_style
 from flightlab.report.decimate import envelope, envelope_time
 from flightlab.report.runs import QUANTITIES, GroupPlot, joined
 
@@ -39,8 +39,8 @@ def fill_book(book: Book, groups: list[GroupPlot]) -> None:
         book.add(f"{group.label}/rep", rep.series)
         book.add(f"{group.label}/rep-path", rep.path)
         if group.others():
-            book.add(f"{group.label}/others", joined([r.spread for r in group.others()]))
-            book.add(f"{group.label}/others-path", joined([r.spread_path for r in group.others()]))
+            book.add(f"{group.label}/others", joined([r.spread for r in group.others()]), SPREAD_LEVELS)
+            book.add(f"{group.label}/others-path", joined([r.spread_path for r in group.others()]), SPREAD_LEVELS)
 
 
 def series_chart(key: str, groups: list[GroupPlot], quantity: str) -> Chart:

@@ -6,11 +6,13 @@ Python writes only data: each chart's description and the page's sources as one 
 browser, so a page of sixty panels costs milliseconds here rather than seconds of Bokeh model
 building. Everything is inline; BokehJS needs no ``eval`` but inserts ``<style>`` elements.
 
-The sources travel packed (:func:`pack_sources`): each long column quantised to 16 bits over its
-own range, delta-coded, byte-shuffled and deflated: a quarter of their float32 size. The
-quantisation step, 1/65534 of a column's range, is below a pixel at any zoom up to 90x of a
-figure 700 pixels wide, and far below what the min/max envelope of a decimated line resolves
-(:mod:`flightlab.report.decimate`); the hover read-out shows the cursor's position, not a datum.
+The sources travel packed (:func:`pack_sources`): each long column quantised to at most 16 bits
+over its own range, delta-coded, byte-shuffled and deflated: a quarter of their float32 size. The
+quantisation step, 1/65534 of a column's range (:data:`~flightlab.report.charts.LINE_LEVELS`), is
+below a pixel at any zoom up to 90x of a figure 700 pixels wide, and far below what the min/max
+envelope of a decimated line resolves (:mod:`flightlab.report.decimate`); the hover read-out shows
+the cursor's position, not a datum. The thin lines of other runs use fewer levels
+(:data:`~flightlab.report.charts.SPREAD_LEVELS`).
 """
 from __future__ import annotations
 
@@ -26,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from flightlab.atomic import write_atomic
-from flightlab.report.charts import Book, Chart
+from flightlab.report.charts import LINE_LEVELS, Book, Chart
 
 LIBRARY_FILES = ("bokeh.min.js", "bokeh-api.min.js")
 """BokehJS core and its plotting API (no widgets, tables, WebGL or MathJax)."""
@@ -43,28 +45,38 @@ DATA_ELEMENT = "flightlab-charts"
 """The id of the ``<script type='application/json'>`` element that holds a page's chart data."""
 
 GAP = 0xFFFF
-"""The 16-bit code of a missing value (NaN or infinite: a gap in the line); values use 0-65534."""
+"""The 16-bit code of a missing value (NaN or infinite: a gap in the line); values use at most 0-65534."""
 
 EXACT_UP_TO = 1024
 """Columns of at most this many values travel exactly (float32): markers, intervals, box plots
 and short series, whose single values a reader compares. Longer ones are drawn lines, quantised."""
 
 
-def _quantised(values: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """16-bit codes of ``values`` and the ``(low, step)`` that map a code back: low + code * step."""
+def _quantised(values: np.ndarray, levels: int) -> tuple[np.ndarray, float, float]:
+    """Codes 0 to ``levels - 1`` of ``values`` (:data:`GAP` where not finite) and the ``(low, step)``
+    that map a code back: low + code * step."""
     values = np.asarray(values, dtype=np.float64)
     finite = np.isfinite(values)
     codes = np.full(len(values), GAP, dtype=np.uint16)
     if not finite.any():
         return codes, 0.0, 0.0
     low, high = float(values[finite].min()), float(values[finite].max())
-    step = (high - low) / (GAP - 1)
+    step = (high - low) / (levels - 1)
     codes[finite] = np.rint((values[finite] - low) / step) if step > 0 else 0
     return codes, low, step
 
 
-def pack_sources(sources: dict[str, dict[str, np.ndarray]]) -> tuple[dict[str, dict[str, list]], int, str]:
+def pack_sources(sources: dict[str, dict[str, np.ndarray]], levels: dict[str, int] | None = None,
+                 ) -> tuple[dict[str, dict[str, list]], int, str]:
     """The sources as the chart builder reads them.
+
+    Parameters
+    ----------
+    sources : dict
+        Columns by source name.
+    levels : dict, optional
+        Quantisation levels per source name, at most 65535 (default for every source:
+        :data:`~flightlab.report.charts.LINE_LEVELS`).
 
     Returns
     -------
@@ -91,7 +103,7 @@ def pack_sources(sources: dict[str, dict[str, np.ndarray]]) -> tuple[dict[str, d
                 exact.append(np.asarray(values, dtype="<f4"))
                 values_exact += len(values)
                 continue
-            quantised, low, step = _quantised(values)
+            quantised, low, step = _quantised(values, (levels or {}).get(name, LINE_LEVELS))
             deltas.append(np.diff(quantised, prepend=np.uint16(0)))  # uint16 arithmetic wraps modulo 2**16
             layout[name][column] = [codes, len(values), low, step]
             codes += len(values)
@@ -122,7 +134,8 @@ def unpack_sources(layout: dict[str, dict[str, list]], codes: int, data: str) ->
 def chart_data(charts: list[Chart], book: Book) -> str:
     """The JSON block the chart builder reads (the charts, the sources' layout and their packed
     data), safe inside a ``<script>`` element."""
-    layout, codes, data = pack_sources(book.used_by(charts).sources)
+    drawn = book.used_by(charts)
+    layout, codes, data = pack_sources(drawn.sources, drawn.levels)
     doc = {"charts": [asdict(c) for c in charts], "sources": layout, "codes": codes, "data": data}
     text = json.dumps(doc, separators=(",", ":"), allow_nan=False)
     return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
