@@ -62,6 +62,11 @@ class FlightlabWarning(UserWarning):
     """A problem the work goes on despite (the CLI prints each distinct one once on stderr)."""
 
 
+class CacheWarning(FlightlabWarning):
+    """A cache that cannot keep what it was given (a full disk, a read-only folder): a problem of
+    this machine, not of the log being read, so it is not kept with the log's results."""
+
+
 class Interrupted(BaseException):
     """The process was asked to stop (SIGINT or SIGTERM) and unwinds, removing partial outputs.
 

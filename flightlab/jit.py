@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 import warnings
 
-from flightlab.errors import FlightlabWarning, OutputError
+from flightlab.errors import CacheWarning, OutputError
 
 JIT_ENABLED = os.environ.get("FLIGHTLAB_NO_JIT", "") not in ("1", "true", "yes")
 """Whether :func:`jit` compiles (importing this module does not import numba)."""
@@ -40,7 +40,7 @@ def _cache_writes_may_fail(dispatcher) -> None:
             save(sig, data)
         except OSError as exc:
             reason = OutputError.from_os_error(None, exc).problem
-            warnings.warn(FlightlabWarning(f"compiled-code cache {cache._cache_path} cannot be written ({reason}); "
+            warnings.warn(CacheWarning(f"compiled-code cache {cache._cache_path} cannot be written ({reason}); "
                                            "the code is compiled again next time"), stacklevel=2)
 
     cache.save_overload = save_overload

@@ -17,6 +17,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from flightlab.analysis import result_cache
 from flightlab.analysis.dataset import RowStore
 from flightlab.analysis.replay_cache import BLOBS
 from flightlab.io.cache import read_checked_table, read_flight
@@ -53,7 +54,7 @@ def test_two_runs_at_once_on_one_cache_and_one_dataset_give_one_runs_results(tmp
     assert all(json.loads(out) == json.loads(reference_out) for out in outputs)
     pd.testing.assert_frame_equal(frame(RowStore(dataset, "group").read()),
                                   frame(RowStore(tmp_path / "reference", "group").read()), check_exact=True)
-    entries = sorted(p for p in cache.iterdir() if p.name != "replays")
+    entries = sorted(p for p in cache.iterdir() if p.name not in ("replays", "results"))
     assert [p.name for p in entries if not p.name.endswith(".parquet") or p.name.startswith(".")] == []
     assert len(entries) == len(SAMPLE_FILES)  # one entry per content
     for entry in entries:
@@ -63,6 +64,11 @@ def test_two_runs_at_once_on_one_cache_and_one_dataset_give_one_runs_results(tmp
     assert len(replays) == sum(p.name.startswith("bs-smc") for p in SAMPLE_FILES)
     for entry in replays:
         read_checked_table(entry, BLOBS)
+    results = sorted((cache / "results").iterdir())  # each log's row under its own name, once
+    assert [p.name for p in results if not p.name.endswith(".parquet") or p.name.startswith(".")] == []
+    assert len(results) == 24
+    for entry in results:
+        read_checked_table(entry, result_cache.BLOBS)
 
 
 PARSE_ONCE = textwrap.dedent("""

@@ -9,19 +9,16 @@ complete, so the caller holds rows and small extracts, never flights.
 """
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from flightlab.analysis.dataset import RunDataset
 from flightlab.analysis.run import label_of
 from flightlab.analysis.task import LogJob, LogResult, TaskSettings, analyse_log
 from flightlab.engine import Engine
-from flightlab.errors import FlightlabError
 from flightlab.flight import Flight
-from flightlab.io.files import check_regular
+from flightlab.io.files import file_hash
 from flightlab.sources import Listing, SourceEntry
 from flightlab.sources.index import SourceIndex
 
@@ -42,16 +39,6 @@ def relabelled(row: dict, entry: SourceEntry, labels: dict[str, str]) -> dict:
     controller = row["group"] if row["label_source"] == "log metadata" else None
     group, source = label_of(entry.name, controller, labels)
     return {**row, "file": entry.name, "group": group, "label_source": source}
-
-
-def file_hash(path: str) -> str | None:
-    """SHA-256 of a local regular file, read in blocks; None if it cannot be read (the task says why)."""
-    try:
-        check_regular(Path(path))
-        with open(path, "rb") as fh:
-            return hashlib.file_digest(fh, "sha256").hexdigest()
-    except (FlightlabError, OSError):
-        return None
 
 
 def known_hash(entry: SourceEntry, index: SourceIndex | None, verify: bool, local: bool) -> str | None:

@@ -7,6 +7,7 @@ everything it needs as arguments and returns only small results: the run-table r
 from __future__ import annotations
 
 import hashlib
+import warnings
 from collections.abc import Callable
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, replace
@@ -14,13 +15,14 @@ from pathlib import Path
 from typing import Any
 
 import flightlab
+from flightlab.analysis.result_cache import read_result, recorded_warnings, result_entry, store_result
 from flightlab.analysis.run import flight_row
 from flightlab.analysis.window import Window
 from flightlab.engine import Engine
-from flightlab.errors import ConfigError
+from flightlab.errors import ConfigError, FlightlabWarning
 from flightlab.flight import Flight
 from flightlab.io.cache import CACHE_FORMAT, load_cached
-from flightlab.io.files import sha256_hex
+from flightlab.io.files import file_hash, sha256_hex
 from flightlab.sources import SourceEntry, read_entry
 
 
@@ -171,11 +173,31 @@ def analyse_log(job: LogJob, settings: TaskSettings, extract: Callable[[Flight],
     """Read one log (the cache first, for a known hash), analyse it, and ``extract(flight)`` (a small
     picklable value returned with the row) if asked.
 
+    With a cache folder, a log analysed before with the same settings, name, labels and extract
+    is not read again: its row, extract and warnings come from the result cache
+    (:mod:`flightlab.analysis.result_cache`); a local file is hashed for that.
+
     Raises
     ------
     FlightlabError
         The log cannot be read or analysed (the engine records it as skipped with the reason).
     """
-    flight, content_hash = load_entry(job.entry, settings, job.sha256)
-    row = flight_row(flight, job.entry.name, job.labels, settings.window, settings.cache_dir)
-    return LogResult(row, content_hash, extract(flight) if extract else None)
+    known = job.sha256 or (file_hash(job.entry.url) if job.entry.local else None)
+    cache_dir = settings.cache_dir
+    entry = None
+    if cache_dir is not None and known is not None:
+        entry = result_entry(cache_dir, known, settings.key(), job.entry.name, job.labels, extract)
+        if entry is not None and (kept := read_result(entry)) is not None:
+            row, extra, given = kept
+            for text in given:
+                warnings.warn(FlightlabWarning(text), stacklevel=2)
+            return LogResult(row, known, extra)
+    with recorded_warnings() as given:
+        flight, content_hash = load_entry(job.entry, settings, known)
+        result = LogResult(flight_row(flight, job.entry.name, job.labels, settings.window, cache_dir), content_hash,
+                           extract(flight) if extract else None)
+    if cache_dir is not None:
+        entry = entry or result_entry(cache_dir, content_hash, settings.key(), job.entry.name, job.labels, extract)
+        if entry is not None:
+            store_result(entry, cache_dir, result.row, result.extra, given)
+    return result

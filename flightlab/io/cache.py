@@ -36,7 +36,7 @@ import pyarrow.parquet as pq
 
 import flightlab
 from flightlab.atomic import remove_abandoned, write_atomic
-from flightlab.errors import FlightlabWarning, OutputError
+from flightlab.errors import CacheWarning, OutputError
 from flightlab.flight import Flight, FlightMeta, ModeSegment
 from flightlab.io.files import read_regular_file, sha256_hex
 
@@ -267,7 +267,7 @@ _swept: set[Path] = set()
 def store_entry(save: Callable[[], object], folder: Path) -> None:
     """Run ``save`` (which writes an entry into the cache ``folder``); a cache that cannot keep the
     entry does not fail the work that produced it: it is said in a warning
-    (:class:`~flightlab.errors.FlightlabWarning`, the same text for every entry of the folder).
+    (:class:`~flightlab.errors.CacheWarning`, the same text for every entry of the folder).
     The first store of a process into a folder also removes the temporary files that writers
     killed mid-write left there (:func:`flightlab.atomic.remove_abandoned`)."""
     if folder not in _swept:
@@ -277,7 +277,7 @@ def store_entry(save: Callable[[], object], folder: Path) -> None:
         save()
     except (OSError, OutputError) as exc:
         reason = (exc if isinstance(exc, OutputError) else OutputError.from_os_error(folder, exc)).problem
-        warnings.warn(FlightlabWarning(f"cache folder {folder} cannot be written ({reason}); "
+        warnings.warn(CacheWarning(f"cache folder {folder} cannot be written ({reason}); "
                                        "results are not kept in it"), stacklevel=2)
 
 

@@ -108,3 +108,13 @@ def sha256_hex(data: bytes | mmap.mmap) -> str:
             digest.update(view[lo:lo + HASH_BLOCK_BYTES])
             release_pages(data, lo, lo + HASH_BLOCK_BYTES)
     return digest.hexdigest()
+
+
+def file_hash(path: str | Path) -> str | None:
+    """SHA-256 of a local regular file, read in blocks; None if it cannot be read (its reader says why)."""
+    try:
+        check_regular(Path(path))
+        with open(path, "rb") as fh:
+            return hashlib.file_digest(fh, "sha256").hexdigest()
+    except (LogFormatError, OSError):
+        return None
