@@ -120,18 +120,20 @@ def test_the_code_digest_follows_every_file_but_compiled_bytecode(tmp_path):
 
 @pytest.mark.parametrize("command", ["comparison", "single"])
 def test_a_warm_report_loads_neither_numba_nor_the_controllers(tmp_path, command):
-    """The second report reads its replays from the cache."""
+    """The second report reads its replays from the cache; one flight's page has no statistics to
+    load scipy.stats for (a second of start-up)."""
     target = [str(SAMPLES)] if command == "comparison" else [str(LOG)]
     code = ("import json, sys\nfrom flightlab.cli import run\nsys.argv = ['flightlab', 'report', *sys.argv[1:]]\n"
             "try:\n    run()\nexcept SystemExit:\n    pass\n"
-            "print(json.dumps(sorted(m for m in sys.modules if m == 'numba' or m.startswith('flightlab.control'))))")
+            "print(json.dumps(sorted(m for m in sys.modules if m in ('numba', 'scipy.stats') "
+            "or m.startswith('flightlab.control'))))")
     env = {**os.environ, "FLIGHTLAB_CACHE": str(tmp_path / "cache")}
     loaded = []
     for _ in range(2):
         out = subprocess.run([sys.executable, "-c", code, *target, "-o", str(tmp_path / "r.html")], env=env,
                              capture_output=True, text=True, check=True, cwd=tmp_path).stdout
         loaded.append(json.loads(out.strip().splitlines()[-1]))
-    assert "numba" in loaded[0] and loaded[1] == []
+    assert "numba" in loaded[0] and loaded[1] == (["scipy.stats"] if command == "comparison" else [])
     # comparison: the sliding surface of each of the 10 BS+SMC runs (controller metrics), one of
     # which is the report's BS+SMC replay, and the report's PD replay
     assert len(_entries(tmp_path / "cache")) == (11 if command == "comparison" else 1)

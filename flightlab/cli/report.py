@@ -153,17 +153,17 @@ def report(
         return site(source, output, manifest, settings, static, mode.value, command_line)
     target = check_output(output or default_report_path(source), inputs=[source] if one_log else [],
                           suffixes=REPORT_SUFFIXES)
-    from flightlab.report.study_page import build_study_report, is_study
-
-    if is_study(source):
-        typer.echo(f"wrote {build_study_report(Path(source), target, interactive=not static, command_line=command_line)}")
-        return
     if one_log:
         from flightlab.report.single import build_flight_report
 
         path = build_flight_report(Path(source), target, controller, settings=settings, interactive=not static,
                                    command_line=command_line)
         typer.echo(f"wrote {path}")
+        return
+    from flightlab.report.study_page import build_study_report, is_study  # scipy: not for one flight's page
+
+    if is_study(source):
+        typer.echo(f"wrote {build_study_report(Path(source), target, interactive=not static, command_line=command_line)}")
         return
     from flightlab.report.build import build_report
     from flightlab.sources import resolve_source
