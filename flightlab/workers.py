@@ -92,16 +92,19 @@ def _exit_now(signum: int, frame) -> None:
 @contextlib.contextmanager
 def sigint_ignored() -> Iterator[None]:
     """Processes started within the block ignore SIGINT for good (an ignored signal stays ignored
-    through ``spawn``, where a handler would not); so does this process meanwhile (main thread
-    only; elsewhere nothing changes)."""
+    through ``spawn``, where a handler would not). This process holds a SIGINT that arrives
+    meanwhile (blocked, so pending rather than ignored) and handles it when the block ends; its
+    children inherit the block with the disposition. Main thread only; elsewhere nothing changes."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def fork_pool(processes: int) -> multiprocessing.pool.Pool:

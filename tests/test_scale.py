@@ -10,6 +10,7 @@ import os
 import re
 import signal
 import socket
+import time
 import urllib.request
 import warnings
 from pathlib import Path
@@ -126,6 +127,27 @@ def test_a_killed_worker_loses_no_completed_result(tmp_path, fleet, local_result
     assert all("worker running it died" in reason for reason in skipped.values())
     expected = local_result.runs.set_index("file").loc[sorted(done)]
     pd.testing.assert_frame_equal(result.runs.set_index("file").loc[sorted(done)], expected, check_exact=True)
+
+
+def _worker_state() -> tuple[bool, str | None]:
+    return signal.getsignal(signal.SIGINT) == signal.SIG_IGN, os.environ.get("OMP_NUM_THREADS")
+
+
+def test_a_restarted_worker_starts_as_the_first_ones(cluster):
+    """Forked from the fork server, as at the start: SIGINT ignored, one thread per numeric library."""
+    expected = (True, os.environ.get("OMP_NUM_THREADS", "1"))
+    assert list(cluster.client.run(_worker_state).values()) == [expected] * 2
+    victim = next(iter(cluster.client.run(os.getpid).values()))
+    os.kill(victim, signal.SIGKILL)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        with contextlib.suppress(Exception):  # a worker that is going away
+            pids = cluster.client.run(os.getpid)
+            if len(pids) == 2 and victim not in pids.values():
+                break
+        time.sleep(0.2)
+    assert victim not in cluster.client.run(os.getpid).values()
+    assert list(cluster.client.run(_worker_state).values()) == [expected] * 2
 
 
 # ----- sources -----

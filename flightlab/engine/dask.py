@@ -12,11 +12,16 @@ threshold, so each of the per-log task's many arrays of a few MB is mapped and u
 import the modules the caller names (``warm``: those of its task), so the first logs do not pay
 for the imports.
 The workers are forked from a multiprocessing fork server that this engine starts, with
-SIGINT ignored, before the cluster: they inherit that disposition, so a Ctrl-C (sent to the
-terminal's whole process group) reaches only this process, which closes the cluster, at any
-moment, its start included. The fork server has imported Dask and the ``warm`` modules once,
-so every worker starts with them loaded; its environment is this process's with
-:data:`WORKER_ENVIRON` (Dask's per-spawn environment would not reach a forked worker).
+SIGINT ignored, before the cluster (``distributed.worker.multiprocessing-method`` is
+``forkserver`` for the engine's lifetime, so a worker restarted after a crash is forked the same
+way): they inherit that disposition, so a Ctrl-C (sent to the terminal's whole process group)
+reaches only this process, which closes the cluster, its start included (a Ctrl-C while the fork
+server is spawned is held until it runs). The fork server has imported Dask and the ``warm``
+modules once, so every worker starts with them loaded. Its environment is this process's with
+:data:`WORKER_ENVIRON` for the variables this process does not set: Dask's per-spawn environment
+would reach a forked worker's ``os.environ`` only after its start, too late for glibc's malloc
+and the numeric libraries' thread pools, which read theirs once. A fork server this process
+already runs (started by other code) is used as it is.
 
 Dask's own logs below CRITICAL are not printed: what goes wrong reaches the caller as a failed
 item, and the cluster's ERROR lines are connection failures while it closes (a worker's heartbeat
@@ -33,6 +38,7 @@ import contextlib
 import importlib
 import logging
 import multiprocessing.forkserver
+import multiprocessing.resource_tracker
 import os
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -44,6 +50,9 @@ from flightlab.workers import sigint_ignored
 
 CONNECT_TIMEOUT_S = 10
 """How long to wait for a scheduler given by address [s]."""
+
+WORKER_START_TIMEOUT_S = 120
+"""How long to wait for a ``LocalCluster``'s workers to start [s]."""
 
 WORKER_ENVIRON = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
 """Environment of ``LocalCluster`` worker processes: one thread per numeric library, glibc's own malloc tuning."""
@@ -84,23 +93,27 @@ class DaskEngine:
         from distributed import Client, LocalCluster
 
         started = time.perf_counter()
-        self.cluster = self.client = None
+        self.cluster = self.client = self._config = None
         try:
             if scheduler is None:
                 if processes:
                     start_forkserver(("distributed", *warm))
-                with dask.config.set({"distributed.scheduler.allowed-failures": 0,
-                                      "distributed.worker.multiprocessing-method": "forkserver",
-                                      "distributed.nanny.pre-spawn-environ": {}}):
-                    self.cluster = LocalCluster(n_workers=0, threads_per_worker=1, processes=processes,
-                                                dashboard_address=None,
-                                                scheduler_kwargs={"dashboard_address": SCHEDULER_HTTP_ADDRESS},
-                                                silence_logs=logging.CRITICAL)
-                    self.client = Client(self.cluster)
-                    # started from here, not by the constructor: an interrupt meanwhile still closes them
-                    n_workers = workers or os.cpu_count() or 1
-                    self.cluster.scale(n_workers)
-                    self.client.wait_for_workers(n_workers)
+                self._config = dask.config.set({"distributed.scheduler.allowed-failures": 0,
+                                                "distributed.worker.multiprocessing-method": "forkserver",
+                                                "distributed.nanny.pre-spawn-environ": WORKER_ENVIRON})
+                self.cluster = LocalCluster(n_workers=0, threads_per_worker=1, processes=processes,
+                                            dashboard_address=None,
+                                            scheduler_kwargs={"dashboard_address": SCHEDULER_HTTP_ADDRESS},
+                                            silence_logs=logging.CRITICAL)
+                self.client = Client(self.cluster)
+                # started from here, not by the constructor: an interrupt meanwhile still closes them
+                n_workers = workers or os.cpu_count() or 1
+                self.cluster.scale(n_workers)
+                try:
+                    self.client.wait_for_workers(n_workers, timeout=WORKER_START_TIMEOUT_S)
+                except TimeoutError:
+                    raise ConfigError(None, f"the Dask LocalCluster's {n_workers} workers did not start within "
+                                            f"{WORKER_START_TIMEOUT_S} s") from None
             else:
                 try:
                     self.client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
@@ -134,34 +147,40 @@ class DaskEngine:
             self.client.close()
         if self.cluster is not None:
             self.cluster.close()
+        if self._config is not None:
+            self._config.__exit__(None, None, None)
+            self._config = None
 
 
 def start_forkserver(preload: Sequence[str]) -> None:
     """Start this process's multiprocessing fork server, unless it runs already.
 
     It starts with SIGINT ignored, which every process it forks inherits, and with
-    :data:`WORKER_ENVIRON` in its environment; it imports the modules ``preload`` names once.
+    :data:`WORKER_ENVIRON` in its environment where this process does not set a variable; it
+    imports the modules ``preload`` names once.
 
     Parameters
     ----------
     preload : sequence of str
         Modules the fork server imports before it forks the first worker.
     """
+    multiprocessing.resource_tracker.ensure_running()  # before: its start unblocks SIGINT
     multiprocessing.forkserver.set_forkserver_preload(list(preload))
     with environment(WORKER_ENVIRON), sigint_ignored():
         multiprocessing.forkserver.ensure_running()
 
 
 @contextlib.contextmanager
-def environment(variables: Mapping[str, object]) -> Iterator[None]:
-    """This process's environment with ``variables`` set, within the block only."""
-    saved = dict(os.environ)
-    os.environ.update({name: str(value) for name, value in variables.items()})
+def environment(defaults: Mapping[str, object]) -> Iterator[None]:
+    """This process's environment with the variables of ``defaults`` that it does not set, within
+    the block only."""
+    added = {name: str(value) for name, value in defaults.items() if name not in os.environ}
+    os.environ.update(added)
     try:
         yield
     finally:
-        os.environ.clear()
-        os.environ.update(saved)
+        for name in added:
+            os.environ.pop(name, None)
 
 
 def failure_reason(exc: BaseException) -> str:
