@@ -25,7 +25,8 @@ def test_each_source_decodes_within_half_a_step_of_its_own_levels():
         got = decoded[name]["y"]
         assert np.array_equal(np.isnan(got), np.isnan(values))
         error = np.nanmax(np.abs(got - values))
-        assert error <= 0.5 * step * 1.001 and error > 0.25 * step   # the step asked for, not a finer one
+        rounding = 2 * np.finfo(np.float32).eps * np.nanmax(np.abs(values))  # decoded values are float32
+        assert error <= 0.5 * step + rounding and error > 0.25 * step   # the step asked for, not a finer one
     assert len(short) <= EXACT_UP_TO and np.array_equal(decoded["marks"]["y"], short)
 
 

@@ -7,12 +7,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import flightlab
 from flightlab.analysis import result_cache, task
 from flightlab.analysis.result_cache import result_entry
 from flightlab.analysis.task import LogJob, TaskSettings, analyse_log
 from flightlab.analysis.window import Window
 from flightlab.errors import CacheWarning, FlightlabWarning
+from flightlab.io.simlog import write_sim_ulog
 from flightlab.report.fleet import fleet_columns
+from flightlab.sim.runner import simulate
 from flightlab.sources import resolve_source
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
@@ -77,24 +80,68 @@ def test_settings_name_labels_and_extract_are_in_the_key(tmp_path):
                result_entry(tmp_path, "ab" * 32, key, LOG, {"group": "tuned"}, None),
                result_entry(tmp_path, "ab" * 32, key, LOG, {}, fleet_columns)}
     assert len(entries) == 6
-    assert result_entry(tmp_path, "ab" * 32, key, LOG, {}, lambda flight: 1) is None  # nothing to name it by
+    # an extract whose code the key cannot follow is never kept
+    assert result_entry(tmp_path, "ab" * 32, key, LOG, {}, lambda flight: 1) is None
+    assert result_entry(tmp_path, "ab" * 32, key, LOG, {}, start_time) is None
 
 
-def test_an_extract_that_is_not_columns_is_not_kept(tmp_path):
-    analyse_log(_job(), TaskSettings(cache_dir=tmp_path), duration_of)
-    assert _entries(tmp_path) == []
+def start_time(flight) -> dict[str, np.ndarray]:
+    return {"t0": np.array([flight.meta.t0_us], dtype=np.float64)}
 
 
-def duration_of(flight) -> tuple[int]:
-    return (flight.meta.t0_us,)
+def test_the_mapping_of_the_folder_is_in_the_key(tmp_path):
+    folder = tmp_path / "bags"
+    folder.mkdir()
+    (folder / "flight.mcap").write_bytes(b"not read: the key needs only its hash")
+    job = LogJob(resolve_source(str(folder)).entries[0], {})
+    settings = TaskSettings(cache_dir=tmp_path / "cache")
+    entries = [task._result_entry(job, settings, "ab" * 32, None)]
+    mapping = folder / "flightlab-mapping.toml"
+    mapping.write_text('vehicle = "quadrotor"\n')
+    entries.append(task._result_entry(job, settings, "ab" * 32, None))
+    mapping.write_text('vehicle = "quadrotor"\n# edited\n')
+    entries.append(task._result_entry(job, settings, "ab" * 32, None))
+    assert len(set(entries)) == 3 and None not in entries
+    missing = TaskSettings(cache_dir=tmp_path / "cache", mapping=tmp_path / "gone.toml")
+    assert task._result_entry(job, missing, "ab" * 32, None) is None  # the reader says what is wrong
 
 
-def test_a_damaged_entry_is_replaced(tmp_path):
+def test_a_row_that_reads_a_gain_file_is_not_kept(tmp_path):
+    gains = tmp_path / "gains.toml"
+    gains.write_text((Path(flightlab.__file__).parent / "control/presets/fair-pd.toml").read_text())
+    result = simulate("pd", seed=3, wind="none")
+    result.settings["gains"] = str(gains)
+    log = write_sim_ulog(result, tmp_path / "logs" / "pd_run.ulg")
+    job = LogJob(resolve_source(str(log.parent)).entries[0], {})
+    analyse_log(job, TaskSettings(cache_dir=tmp_path / "cache"))
+    assert _entries(tmp_path / "cache") == []  # the file may change while the log does not
+
+
+@pytest.mark.parametrize("extract", [(1, 2), {"t": np.array([1 + 2j])}, {"name": np.array(["a"])},
+                                     {"a": np.zeros(2), "b": np.zeros(3)}])
+def test_an_extract_an_entry_cannot_hold_is_not_kept(tmp_path, extract):
+    entry = tmp_path / result_cache.FOLDER / "entry.parquet"
+    result_cache.store_result(entry, tmp_path, {"file": LOG}, extract, [])
+    assert not entry.exists()
+
+
+def test_a_row_json_cannot_carry_is_not_kept(tmp_path):
+    entry = tmp_path / result_cache.FOLDER / "entry.parquet"
+    result_cache.store_result(entry, tmp_path, {"file": LOG, "odd": object()}, None, [])
+    assert not entry.exists()
+
+
+def test_a_damaged_entry_is_read_again_and_replaced(tmp_path, monkeypatch):
     settings = TaskSettings(cache_dir=tmp_path)
     fresh = analyse_log(_job(), settings)
     entry, = _entries(tmp_path)
     data = bytearray(entry.read_bytes())
     data[len(data) // 2] ^= 0xFF
     entry.write_bytes(bytes(data))
-    assert analyse_log(_job(), settings).row == fresh.row
-    assert result_cache.read_result(entry)[0] == fresh.row  # rewritten whole
+    assert result_cache.read_result(entry) is None and not entry.exists()  # a miss, removed
+    entry.write_bytes(bytes(data))
+    loaded = []
+    load = task.load_entry
+    monkeypatch.setattr(task, "load_entry", lambda *args: loaded.append(1) or load(*args))
+    assert analyse_log(_job(), settings).row == fresh.row and loaded == [1]
+    assert entry.read_bytes() != bytes(data) and result_cache.read_result(entry)[0] == fresh.row  # rewritten whole

@@ -15,13 +15,15 @@ from pathlib import Path
 from typing import Any
 
 import flightlab
-from flightlab.analysis.result_cache import read_result, recorded_warnings, result_entry, store_result
+from flightlab.analysis.result_cache import (read_result, reads_outside_files, recorded_warnings, result_entry,
+                                             store_result)
 from flightlab.analysis.run import flight_row
 from flightlab.analysis.window import Window
 from flightlab.engine import Engine
 from flightlab.errors import ConfigError, FlightlabWarning
 from flightlab.flight import Flight
-from flightlab.io.cache import CACHE_FORMAT, load_cached
+from flightlab.io import mapping_for, parser_for
+from flightlab.io.cache import CACHE_FORMAT, digest_key, load_cached
 from flightlab.io.files import file_hash, sha256_hex
 from flightlab.sources import SourceEntry, read_entry
 
@@ -173,21 +175,19 @@ def analyse_log(job: LogJob, settings: TaskSettings, extract: Callable[[Flight],
     """Read one log (the cache first, for a known hash), analyse it, and ``extract(flight)`` (a small
     picklable value returned with the row) if asked.
 
-    With a cache folder, a log analysed before with the same settings, name, labels and extract
-    is not read again: its row, extract and warnings come from the result cache
-    (:mod:`flightlab.analysis.result_cache`); a local file is hashed for that.
+    With a cache folder, a log analysed before with the same bytes, mapping, settings, name,
+    labels and extract is not read again: its row, extract and warnings come from the result
+    cache (:mod:`flightlab.analysis.result_cache`); a local file is hashed for that.
 
     Raises
     ------
     FlightlabError
         The log cannot be read or analysed (the engine records it as skipped with the reason).
     """
-    known = job.sha256 or (file_hash(job.entry.url) if job.entry.local else None)
     cache_dir = settings.cache_dir
-    entry = None
-    if cache_dir is not None and known is not None:
-        entry = result_entry(cache_dir, known, settings.key(), job.entry.name, job.labels, extract)
-        if entry is not None and (kept := read_result(entry)) is not None:
+    known = job.sha256 or (file_hash(job.entry.url) if cache_dir is not None and job.entry.local else None)
+    if cache_dir is not None and known is not None and (entry := _result_entry(job, settings, known, extract)):
+        if (kept := read_result(entry)) is not None:
             row, extra, given = kept
             for text in given:
                 warnings.warn(FlightlabWarning(text), stacklevel=2)
@@ -196,8 +196,19 @@ def analyse_log(job: LogJob, settings: TaskSettings, extract: Callable[[Flight],
         flight, content_hash = load_entry(job.entry, settings, known)
         result = LogResult(flight_row(flight, job.entry.name, job.labels, settings.window, cache_dir), content_hash,
                            extract(flight) if extract else None)
-    if cache_dir is not None:
-        entry = entry or result_entry(cache_dir, content_hash, settings.key(), job.entry.name, job.labels, extract)
-        if entry is not None:
+    if cache_dir is not None and not reads_outside_files(flight):
+        # keyed by the bytes read, which are those hashed before unless the file changed meanwhile
+        if (entry := _result_entry(job, settings, content_hash, extract)) is not None:
             store_result(entry, cache_dir, result.row, result.extra, given)
     return result
+
+
+def _result_entry(job: LogJob, settings: TaskSettings, content_hash: str,
+                  extract: Callable[[Flight], Any] | None) -> Path | None:
+    """Where the result cache keeps a log's result (:func:`~flightlab.analysis.result_cache.result_entry`);
+    None where it keeps none, as for a mapping file that is missing (the reader says so)."""
+    mapping = mapping_for(job.entry.url, settings.mapping)
+    if mapping is not None and not mapping.is_file():
+        return None
+    parse_key = digest_key(content_hash, mapping, parser_for(job.entry.url, settings.reader))
+    return result_entry(settings.cache_dir, parse_key, settings.key(), job.entry.name, job.labels, extract)

@@ -24,8 +24,9 @@ a step of 1/65534 of its range, below a pixel at any zoom up to 90x of a 700-pix
 
 SPREAD_LEVELS = 4096
 """Quantisation levels of the thin grey lines of a group's other runs: they carry one point per
-pixel column (:data:`flightlab.report.decimate.SPREAD_COLUMNS`) and no hover read-out, and a step
-of 1/4095 of the range is still below a pixel up to 9x zoom of the tallest panel (420 pixels)."""
+pixel column (:data:`flightlab.report.decimate.SPREAD_COLUMNS`) and no hover read-out. A step of
+1/4095 of the range is a sixth of the spacing of those points in time, and below a pixel up to
+9x zoom of the tallest panel (420 pixels) and 3.9x of the widest figure (1,056 pixels)."""
 
 
 def group_style(index: int) -> tuple[str, str]:
