@@ -63,9 +63,23 @@ def test_analytic_power_agrees_with_monte_carlo_of_simulated_campaigns(pairs, co
     for c in checks:
         assert c.n >= 9 and c.analytic >= 0.8
         assert c.agrees, (c.test, c.effect, c.n, c.analytic, c.monte_carlo, c.tolerance)
+        assert abs(c.resampled_n - c.n) <= 0.1 * c.n, (c.test, c.effect, c.n, c.resampled_n)
     # more effect, fewer pairs
     t = [c.n for c in checks if c.test == "paired t-test"]
     assert t == sorted(t, reverse=True)
+
+
+def test_where_rates_disagree_the_analytic_count_errs_on_the_side_of_more_flights(pairs):
+    """True-state y: log-ratios with an excess kurtosis of 4, effects needing 4-15 pairs. The
+    rejection rates at the analytic n disagree by up to 6 points (the normal approximations are
+    rough for heavy tails at few pairs), yet the analytic count is never below the pairs the
+    resampled campaigns need, and at most 2 above (15 against 13 at 5 %)."""
+    d = np.log(pairs["iae_true_y_a"] / pairs["iae_true_y_b"]).to_numpy()
+    checks = power_check(d, [5.0, 8.2, 15.0], campaigns=2000)
+    assert len(checks) == 6 and not all(c.agrees for c in checks)  # the disagreement is real
+    for c in checks:
+        assert c.monte_carlo >= c.analytic - c.tolerance  # never too few flights
+        assert 0 <= c.n - c.resampled_n <= 2, (c.test, c.effect, c.n, c.resampled_n)
 
 
 def test_paired_campaign_needs_fewer_flights_than_an_unpaired_one(pairs):

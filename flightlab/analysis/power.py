@@ -21,6 +21,7 @@ counts how often each paired test rejects.
 """
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -266,6 +267,10 @@ class PowerCheck:
     monte_carlo: float
     standard_error: float
     campaigns: int
+    resampled_n: int | None = None
+    """The pairs the resampled campaigns need for the target power: the smallest n up to 2 x
+    :attr:`n` whose Monte Carlo rejection rate reaches it (None: more than that). It assumes
+    only that the observed pairs stand for the population, not a normal distribution."""
 
     @property
     def tolerance(self) -> float:
@@ -284,7 +289,8 @@ def rejection_rates(d: np.ndarray, delta: float, n: int, campaigns: int, seed: i
     shifted = np.asarray(d, float) - np.mean(d) + delta
     rng = np.random.default_rng(seed)
     x = shifted[rng.integers(0, len(shifted), (campaigns, n))]
-    t = x.mean(axis=1) / (x.std(axis=1, ddof=1) / np.sqrt(n))
+    with np.errstate(divide="ignore", invalid="ignore"):  # n equal draws: no spread (rejects unless 0 / 0)
+        t = x.mean(axis=1) / (x.std(axis=1, ddof=1) / np.sqrt(n))
     t_rate = float(np.mean(2.0 * stats.t.sf(np.abs(t), n - 1) < alpha))
     rank = stats.wilcoxon(x, axis=1, method="approx", correction=False, zero_method="wilcox").pvalue
     return t_rate, float(np.mean(rank < alpha))
@@ -306,8 +312,28 @@ def power_check(d: np.ndarray, effects: list[float], campaigns: int = 2000, targ
             n = flights_needed(power, target)
             if n is None:
                 continue
-            rates = rejection_rates(d, delta, n, campaigns, seed + 2 * i + j)
-            rate = rates[0] if j == 0 else rates[1]
+            rate_at = functools.partial(_rejection_rate, d, delta, campaigns=campaigns, seed=seed + 2 * i + j, test=j)
+            rate = rate_at(n)
             out.append(PowerCheck(test, effect, n, power(n), rate, float(np.sqrt(rate * (1 - rate) / campaigns)),
-                                  campaigns))
+                                  campaigns, _smallest_reaching(rate_at, target, 2 * n)))
     return out
+
+
+def _rejection_rate(d: np.ndarray, delta: float, n: int, campaigns: int, seed: int, test: int) -> float:
+    """:func:`rejection_rates` of one test (0: paired t, 1: signed-rank)."""
+    return rejection_rates(d, delta, n, campaigns, seed)[test] if n >= 2 else 0.0
+
+
+def _smallest_reaching(rate: Callable[[int], float], target: float, most: int) -> int | None:
+    """The smallest n in 2..``most`` with ``rate(n) >= target`` by bisection (None if ``rate(most)``
+    falls short); ``rate`` is taken as non-decreasing in n."""
+    if rate(most) < target:
+        return None
+    low, high = 2, most
+    while low < high:
+        mid = (low + high) // 2
+        if rate(mid) >= target:
+            high = mid
+        else:
+            low = mid + 1
+    return high

@@ -51,10 +51,11 @@ def power(
 
         for name, a, b in samples:
             for c in power_check(np.log(a / b), effects, campaigns):
+                resampled = f"> {2 * c.n}" if c.resampled_n is None else str(c.resampled_n)
                 lines.append(f"{name:<24}{c.effect:>7.1f}% {c.test:<22} n = {c.n:<5} "
                              f"analytic {100 * c.analytic:5.1f} % "
                              f"Monte Carlo {100 * c.monte_carlo:5.1f} % (tolerance {100 * c.tolerance:.1f}): "
-                             f"{'agree' if c.agrees else 'DISAGREE'}")
+                             f"{'agree' if c.agrees else 'DISAGREE'}; resampled campaigns need {resampled} pairs")
     echo_whole("\n".join(lines) + "\n")
 
 
