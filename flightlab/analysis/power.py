@@ -135,13 +135,14 @@ def signed_rank_power(d: np.ndarray, delta: float, n: int, alpha: float = ALPHA)
     return signed_rank_curve(d, delta, alpha)(n)
 
 
-def flights_needed(power: Callable[[int], float], target: float) -> int | None:
-    """The smallest n >= 2 with ``power(n) >= target`` (None above :data:`MAX_FLIGHTS`)."""
-    if power(MAX_FLIGHTS) < target:
+def flights_needed(power: Callable[[int], float], target: float, most: int = MAX_FLIGHTS) -> int | None:
+    """The smallest n in 2..``most`` with ``power(n) >= target`` (None if ``power(most)`` falls
+    short); ``power`` is taken as non-decreasing in n."""
+    if power(most) < target:
         return None
     low, high = 2, 2
     while power(high) < target:
-        low, high = high, high * 2
+        low, high = high, min(high * 2, most)
     while low < high:      # power(high) >= target; the smallest such n in [low, high]
         mid = (low + high) // 2
         if power(mid) >= target:
@@ -315,25 +316,10 @@ def power_check(d: np.ndarray, effects: list[float], campaigns: int = 2000, targ
             rate_at = functools.partial(_rejection_rate, d, delta, campaigns=campaigns, seed=seed + 2 * i + j, test=j)
             rate = rate_at(n)
             out.append(PowerCheck(test, effect, n, power(n), rate, float(np.sqrt(rate * (1 - rate) / campaigns)),
-                                  campaigns, _smallest_reaching(rate_at, target, 2 * n)))
+                                  campaigns, flights_needed(rate_at, target, 2 * n)))
     return out
 
 
 def _rejection_rate(d: np.ndarray, delta: float, n: int, campaigns: int, seed: int, test: int) -> float:
     """:func:`rejection_rates` of one test (0: paired t, 1: signed-rank)."""
     return rejection_rates(d, delta, n, campaigns, seed)[test] if n >= 2 else 0.0
-
-
-def _smallest_reaching(rate: Callable[[int], float], target: float, most: int) -> int | None:
-    """The smallest n in 2..``most`` with ``rate(n) >= target`` by bisection (None if ``rate(most)``
-    falls short); ``rate`` is taken as non-decreasing in n."""
-    if rate(most) < target:
-        return None
-    low, high = 2, most
-    while low < high:
-        mid = (low + high) // 2
-        if rate(mid) >= target:
-            high = mid
-        else:
-            low = mid + 1
-    return high
