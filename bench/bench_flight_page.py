@@ -1,24 +1,12 @@
-"""The flight page (``flightlab report LOG``) of real logs: size and time, against the flight page
-before its Flight Review sections (commit f3a69b8, extracted with ``git archive``) in the same run.
+"""The flight page (``flightlab report LOG``) of real logs: size and time, against two earlier
+versions extracted with ``git archive`` and timed in the same run: the page before its Flight
+Review sections (f3a69b8), and the last one whose static figures matplotlib drew (54b8f5c).
 
 Per log and mode: the page's size, the whole process with a warm parse cache (best of 3), and the
 build inside one process (best of 3, imports excluded).
 
 Run:  python bench/bench_flight_page.py [LOG ...]   (default: three real logs of $FLIGHTLAB_REAL_LOGS)
 Goals: every page <= 5 MB and <= 3 s whole process warm.
-
-Figures (2 shared cores, load average 7-10 from other work, so whole-process times are high):
-
-    log                   mode         size MB (before)  whole process s (before)  build s (before)
-    quadrotor_local.ulg   interactive  2.69 (1.85)       3.05 (2.45)               0.36 (0.15)
-    quadrotor_local.ulg   static       2.20 (0.72)       14.57 (7.36)              8.95 (3.38)
-    sample.ulg            interactive  2.71 (2.01)       2.70 (3.13)               0.26 (0.19)
-    sample.ulg            static       1.30 (0.39)       8.14 (6.03)               4.19 (2.28)
-    sample_log_small.ulg  interactive  1.96 (1.52)       2.15 (1.95)               0.11 (0.04)
-    sample_log_small.ulg  static       1.63 (0.45)       7.76 (6.36)               6.06 (2.21)
-
-The interactive page meets both goals; the static page (matplotlib, 70 panels) meets the size goal
-but not the time goal, as it did not before its new sections either.
 """
 from __future__ import annotations
 
@@ -32,7 +20,8 @@ from pathlib import Path
 from timing import extract_package
 
 REPO = Path(__file__).resolve().parents[1]
-OLD_COMMIT = "f3a69b8"
+BASELINES = {"f3a69b8": "before the Flight Review sections", "54b8f5c": "static figures by matplotlib"}
+"""Earlier versions timed beside the working tree: commit and what it stands for."""
 LOGS = ("quadrotor_local.ulg", "sample.ulg", "sample_log_small.ulg")
 """The v1.16 log with GPS interference, the largest file, and the longest flight (20 min)."""
 
@@ -71,8 +60,8 @@ def main() -> None:
     logs = [Path(a) for a in sys.argv[1:]] or [real / name for name in LOGS]
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        old = extract_package(REPO, OLD_COMMIT, tmp / "old")
-        trees = {"before": old, "now": REPO}
+        trees = {commit: extract_package(REPO, commit, tmp / commit) for commit in BASELINES}
+        trees["now"] = REPO
         for log in logs:
             for mode, extra in (("interactive", []), ("static", ["--static"])):
                 figures = {}
@@ -85,10 +74,13 @@ def main() -> None:
                     seconds = min(whole(tree, args, cache) for _ in range(3))
                     build = in_process(tree, log, out, cache, mode == "interactive")
                     figures[name] = (seconds, build, out.stat().st_size / 2**20)
-                (b_s, b_build, b_mb), (n_s, n_build, n_mb) = figures["before"], figures["now"]
-                print(f"{log.name} {mode}: {n_mb:.2f} MB (before {b_mb:.2f} MB; goal <= 5 MB); whole process "
-                      f"{n_s:.2f} s (before {b_s:.2f} s, {n_s / b_s:.2f}x; goal <= 3 s); build {n_build:.2f} s "
-                      f"(before {b_build:.2f} s, +{n_build - b_build:.2f} s)")
+                n_s, n_build, n_mb = figures["now"]
+                print(f"{log.name} {mode}: {n_mb:.2f} MB (goal <= 5 MB); whole process {n_s:.2f} s (goal <= 3 s); "
+                      f"build {n_build:.2f} s")
+                for commit, meaning in BASELINES.items():
+                    b_s, b_build, b_mb = figures[commit]
+                    print(f"    {commit} ({meaning}): {b_mb:.2f} MB; whole process {b_s:.2f} s "
+                          f"(now {n_s / b_s:.2f}x); build {b_build:.2f} s (now {n_build / b_build:.2f}x)")
 
 
 if __name__ == "__main__":

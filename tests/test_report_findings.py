@@ -246,7 +246,7 @@ def test_fleet_report_draws_the_forest_plot(tmp_path):
     html = build_report(REPO / "sample_logs", tmp_path / "fleet.html", command_line="t", interactive=False,
                         mode="fleet").read_text()
     assert html.index("id='forest'") < html.index("id='verdicts'") < html.index("id='table-2'")
-    assert len(set(re.findall(r'id="forest-ci-(\d+)"', html))) == 12 and "id='table-2-true'" in html
+    assert len(set(re.findall(r"id='forest-ci-(\d+)'", html))) == 12 and "id='table-2-true'" in html
 
 
 def test_real_bag_mapped_without_vehicle_says_how_to_fix_it(real_logs, tmp_path):

@@ -107,6 +107,21 @@ def test_pages_share_one_asset_pinned_by_its_hash(site):
         assert len(re.findall(r"<script>", html)) == 0      # nothing inline runs; the data block is JSON
 
 
+def test_a_static_site_runs_no_script_file_and_its_pages_are_rebuilt_when_made_interactive(tmp_path):
+    logs, site, cache = folder_of(tmp_path, LOGS[:2]), tmp_path / "site", tmp_path / "cache"
+    static = build_site(resolve_source(str(logs)), site, cache_dir=cache, jobs=1, command_line="t", interactive=False)
+    assert sorted(static.built) == sorted(LOGS[:2])
+    assert not list(site.glob("assets/*.js"))
+    for page in [*(site / "flights").glob("*.html"), site / "comparison.html"]:
+        html = page.read_text()
+        assert "<script" not in html.lower() and "<svg" in html, page.name
+        assert page.name == "comparison.html" or page.stat().st_size <= 1 * MB, page.name
+    interactive = build(logs, site, cache)
+    assert sorted(interactive.built) == sorted(LOGS[:2])
+    (asset,) = (site / "assets").glob("*.js")
+    assert all(f"../assets/{asset.name}" in p.read_text() for p in (site / "flights").glob("*.html"))
+
+
 def test_rerun_rebuilds_only_the_changed_pages(tmp_path):
     logs, site, cache = folder_of(tmp_path, LOGS[:2]), tmp_path / "site", tmp_path / "cache"
     first = build(logs, site, cache)

@@ -26,7 +26,7 @@ def test_mixer_era_log_shows_its_attitude_stage_its_findings_and_the_motors(real
     assert "<td colspan='6' style='text-align:left'>inputs not logged: vehicle_angular_velocity</td>" in table
     # every attitude channel diverges somewhere: its worst segment is shaded and named
     for axis in ("roll", "pitch", "yaw"):
-        assert f'id="px4-attitude-{axis}-worst"' in section, axis
+        assert f"id='px4-attitude-{axis}-worst'" in section, axis
     findings = section.split("<ul class='findings' id='px4-attitude-findings'>")[1].split("</ul>")[0]
     assert findings.count("<li>") == 3 and "roll diverges at 12.1-13.1 s" in findings
     assert "id='px4-motors'" in section and "<li>no motor diverges</li>" in section

@@ -1,8 +1,8 @@
 """Figures as data: charts, panels and lines over a shared store of columns.
 
-Both renderers draw the same :class:`Chart`: :mod:`flightlab.report.static` (matplotlib, SVG
-for print) and :mod:`flightlab.report.interactive` (Bokeh: zoom, pan, hover, linked x-axes,
-legend click to hide). Lines name their data by source and column in a :class:`Book`, so a
+Every renderer draws the same :class:`Chart`: :mod:`flightlab.report.svg` (a static page's SVG),
+:mod:`flightlab.report.static` (matplotlib, for files) and :mod:`flightlab.report.interactive`
+(Bokeh: zoom, pan, hover, linked x-axes, legend click to hide). Lines name their data by source and column in a :class:`Book`, so a
 run's columns are stored once however many figures draw them.
 """
 from __future__ import annotations

@@ -17,7 +17,7 @@ from html import escape
 
 import flightlab
 from flightlab.report.charts import Book, Chart
-from flightlab.report.decimate import PLOT_COLUMNS
+from flightlab.report.decimate import PLOT_COLUMNS, decimated_book
 
 BASE_CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'; base-uri 'none'; form-action 'none'"
 """Nothing may load from anywhere; inline styles (the page's own, and those BokehJS inserts)."""
@@ -102,15 +102,14 @@ def render_charts(charts: list[Chart], book: Book, interactive: bool,
 
         if site is None:
             return RenderedCharts(*bokeh_charts.render(charts, book))
-        from flightlab.report.decimate import decimated_book
-
         bodies, _, data = bokeh_charts.render(charts, decimated_book(book, charts, site.columns))
         return RenderedCharts(bodies, [], data, site.asset)
-    from flightlab.report.static import chart_svg
+    from flightlab.report.svg import chart_svg
 
+    drawn = decimated_book(book, charts, site.columns if site else PLOT_COLUMNS)
     out = {}
     for done, chart in enumerate(charts, start=1):
-        out[chart.key] = chart_svg(chart, book)
+        out[chart.key] = chart_svg(chart, drawn)
         if progress:
             progress(done, len(charts))
     return RenderedCharts(out)

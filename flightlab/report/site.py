@@ -320,7 +320,7 @@ def _build(listing: Listing, site_dir: Path, settings: TaskSettings, index: Sour
            mode: str, step: Callable[[str, int, int], None], command_line: str | None) -> SiteResult:
     (site_dir / FLIGHTS).mkdir(parents=True, exist_ok=True)
     state = read_state(site_dir / STATE)
-    asset = write_asset(site_dir / ASSETS)
+    asset = write_asset(site_dir / ASSETS) if interactive else ""   # a static site runs no script file
     for old in (site_dir / ASSETS).glob("flightlab-*.js"):
         if old.name != asset:
             _remove(old)

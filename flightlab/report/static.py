@@ -1,11 +1,11 @@
-"""Static rendering of a :class:`~flightlab.report.charts.Chart` with matplotlib, to SVG.
+"""A :class:`~flightlab.report.charts.Chart` drawn with matplotlib, for files (PNG, PDF, SVG).
 
-Fixed margins instead of constrained layout (the layout solver costs more than the drawing),
-and numbers rounded to 0.1 pt while the SVG is written.
+Pages draw their static figures with :mod:`flightlab.report.svg`, which writes the SVG itself;
+this module serves the files a user asks for (``replay --plot``) and pixel comparisons. Fixed
+margins instead of constrained layout (the layout solver costs more than the drawing).
 """
 from __future__ import annotations
 
-import io
 from importlib import resources
 
 import matplotlib
@@ -13,9 +13,6 @@ import matplotlib
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib import _path  # noqa: E402
-from matplotlib.backends import backend_svg  # noqa: E402
-from matplotlib.backends.backend_mixed import MixedModeRenderer  # noqa: E402
 
 from flightlab.report.charts import Book, Chart  # noqa: E402
 
@@ -30,15 +27,6 @@ MARKERS = {"circle": "o", "diamond": "D"}
 WIDTH_IN = 8.0
 MARGINS_IN = {"left": 0.85, "right": 0.15, "top": 0.45, "bottom": 0.5, "gap": 0.18}
 """Figure margins [in]: room for the y labels, the legend above the panels, the x label."""
-
-
-class _CompactRendererSVG(backend_svg.RendererSVG):
-    """SVG renderer writing path coordinates to 0.1 pt (invisible at any reading zoom)."""
-
-    def _convert_path(self, path, transform=None, clip=None, simplify=None, sketch=None):
-        clip = (0.0, 0.0, self.width, self.height) if clip else None
-        return _path.convert_to_string(
-            path, transform, clip, simplify, sketch, 1, [b"M", b"L", b"Q", b"C", b"z"], False).decode("ascii")
 
 
 def draw(chart: Chart, book: Book):
@@ -104,28 +92,6 @@ def draw(chart: Chart, book: Book):
             fig.legend(list(handles.values()), list(handles), loc="upper center", ncols=min(len(handles), 3),
                        bbox_to_anchor=(0.5, 1.0), handlelength=3.0)
     return fig
-
-
-def to_svg(fig, salt: str) -> str:
-    """The figure as an inline ``<svg>`` element (no XML prolog), ids salted to stay unique."""
-    buf = io.StringIO()
-    with plt.rc_context({"svg.hashsalt": salt}):
-        dpi = fig.dpi
-        fig.dpi = 72
-        width, height = fig.get_size_inches()
-        renderer = MixedModeRenderer(fig, width, height, dpi,
-                                     _CompactRendererSVG(width * 72, height * 72, buf, image_dpi=dpi))
-        fig.draw(renderer)
-        renderer.finalize()
-        fig.dpi = dpi
-    plt.close(fig)
-    text = buf.getvalue()
-    return text[text.index("<svg"):]
-
-
-def chart_svg(chart: Chart, book: Book) -> str:
-    """A chart as inline SVG."""
-    return to_svg(draw(chart, book), salt=chart.key)
 
 
 def chart_png(chart: Chart, book: Book, path) -> None:
