@@ -7,6 +7,19 @@ build inside one process (best of 3, imports excluded).
 
 Run:  python bench/bench_flight_page.py [LOG ...]   (default: three real logs of $FLIGHTLAB_REAL_LOGS)
 Goals: every page <= 5 MB and <= 3 s whole process warm.
+
+Figures (2 shared cores, one run; whole process warm, best of 3; in brackets 54b8f5c, whose static
+figures matplotlib drew):
+
+    log                   mode         size MB        whole process s   build s
+    quadrotor_local.ulg   interactive  1.98 (1.98)    1.76 (1.72)       0.30 (0.31)
+    quadrotor_local.ulg   static       1.27 (2.80)    1.97 (6.42)       0.41 (4.28)
+    sample.ulg            interactive  1.67 (1.67)    1.51 (1.66)       0.12 (0.12)
+    sample.ulg            static       0.68 (1.35)    1.61 (4.38)       0.17 (2.40)
+    sample_log_small.ulg  interactive  1.57 (1.57)    1.65 (1.40)       0.23 (0.13)
+    sample_log_small.ulg  static       0.53 (1.71)    1.81 (5.87)       0.18 (4.20)
+
+Both modes meet both goals; the static build is 0.04-0.10x what it was with matplotlib.
 """
 from __future__ import annotations
 
