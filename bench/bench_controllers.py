@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from timing import best_of
 
-from flightlab.control.controllers import N_OUT, Controller, run_kernel
+from flightlab.control.controllers import Controller, run_kernel
 
 STEPS = 7300
 
@@ -28,7 +28,7 @@ def main() -> None:
     states, refs = inputs()
     for name in ("tuned", "pd"):
         ctrl = Controller(name)
-        outs = np.empty((STEPS, N_OUT))
+        outs = np.empty((STEPS, ctrl.width))
         compiled = best_of(lambda: run_kernel(ctrl.kernel_id, states, refs, ctrl.params, ctrl.memory, outs))
         py_kernel = ctrl.kernel.py_func
 

@@ -70,7 +70,7 @@ class ControllerSpec:
         Where its parameters come from (:class:`KernelVector` for a compiled kernel; a
         controller set by other means declares its own source).
     signals : tuple of str
-        Names of the four controller-specific output slots (4-7) it logs.
+        Names of the controller-specific output slots it logs (4 on, after thrust and torques).
     gain_sections : tuple of str
         The sections of its gain-set TOML files (fields of
         :class:`~flightlab.control.gains.GainSet`).
@@ -151,6 +151,23 @@ PX4_GAINS = (
 """The PX4 parameters of a ``px4`` gain set (the ``[px4]`` section), in PX4's units (deg, deg/s,
 normalised thrust and torque, Hz)."""
 
+PX4_SIGNALS = ("roll_rate_setpoint", "pitch_rate_setpoint", "yaw_rate_setpoint", "thrust_setpoint",
+               "attitude_setpoint_w", "attitude_setpoint_x", "attitude_setpoint_y", "attitude_setpoint_z",
+               "rate_integral_roll", "rate_integral_pitch", "rate_integral_yaw",
+               "velocity_setpoint_n", "velocity_setpoint_e", "velocity_setpoint_d",
+               "acceleration_setpoint_n", "acceleration_setpoint_e", "acceleration_setpoint_d",
+               "thrust_n", "thrust_e", "thrust_d",
+               "gyro_filtered_roll", "gyro_filtered_pitch", "gyro_filtered_yaw",
+               "gyro_derivative_roll", "gyro_derivative_pitch", "gyro_derivative_yaw",
+               "torque_setpoint_roll", "torque_setpoint_pitch", "torque_setpoint_yaw")
+"""What PX4's cascade logs each step (output slots 4 on), as PX4 publishes it: the rates setpoint
+[rad/s] and collective thrust [normalised] (vehicle_rates_setpoint), the attitude setpoint
+quaternion (vehicle_attitude_setpoint.q_d), the rate integrators after the step's update
+(rate_ctrl_status), the position loop's velocity and acceleration setpoints and thrust vector
+(vehicle_local_position_setpoint, NED), the gyro sample the rate loop ran on, filtered
+(IMU_GYRO_CUTOFF) and differentiated (IMU_DGYRO_CUTOFF) (vehicle_angular_velocity xyz and
+xyz_derivative), and the rate loop's torque setpoint [normalised] (vehicle_torque_setpoint)."""
+
 PX4_PARAMETERS = (
     ("dt",) + PX4_GAINS + ("hover_thrust",)
     + tuple(f"mix_{i}_{j}" for i in range(4) for j in range(6))
@@ -185,7 +202,7 @@ CONTROLLERS: tuple[ControllerSpec, ...] = (
              "MC_*_P", "MC_YAW_WEIGHT", "MC_*RATE_MAX", "MC_AIRMODE", "MC_BAT_SCALE_EN", "MC_YAW_TQ_CUTOFF",
              "CA_ROTOR_COUNT", "CA_ROTOR*_P*", "CA_ROTOR*_CT", "CA_ROTOR*_KM", "THR_MDL_FAC",
              "PWM_MAIN_FUNC*", "PWM_MAIN_MIN*", "PWM_MAIN_MAX*", "PWM_MAIN_DIS*"))),
-        signals=("roll_rate_setpoint", "pitch_rate_setpoint", "yaw_rate_setpoint", "thrust_setpoint"),
+        signals=PX4_SIGNALS,
         gain_sections=("px4",), default_gains="px4-default",
         free_gains=tuple((f, (f"px4.{f}",)) for f in ("MPC_XY_P", "MPC_XY_VEL_P_ACC", "MPC_Z_P", "MPC_Z_VEL_P_ACC"))
         + (("MC_ROLL_P", ("px4.MC_ROLL_P", "px4.MC_PITCH_P")),

@@ -327,6 +327,19 @@ def test_unwritable_outputs_fail_before_the_work(tmp_path, args, fragment):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file.txt"]
 
 
+@pytest.mark.parametrize("args, fragment", [
+    (["analyse", "{tmp}/missing.ulg"], "missing.ulg: no such file or folder"),
+    (["report", "{tmp}/missing/run.ulg"], "run.ulg: no such file or folder"),
+    (["analyse", str(SAMPLE)], "one log file: name its folder, a glob or a manifest (.toml, .csv) of logs"),
+    (["analyse", "{tmp}/file.txt"], "file.txt: not a folder, a glob or a manifest (.toml, .csv) of logs"),
+])
+def test_a_source_that_is_no_set_of_logs_says_what_it_is(tmp_path, args, fragment):
+    (tmp_path / "file.txt").write_text("x")
+    result = invoke(*[a.replace("{tmp}", str(tmp_path)) for a in args])
+    assert result.exit_code == 2 and result.stdout == ""
+    assert_one_line_error(result.stderr, fragment)
+
+
 def test_check_output_creates_nothing(tmp_path):
     target = tmp_path / "new" / "deeper" / "out.csv"
     assert check_output(target, suffixes=(".csv",)) == target

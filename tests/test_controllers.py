@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from flightlab.control.controllers import (N_OUT, Controller, as_float32_values, bs_smc_step,
+from flightlab.control.controllers import (Controller, as_float32_values, bs_smc_step,
                                            pd_step)
 from flightlab.errors import ConfigError
 from flightlab.vehicle import GRAVITY, Vehicle
@@ -60,7 +60,7 @@ def test_compiled_equals_python(kernel, name):
     for _ in range(300):
         state = as_float32_values(rng.normal(0, [3, 3, 3, 2, 2, 2, 0.3, 0.3, 2, 1, 1, 1]))
         ref = as_float32_values(rng.normal(0, [3, 3, 3, 1, 1, 1, 0.5, 0.5, 0.5, 1, 0.2, 0]))
-        out_c, out_p = np.empty(N_OUT), np.empty(N_OUT)
+        out_c, out_p = np.empty(ctrl.width), np.empty(ctrl.width)
         kernel(state, ref, ctrl.params, mem_c, out_c)
         getattr(kernel, "py_func", kernel)(state, ref, ctrl.params, mem_p, out_p)
         np.testing.assert_allclose(out_c, out_p, rtol=1e-12, atol=1e-12)

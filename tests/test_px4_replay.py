@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from flightlab.analysis.px4_log import firmware_version, version_text
+from flightlab.analysis.px4_log import firmware_version, gyro_period_us, version_text
 from flightlab.analysis.px4_replay import GOALS, replay_px4
 from flightlab.cli import app
 from flightlab.control.px4.allocation import allocate, effectiveness, mixing_matrix, rotor_geometry
@@ -401,10 +401,21 @@ def test_battery_scale_and_saturation_flags_as_the_rate_controller_reads_them():
     np.testing.assert_array_equal(neg, [[0, 0, 0], [0, 1, 0], [0, 1, 0], [0, 0, 0]])
 
 
+def test_the_gyro_period_is_the_longest_whose_multiples_the_logged_spacings_are():
+    rng = np.random.default_rng(2)
+    every_third = np.cumsum(np.repeat(3 * 1500.0, 400) + rng.normal(0, 20, 400))     # 1.5 ms loop, every third logged
+    assert gyro_period_us(every_third) == pytest.approx(4500, rel=0.01)
+    mixed = np.cumsum(rng.choice([1500.0, 3000.0, 4500.0], 400) + rng.normal(0, 20, 400))
+    assert gyro_period_us(mixed) == pytest.approx(1500, rel=0.01)
+    # the last of the 4 ms runs in each 10 ms period: spacings of 8 and 12 ms
+    last_runs = np.cumsum(np.tile([8000.0, 12000.0], 200))
+    assert gyro_period_us(last_runs) == pytest.approx(4000)
+
+
 def test_replay_of_a_simulated_px4_flight_matches_its_own_outputs(tmp_path):
-    # the simulator logs what the allocation and output stages need (timestamp_sample, CA_ROTOR*,
-    # the gain set's PX4 parameters, torque in the allocator's normalisation): both replay it to
-    # float32 rounding; the stages whose inputs it does not log say so in one line
+    # the simulator logs every topic the stages read, as PX4 publishes it (the rate loop's own
+    # torque setpoint, its filtered gyro and integrators, the attitude and local position
+    # setpoints, the hover thrust): the replay reproduces the simulated cascade stage by stage
     from flightlab.io.simlog import write_sim_log
     from flightlab.sim.runner import simulate
 
@@ -412,14 +423,20 @@ def test_replay_of_a_simulated_px4_flight_matches_its_own_outputs(tmp_path):
     result = CliRunner().invoke(app, ["replay", str(log), "-c", "px4", "--format", "json"])
     assert result.exit_code == 0, result.output
     stages = json.loads(result.output)["stages"]
-    assert stages["position"]["note"] == "inputs not logged: vehicle_local_position_setpoint"
-    assert stages["attitude"]["note"] == "inputs not logged: vehicle_attitude_setpoint"
-    assert stages["rate"]["note"] == "inputs not logged: rate_ctrl_status"
-    for stage, bound in (("allocation", 1e-6), ("output", 1e-6)):
+    exact = {"position": [f"{q}_{a}" for q in ("velocity", "acceleration", "thrust") for a in "xyz"],
+             "attitude": ["roll", "pitch", "yaw"], "allocation": [f"motor_{i}" for i in range(1, 5)],
+             "output": [f"motor_{i}" for i in range(1, 5)]}
+    for stage, names in exact.items():
         channels = stages[stage]["channels"]
-        assert sorted(channels) == [f"motor_{i}" for i in range(1, 5)] and stages[stage]["matched"] == 1.0
+        assert sorted(channels) == sorted(names) and stages[stage]["matched"] == 1.0, stage
         for name, c in channels.items():
-            assert c["nrmse"] < bound and c["correlation"] > 0.999999 and c["samples"] > 7000, (stage, name)
+            assert c["nrmse"] < 1e-5 and c["correlation"] > 0.99999 and c["samples"] > 7000, (stage, name)
+    # the rate loop runs every 4 ms, 2-3 times per 10 ms period, and the log keeps its last run:
+    # the yaw torque's low-pass is advanced over each logged interval with its input held.
+    # 0.4 %, 0.2 %, 7.9 % (goals 5, 5, 10 %)
+    rate = stages["rate"]["channels"]
+    assert rate["roll"]["nrmse"] < 0.01 and rate["pitch"]["nrmse"] < 0.005 and rate["yaw"]["nrmse"] < 0.10
+    assert "gyro period 4000 us" in stages["rate"]["note"]
 
 
 def test_a_flight_simulated_with_another_controller_is_not_compared():

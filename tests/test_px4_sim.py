@@ -100,15 +100,15 @@ def test_the_cascade_holds_a_hover_at_the_trim_thrust():
 
 
 def test_a_step_in_x_settles_with_bounded_overshoot():
-    """PX4's defaults on a 1 m step (no wind or noise, true state): 13.9 % overshoot in x, below the
-    15 % bound, settled within 2 % after 6.9 s; z (velocity P 4, I 2) does not overshoot."""
+    """PX4's defaults on a 1 m step (no wind or noise, true state): 12.9 % overshoot in x, below the
+    15 % bound, settled within 2 % after 6.8 s; z (velocity P 4, I 2) does not overshoot."""
     flight = simulate("px4", mission=STEP, wind="none", noise="none", estimator="ideal")
     assert flight.crashed_at is None
     t = flight.t - 1.0
     x = flight.true[:, 0]
-    assert 100 * (x.max() - 1.0) == pytest.approx(13.9, abs=0.5) and x.max() < 1.15
+    assert 100 * (x.max() - 1.0) == pytest.approx(12.9, abs=0.5) and x.max() < 1.15
     outside = np.nonzero(np.abs(x - 1.0) > 0.02)[0]
-    assert t[outside[-1]] == pytest.approx(6.9, abs=0.2)
+    assert t[outside[-1]] == pytest.approx(6.8, abs=0.2)
     z = flight.true[:, 2] - flight.true[0, 2]
     assert z.max() < 1.0 + 1e-3 and abs(z[-1] - 1.0) < 0.01
 
@@ -170,7 +170,7 @@ def test_tune_px4_runs_the_same_protocol_on_a_tiny_budget(tmp_path):
                                                        "MC_ROLL_P", "MC_ROLLRATE_P"]
     np.testing.assert_array_equal(start_values(start), [0.95, 1.8, 1.0, 4.0, 6.5, 0.15])
     out = tmp_path / "px4-test.toml"
-    result = CliRunner().invoke(app, ["tune", "px4", "--out", str(out), "--runs", "1", "--delay", "0.02",
+    result = CliRunner().invoke(app, ["tune", "px4", "--out", str(out), "--runs", "1", "--delay", "0.002",
                                       "--evals-per-parameter", "1", "--restarts", "1", "--seed", "7",
                                       "--jobs", "1", "--mission", "paper-smooth"])
     assert result.exit_code == 0, result.output

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flightlab.control.controllers import (KERNEL_MEMORY, KERNEL_PARAMETERS, KERNEL_STEPS, N_OUT, STATE_FIELDS,
+from flightlab.control.controllers import (KERNEL_MEMORY, KERNEL_PARAMETERS, KERNEL_STEPS, STATE_FIELDS,
                                           Controller, run_kernel)
 from flightlab.control.gains import DEFAULT_GAINS, GAIN_SCHEMAS, load_gains
 from flightlab.errors import ConfigError
@@ -26,7 +26,7 @@ def test_an_entry_builds_its_controller(spec):
     assert ctrl.kernel is KERNEL_STEPS[spec.kernel_id]
     assert ctrl.params.shape == (len(spec.parameters.layout),)
     assert np.isfinite(ctrl.params).all()
-    assert len(spec.signals) == N_OUT - 4 and ctrl.signal_names == spec.signals
+    assert ctrl.width == 4 + len(spec.signals) and ctrl.signal_names == spec.signals
     assert set(GAIN_SCHEMAS[spec.name]) - {"name", "controller", "description", "integral"} == set(spec.gain_sections)
     assert all(getattr(ctrl.gains, s) is not None for s in spec.gain_sections)
     assert len(start_values(ctrl.gains)) == len(FREE_PARAMETERS[spec.name]) == len(spec.free_gains)
@@ -39,7 +39,8 @@ def test_the_compiled_loop_runs_the_kernel_of_the_entry_id(spec):
     refs = np.zeros((5, 12))
     refs[:, 2] = 1.0
     params = KERNEL_PARAMETERS[spec.kernel_id](load_gains(spec.default_gains), Vehicle(), 0.01)
-    looped, stepped = np.empty((5, N_OUT)), np.empty((5, N_OUT))
+    width = 4 + len(spec.signals)
+    looped, stepped = np.empty((5, width)), np.empty((5, width))
     run_kernel(spec.kernel_id, states, refs, params, KERNEL_MEMORY[spec.kernel_id](Vehicle()), looped)
     memory = KERNEL_MEMORY[spec.kernel_id](Vehicle())
     for k in range(5):

@@ -14,7 +14,8 @@ import pytest
 import flightlab
 from flightlab.analysis import replay_cache
 from flightlab.analysis.replay import replay
-from flightlab.analysis.replay_cache import cached_replay, replay_key, tree_digest
+from flightlab.analysis.replay_cache import cached_replay, replay_key
+from flightlab.code_digest import tree_digest
 from flightlab.errors import FlightlabWarning
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"

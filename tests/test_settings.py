@@ -185,9 +185,9 @@ def test_dask_engine_without_the_extra_is_one_line(three_runs, monkeypatch):
 
 def test_a_dataset_row_key_changes_with_flightlabs_code(monkeypatch):
     """A run dataset's rows are reused only by the code that computed them."""
-    from flightlab.analysis import replay_cache
+    from flightlab import code_digest
 
     before = TaskSettings().key()
     assert TaskSettings().key() == before
-    monkeypatch.setattr(replay_cache, "code_digest", lambda: "an edited metrics module")
+    monkeypatch.setattr(code_digest, "code_digest", lambda: "an edited metrics module")
     assert TaskSettings().key() != before

@@ -60,6 +60,20 @@ def test_tick_labels_carry_the_decimals_of_their_step():
     assert tick_labels(np.array([0.0, 20.0, 40.0]), 20.0) == ["0", "20", "40"]
     assert tick_labels(np.array([-1e-17, 0.1]), 0.1) == ["0.0", "0.1"]   # no "-0.0" from rounding
     assert tick_labels(np.array([1.5e9, 1.5e9 + 20]), 20.0) == ["1500000000", "1500000020"]
+    assert tick_labels(np.array([0.0, 2.5e-6, 5e-6]), 2.5e-6) == ["0.0000000", "0.0000025", "0.0000050"]
+    values, step = nice_ticks(1e12, 1e12 + 5, 600, 60)
+    labels = tick_labels(values, step)
+    assert len(set(labels)) == len(labels) == 11 and labels[1] == "1000000000000.5"   # a tiny span far from 0
+
+
+def test_a_lone_sample_is_a_dot_and_a_key_that_is_no_id_is_refused():
+    book = Book()
+    book.add("s", {"t": np.array([0.0, 1.0, 2.0]), "y": np.array([1.0, np.nan, 2.0])})
+    text = chart_svg(Chart("c", [Panel("y", [Line("s", "t", "y", key="k")])]), book)
+    (path,) = [p for p in ET.fromstring(text).iter("{%s}path" % NS["s"]) if p.get("id") == "k"]
+    assert path.get("d").count("h0") == 2 and path.get("stroke-linecap") == "round"
+    with pytest.raises(ValueError, match="not usable as an id"):
+        chart_svg(Chart("a key", [Panel("y", [Line("s", "t", "y")])]), book)
 
 
 def test_a_line_is_drawn_where_its_data_are():

@@ -136,15 +136,28 @@ class LogView:
         return held > eps, held < -eps
 
 
+MULTIPLE_TOLERANCE = 0.15
+"""How far from a whole multiple of the period a logged spacing may be [periods] (timing jitter)."""
+
+
 def gyro_period_us(sample_us: np.ndarray) -> float:
-    """The rate controller's period [us]: the shortest spacing of the logged gyro sample times
-    (the logger keeps every n-th cycle, so every spacing is a multiple of it)."""
+    """The rate controller's period [us]: the longest period of which 95 % of the logged gyro
+    samples' spacings are whole multiples (the logger keeps some cycles, so every spacing is a
+    multiple of it): the shortest spacing, or a whole fraction of it (spacings of 8 and 12 ms
+    give 4 ms)."""
     d = np.diff(np.unique(sample_us))
     d = d[d > 0]
     if not len(d):
         return 1000.0
     shortest = float(d.min())
-    steps = np.maximum(np.round(d / shortest), 1.0)
+    for fraction in range(1, 9):
+        period = shortest / fraction
+        multiples = d / period
+        if np.mean(np.abs(multiples - np.round(multiples)) <= MULTIPLE_TOLERANCE) >= 0.95:
+            break
+    else:
+        period = shortest
+    steps = np.maximum(np.round(d / period), 1.0)
     return float(np.median(d / steps))
 
 

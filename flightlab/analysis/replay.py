@@ -32,7 +32,7 @@ class ReplayResult:
     table : DataFrame
         t, thrust [N], tau_roll/pitch/yaw [N m], motor_thrust_1..4 [N], pwm_1..4 [us]
         (reconstructed), pwm_logged_1..4, pct_altitude/pitch/yaw/roll [%], and the controller's
-        four signals by their registry names (``smc_surface`` ... for BS+SMC).
+        signals by their registry names (``smc_surface`` ... for BS+SMC).
     comparison : DataFrame or None
         One row per motor (PWM [us]) and per Fig. 7 channel (altitude, pitch, yaw, roll [%]):
         unit, samples, rmse, max_error, correlation, and the shares of samples within 1 % and

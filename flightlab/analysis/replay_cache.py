@@ -11,15 +11,14 @@ table) is a miss too: it is removed and replaced. An entry that cannot be writte
 """
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 from pathlib import Path
 
 import pandas as pd
 
-import flightlab
 from flightlab.analysis.replay import ReplayResult, comparison_table, replay, replay_gains
+from flightlab.code_digest import code_digest
 from flightlab.flight import Flight
 from flightlab.io.cache import (DamagedEntry, flight_digest, read_checked_table, read_entry, store_entry,
                                 write_checked_table)
@@ -30,21 +29,6 @@ BLOBS = ("flightlab_replay_note", "flightlab_replay_comparison")
 TABLE_COLUMNS = ("t", "thrust", "tau_roll", "tau_pitch", "tau_yaw", *(f"motor_thrust_{i}" for i in range(1, 5)),
                  *(f"pwm_{i}" for i in range(1, 5)), "pct_altitude", "pct_pitch", "pct_yaw", "pct_roll")
 """Columns every replay table has (float64), whatever the log holds."""
-
-
-def tree_digest(root: Path) -> str:
-    """SHA-256 over the relative path and bytes of every file below ``root`` (``__pycache__`` left out)."""
-    digest = hashlib.sha256()
-    for path in sorted(root.rglob("*")):
-        if path.is_file() and "__pycache__" not in path.relative_to(root).parts:
-            digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
-    return digest.hexdigest()
-
-
-@functools.cache
-def code_digest() -> str:
-    """:func:`tree_digest` of the installed flightlab package (its code and presets)."""
-    return tree_digest(Path(flightlab.__file__).parent)
 
 
 def replay_key(flight: Flight, controller: str, gains: str | None, rate_hz: float) -> str:

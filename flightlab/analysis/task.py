@@ -95,7 +95,7 @@ class TaskSettings:
         """Names what a row depends on besides the log: flightlab's code (a digest of the package's
         files), cache format, window, mapping (path and bytes) and parser; rows with the same
         content hash and key are equal."""
-        from flightlab.analysis.replay_cache import code_digest
+        from flightlab.code_digest import code_digest
 
         digest = hashlib.sha256(repr((flightlab.__version__, code_digest(), CACHE_FORMAT, self.window,
                                       self.reader)).encode())

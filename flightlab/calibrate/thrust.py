@@ -32,7 +32,8 @@ NOMINAL_HOVER = Vehicle().hover_thrust / Vehicle().thrust_max
 NOMINAL_EFFECTIVENESS = tuple(t / i for t, i in zip(
     (*[Vehicle().max_torques()[0]] * 2, Vehicle().max_torques()[1]), (Vehicle().ixx, Vehicle().iyy, Vehicle().izz)))
 """Angular acceleration per unit torque setpoint of the nominal vehicle [rad/s^2]: the simulator's
-logs normalise torque by :meth:`~flightlab.vehicle.Vehicle.max_torques`."""
+bs-smc and pd logs normalise torque by :meth:`~flightlab.vehicle.Vehicle.max_torques` (its px4
+logs, like PX4's, by the allocator's normalisation: docs/simulator.md)."""
 
 AXES = ("roll", "pitch", "yaw")
 TAU_RANGE = (0.002, 0.2)

@@ -27,7 +27,6 @@ from flightlab.vehicle import GRAVITY, Vehicle
 
 STATE_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r")
 REFERENCE_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "yaw", "yawrate", "yawacc")
-N_OUT = 8
 
 CONTROL_PERIOD = 0.01
 """Controller period [s] (the paper's T = 0.01 s on a Pixhawk)."""
@@ -357,6 +356,8 @@ class Controller:
         self.kernel = KERNEL_STEPS[self.kernel_id]
         self.params = KERNEL_PARAMETERS[self.kernel_id](self.gains, self.vehicle, dt)
         self.memory = KERNEL_MEMORY[self.kernel_id](self.vehicle)
+        self.width = 4 + len(self.spec.signals)
+        """Output slots of a step: thrust [N], three torques [N m], then the signals."""
 
     @classmethod
     def for_name(cls, name: str, gains: str | None = None, vehicle: Vehicle | None = None,
@@ -369,7 +370,7 @@ class Controller:
 
     @property
     def signal_names(self) -> tuple[str, ...]:
-        """Names of output slots 4-7."""
+        """Names of output slots 4 on."""
         return self.spec.signals
 
     def reset(self) -> None:
@@ -388,13 +389,13 @@ class Controller:
         reference : array_like, shape (12,)
             See :data:`REFERENCE_FIELDS`; rounded to float32.
         """
-        out = np.empty(N_OUT)
+        out = np.empty(self.width)
         self.kernel(as_float32_values(state), as_float32_values(reference), self.params, self.memory, out)
         return ControlOutput(*out[:4], signals=dict(zip(self.signal_names, out[4:])))
 
     def run(self, states: np.ndarray, references: np.ndarray) -> np.ndarray:
-        """Run over rows (one per control period) from the current state; returns (n, 8)."""
-        outs = np.empty((len(states), N_OUT))
+        """Run over rows (one per control period) from the current state; returns (n, :attr:`width`)."""
+        outs = np.empty((len(states), self.width))
         run_kernel(self.kernel_id, as_float32_values(states), as_float32_values(references),
                    self.params, self.memory, outs)
         return outs

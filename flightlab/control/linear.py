@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flightlab.control.controllers import N_OUT, Controller, inner_rate
+from flightlab.control.controllers import Controller, inner_rate
 from flightlab.control.gains import GainSet
 from flightlab.vehicle import GRAVITY, Vehicle
 
@@ -44,7 +44,7 @@ def hover_poles(gains: GainSet, vehicle: Vehicle | None = None) -> dict[str, np.
     ref = np.array([0.0, 0.0, ALTITUDE, 0, 0, 0, 0, 0, 0, 0, 0, 0])
 
     def command(state):
-        out, mem = np.empty(N_OUT), ctrl.memory.copy()
+        out, mem = np.empty(ctrl.width), ctrl.memory.copy()
         ctrl.kernel(np.asarray(state, dtype=float), ref, ctrl.params, mem, out)
         return out
 

@@ -26,6 +26,9 @@ TRUTH_DECIMATION = 2
 BATTERY_DECIMATION = 10
 """``battery_status`` is logged every tenth control period (10 Hz)."""
 
+STATUS_DECIMATION = 100
+"""``vehicle_status`` is logged every 100th control period (1 Hz)."""
+
 
 def _topic(name: str, stamps: np.ndarray, **fields: np.ndarray) -> Topic:
     dtype = [("timestamp", "u8")]
@@ -47,15 +50,17 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
     n = len(stamps)
     seen, ref, veh = sim.seen, sim.reference, sim.vehicle
     ned = np.array([1.0, 1.0, -1.0])
-    torque_unit = _torque_unit(sim)
-    sample = {"timestamp_sample": stamps} if flown_by_px4(sim) else {}  # what PX4's stage replay matches by
+    torque, thrust = _wrench_setpoint(sim)
+    # a rate loop's outputs carry the time of its last run in the period, as timestamp and timestamp_sample
+    inner = stamps + np.round(sim.inner_offset * 1e6).astype(np.uint64)
+    sample = {"timestamp_sample": inner} if flown_by_px4(sim) else {}  # what PX4's stage replay matches by
     command = thrust_to_command(sim.motor_thrust / veh.thrust_max, veh.thr_mdl_fac)
     motors = np.full((n, 12), np.nan, dtype=f4)
     motors[:, :4] = command
     outputs = np.zeros((n, 16), dtype=f4)
     outputs[:, :4] = motor_pwm(sim.motor_thrust, veh)
     valid = np.ones(n, dtype=bool)
-    status_idx = np.arange(0, n, 100)
+    status_idx = np.arange(0, n, STATUS_DECIMATION)
     truth_idx = np.arange(0, n, TRUTH_DECIMATION)
     battery_idx = np.arange(0, n, BATTERY_DECIMATION)
     volts, amps, soc = (sim.battery[battery_idx, i] for i in range(3))
@@ -66,18 +71,15 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
                vx=seen[:, 3].astype(f4), vy=seen[:, 4].astype(f4), vz=(-seen[:, 5]).astype(f4),
                xy_valid=valid, z_valid=valid, v_xy_valid=valid, v_z_valid=valid),
         _topic("vehicle_attitude", stamps, q=sim.q_seen.astype(f4)),
-        _topic("vehicle_angular_velocity", stamps, **sample, xyz=seen[:, 9:12].astype(f4)),
+        _angular_velocity(sim, stamps, inner),
         _topic("trajectory_setpoint", stamps,
                position=(ref[:, 0:3] * ned).astype(f4), velocity=(ref[:, 3:6] * ned).astype(f4),
                acceleration=(ref[:, 6:9] * ned).astype(f4), jerk=np.zeros((n, 3), f4),
                yaw=ref[:, 9].astype(f4), yawspeed=ref[:, 10].astype(f4)),
-        _topic("vehicle_thrust_setpoint", stamps, **sample,
-               xyz=np.column_stack([np.zeros(n), np.zeros(n),
-                                    -sim.control[:, 0] / (4 * veh.thrust_max)]).astype(f4)),
-        _topic("vehicle_torque_setpoint", stamps, **sample,
-               xyz=(sim.control[:, 1:4] / torque_unit).astype(f4)),
-        _topic("actuator_motors", stamps, **sample, control=motors),
-        _topic("actuator_outputs", stamps, noutputs=np.full(n, 4, np.uint32), output=outputs),
+        _topic("vehicle_thrust_setpoint", inner, **sample, xyz=thrust),
+        _topic("vehicle_torque_setpoint", inner, **sample, xyz=torque),
+        _topic("actuator_motors", inner, **sample, control=motors),
+        _topic("actuator_outputs", inner, noutputs=np.full(n, 4, np.uint32), output=outputs),
         _topic("vehicle_status", stamps[status_idx],
                nav_state=np.full(len(status_idx), NAV_OFFBOARD, np.uint8),
                arming_state=np.full(len(status_idx), ARMED, np.uint8)),
@@ -86,7 +88,7 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
         _topic("flightlab_true_state", stamps[truth_idx], position=truth[:, 0:3].astype(f4),
                velocity=truth[:, 3:6].astype(f4), q=truth[:, 6:10].astype(f4),
                rates=truth[:, 10:13].astype(f4)),
-    ] + _rates_setpoint(sim, stamps) + (sensor_topics(sim) if sim.sensors is not None else [])
+    ] + _px4_setpoints(sim, stamps, inner) + (sensor_topics(sim) if sim.sensors is not None else [])
 
 
 def flown_by_px4(sim: SimResult) -> bool:
@@ -94,43 +96,90 @@ def flown_by_px4(sim: SimResult) -> bool:
     return sim.gains is not None and getattr(sim.gains, "px4", None) is not None
 
 
-def _torque_unit(sim: SimResult) -> np.ndarray:
-    """Torque [N m] of a normalised torque setpoint of 1 per axis: PX4's allocator's normalisation
-    for a flight of the px4 cascade (the diagonal of effectiveness x normalised mixing), the
-    vehicle's full differential authority for the other controllers."""
+def _wrench_setpoint(sim: SimResult) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 3) normalised torque and thrust setpoints (float32, FRD): for a flight of the px4
+    cascade its rate loop's own (what mc_rate_control publishes, before allocation); for the
+    other controllers their command over the vehicle's full differential authority and its
+    collective thrust over 4 motors' maximum."""
+    n = len(sim.t)
     if flown_by_px4(sim):
-        from flightlab.control.px4.allocation import effectiveness, mixing_matrix
-        from flightlab.control.px4.kernel import vehicle_rotors
-
-        effect = effectiveness(vehicle_rotors(sim.vehicle))
-        return np.diag(effect @ mixing_matrix(effect))[0:3]
-    rp_max, yaw_max = sim.vehicle.max_torques()
-    return np.array([rp_max, rp_max, yaw_max])
-
-
-RATES_SETPOINT_SIGNALS = ("roll_rate_setpoint", "pitch_rate_setpoint", "yaw_rate_setpoint", "thrust_setpoint")
-"""Signals of a controller that runs a rate loop: its rates setpoint [rad/s] and collective thrust."""
+        signal = _signals(sim)
+        torque = np.column_stack([signal[f"torque_setpoint_{a}"] for a in ("roll", "pitch", "yaw")])
+        collective = signal["thrust_setpoint"]
+    else:
+        rp_max, yaw_max = sim.vehicle.max_torques()
+        torque = sim.control[:, 1:4] / np.array([rp_max, rp_max, yaw_max])
+        collective = sim.control[:, 0] / (4 * sim.vehicle.thrust_max)
+    thrust = np.column_stack([np.zeros(n), np.zeros(n), -collective])
+    return torque.astype(np.float32), thrust.astype(np.float32)
 
 
-def _rates_setpoint(sim: SimResult, stamps: np.ndarray) -> list[Topic]:
-    """``vehicle_rates_setpoint`` of a controller with a rate loop (px4), none for the others."""
-    if tuple(sim.signal_names) != RATES_SETPOINT_SIGNALS:
+def _signals(sim: SimResult) -> dict[str, np.ndarray]:
+    """The controller's logged signals by name (float32)."""
+    return {name: sim.control[:, 4 + i].astype(np.float32) for i, name in enumerate(sim.signal_names)}
+
+
+def _angular_velocity(sim: SimResult, stamps: np.ndarray, inner: np.ndarray) -> Topic:
+    """``vehicle_angular_velocity``: for a flight of the px4 cascade, as PX4 publishes it, the gyro
+    sample its rate loop last ran on in each period (at ``inner`` [us]), filtered, with its
+    filtered derivative; for the other controllers the body rates of the estimate they saw (at
+    the period's ``stamps``)."""
+    if not flown_by_px4(sim):
+        return _topic("vehicle_angular_velocity", stamps, xyz=sim.seen[:, 9:12].astype(np.float32))
+    signal = _signals(sim)
+    axes = ("roll", "pitch", "yaw")
+    return _topic("vehicle_angular_velocity", inner, timestamp_sample=inner,
+                  xyz=np.column_stack([signal[f"gyro_filtered_{a}"] for a in axes]),
+                  xyz_derivative=np.column_stack([signal[f"gyro_derivative_{a}"] for a in axes]))
+
+
+def _px4_setpoints(sim: SimResult, stamps: np.ndarray, inner: np.ndarray) -> list[Topic]:
+    """What PX4's cascade publishes besides the torque and thrust setpoints, for a flight it flew
+    (its signals, :data:`~flightlab.registry.PX4_SIGNALS`): vehicle_rates_setpoint,
+    vehicle_attitude_setpoint, rate_ctrl_status (at the rate loop's last run, ``inner`` [us]) and
+    vehicle_local_position_setpoint (at the period's ``stamps``). None for the other controllers."""
+    if not flown_by_px4(sim):
         return []
-    c = sim.control.astype(np.float32)
-    thrust = np.column_stack([np.zeros(len(c)), np.zeros(len(c)), -c[:, 7]]).astype(np.float32)
-    return [_topic("vehicle_rates_setpoint", stamps, roll=c[:, 4], pitch=c[:, 5], yaw=c[:, 6], thrust_body=thrust)]
+    f4 = np.float32
+    n = len(stamps)
+    column = _signals(sim)
+
+    def vector(*names: str) -> np.ndarray:
+        return np.column_stack([column[name] for name in names])
+
+    thrust = np.column_stack([np.zeros(n), np.zeros(n), -column["thrust_setpoint"]]).astype(f4)
+    ref = sim.reference
+
+    return [
+        _topic("vehicle_rates_setpoint", stamps, roll=column["roll_rate_setpoint"],
+               pitch=column["pitch_rate_setpoint"], yaw=column["yaw_rate_setpoint"], thrust_body=thrust),
+        _topic("vehicle_attitude_setpoint", stamps, yaw_sp_move_rate=ref[:, 10].astype(f4),
+               q_d=vector(*(f"attitude_setpoint_{c}" for c in "wxyz")), thrust_body=thrust),
+        _topic("rate_ctrl_status", inner, rollspeed_integ=column["rate_integral_roll"],
+               pitchspeed_integ=column["rate_integral_pitch"], yawspeed_integ=column["rate_integral_yaw"]),
+        _topic("vehicle_local_position_setpoint", stamps,
+               x=ref[:, 0].astype(f4), y=ref[:, 1].astype(f4), z=(-ref[:, 2]).astype(f4),
+               **{f"v{a}": column[f"velocity_setpoint_{c}"] for a, c in zip("xyz", "ned")},
+               acceleration=vector(*(f"acceleration_setpoint_{c}" for c in "ned")),
+               thrust=vector(*(f"thrust_{c}" for c in "ned")),
+               yaw=ref[:, 9].astype(f4), yawspeed=ref[:, 10].astype(f4)),
+    ]
 
 
 def px4_log_parameters(sim: SimResult) -> dict[str, float]:
-    """PX4's parameters of a flight flown by the px4 cascade: its gain set (PX4 units) and the
-    bundled vehicle's rotors as CA_ROTORi_* (:func:`flightlab.control.px4.kernel.vehicle_rotors`);
-    none for the other controllers."""
-    from flightlab.control.px4.kernel import vehicle_rotors
+    """PX4's parameters of a flight flown by the px4 cascade: its gain set (PX4 units, with
+    MPC_THR_HOVER the hover thrust its position loop used) and the bundled vehicle's rotors as
+    CA_ROTORi_* (:func:`flightlab.control.px4.kernel.vehicle_rotors`); none for the other controllers."""
+    from flightlab.control.controllers import CONTROL_PERIOD
+    from flightlab.control.px4.kernel import K_HOVER, px4_parameters, vehicle_rotors
     from flightlab.registry import PX4_GAINS
 
     if not flown_by_px4(sim):
         return {}
     params = {name: float(getattr(sim.gains.px4, name)) for name in PX4_GAINS}
+    # the hover thrust the position loop used: MPC_THR_HOVER, or with MPC_USE_HTE what PX4's
+    # estimator converges to on the nominal vehicle (no hover_thrust_estimate is logged)
+    params["MPC_THR_HOVER"] = float(px4_parameters(sim.gains, sim.vehicle, CONTROL_PERIOD)[K_HOVER])
     params.update({"CA_AIRFRAME": 0, "CA_ROTOR_COUNT": 4})
     for i, rotor in enumerate(vehicle_rotors(sim.vehicle)):
         params.update({f"CA_ROTOR{i}_{k}": float(v) for k, v in zip(("PX", "PY", "PZ", "AX", "AY", "AZ", "CT", "KM"),

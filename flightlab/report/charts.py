@@ -59,7 +59,7 @@ class Line:
     marker : str
         Marker of ``points``: ``circle`` or ``diamond``.
     key : str, optional
-        Id of the drawn element (SVG group id, Bokeh renderer name), for a reader of the page.
+        Id of the drawn element (the SVG element's id, the Bokeh renderer's tag), for a reader of the page.
     z : str, optional
         The value column of an ``image``.
     """

@@ -16,6 +16,7 @@ from __future__ import annotations
 import base64
 import io
 import math
+import re
 from dataclasses import dataclass
 from html import escape
 
@@ -57,6 +58,12 @@ TICK_SPACING_PX = {"x": 60, "y": 28}
 
 Z_ORDER = {"image": 0, "patch": 0, "step": 1, "line": 1, "points": 4}
 
+DOT = "h0"
+"""The path data of a lone point of a line (a step of length zero)."""
+
+KEY_PATTERN = re.compile(r"[A-Za-z0-9_.-]+")
+"""What a chart's key may hold: it names the ids of the chart's clip paths (``url(#...)``)."""
+
 
 @dataclass
 class Frame:
@@ -82,7 +89,25 @@ def _number(v: float) -> str:
 
 
 def nice_ticks(low: float, high: float, length_px: float, spacing_px: float) -> tuple[np.ndarray, float]:
-    """Tick values inside [low, high] at a 1-2-2.5-5 step at least ``spacing_px`` apart, and the step."""
+    """Tick values of an axis at a nice step.
+
+    Parameters
+    ----------
+    low, high : float
+        The axis' view range (data units), ``low < high``.
+    length_px : float
+        The axis' length [px].
+    spacing_px : float
+        Least distance between ticks [px].
+
+    Returns
+    -------
+    values : ndarray
+        Every multiple of the step inside [low, high].
+    step : float
+        The smallest step of 1, 2, 2.5 or 5 times a power of ten whose ticks are at least
+        ``spacing_px`` apart.
+    """
     span = high - low
     wanted = max(span * spacing_px / max(length_px, 1.0), span * 1e-12, 1e-300)
     power = 10.0 ** math.floor(math.log10(wanted))
@@ -93,12 +118,19 @@ def nice_ticks(low: float, high: float, length_px: float, spacing_px: float) -> 
 
 
 def tick_labels(values: np.ndarray, step: float) -> list[str]:
-    """Labels of ticks ``step`` apart: as many decimals as the step needs, a minus sign for negatives."""
+    """Labels of ticks ``step`` apart (a :func:`nice_ticks` step), with a minus sign for negatives.
+
+    Fixed-point with the decimals the step needs (2.5e-3: 4), or, for values of 1e12 and more
+    or steps below 1e-6, as many significant digits as tell ticks one step apart.
+    """
+    exponent = math.floor(math.log10(step) + 1e-9)
+    mantissa = step / 10.0 ** exponent
     biggest = float(np.max(np.abs(values))) if len(values) else 0.0
     if biggest >= 1e12 or step < 1e-6:
-        texts = [f"{v:.6g}" for v in values]
+        digits = min(17, max(3, math.ceil(math.log10(max(biggest, step) / step)) + 2))
+        texts = [f"{v:.{digits}g}" for v in values]
     else:
-        decimals = next(d for d in range(0, 7) if abs(round(step * 10 ** d) - step * 10 ** d) < 1e-6 * 10 ** d)
+        decimals = max(0, -exponent + (1 if math.isclose(mantissa, 2.5) else 0))
         texts = [f"{0.0 if abs(v) < step * 1e-9 else v:.{decimals}f}" for v in values]
     return [t.replace("-", "\u2212") for t in texts]
 
@@ -203,7 +235,8 @@ def _path_data(px: np.ndarray, py: np.ndarray, closed: bool = False) -> str:
     to 0.1 px (a step is the difference of rounded positions, so no rounding error adds up).
 
     A non-finite point breaks the path (each piece is closed with ``closed``). A point within
-    the same half pixel as the one before is left out, except at the end of a piece.
+    the same half pixel as the one before is left out, except at the end of a piece. A piece of
+    one point is a step of length zero (:data:`DOT`), which a round cap draws as a dot.
     """
     finite = np.isfinite(px) & np.isfinite(py)
     before = np.concatenate([[False], finite[:-1]])
@@ -217,7 +250,7 @@ def _path_data(px: np.ndarray, py: np.ndarray, closed: bool = False) -> str:
     pieces = []
     for a, b in zip(bounds[:-1], bounds[1:]):
         steps = " ".join(map(str, (np.diff(tenths[a:b], axis=0).ravel() / 10).tolist()))
-        steps = f"l{steps} ".replace(".0 ", " ").replace(" -", "-").strip() if b - a > 1 else ""
+        steps = f"l{steps} ".replace(".0 ", " ").replace(" -", "-").strip() if b - a > 1 else "" if closed else DOT
         pieces.append(f"M{_number(tenths[a, 0] / 10)} {_number(tenths[a, 1] / 10)}{steps}{close}")
     return "".join(pieces)
 
@@ -254,7 +287,7 @@ def _image(book: Book, line: Line, frame: Frame) -> str:
     rgba = palette[index]
     rgba[~finite] = 0
     buf = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(rgba[::-1]), "RGBA").save(buf, format="PNG")
+    Image.fromarray(np.ascontiguousarray(rgba[::-1])).save(buf, format="PNG")
     (left, right), (bottom, top) = frame.px(np.array([x0, x1]), np.array([y0, y1]))
     data = base64.b64encode(buf.getvalue()).decode("ascii")
     return (f"<image x='{_number(left)}' y='{_number(top)}' width='{_number(right - left)}' "
@@ -275,7 +308,18 @@ def _line(book: Book, line: Line, frame: Frame) -> str:
         return f"<path{ident} d='{_markers(px, py, line.marker)}' fill='{escape(line.color)}'/>"
     if line.kind == "patch":
         return f"<path{ident} d='{_path_data(px, py, closed=True)}' fill='{escape(line.color)}'/>"
-    return f"<path{ident} d='{_path_data(px, py)}' {_stroke(line)}/>"
+    d = _path_data(px, py)
+    caps = " stroke-linecap='round'" if DOT in d else ""
+    return f"<path{ident} d='{d}' {_stroke(line)}{caps}/>"
+
+
+def _ticks(fixed: list[tuple[float, str]] | None, view: tuple[float, float], length_px: float,
+           spacing_px: float) -> tuple[np.ndarray, list[str]]:
+    """An axis' tick values and labels: the fixed (category) ones, else nice ticks of its view range."""
+    if fixed:
+        return np.array([p for p, _ in fixed], float), [label for _, label in fixed]
+    values, step = nice_ticks(*view, length_px, spacing_px)
+    return values, tick_labels(values, step)
 
 
 def _axes(panel: Panel, frame: Frame, chart: Chart, xlabel: bool) -> list[str]:
@@ -284,18 +328,8 @@ def _axes(panel: Panel, frame: Frame, chart: Chart, xlabel: bool) -> list[str]:
     left, top, width, height = frame.left, frame.top, frame.width, frame.height
     bottom = top + height
     out = []
-    if chart.xticks:
-        xs = np.array([p for p, _ in chart.xticks], float)
-        xtexts = [lab for _, lab in chart.xticks]
-    else:
-        xs, step = nice_ticks(*frame.x, width, TICK_SPACING_PX["x"])
-        xtexts = tick_labels(xs, step)
-    if panel.yticks:
-        ys = np.array([p for p, _ in panel.yticks], float)
-        ytexts = [lab for _, lab in panel.yticks]
-    else:
-        ys, step = nice_ticks(*frame.y, height, TICK_SPACING_PX["y"])
-        ytexts = tick_labels(ys, step)
+    xs, xtexts = _ticks(chart.xticks, frame.x, width, TICK_SPACING_PX["x"])
+    ys, ytexts = _ticks(panel.yticks, frame.y, height, TICK_SPACING_PX["y"])
     px, py = frame.px(xs, ys)
     inside_x = (px >= left - 0.05) & (px <= left + width + 0.05)
     inside_y = (py >= top - 0.05) & (py <= bottom + 0.05)
@@ -353,11 +387,29 @@ def _legend_svg(entries: dict[str, Line], width: float) -> list[str]:
 
 
 def chart_svg(chart: Chart, book: Book) -> str:
-    """A chart as an inline ``<svg>`` element, scaled to its container's width.
+    """A chart as an inline ``<svg>`` element that scales to its container's width.
 
-    Ids inside it (clip paths) start with the chart's key; a line with a ``key`` is the element
-    of that id.
+    Parameters
+    ----------
+    chart : Chart
+        Its key names the ids inside the SVG (clip paths ``<key>-clip-<i>``); a line with a
+        ``key`` is the element of that id.
+    book : Book
+        The columns the chart's lines draw (reduced to what a figure shows:
+        :func:`flightlab.report.decimate.decimated_book`).
+
+    Returns
+    -------
+    str
+        The ``<svg>`` element (its user units are CSS pixels).
+
+    Raises
+    ------
+    ValueError
+        The chart's key holds characters other than letters, digits, ``_``, ``.`` and ``-``.
     """
+    if not KEY_PATTERN.fullmatch(chart.key):
+        raise ValueError(f"chart key {chart.key!r} is not usable as an id")
     entries = _legend(chart)
     rows = math.ceil(len(entries) / LEGEND_COLUMNS)
     width, height, boxes = _layout(chart, rows)

@@ -63,7 +63,9 @@ class PlantSchedule(NamedTuple):
 class FlightRecord(NamedTuple):
     """Per control period: true paper state (12), NED truth (13), the float32 estimate the
     controller saw (12), its attitude quaternion (4), the float32 reference (12), controller
-    outputs (8), motor thrust commands [N] (4), battery voltage [V], current [A] and state of charge (3)."""
+    outputs (4 + its signals), motor thrust commands [N] (4), battery voltage [V], current [A] and
+    state of charge (3), and the time of the inner loop's last run in the period after its start
+    [s] (its outputs are that run's; 0 for a controller without one)."""
 
     true: np.ndarray
     truth: np.ndarray
@@ -73,6 +75,7 @@ class FlightRecord(NamedTuple):
     control: np.ndarray
     motor_thrust: np.ndarray
     battery: np.ndarray
+    inner_offset: np.ndarray
 
 
 @jit_inline
@@ -216,7 +219,7 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
     _specific_force_body(truth0[6:10], np.zeros(3), f_imu)
     n = refs.shape[0]
     rate = inner_rate(kind, ctrl_params)
-    every = max(1, int(round(1.0 / (rate * dt)))) if rate > 0.0 else substeps
+    every = min(max(1, int(round(1.0 / (rate * dt)))), substeps) if rate > 0.0 else substeps  # once a period at least
     for k in range(n):
         true_state(model, s, paper, truth)
         tilt = math.cos(paper[6]) * math.cos(paper[7])
@@ -264,12 +267,13 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
             f_imu[i] = 0.0
             w_imu[i] = 0.0
         for j in range(substeps):
-            if inner and j % every == 0:
+            if inner and (k * substeps + j) % every == 0:   # every gyro sample, evenly spaced
                 _body_rates(model, s, gyro)
                 for i in range(3):
                     gyro[i] = _f32(gyro[i] + (sensors.gyro[first + k, i] if view == VIEW_ONBOARD else errors[k, 9 + i]))
                 inner_step(kind, gyro, dt * every, ctrl_params, ctrl_mem, out)
                 _command(out, scale, lever, ypn, tmax, cmd)
+                rec.inner_offset[k] = j * dt
             _motors_now(cmd, gain, plant.motor_gain[k], pending, k * substeps + j, plant.delay_steps[k], thrust)
             for i in range(4):
                 q_start[i] = s[6 + i]

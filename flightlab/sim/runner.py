@@ -55,16 +55,19 @@ class SimResult:
         The estimated attitude quaternion (float32 values).
     reference : ndarray (n, 12)
         The (float32) reference ``x y z vx vy vz ax ay az yaw yawrate yawacc``.
-    control : ndarray (n, 8)
-        Controller outputs: thrust [N], torques [N m], four signals.
+    control : ndarray (n, 4 + len(signal_names))
+        Controller outputs: thrust [N], torques [N m], then its signals.
     motor_thrust : ndarray (n, 4)
         Motor thrust commands after the mixer [N].
     battery : ndarray (n, 3)
         Pack voltage [V], current [A] and state of charge.
+    inner_offset : ndarray (n,)
+        Time of the inner loop's last run in each period after the period's start [s]: the gyro
+        sample the logged rate-loop outputs come from (0 for a controller without one).
     crashed_at : float or None
         Time of the crash [s], None if the flight completed.
     signal_names : tuple of str
-        Names of ``control``'s four signals.
+        Names of ``control``'s signals (columns 4 on).
     gains : GainSet or None
         The gain set flown (its PX4 parameters go into the log).
     sensors : SensorSeries or None
@@ -85,6 +88,7 @@ class SimResult:
     control: np.ndarray
     motor_thrust: np.ndarray
     battery: np.ndarray
+    inner_offset: np.ndarray
     crashed_at: float | None = None
     signal_names: tuple[str, ...] = field(default=())
     gains: GainSet | None = None
@@ -260,8 +264,8 @@ def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, co
         truth0[6] = 1.0
         align(inputs.preflight, truth0, inputs.sensors, PX4_DEFAULTS, mem)
     record = FlightRecord(true=np.zeros((n, 12)), truth=np.zeros((n, 13)), seen=np.zeros((n, 12)),
-                          q_seen=np.zeros((n, 4)), reference=np.zeros((n, 12)), control=np.zeros((n, 8)),
-                          motor_thrust=np.zeros((n, 4)), battery=np.zeros((n, 3)))
+                          q_seen=np.zeros((n, 4)), reference=np.zeros((n, 12)), control=np.zeros((n, ctrl.width)),
+                          motor_thrust=np.zeros((n, 4)), battery=np.zeros((n, 3)), inner_offset=np.zeros(n))
     schedule = PlantSchedule(mass_scale=inputs.mass_scale, motor_gain=inputs.motor_gain,
                              delay_steps=inputs.delay_steps * substeps + int(round(control_delay * PHYSICS_HZ)))
     physics = physics_parameters(inputs.plant, inputs.cg_offset)

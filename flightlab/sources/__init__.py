@@ -114,7 +114,12 @@ def _local_listing(source: str, labels: dict[str, str]) -> Listing:
         found = [Path(p) for p in globbing.glob(source, recursive=True)
                  if p.endswith(LOG_SUFFIXES) and not Path(p).is_dir()]
         return Listing(str(root), _sorted([_local_entry(p, root) for p in found]), labels)
-    raise ConfigError(path, "not a folder")
+    if not path.exists():
+        raise ConfigError(path, "no such file or folder")
+    manifests = ", ".join(MANIFEST_SUFFIXES)
+    if path.name.endswith(LOG_SUFFIXES):
+        raise ConfigError(path, f"one log file: name its folder, a glob or a manifest ({manifests}) of logs")
+    raise ConfigError(path, f"not a folder, a glob or a manifest ({manifests}) of logs")
 
 
 def _prefixes(pattern: str) -> list[str]:

@@ -201,7 +201,7 @@ def fly_study(study: Study, out: Path, settings=None,
     ConfigError
         The dataset cannot be read or written.
     """
-    from flightlab.analysis.replay_cache import code_digest
+    from flightlab.code_digest import code_digest
     from flightlab.analysis.task import TaskSettings
 
     settings = settings or TaskSettings()

@@ -56,13 +56,18 @@ M_VEL_INT, M_VEL_PREV, M_VEL_DOT, M_RATE_SP, M_THRUST, M_RATE_INT = 0, 3, 6, 9, 
 M_GYRO_LP, M_DGYRO_LP, M_GYRO_PREV, M_YAW_TQ, M_SAT_POS, M_SAT_NEG = 16, 22, 28, 31, 32, 35
 M_CONTROL, M_ROTORS, M_LOW, M_HIGH, M_QUAT, M_QUAT_SP, M_VECTORS, M_FILTER_DT, M_FILTERS = (
     38, 44, 48, 52, 56, 60, 64, 79, 80)
-MEMORY_SIZE = 90
+M_VEL_SP, M_ACC_SP, M_THRUST_SP, M_RATE_FILT, M_ACCEL_FILT, M_VEL_STARTED = 90, 93, 96, 99, 102, 105
+MEMORY_SIZE = 106
 """Memory of the kernel: velocity integral [m/s^2] (NED), previous velocity, its filtered
 derivative, rates setpoint [rad/s], collective thrust [normalised], rate integral, the two
 low-passes' delay elements (2 per axis), the previous gyro sample, the filtered yaw torque and
 the allocator's saturation flags per axis; then working space (control vector, rotor commands
-and bounds, attitude and setpoint, five 3-vectors) and the gyro filters' coefficients with the
-sample period they are for, so that a step allocates nothing."""
+and bounds, attitude and its setpoint, five 3-vectors), the gyro filters' coefficients with the
+sample period they are for, so that a step allocates nothing; and what the last steps computed
+for the log: the position loop's velocity setpoint [m/s], acceleration setpoint [m/s^2] and thrust
+vector [normalised] (NED), the filtered gyro [rad/s] and its filtered derivative [rad/s^2]; last,
+whether the velocity derivative has a previous velocity (1) or starts at this step (0)."""
+
 
 FLT_EPSILON = float(np.finfo(np.float32).eps)
 
@@ -294,7 +299,13 @@ def px4_outer(st, rf, prm, mem):
         if math.isnan(rf[i]):
             for a in range(3):
                 mem[M_RATE_SP + a] = math.nan
+                mem[M_VEL_SP + a] = math.nan
+                mem[M_ACC_SP + a] = math.nan
+                mem[M_THRUST_SP + a] = math.nan
+            for a in range(4):
+                mem[M_QUAT_SP + a] = math.nan
             mem[M_THRUST] = math.nan
+            mem[M_VEL_STARTED] = 0.0   # position control stops: its derivative starts afresh
             return
     dt, g, hover = prm[K_DT], GRAVITY, prm[K_HOVER]
     pos = (st[0], st[1], -st[2])
@@ -313,9 +324,17 @@ def px4_outer(st, rf, prm, mem):
     mem[M_VEL_INT + 2] = min(max(mem[M_VEL_INT + 2], -g), g)
     err = mem[M_VECTORS:M_VECTORS + 3]
     acc = mem[M_VECTORS + 3:M_VECTORS + 6]
+    # BlockDerivative: no derivative before a previous velocity; reset by a velocity that is not finite
+    started = mem[M_VEL_STARTED] > 0.5
+    finite = math.isfinite(vel[0]) and math.isfinite(vel[1]) and math.isfinite(vel[2])
+    mem[M_VEL_STARTED] = 1.0 if finite else 0.0
     for a in range(3):
-        mem[M_VEL_DOT + a] += alpha * ((vel[a] - mem[M_VEL_PREV + a]) / dt - mem[M_VEL_DOT + a])
-        mem[M_VEL_PREV + a] = vel[a]
+        if finite:
+            slope = (vel[a] - mem[M_VEL_PREV + a]) / dt if started else 0.0
+            mem[M_VEL_DOT + a] += alpha * (slope - mem[M_VEL_DOT + a])
+            mem[M_VEL_PREV + a] = vel[a]
+        else:
+            mem[M_VEL_DOT + a] = 0.0
         err[a] = vel_sp[a] - vel[a]
         acc[a] = acc_ff[a] + vp[a] * err[a] + mem[M_VEL_INT + a] - vd[a] * mem[M_VEL_DOT + a]
     thr_min, thr_max = prm[K_THR_MIN], prm[K_THR_MAX]
@@ -330,6 +349,9 @@ def px4_outer(st, rf, prm, mem):
         err[1] -= arw * (acc[1] - py)
     for a in range(3):
         mem[M_VEL_INT + a] += err[a] * vi[a] * dt
+        mem[M_VEL_SP + a] = vel_sp[a]
+        mem[M_ACC_SP + a] = acc[a]
+    mem[M_THRUST_SP], mem[M_THRUST_SP + 1], mem[M_THRUST_SP + 2] = tx, ty, tz
     q_d, q = mem[M_QUAT_SP:M_QUAT_SP + 4], mem[M_QUAT:M_QUAT + 4]
     _bodyz_to_quaternion(-tx, -ty, -tz, rf[9], q_d)
     euler_to_quat(st[6], st[7], st[8], q)
@@ -349,8 +371,8 @@ def px4_outer(st, rf, prm, mem):
 def px4_rate(gyro, dt, prm, mem, out):
     """Rate control and allocation for one gyro sample ``gyro`` (3, FRD [rad/s]) taken every ``dt`` [s].
 
-    Writes ``out``: thrust [N], torques [N m] the rotor commands give, and the signals (rates
-    setpoint [rad/s], collective thrust [normalised]).
+    Writes ``out``: thrust [N], torques [N m] the rotor commands give, and the signals of
+    :data:`~flightlab.registry.PX4_SIGNALS` from slot 4 on.
     """
     c = M_FILTERS
     if mem[M_FILTER_DT] != dt:
@@ -365,6 +387,7 @@ def px4_rate(gyro, dt, prm, mem, out):
         mem[M_GYRO_PREV + a] = gyro[a]
         rate = _lowpass2(gyro[a], mem, M_GYRO_LP + 2 * a, gb0, gb1, gb2, ga1, ga2)
         accel = _lowpass2(accel_raw, mem, M_DGYRO_LP + 2 * a, db0, db1, db2, da1, da2)
+        mem[M_RATE_FILT + a], mem[M_ACCEL_FILT + a] = rate, accel
         b = K_RATE[a]
         k = prm[b + 4]
         sp = mem[M_RATE_SP + a]
@@ -395,7 +418,16 @@ def px4_rate(gyro, dt, prm, mem, out):
         out[0 if j == 3 else j + 1] = w
     for a in range(3):
         out[4 + a] = mem[M_RATE_SP + a]
+        out[12 + a] = mem[M_RATE_INT + a]
+        out[15 + a] = mem[M_VEL_SP + a]
+        out[18 + a] = mem[M_ACC_SP + a]
+        out[21 + a] = mem[M_THRUST_SP + a]
+        out[24 + a] = mem[M_RATE_FILT + a]
+        out[27 + a] = mem[M_ACCEL_FILT + a]
+        out[30 + a] = control[a]
     out[7] = mem[M_THRUST]
+    for a in range(4):
+        out[8 + a] = mem[M_QUAT_SP + a]
 
 
 @jit
