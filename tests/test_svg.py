@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from flightlab.report.charts import Book, Chart, Line, Panel
-from flightlab.report.svg import (DATA_MARGIN, NICE_STEPS, chart_svg, nice_ticks, tick_labels)
+from flightlab.report.svg import DATA_MARGIN, NICE_STEPS, _clip_id, chart_svg, nice_ticks, tick_labels
 
 NS = {"s": "http://www.w3.org/2000/svg"}
 
@@ -66,14 +66,18 @@ def test_tick_labels_carry_the_decimals_of_their_step():
     assert len(set(labels)) == len(labels) == 11 and labels[1] == "1000000000000.5"   # a tiny span far from 0
 
 
-def test_a_lone_sample_is_a_dot_and_a_key_that_is_no_id_is_refused():
+def test_a_lone_sample_is_a_dot_and_any_key_names_its_clip_paths():
     book = Book()
     book.add("s", {"t": np.array([0.0, 1.0, 2.0]), "y": np.array([1.0, np.nan, 2.0])})
     text = chart_svg(Chart("c", [Panel("y", [Line("s", "t", "y", key="k")])]), book)
     (path,) = [p for p in ET.fromstring(text).iter("{%s}path" % NS["s"]) if p.get("id") == "k"]
     assert path.get("d").count("h0") == 2 and path.get("stroke-linecap") == "round"
-    with pytest.raises(ValueError, match="not usable as an id"):
-        chart_svg(Chart("a key", [Panel("y", [Line("s", "t", "y")])]), book)
+    for key in ("a key", "a key'\"<b>&#)", "a_key"):     # "a key" and "a_key" stay apart
+        root = ET.fromstring(chart_svg(Chart(key, [Panel("y", [Line("s", "t", "y")])]), book))
+        (clip,) = root.findall("s:clipPath", NS)
+        assert re.fullmatch(r"[A-Za-z0-9_-]+", clip.get("id"))
+        assert root.find("s:g[@clip-path]", NS).get("clip-path") == f"url(#{clip.get('id')})"
+    assert _clip_id("a key", 0) != _clip_id("a_key", 0)
 
 
 def test_a_line_is_drawn_where_its_data_are():

@@ -140,25 +140,31 @@ MULTIPLE_TOLERANCE = 0.15
 """How far from a whole multiple of the period a logged spacing may be [periods] (timing jitter)."""
 
 
+def _spacings(times_us: np.ndarray) -> np.ndarray:
+    d = np.diff(np.unique(times_us))
+    return d[d > 0]
+
+
+def _refined(spacings: np.ndarray, period: float) -> float:
+    """The median of the spacings over their whole multiples of ``period`` [us]."""
+    steps = np.maximum(np.round(spacings / period), 1.0)
+    return float(np.median(spacings / steps))
+
+
 def gyro_period_us(sample_us: np.ndarray) -> float:
     """The rate controller's period [us]: the longest period of which 95 % of the logged gyro
     samples' spacings are whole multiples (the logger keeps some cycles, so every spacing is a
     multiple of it): the shortest spacing, or a whole fraction of it (spacings of 8 and 12 ms
     give 4 ms)."""
-    d = np.diff(np.unique(sample_us))
-    d = d[d > 0]
+    d = _spacings(sample_us)
     if not len(d):
         return 1000.0
     shortest = float(d.min())
     for fraction in range(1, 9):
-        period = shortest / fraction
-        multiples = d / period
+        multiples = d / (shortest / fraction)
         if np.mean(np.abs(multiples - np.round(multiples)) <= MULTIPLE_TOLERANCE) >= 0.95:
-            break
-    else:
-        period = shortest
-    steps = np.maximum(np.round(d / period), 1.0)
-    return float(np.median(d / steps))
+            return _refined(d, shortest / fraction)
+    return _refined(d, shortest)
 
 
 def setpoint_in_force(times: np.ndarray, values: np.ndarray, at: np.ndarray, period_us: float
@@ -193,9 +199,12 @@ def quaternion_in_force(times: np.ndarray, q: np.ndarray, at: np.ndarray, period
 
 
 def publication_period_us(times: np.ndarray) -> float:
-    """Publication period [us] of a setpoint from its logged times: the shortest spacing, as
-    :func:`gyro_period_us` (the logger keeps every n-th publication)."""
-    return gyro_period_us(times) if len(times) > 1 else 0.0
+    """Publication period [us] of a setpoint from its logged times: the shortest spacing (the
+    logger keeps every n-th publication), refined over the spacings' multiples of it."""
+    if len(times) < 2:
+        return 0.0
+    d = _spacings(times)
+    return _refined(d, float(d.min())) if len(d) else 1000.0
 
 
 def battery_scale(log: LogView, t_us: np.ndarray) -> np.ndarray:

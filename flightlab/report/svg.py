@@ -14,6 +14,7 @@ pixel collapse into one.
 from __future__ import annotations
 
 import base64
+import hashlib
 import io
 import math
 import re
@@ -61,8 +62,8 @@ Z_ORDER = {"image": 0, "patch": 0, "step": 1, "line": 1, "points": 4}
 DOT = "h0"
 """The path data of a lone point of a line (a step of length zero)."""
 
-KEY_PATTERN = re.compile(r"[A-Za-z0-9_.-]+")
-"""What a chart's key may hold: it names the ids of the chart's clip paths (``url(#...)``)."""
+UNSAFE_IN_ID = re.compile(r"[^A-Za-z0-9_-]")
+"""Characters a clip path's id leaves out, so that ``url(#...)`` can name it."""
 
 
 @dataclass
@@ -386,14 +387,23 @@ def _legend_svg(entries: dict[str, Line], width: float) -> list[str]:
     return out
 
 
+def _clip_id(key: str, index: int) -> str:
+    """The id of panel ``index``'s clip path: ``<key>-clip-<index>``, a key with characters an
+    id reference cannot hold replaced by ``_`` and told apart by a digest of it."""
+    safe = UNSAFE_IN_ID.sub("_", key)
+    if safe != key:
+        safe += "-" + hashlib.sha256(key.encode()).hexdigest()[:8]
+    return f"{safe}-clip-{index}"
+
+
 def chart_svg(chart: Chart, book: Book) -> str:
     """A chart as an inline ``<svg>`` element that scales to its container's width.
 
     Parameters
     ----------
     chart : Chart
-        Its key names the ids inside the SVG (clip paths ``<key>-clip-<i>``); a line with a
-        ``key`` is the element of that id.
+        Its key names the ids inside the SVG (clip paths ``<key>-clip-<i>``, see
+        :func:`_clip_id`); a line with a ``key`` is the element of that id.
     book : Book
         The columns the chart's lines draw (reduced to what a figure shows:
         :func:`flightlab.report.decimate.decimated_book`).
@@ -403,13 +413,7 @@ def chart_svg(chart: Chart, book: Book) -> str:
     str
         The ``<svg>`` element (its user units are CSS pixels).
 
-    Raises
-    ------
-    ValueError
-        The chart's key holds characters other than letters, digits, ``_``, ``.`` and ``-``.
     """
-    if not KEY_PATTERN.fullmatch(chart.key):
-        raise ValueError(f"chart key {chart.key!r} is not usable as an id")
     entries = _legend(chart)
     rows = math.ceil(len(entries) / LEGEND_COLUMNS)
     width, height, boxes = _layout(chart, rows)
@@ -418,7 +422,7 @@ def chart_svg(chart: Chart, book: Book) -> str:
     for i, (panel, frame) in enumerate(zip(chart.panels, frames)):
         last = chart.layout != "column" or i == len(chart.panels) - 1
         body += _axes(panel, frame, chart, xlabel=last)
-        clip = f"{chart.key}-clip-{i}"
+        clip = _clip_id(chart.key, i)
         lines = sorted(panel.lines, key=lambda ln: Z_ORDER[ln.kind] + (2 if ln.hover and ln.kind != "points" else 0))
         body.append(f"<clipPath id='{escape(clip)}'><rect x='{_number(frame.left)}' y='{_number(frame.top)}' "
                     f"width='{_number(frame.width)}' height='{_number(frame.height)}'/></clipPath>"
