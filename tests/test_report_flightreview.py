@@ -183,7 +183,7 @@ def test_logged_messages_and_folded_text(pages, real_logs):
     assert [r[2] for r in rows] == [escape(m.message) for m in u.logged_messages]
     assert [r[1] for r in rows] == [m.log_level_str() for m in u.logged_messages]
     assert "<details id='boot_console_output'>" in html and "<details id='perf_top_postflight'>" in html
-    assert "<details id='hardfault_plain'>" in pages["sample_appended_multiple.ulg"][0]
+    assert "<details id='hardfault_plain-3'><summary>Hard fault (3 of 3)" in pages["sample_appended_multiple.ulg"][0]
 
 
 def test_text_of_the_log_is_the_same_from_either_parser(real_logs):
@@ -239,15 +239,32 @@ def test_parity_table_rows_are_flight_reviews_plots():
     assert summary in PARITY.read_text()
 
 
+def _ids(html: str) -> list[str]:
+    """The element ids of a page (its scripts left out)."""
+    return re.findall(r"""\sid=['"]([^'"]+)['"]""", re.sub(r"<script[^>]*>.*?</script>", "", html, flags=re.S))
+
+
+def test_every_id_on_a_flight_page_is_its_own(pages, real_logs, tmp_path):
+    """A section's heading and its figure used to share an id (``#tracking``): links and
+    ``getElementById`` reached one of them only."""
+    static = build_flight_report(real_logs / "ulog" / GPS_LOG, tmp_path / "static.html", interactive=False,
+                                 command_line="test").read_text()
+    for name, html in [*((n, v[0]) for n, v in pages.items()), (f"{GPS_LOG} static", static)]:
+        ids = _ids(html)
+        assert len(ids) > 40 and len(ids) == len(set(ids)), (name, sorted(i for i in set(ids) if ids.count(i) > 1))
+        assert "section-tracking" in ids and "tracking" in ids, name
+
+
 def test_shown_rows_are_on_a_real_page_and_missing_rows_in_no_real_log(pages, real_logs):
     rows = _parity_rows()
     for name, _, section, status, _ in rows:
         if status != "shown":
             continue
         key = section.lstrip("#")
-        assert any(f"<h2 id='{key}'>" in html or f"<table id='{key}'>" in html for html, _, _ in pages.values()), name
-        assert any(key in charts or f"<table id='{key}'>" in html or f"<h2 id='{key}'>" in html and
-                   html.split(f"<h2 id='{key}'>")[1].split("<h2")[0].count("<table") for html, charts, _ in
+        heading = f"<h2 id='section-{key}'>"
+        assert any(heading in html or f"<table id='{key}'>" in html for html, _, _ in pages.values()), name
+        assert any(key in charts or f"<table id='{key}'>" in html or heading in html and
+                   html.split(heading)[1].split("<h2")[0].count("<table") for html, charts, _ in
                    pages.values()), name
     logs = sorted((real_logs / "ulog").glob("*.ulg"))
     for name, reads, _, status, _ in rows:

@@ -9,7 +9,7 @@ from flightlab.report.single import _Sections, build_flight_report
 
 
 def _section(html: str) -> str:
-    return html.split("<h2 id='controller-replay'>")[1].split("<h2 ")[0]
+    return html.split("<h2 id='section-controller-replay'>")[1].split("<h2 ")[0]
 
 
 def test_mixer_era_log_shows_its_attitude_stage_its_findings_and_the_motors(real_logs, tmp_path):

@@ -23,7 +23,7 @@ def test_cli_single_flight_report_of_a_simulated_log(tmp_path):
     assert result.exit_code == 0, result.output
     html = out.read_text()
     for key in SECTIONS:
-        assert f"<h2 id='{key}'>" in html, key
+        assert f"<h2 id='section-{key}'>" in html, key
     for figure in ("tracking", "attitude", "rates", "motors", "setpoints", "mode-timeline", "estimator"):
         assert f"id='{figure}'" in html, figure
     # the simulator logs its battery, but no accelerometer, attitude setpoints or default parameters

@@ -30,6 +30,9 @@ from flightlab.report.replay_section import replay_section
 
 LOGGED, SETPOINT, REPLAYED = "#1f4e79", "#c0392b", "#2e7d32"
 
+SECTION_PREFIX = "section-"
+"""A section heading's id is this and the section's key: ``#section-tracking`` (page ids are unique)."""
+
 
 class _Sections:
     """Collects charts and section HTML in page order; a chart is placed where it was added."""
@@ -39,7 +42,8 @@ class _Sections:
         self.items: list[tuple[str, object]] = []
 
     def heading(self, title: str, key: str) -> None:
-        self.items.append(("html", f"<h2 id='{key}'>{escape(title)}</h2>"))
+        """A section's heading, id ``section-<key>`` (its first figure may carry ``key`` itself)."""
+        self.items.append(("html", f"<h2 id='{SECTION_PREFIX}{key}'>{escape(title)}</h2>"))
 
     def html(self, text: str) -> None:
         self.items.append(("html", text))

@@ -41,6 +41,9 @@ def messages_section(s, raw: RawTopics, t0_us: int, is_mcap: bool) -> None:
         s.html("<table id='parameter-changes'><caption>Parameters changed during the log</caption><tr><th>time [s]</th>"
                f"<th class='name'>parameter</th><th>new value</th></tr>{rows}</table>")
     for key, title in FOLDED:
-        for parts in raw.info_multiple.get(key, []):
+        entries = raw.info_multiple.get(key, [])
+        for i, parts in enumerate(entries):
             text = "".join(p if isinstance(p, str) else p.decode("utf-8", "replace") for p in parts)
-            s.html(f"<details id='{key}'><summary>{escape(title)}</summary><pre>{escape(text)}</pre></details>")
+            ident = key if i == 0 else f"{key}-{i + 1}"   # ids stay unique on the page
+            of = f" ({i + 1} of {len(entries)})" if len(entries) > 1 else ""
+            s.html(f"<details id='{ident}'><summary>{escape(title)}{of}</summary><pre>{escape(text)}</pre></details>")
