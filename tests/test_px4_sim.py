@@ -113,6 +113,36 @@ def test_a_step_in_x_settles_with_bounded_overshoot():
     assert z.max() < 1.0 + 1e-3 and abs(z[-1] - 1.0) < 0.01
 
 
+def _pitch_rate_rms_and_zero_motor_share(flight) -> tuple[float, float]:
+    """RMS of the true pitch rate [rad/s] and the share of control periods with a motor at zero, after 5 s."""
+    after = flight.t > 5.0
+    at_zero = (flight.motor_thrust[after] < 1e-6 * flight.vehicle.thrust_max).any(axis=1)
+    return float(np.sqrt(np.mean(flight.truth[after, 11] ** 2))), float(at_zero.mean())
+
+
+def test_px4_defaults_hold_a_pitch_limit_cycle_on_the_bundled_vehicle_and_the_x500_scaling_removes_it():
+    """On the 1 m step in x (no wind or noise, true state): px4-default's rotors switch between 0
+    and half thrust in turn for the rest of the flight; px4-x500 (the rate loops' K scaled to the
+    x500's angular acceleration per unit torque) flies it smoothly, with the same overshoot."""
+    from flightlab.control.gains import load_gains
+    from flightlab.control.px4.kernel import vehicle_rotors
+    from flightlab.control.px4.reference_airframe import rate_gain_scales
+
+    vehicle = Vehicle()
+    scales = rate_gain_scales(vehicle_rotors(vehicle), (vehicle.ixx, vehicle.iyy, vehicle.izz))
+    gains = load_gains("px4-x500").px4
+    k = (gains.MC_ROLLRATE_K, gains.MC_PITCHRATE_K, gains.MC_YAWRATE_K)
+    np.testing.assert_allclose(k, scales, rtol=5e-3)          # the preset is the rule, to 3 digits
+    np.testing.assert_allclose(scales, [0.0812, 0.0812, 0.1140], atol=5e-5)
+    default = simulate("px4", mission=STEP, wind="none", noise="none", estimator="ideal")
+    scaled = simulate("px4", mission=STEP, wind="none", noise="none", estimator="ideal", gains="px4-x500")
+    rms, share = _pitch_rate_rms_and_zero_motor_share(default)
+    assert rms > 2.0 and share > 0.5
+    rms, share = _pitch_rate_rms_and_zero_motor_share(scaled)
+    assert rms < 0.05 and share == 0.0
+    assert scaled.crashed_at is None and 100 * (scaled.true[:, 0].max() - 1.0) == pytest.approx(13.0, abs=0.5)
+
+
 def test_simulate_px4_writes_a_log_analyse_reads_as_group_px4(tmp_path):
     out = tmp_path / "runs"
     result = CliRunner().invoke(app, ["simulate", "-c", "px4", "--runs", "2", "-o", str(out)])

@@ -9,10 +9,11 @@ from flightlab.config import Field, Schema, build, check, parse_toml, read_text,
 from flightlab.errors import ConfigError
 from flightlab.registry import PX4_GAINS, SIMULATED, controller as controller_spec
 
-PRESETS = ("fair-bs-smc", "fair-pd", "paper", "tuned", "pd", "px4-default")
+PRESETS = ("fair-bs-smc", "fair-pd", "paper", "tuned", "pd", "px4-default", "px4-x500")
 """Shipped gain sets: ``fair-*`` from the tuning protocol (docs/tuning.md), ``paper`` (Table 1
-as printed), ``tuned`` (placed at chosen hover poles), ``pd`` (tuned by step response) and
-``px4-default`` (PX4's parameter defaults)."""
+as printed), ``tuned`` (placed at chosen hover poles), ``pd`` (tuned by step response),
+``px4-default`` (PX4's parameter defaults) and ``px4-x500`` (those, the rate loops' global gain
+scaled to the authority of PX4's reference airframe: :mod:`flightlab.control.px4.reference_airframe`)."""
 INTEGRAL_SETTINGS = ("off", "on")
 """A gain set's ``integral``: without (the paper's laws) or with integral action."""
 
