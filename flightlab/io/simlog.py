@@ -88,7 +88,7 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
         _topic("flightlab_true_state", stamps[truth_idx], position=truth[:, 0:3].astype(f4),
                velocity=truth[:, 3:6].astype(f4), q=truth[:, 6:10].astype(f4),
                rates=truth[:, 10:13].astype(f4)),
-    ] + _px4_setpoints(sim, stamps, inner) + (sensor_topics(sim) if sim.sensors is not None else [])
+    ] + _px4_setpoints(sim, stamps, inner, thrust) + (sensor_topics(sim) if sim.sensors is not None else [])
 
 
 def flown_by_px4(sim: SimResult) -> bool:
@@ -133,21 +133,20 @@ def _angular_velocity(sim: SimResult, stamps: np.ndarray, inner: np.ndarray) -> 
                   xyz_derivative=np.column_stack([signal[f"gyro_derivative_{a}"] for a in axes]))
 
 
-def _px4_setpoints(sim: SimResult, stamps: np.ndarray, inner: np.ndarray) -> list[Topic]:
+def _px4_setpoints(sim: SimResult, stamps: np.ndarray, inner: np.ndarray, thrust: np.ndarray) -> list[Topic]:
     """What PX4's cascade publishes besides the torque and thrust setpoints, for a flight it flew
     (its signals, :data:`~flightlab.registry.PX4_SIGNALS`): vehicle_rates_setpoint,
     vehicle_attitude_setpoint, rate_ctrl_status (at the rate loop's last run, ``inner`` [us]) and
-    vehicle_local_position_setpoint (at the period's ``stamps``). None for the other controllers."""
+    vehicle_local_position_setpoint (at the period's ``stamps``), with the collective ``thrust``
+    (:func:`_wrench_setpoint`). None for the other controllers."""
     if not flown_by_px4(sim):
         return []
     f4 = np.float32
-    n = len(stamps)
     column = _signals(sim)
 
     def vector(*names: str) -> np.ndarray:
         return np.column_stack([column[name] for name in names])
 
-    thrust = np.column_stack([np.zeros(n), np.zeros(n), -column["thrust_setpoint"]]).astype(f4)
     ref = sim.reference
 
     return [

@@ -14,6 +14,7 @@ pixel collapse into one.
 from __future__ import annotations
 
 import base64
+import functools
 import hashlib
 import io
 import math
@@ -250,8 +251,11 @@ def _path_data(px: np.ndarray, py: np.ndarray, closed: bool = False) -> str:
     close = "Z" if closed else ""
     pieces = []
     for a, b in zip(bounds[:-1], bounds[1:]):
-        steps = " ".join(map(str, (np.diff(tenths[a:b], axis=0).ravel() / 10).tolist()))
-        steps = f"l{steps} ".replace(".0 ", " ").replace(" -", "-").strip() if b - a > 1 else "" if closed else DOT
+        if b - a > 1:
+            steps = " ".join(map(str, (np.diff(tenths[a:b], axis=0).ravel() / 10).tolist()))
+            steps = f"l{steps} ".replace(".0 ", " ").replace(" -", "-").strip()
+        else:
+            steps = "" if closed else DOT
         pieces.append(f"M{_number(tenths[a, 0] / 10)} {_number(tenths[a, 1] / 10)}{steps}{close}")
     return "".join(pieces)
 
@@ -275,15 +279,22 @@ def _markers(px: np.ndarray, py: np.ndarray, marker: str) -> str:
     return "".join(f"M{_number(x)} {_number(y)}{shape}" for x, y in zip(px[finite].tolist(), py[finite].tolist()))
 
 
+@functools.cache
+def _viridis() -> np.ndarray:
+    """(256, 4) RGBA of BokehJS's viridis palette, the interactive page's image colours."""
+    from bokeh.palettes import Viridis256
+
+    return np.array([[int(c[i:i + 2], 16) for i in (1, 3, 5)] + [255] for c in Viridis256], dtype=np.uint8)
+
+
 def _image(book: Book, line: Line, frame: Frame) -> str:
     """An ``image`` line as an embedded PNG stretched over its cells, in BokehJS's viridis."""
-    from bokeh.palettes import Viridis256
     from PIL import Image
 
     grid, (x0, x1, y0, y1) = book.image(line)
     finite = np.isfinite(grid)
     low, high = (float(grid[finite].min()), float(grid[finite].max())) if finite.any() else (0.0, 1.0)
-    palette = np.array([[int(c[i:i + 2], 16) for i in (1, 3, 5)] + [255] for c in Viridis256], dtype=np.uint8)
+    palette = _viridis()
     index = np.clip(np.nan_to_num((grid - low) / ((high - low) or 1.0) * 255.0), 0, 255).astype(np.int64)
     rgba = palette[index]
     rgba[~finite] = 0
@@ -412,7 +423,6 @@ def chart_svg(chart: Chart, book: Book) -> str:
     -------
     str
         The ``<svg>`` element (its user units are CSS pixels).
-
     """
     entries = _legend(chart)
     rows = math.ceil(len(entries) / LEGEND_COLUMNS)

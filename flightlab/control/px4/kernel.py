@@ -33,7 +33,7 @@ from flightlab.control.px4 import position as position_law
 from flightlab.control.px4.allocation import YAW_HEADROOM, effectiveness, mixing_matrix
 from flightlab.control.px4.rate import I_FACTOR_RATE
 from flightlab.jit import jit, jit_inline
-from flightlab.registry import PX4_GAINS, PX4_PARAMETERS
+from flightlab.registry import PX4_GAINS, PX4_PARAMETERS, PX4_SIGNALS
 from flightlab.rotations import euler_to_quat
 from flightlab.vehicle import GRAVITY, Vehicle
 
@@ -51,6 +51,14 @@ K_RATE = (_K["MC_ROLLRATE_P"], _K["MC_PITCHRATE_P"], _K["MC_YAWRATE_P"])
 """Start of each axis' P, I, D, FF, K, integrator limit."""
 K_YAW_TQ, K_AIRMODE, K_GYRO_RATE, K_GYRO_LP, K_DGYRO_LP = (_K[k] for k in (
     "MC_YAW_TQ_CUTOFF", "MC_AIRMODE", "IMU_GYRO_RATEMAX", "IMU_GYRO_CUTOFF", "IMU_DGYRO_CUTOFF"))
+
+_O = {name: 4 + i for i, name in enumerate(PX4_SIGNALS)}
+O_RATE_SP, O_THRUST, O_QUAT_SP, O_RATE_INT, O_VEL_SP, O_ACC_SP, O_THRUST_SP, O_GYRO, O_DGYRO, O_TORQUE = (
+    _O[k] for k in ("roll_rate_setpoint", "thrust_setpoint", "attitude_setpoint_w", "rate_integral_roll",
+                    "velocity_setpoint_n", "acceleration_setpoint_n", "thrust_n", "gyro_filtered_roll",
+                    "gyro_derivative_roll", "torque_setpoint_roll"))
+"""Output slots of the signals (:data:`~flightlab.registry.PX4_SIGNALS`, after thrust and torques):
+the first of each group of three (four for the quaternion)."""
 
 M_VEL_INT, M_VEL_PREV, M_VEL_DOT, M_RATE_SP, M_THRUST, M_RATE_INT = 0, 3, 6, 9, 12, 13
 M_GYRO_LP, M_DGYRO_LP, M_GYRO_PREV, M_YAW_TQ, M_SAT_POS, M_SAT_NEG = 16, 22, 28, 31, 32, 35
@@ -417,17 +425,17 @@ def px4_rate(gyro, dt, prm, mem, out):
             w += prm[K_WRENCH + 4 * j + i] * u[i]
         out[0 if j == 3 else j + 1] = w
     for a in range(3):
-        out[4 + a] = mem[M_RATE_SP + a]
-        out[12 + a] = mem[M_RATE_INT + a]
-        out[15 + a] = mem[M_VEL_SP + a]
-        out[18 + a] = mem[M_ACC_SP + a]
-        out[21 + a] = mem[M_THRUST_SP + a]
-        out[24 + a] = mem[M_RATE_FILT + a]
-        out[27 + a] = mem[M_ACCEL_FILT + a]
-        out[30 + a] = control[a]
-    out[7] = mem[M_THRUST]
+        out[O_RATE_SP + a] = mem[M_RATE_SP + a]
+        out[O_RATE_INT + a] = mem[M_RATE_INT + a]
+        out[O_VEL_SP + a] = mem[M_VEL_SP + a]
+        out[O_ACC_SP + a] = mem[M_ACC_SP + a]
+        out[O_THRUST_SP + a] = mem[M_THRUST_SP + a]
+        out[O_GYRO + a] = mem[M_RATE_FILT + a]
+        out[O_DGYRO + a] = mem[M_ACCEL_FILT + a]
+        out[O_TORQUE + a] = control[a]
+    out[O_THRUST] = mem[M_THRUST]
     for a in range(4):
-        out[8 + a] = mem[M_QUAT_SP + a]
+        out[O_QUAT_SP + a] = mem[M_QUAT_SP + a]
 
 
 @jit
