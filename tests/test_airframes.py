@@ -8,7 +8,7 @@ import pytest
 from scipy import stats
 
 from flightlab.analysis.findings import compare_groups
-from flightlab.analysis.stats import compare_airframes
+from flightlab.analysis.stats import compare_airframes, mixed_model_check
 
 AIRFRAME_EFFECT = np.array([10.0, 12.0, -5.0, 8.0, 9.0])
 """A controller effect that differs from airframe to airframe: large on four, reversed on one."""
@@ -61,7 +61,30 @@ def test_blocking_by_airframe_changes_the_verdict():
     assert per_run["verdict"] == "lower" and per_run["lower"] == "pd"
     assert blocked["verdict"] == "inconclusive" and blocked["p"] == pytest.approx(r.p)
     assert "these airframes only" in blocked["text"] and "df 4" in blocked["text"]
+    assert "check, a mixed model (REML, a random intercept per airframe)" in blocked["text"]
+    assert blocked["mixed_model"]["estimate"] == pytest.approx(r.difference.estimate, rel=1e-6)
     assert {"metric", "state", "groups", "test", "p", "p_holm", "effect", "outcome"} <= set(blocked)
+
+
+def test_the_mixed_model_check_agrees_with_the_moments_on_a_balanced_design():
+    """Balanced (5 airframes x 4 pairs) and tau^2 > 0: REML's mean is the mean of the airframe
+    means, its SE that of the airframe-mean test, its tau the method-of-moments SD."""
+    a, b, airframe = _design(AIRFRAME_EFFECT, 4, 1.0)
+    r, mixed = compare_airframes(a, b, airframe), mixed_model_check(a, b, airframe)
+    means = np.array([(a - b)[airframe == k].mean() for k in range(5)])
+    assert mixed.converged and mixed.estimate == pytest.approx(r.difference.estimate, rel=1e-6)
+    assert mixed.se == pytest.approx(means.std(ddof=1) / np.sqrt(5), rel=1e-4)
+    assert mixed.airframe_sd == pytest.approx(r.spread.estimate, rel=1e-3)
+    assert mixed.p == pytest.approx(2 * stats.norm.sf(abs(mixed.estimate / mixed.se)), rel=1e-6)
+    assert mixed.p < r.p   # the Wald z is looser than the t with 4 degrees of freedom
+    unbalanced = airframe.copy()
+    unbalanced[:3] = 1   # airframe 0 keeps one pair: the two fits now weigh the airframes differently
+    check = mixed_model_check(a, b, unbalanced)
+    assert check.converged and check.estimate != pytest.approx(compare_airframes(a, b, unbalanced).difference.estimate,
+                                                               rel=1e-6)
+    # one pair per airframe, or no spread in the differences: no fit, rather than a singular one
+    assert mixed_model_check(a[:5], b[:5], np.arange(5)) is None
+    assert mixed_model_check(b + 3.0, b, airframe) is None
 
 
 def test_the_airframe_spread_interval_covers_the_true_sd():

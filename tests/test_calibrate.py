@@ -95,16 +95,35 @@ def test_cli_refuses_a_non_ulog_in_one_line(tmp_path):
 
 def test_validate_leaves_the_log_out_and_compares_sim_with_real(real_logs, tmp_path):
     logs = [str(real_logs / "ulog" / name) for name in ("quadrotor_local.ulg", "battery_brownout.ulg")]
-    result = CliRunner().invoke(app, ["calibrate", *logs, "--validate", logs[1], "-o", str(tmp_path / "v.toml")])
+    page = tmp_path / "validation.html"
+    result = CliRunner().invoke(app, ["calibrate", *logs, "--validate", logs[1], "-o", str(tmp_path / "v.toml"),
+                                      "--report", str(page), "--static"])
     assert result.exit_code == 0, result.output
     report = result.output.split("validation on ")[1]
     assert report.startswith(logs[1]) and "calibrated from quadrotor_local.ulg;" in report
     rows = {line.split("[")[0].strip(): line.split() for line in report.splitlines() if "[" in line and "]" in line}
-    for name in ("position error std x", "thrust mean", "roll rate power 1-10 Hz"):
+    for name in ("position error std x", "thrust mean", "roll rate power 1-10 Hz", "roll tracking error std",
+                 "pitch tracking error std"):
         real, sim, ratio = (float(v) for v in rows[name][-3:])
         assert real > 0 and sim > 0 and ratio == pytest.approx(sim / real, rel=0.02)
     # the campaign from quadrotor_local (hover thrust 0.26) flies lighter than battery_brownout (0.51)
     assert float(rows["thrust mean"][-1]) < 0.8
+    # the page: the same table, with the goal's verdict per row, and the two flights drawn (static: no script)
+    html = page.read_text()
+    assert f"wrote {page}" in result.output and "<script" not in html
+    table = html.split("<table id='validation-statistics'>")[1].split("</table>")[0]
+    for name, values in rows.items():
+        real, sim, ratio = values[-3:]
+        cells = table.split(f"<td>{name} [")[1].split("</tr>")[0]
+        if ratio == "-":
+            assert "not compared" in cells
+            continue
+        inside = 0.5 <= float(ratio) <= 2.0
+        assert f"<td>{float(real):.4g}</td><td>{float(sim):.4g}</td><td>{ratio}</td>" in cells
+        assert ("'outcome-supports'>within" if inside else "'outcome-contradicts'>missed") in cells
+    for figure in ("position", "attitude", "thrust", "rate-spectra"):
+        assert f"<figure id='{figure}'" in html
+    assert "id='position-x-real'" in html and "id='position-x-simulated'" in html and "id='position-x-setpoint'" in html
 
 
 def test_validate_refuses_attitude_setpoint_flights_in_one_line(real_logs, tmp_path):

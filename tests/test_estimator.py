@@ -8,7 +8,7 @@ from scipy import linalg, stats
 from flightlab.estimator.attitude import mahony_update
 from flightlab.estimator.kalman import fuse_axis, predict_axis, process_noise, transition
 from flightlab.estimator.onboard import initial_memory, onboard_step
-from flightlab.estimator.params import PX4_DEFAULTS
+from flightlab.estimator.params import PX4_DEFAULTS, PX4_PARAMETERS, from_px4, to_px4
 from flightlab.sim.runner import simulate
 from flightlab.vehicle import GRAVITY
 
@@ -145,3 +145,15 @@ def test_estimator_removes_the_altitude_chattering():
     assert raw == pytest.approx((6.5274, 325.28), rel=1e-3)
     assert ekf == pytest.approx((1.2843, 19.446), rel=1e-3)
     assert ekf[0] < raw[0] / 3 and ekf[1] < raw[1] / 10
+
+
+def test_a_logs_ekf2_parameters_set_the_filter():
+    """Each EKF2 or ATT parameter a log has replaces PX4's default (EKF2_GPS_DELAY from ms to filter
+    steps); a float32 value reads as it was set; the rest stay; to_px4 inverts it."""
+    logged = {"EKF2_BARO_NOISE": np.float32(2.0), "EKF2_GPS_V_NOISE": np.float32(0.3), "EKF2_GPS_DELAY": 200.0,
+              "MC_ROLL_P": 6.5}
+    params = from_px4(logged)
+    assert (params.baro_noise, params.gps_vel_noise, params.gps_delay_steps) == (2.0, 0.3, 20)
+    assert params._replace(baro_noise=3.5, gps_delay_steps=11) == PX4_DEFAULTS
+    assert from_px4(to_px4(params)) == params and set(to_px4(params)) == set(PX4_PARAMETERS.values())
+    assert to_px4(PX4_DEFAULTS)["EKF2_GPS_DELAY"] == pytest.approx(110.0)

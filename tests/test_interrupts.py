@@ -212,7 +212,7 @@ def test_simulate(work, tmp_path, name):
 
 @pytest.mark.parametrize("name", SIGNALS)
 def test_tune(work, tmp_path, name):
-    code, stderr, stdout, alive = interrupt(["tune", "pd", "-o", str(work / "gains.toml"), "--campaign", "none",
+    code, stderr, stdout, alive = interrupt(["tune", "pd", "-o", str(work / "gains.toml"), "--protocol", "v2", "--campaign", "none",
                                              "--runs", "1", "--evals-per-parameter", "30", "--restarts", "1",
                                              "--max-restarts", "1", "--delay", "0", "--jobs", "2"],
                                             work, tmp_path / "cache", SIGNALS[name], workers=2, reads_logs=False)

@@ -177,3 +177,26 @@ def test_simulate_writes_mcap(tmp_path):
     export = CliRunner().invoke(app, ["export", str(tmp_path / "pd_paper-outdoor_run00.mcap"), "--to", "csv",
                                       "-o", str(tmp_path / "t.csv")])
     assert export.exit_code == 0 and len(pd.read_csv(tmp_path / "t.csv")) == 7301
+
+
+def test_a_calibration_log_in_mcap_carries_every_topic_of_its_ulog(tmp_path):
+    """simulate --sensors --format mcap: the raw sensors and the estimator's innovations get their
+    px4_msgs channels, each message equal to the ULog's sample."""
+    from flightlab.io.ulog.topics import read_topics
+    from flightlab.sim.runner import fly_run, prepare_run
+
+    result = fly_run("pd", None, prepare_run(campaign="paper-outdoor", seed=1), keep_sensors=True)
+    content = scan_mcap(write_sim_mcap(result, tmp_path / "s.mcap"))
+    checked = {"estimator_innovations": ("gps_hpos[0]", "gps_hvel[1]", "gps_vvel", "baro_vpos"),
+               "estimator_innovation_variances": ("gps_hpos[1]", "baro_vpos"),
+               "sensor_combined": ("gyro_rad[1]", "accelerometer_m_s2[2]", "gyro_integral_dt"),
+               "vehicle_air_data": ("baro_alt_meter",), "vehicle_gps_position": ("latitude_deg", "vel_d_m_s", "fix_type"),
+               "vehicle_land_detected": ("landed", "ground_contact")}
+    raw = read_topics(write_sim_ulog(result, tmp_path / "s.ulg"), list(checked))
+    by_topic = {canonical_topic(c.channel.topic): c for c in content.channels.values()}
+    for topic, fields in checked.items():
+        decoded = decode_px4_channel(by_topic[topic], fast=True)
+        for field in fields:
+            np.testing.assert_array_equal(decoded[field], raw.table(topic)[field], err_msg=f"{topic}.{field}")
+        assert np.any(np.asarray(raw.table(topic)[fields[0]]) != 0), topic   # a field that exists, not zero-filled
+    assert by_topic["estimator_innovation_variances"].schema.name == "px4_msgs/msg/EstimatorInnovations"

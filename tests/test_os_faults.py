@@ -94,7 +94,7 @@ COMMANDS = {
     "simulate": (lambda logs, w: ["simulate", "--runs", "1", "-c", "pd", "--campaign", "none", "-o", str(w / "sim")],
                  "sim"),
     "convert": (lambda logs, w: ["convert", _log(logs), str(w / "log.mcap")], "log.mcap"),
-    "tune": (lambda logs, w: ["tune", "pd", "-o", str(w / "gains.toml"), "--campaign", "none", "--runs", "1",
+    "tune": (lambda logs, w: ["tune", "pd", "-o", str(w / "gains.toml"), "--protocol", "v2", "--campaign", "none", "--runs", "1",
                               "--evals-per-parameter", "1", "--restarts", "1", "--max-restarts", "1", "--delay", "0",
                               "--jobs", "1"], "gains.toml"),
     "replay": (lambda logs, w: ["replay", _log(logs), "-c", "pd", "-o", str(w / "replay.csv")], "replay.csv"),

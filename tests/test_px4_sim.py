@@ -200,7 +200,7 @@ def test_tune_px4_runs_the_same_protocol_on_a_tiny_budget(tmp_path):
                                                        "MC_ROLL_P", "MC_ROLLRATE_P"]
     np.testing.assert_array_equal(start_values(start), [0.95, 1.8, 1.0, 4.0, 6.5, 0.15])
     out = tmp_path / "px4-test.toml"
-    result = CliRunner().invoke(app, ["tune", "px4", "--out", str(out), "--runs", "1", "--delay", "0.002",
+    result = CliRunner().invoke(app, ["tune", "px4", "--out", str(out), "--protocol", "v2", "--runs", "1", "--delay", "0.002",
                                       "--evals-per-parameter", "1", "--restarts", "1", "--seed", "7",
                                       "--jobs", "1", "--mission", "paper-smooth"])
     assert result.exit_code == 0, result.output

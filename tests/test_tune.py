@@ -151,14 +151,15 @@ def test_short_tune_is_deterministic_and_writes_a_gain_file(tmp_path):
     assert one.evaluations == 2 * 6 and one.budget_per_restart == 6
     assert one.evaluation.value == min(one.restart_values)
     out = tmp_path / "pd-test.toml"
-    result = CliRunner().invoke(app, ["tune", "pd", "--out", str(out), "--runs", "1", "--delay", "0.02",
+    result = CliRunner().invoke(app, ["tune", "pd", "--out", str(out), "--protocol", "v2", "--runs", "1", "--delay", "0.02",
                                       "--evals-per-parameter", "1", "--restarts", "1", "--seed", "7",
                                       "--jobs", "1", "--mission", "paper-smooth", "--gains", "pd"])
     assert result.exit_code == 0, result.output
     written = load_gains(str(out))
     assert written.name == "pd-test" and written.controller == "pd"
     text = out.read_text()
-    for word in ("Objective: mean over the runs of the true-state IAE", "seeds 1000-1000", "campaign paper-outdoor",
+    for word in ("Protocol v2 (docs/tuning.md). Objective: mean over the runs of the true-state IAE", "seeds 1000-1000",
+                 "campaign paper-outdoor",
                  "Linearised hover poles [1/s] (rigid body, no motor lag or delay): x loop -",
                  "6 evaluations per restart x 1 restarts = 6", "Result: objective",
                  "every linearised hover pole damped at least 0.3", "Step response (full simulator"):
@@ -170,7 +171,7 @@ def test_a_tuning_with_no_feasible_result_writes_it_and_exits_1(tmp_path):
     """No PD set has every hover pole critically damped: every candidate is infeasible (without
     flying), the best is written for inspection with feasible False, and the exit code says so."""
     out = tmp_path / "none.toml"
-    result = CliRunner().invoke(app, ["tune", "pd", "--out", str(out), "--runs", "1", "--min-damping", "1.0",
+    result = CliRunner().invoke(app, ["tune", "pd", "--out", str(out), "--protocol", "v2", "--runs", "1", "--min-damping", "1.0",
                                       "--evals-per-parameter", "1", "--restarts", "1", "--max-restarts", "1",
                                       "--jobs", "1", "--campaign", "none"])
     assert result.exit_code == 1, result.output

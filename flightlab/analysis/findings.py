@@ -32,9 +32,9 @@ import pandas as pd
 from flightlab.analysis.control_metrics import CHATTER_BAND_HZ
 from flightlab.analysis.power import flights_needed_sd, t_test_flights
 from flightlab.analysis.run import PAIR_KEYS
-from flightlab.analysis.stats import (ALPHA, EQUIVALENCE_MARGIN, AirframeComparison, GroupComparison,
-                                      benjamini_hochberg, compare_airframes, compare_paired, compare_unpaired,
-                                      holm, pitman_morgan, sigma_ratio)
+from flightlab.analysis.stats import (ALPHA, EQUIVALENCE_MARGIN, AirframeComparison, GroupComparison, MixedModelCheck,
+                                      benjamini_hochberg, compare_airframes, compare_paired, compare_unpaired, holm,
+                                      mixed_model_check, pitman_morgan, sigma_ratio)
 from flightlab.paper import PAPER_CLAIM, PUBLISHED, STATES, TABLE_AXES
 from flightlab.registry import NAMES, controller, names_text, ordered
 
@@ -546,13 +546,14 @@ def airframe_findings(runs: pd.DataFrame, pairs: list[tuple[str, str]]) -> list[
                     continue
                 xa, xb = a[column].to_numpy(float), b[column].to_numpy(float)
                 if np.isfinite(xa).all() and np.isfinite(xb).all():
-                    rows.append((axis, state, ga, gb, xb, compare_airframes(xa, xb, airframe)))
+                    rows.append((axis, state, ga, gb, xb, mixed_model_check(xa, xb, airframe),
+                                 compare_airframes(xa, xb, airframe)))
     adjusted = holm([row[-1].p for row in rows])
     return [_airframe_finding(*row, p_holm) for row, p_holm in zip(rows, adjusted)]
 
 
-def _airframe_finding(axis: str, state: str, ga: str, gb: str, xb: np.ndarray, r: AirframeComparison,
-                      p_holm: float) -> dict:
+def _airframe_finding(axis: str, state: str, ga: str, gb: str, xb: np.ndarray, mixed: MixedModelCheck | None,
+                      r: AirframeComparison, p_holm: float) -> dict:
     scale = 100.0 / float(np.mean(xb))
     pct, pct_low, pct_high = (scale * v for v in (r.difference.estimate, r.difference.low, r.difference.high))
     lower = higher = None
@@ -572,7 +573,10 @@ def _airframe_finding(axis: str, state: str, ga: str, gb: str, xb: np.ndarray, r
             f"{_fmt(r.difference.high)}; {pct:+.1f} % of {gb}'s mean, {_fmt(pct_low)} to {_fmt(pct_high)} %); "
             f"paired t-test on the {r.airframes} airframe-mean differences (df {r.airframes - 1}) p = {r.p:.3g} "
             f"(Holm {p_holm:.3g}){pooled}; per airframe {ga} / {gb} - 1 from {np.min(r.percent):+.1f} to "
-            f"{np.max(r.percent):+.1f} %{spread}.")
+            f"{np.max(r.percent):+.1f} %{spread}; check, a mixed model (REML, a random intercept per airframe): "
+            + (f"{ga} - {gb} = {mixed.estimate:+.1f} (SE {mixed.se:.1f}, Wald p = {mixed.p:.3g}), SD of the effect "
+               f"across airframes {mixed.airframe_sd:.1f}{'' if mixed.converged else ' (not converged)'}."
+               if mixed else "not fitted (one pair per airframe, or no spread in the differences)."))
     claim, sentence = _claim(lower, ga, gb, verdict)
     return {"kind": "airframe", "metric": f"IAE {axis} over airframes", "axis": axis, "state": state, "groups": [ga, gb],
             "verdict": verdict, "outcome": _outcome(verdict, claim), "lower": lower, "higher": higher,
@@ -580,6 +584,8 @@ def _airframe_finding(axis: str, state: str, ga: str, gb: str, xb: np.ndarray, r
             "pooled_p": float(r.pooled_p), "airframes": r.airframes, "pairs": r.pairs,
             "per_airframe_percent": [float(v) for v in r.percent],
             "spread": float(r.spread.estimate), "spread_ci": [float(r.spread.low), float(r.spread.high)],
+            "mixed_model": None if mixed is None else {"estimate": mixed.estimate, "se": mixed.se, "p": mixed.p,
+                                                       "airframe_sd": mixed.airframe_sd, "converged": mixed.converged},
             "paper_claim": claim,
             "effect": _effect(ga, gb, "the mean IAE over airframes", pct, (pct_low, pct_high), None),
             "text": text + sentence}

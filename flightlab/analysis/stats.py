@@ -413,3 +413,56 @@ def compare_airframes(a, b, airframe, confidence: float = 1.0 - ALPHA) -> Airfra
         low = high = float(np.sqrt(max(tau2, 0.0)))
     spread = Interval(float(np.sqrt(max(tau2, 0.0))), low, high)
     return AirframeComparison(k, n, difference, p, pooled_p, dof_within, means, percent, spread)
+
+
+@dataclass(frozen=True)
+class MixedModelCheck:
+    """The airframe comparison refitted as a linear mixed model, as a check of
+    :func:`compare_airframes`: the pair differences d = a - b as ``d_ij = mu + u_i + e_ij``, a
+    random intercept ``u_i ~ N(0, tau^2)`` per airframe i, fitted by REML (statsmodels ``MixedLM``).
+
+    Attributes
+    ----------
+    estimate : float
+        mu, the mean effect a - b.
+    se : float
+        Its standard error.
+    p : float
+        The Wald test of mu = 0 (normal reference: at K airframes this is looser than the
+        primary t-test with K - 1 degrees of freedom).
+    airframe_sd : float
+        tau, the SD of the effect a - b from airframe to airframe (the airframe x controller SD).
+    converged : bool
+        Whether the REML optimiser converged (False: read the figures with care).
+    """
+
+    estimate: float
+    se: float
+    p: float
+    airframe_sd: float
+    converged: bool
+
+
+def mixed_model_check(a, b, airframe) -> MixedModelCheck | None:
+    """Fit :class:`MixedModelCheck` to pairs ``a[i]``, ``b[i]`` flown by ``airframe[i]``; None where
+    the model cannot be fitted: one pair per airframe (the random intercept and the residual are
+    not told apart), a difference that does not vary, or a fit that fails."""
+    import warnings
+
+    from statsmodels.regression.mixed_linear_model import MixedLM
+
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    groups = np.asarray(airframe)
+    if len(d) <= len(np.unique(groups)) or not np.ptp(d) > 0:
+        return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # a boundary fit (tau = 0) warns; it is reported as it is
+        try:
+            fit = MixedLM(d, np.ones((len(d), 1)), groups=groups).fit(reml=True)
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+    se = float(fit.bse_fe[0])
+    if not np.isfinite(se) or se <= 0.0:
+        return None
+    return MixedModelCheck(float(fit.fe_params[0]), se, float(fit.pvalues[0]),
+                           float(np.sqrt(max(float(np.asarray(fit.cov_re)[0, 0]), 0.0))), bool(fit.converged))

@@ -43,6 +43,40 @@ def _innovations(raw: RawTopics):
     return None
 
 
+def _fused(innov: dict, var: dict | None, fields: tuple[str, ...], old_var: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """The innovations of ``fields`` (samples x fields), their variances (None where not logged)
+    and which samples were fused: non-zero, finite and, where variances are logged, within
+    EKF2's gate."""
+    def var_field(f: str) -> str:
+        return f.replace("vel_pos_innov", old_var) if old_var else f
+
+    x = np.column_stack([np.asarray(innov[f], float) for f in fields])
+    fused = np.all(x != 0.0, axis=1) & np.all(np.isfinite(x), axis=1)
+    s2 = None
+    if var is not None and all(var_field(f) in var for f in fields):
+        s2 = np.column_stack([np.asarray(var[var_field(f)], float) for f in fields])
+        # EKF2's gate (EKF2_GPS_P_GATE, 5 SD): innovations outside it were not fused
+        fused &= np.all(s2 > 0, axis=1) & np.all(x * x <= GATE ** 2 * np.where(s2 > 0, s2, 0.0), axis=1)
+    return x, s2, fused
+
+
+def innovation_samples(raw: RawTopics, group: str, start: float, end: float) -> tuple[np.ndarray, np.ndarray | None] | None:
+    """The fused innovations of ``group`` (a key of :data:`NEW`, or ``baro``: the barometer's, newer
+    logs only) in [start, end] [s since boot], flattened over its fields, and their variances
+    (None where not logged); None where the log has no innovations of that group."""
+    found = _innovations(raw)
+    if found is None or (group == "baro" and found[3] is OLD):
+        return None
+    topic, innov, var, groups, old_var = found
+    fields = ("baro_vpos",) if group == "baro" else groups[group]
+    if not all(f in innov for f in fields):
+        return None
+    x, s2, fused = _fused(innov, var, fields, old_var)
+    t = seconds(innov)
+    fused &= (t >= start) & (t < end)
+    return x[fused].ravel(), None if s2 is None else s2[fused].ravel()
+
+
 def effective_dof(x: np.ndarray) -> float:
     """Sample count shrunk by the lag-1 autocorrelation: n (1 - r1) / (1 + r1)."""
     r1 = float(np.corrcoef(x[:-1], x[1:])[0, 1]) if len(x) > 3 and np.std(x) > 0 else 0.0
@@ -67,21 +101,14 @@ def gps_model(raw: RawTopics, segments: list[Segment]) -> list[Quantity | Unsupp
         return [Unsupported(f"GPS {g} noise", raw.source, "no estimator_innovations or ekf2_innovations", KEYS[g][0])
                 for g in NEW] + [gps_delay(raw, segments)]
     topic, innov, var, groups, old_var = found
-
-    def var_field(f: str) -> str:
-        return f.replace("vel_pos_innov", old_var) if old_var else f
-
     t = seconds(innov)
     out: list[Quantity | Unsupported] = []
     for group, fields in groups.items():
-        x = np.column_stack([np.asarray(innov[f], float) for f in fields])
-        fused = np.all(x != 0.0, axis=1) & np.all(np.isfinite(x), axis=1)
-        s2 = None
-        if var is not None and all(var_field(f) in var for f in fields):
-            s2 = np.column_stack([np.asarray(var[var_field(f)], float) for f in fields])
-            # EKF2's gate (EKF2_GPS_P_GATE, 5 SD): innovations outside it were not fused
-            fused &= np.all(s2 > 0, axis=1) & np.all(x * x <= GATE ** 2 * np.where(s2 > 0, s2, 0.0), axis=1)
         key, unit = KEYS[group]
+        if not all(f in innov for f in fields):
+            out.append(Unsupported(f"GPS {group} noise", raw.source, f"{topic} has no {', '.join(fields)}", key))
+            continue
+        x, s2, fused = _fused(innov, var, fields, old_var)
         if fused.sum() < 20:
             out.append(Unsupported(f"GPS {group} noise", raw.source, f"GPS not fused ({topic}: {int(fused.sum())} "
                                    "non-zero innovations within the gate)", key))

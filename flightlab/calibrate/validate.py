@@ -13,16 +13,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import signal
 
+from flightlab.analysis.spectrum import band_power
+from flightlab.calibrate.gps import innovation_samples
 from flightlab.calibrate.segments import find_segments, held, seconds
 from flightlab.errors import MissingDataError
 from flightlab.io.ulog.topics import RawTopics, read_topics
 from flightlab.mission import Mission, sampled_mission
 
-TOPICS = ("trajectory_setpoint", "vehicle_local_position", "vehicle_attitude", "vehicle_angular_velocity",
+TOPICS = ("trajectory_setpoint", "vehicle_local_position", "vehicle_attitude", "vehicle_attitude_setpoint",
+          "vehicle_angular_velocity",
           "vehicle_thrust_setpoint", "actuator_motors", "actuator_controls_0", "estimator_innovations",
-          "ekf2_innovations", "vehicle_land_detected", "vehicle_status", "sensor_combined")
+          "estimator_innovation_variances", "ekf2_innovations", "vehicle_land_detected", "vehicle_status",
+          "sensor_combined")
 
 SETPOINT = {"new": ("position[0]", "position[1]", "position[2]", "yaw"), "old": ("x", "y", "z", "yaw")}
 
@@ -76,10 +79,22 @@ def setpoint_mission(raw: RawTopics, start: float, end: float) -> Mission:
     return sampled_mission(f"setpoints of {Path(raw.source).name}", t, pos, yaw0)
 
 
-def _band_power(x: np.ndarray, dt: float, low: float, high: float) -> float:
-    f, p = signal.welch(x - x.mean(), fs=1.0 / dt, nperseg=min(256, len(x)))
-    band = (f >= low) & (f <= high)
-    return float(np.sum(p[band]) * (f[1] - f[0]))
+def roll_pitch(t: np.ndarray, table: dict, field: str) -> tuple[np.ndarray, np.ndarray]:
+    """Roll and pitch [rad] of the quaternion ``field[0..3]`` (w, x, y, z) of ``table``, held at ``t``."""
+    q = np.column_stack([held(t, table, f"{field}[{i}]").astype(float) for i in range(4)])
+    roll = np.arctan2(2 * (q[:, 0] * q[:, 1] + q[:, 2] * q[:, 3]), 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2))
+    pitch = np.arcsin(np.clip(2 * (q[:, 0] * q[:, 2] - q[:, 3] * q[:, 1]), -1, 1))
+    return roll, pitch
+
+
+def set_quaternion(t: np.ndarray, att_sp: dict) -> np.ndarray:
+    """Where the attitude setpoint held at ``t`` is a quaternion at all: older firmware logs an
+    all-zero ``q_d`` (with ``q_d_valid`` false) where only the Euler setpoints were set."""
+    q = np.column_stack([held(t, att_sp, f"q_d[{i}]").astype(float) for i in range(4)])
+    valid = np.linalg.norm(q, axis=1) > 0.5
+    if "q_d_valid" in att_sp:
+        valid &= held(t, att_sp, "q_d_valid").astype(bool)
+    return valid
 
 
 def flight_statistics(raw: RawTopics, start: float, end: float) -> dict[str, float | None]:
@@ -94,41 +109,48 @@ def flight_statistics(raw: RawTopics, start: float, end: float) -> dict[str, flo
             continue
         e = held(t, lpos, axis).astype(float) - held(t, sp, fields[a]).astype(float)
         out[f"position error std {axis}"] = float(np.std(e[np.isfinite(e)])) if np.isfinite(e).sum() > 10 else None
-    att = raw.table("vehicle_attitude")
+    att, att_sp = raw.table("vehicle_attitude"), raw.table("vehicle_attitude_setpoint")
     if att is not None:
-        q = np.column_stack([held(t, att, f"q[{i}]").astype(float) for i in range(4)])
-        roll = np.arctan2(2 * (q[:, 0] * q[:, 1] + q[:, 2] * q[:, 3]), 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2))
-        pitch = np.arcsin(np.clip(2 * (q[:, 0] * q[:, 2] - q[:, 3] * q[:, 1]), -1, 1))
+        roll, pitch = roll_pitch(t, att, "q")
         out["roll std"], out["pitch std"] = float(np.std(roll)), float(np.std(pitch))
+        if att_sp is not None and "q_d[0]" in att_sp:
+            valid = set_quaternion(t, att_sp)
+            for axis, angle, wanted in zip(("roll", "pitch"), (roll, pitch), roll_pitch(t, att_sp, "q_d")):
+                e = np.angle(np.exp(1j * (angle - wanted)))   # wrapped to [-pi, pi]
+                e = e[np.isfinite(e) & valid]
+                out[f"{axis} tracking error std"] = float(np.std(e)) if len(e) > 10 else None
     rate = raw.table("vehicle_angular_velocity")
     if rate is not None:
         tr = seconds(rate)
         inside = (tr >= start) & (tr < end)
-        dt = float(np.median(np.diff(tr)))
         for a, axis in enumerate(("roll", "pitch")):
-            out[f"{axis} rate power 1-10 Hz"] = _band_power(np.asarray(rate[f"xyz[{a}]"], float)[inside], dt, 1.0, 10.0)
+            out[f"{axis} rate power 1-10 Hz"] = band_power(tr[inside], np.asarray(rate[f"xyz[{a}]"], float)[inside],
+                                                           1.0, 10.0)
     thrust = raw.table("vehicle_thrust_setpoint")
     if thrust is not None:
         th = -held(t, thrust, "xyz[2]").astype(float)
         out["thrust mean"] = float(np.mean(th))
-        out["thrust power 1-10 Hz"] = _band_power(th, 0.02, 1.0, 10.0)
+        out["thrust power 1-10 Hz"] = band_power(t, th, 1.0, 10.0)
     motors = raw.table("actuator_motors")
     if motors is not None:
         m = np.mean([held(t, motors, f"control[{i}]").astype(float) for i in range(4)], axis=0)
         d = np.std([held(t, motors, f"control[{i}]").astype(float) for i in range(4)], axis=0)
-        out["motor command power 1-10 Hz"] = _band_power(m, 0.02, 1.0, 10.0)
+        out["motor command power 1-10 Hz"] = band_power(t, m, 1.0, 10.0)
         out["motor differential std"] = float(np.mean(d))
-    innov = raw.table("estimator_innovations")
-    if innov is not None and "gps_hpos[0]" in innov:
-        x = np.asarray(innov["gps_hpos[0]"], float)
-        x = x[(seconds(innov) >= start) & (seconds(innov) < end) & (x != 0)]
-        out["GPS position innovation std"] = float(np.std(x)) if len(x) > 10 else None
+    for group, label in (("position", "GPS position"), ("velocity", "GPS velocity"), ("baro", "baro")):
+        found = innovation_samples(raw, group, start, end)
+        enough = found is not None and len(found[0]) > 10
+        out[f"{label} innovation std"] = float(np.std(found[0])) if enough else None
+        out[f"{label} normalised innovation std"] = (float(np.std(found[0] / np.sqrt(found[1])))
+                                                     if enough and found[1] is not None else None)
     return out
 
 
-UNITS = {"position error std": "m", "roll std": "rad", "pitch std": "rad", "rate power": "(rad/s)^2",
+UNITS = {"position error std": "m", "roll std": "rad", "pitch std": "rad", "tracking error std": "rad",
+         "rate power": "(rad/s)^2",
          "thrust mean": "normalised", "thrust power": "normalised^2", "motor command power": "normalised^2",
-         "motor differential std": "normalised", "GPS position innovation std": "m"}
+         "motor differential std": "normalised", "normalised innovation std": "-", "GPS position innovation std": "m",
+         "GPS velocity innovation std": "m/s", "baro innovation std": "m"}
 
 
 def log_mission(log: str | Path) -> Mission:
@@ -137,13 +159,82 @@ def log_mission(log: str | Path) -> Mission:
     return setpoint_mission(raw, *_window(raw))
 
 
-def validate(log: str | Path, campaign: str | Path | None,
-             seed: int = 0) -> tuple[list[Statistic], Path, float | None]:
-    """Fly ``log``'s setpoints with px4 and its parameters on ``campaign``; the statistics side by side.
+SERIES_DT = 0.02
+"""Grid of the compared time series [s] (50 Hz)."""
 
-    Returns the statistics, the simulated log (kept in a temporary folder) and the time the
-    simulated flight crashed [s] (None if it flew to the end; the statistics then cover the part flown).
+
+def flight_series(raw: RawTopics, start: float, end: float) -> dict[str, np.ndarray]:
+    """The time series a validation page draws, on a :data:`SERIES_DT` grid over [start, end]:
+    ``t`` [s from start]; estimated position ``x y z`` and its setpoint ``sp_x sp_y sp_z``
+    [m, paper frame: North, East, up]; ``roll pitch`` and their setpoints ``sp_roll sp_pitch``
+    [deg]; the collective ``thrust`` setpoint [normalised]; ``roll_rate pitch_rate`` [rad/s] on
+    their own grid ``t_rate``. Columns a log lacks are left out."""
+    t = np.arange(start, end, SERIES_DT)
+    out: dict[str, np.ndarray] = {"t": t - start}
+    sp, lpos = raw.table("trajectory_setpoint"), raw.table("vehicle_local_position")
+    up = np.array([1.0, 1.0, -1.0])
+    if lpos is not None:
+        for a, axis in enumerate("xyz"):
+            out[axis] = up[a] * held(t, lpos, axis).astype(float)
+    if sp is not None:
+        fields = SETPOINT["new"] if "position[0]" in sp else SETPOINT["old"]
+        for a, axis in enumerate("xyz"):
+            out[f"sp_{axis}"] = up[a] * held(t, sp, fields[a]).astype(float)
+    att, att_sp = raw.table("vehicle_attitude"), raw.table("vehicle_attitude_setpoint")
+    if att is not None:
+        out["roll"], out["pitch"] = (np.degrees(v) for v in roll_pitch(t, att, "q"))
+    if att_sp is not None and "q_d[0]" in att_sp:
+        valid = set_quaternion(t, att_sp)
+        out["sp_roll"], out["sp_pitch"] = (np.where(valid, np.degrees(v), np.nan) for v in roll_pitch(t, att_sp, "q_d"))
+    thrust = raw.table("vehicle_thrust_setpoint")
+    if thrust is not None:
+        out["thrust"] = -held(t, thrust, "xyz[2]").astype(float)
+    rate = raw.table("vehicle_angular_velocity")
+    if rate is not None:
+        tr = seconds(rate)
+        inside = (tr >= start) & (tr < end)
+        out["t_rate"] = tr[inside] - start
+        out["roll_rate"], out["pitch_rate"] = (np.asarray(rate[f"xyz[{a}]"], float)[inside] for a in (0, 1))
+    return out
+
+
+@dataclass
+class Validation:
+    """A validation: the statistics side by side and what produced them.
+
+    Attributes
+    ----------
+    log : Path
+        The real log.
+    campaign : Path or None
+        The calibrated campaign the simulator flew.
+    statistics : list of Statistic
+    sim_path : Path
+        The simulated log (in a temporary folder).
+    crashed_at : float or None
+        When the simulated flight crashed [s from its start] (None: it flew to the end).
+    real, sim : dict
+        :func:`flight_series` of each flight, over the compared span.
     """
+
+    log: Path
+    campaign: Path | None
+    statistics: list[Statistic]
+    sim_path: Path
+    crashed_at: float | None
+    real: dict[str, np.ndarray]
+    sim: dict[str, np.ndarray]
+
+
+def validate(log: str | Path, campaign: str | Path | None, seed: int = 0) -> Validation:
+    """Fly ``log``'s setpoints with px4 and its parameters on ``campaign``, the onboard estimator
+    set from its EKF2 parameters (:func:`flightlab.estimator.params.from_px4`: both filters assume
+    the same baro noise; for GPS, EKF2 takes the larger of its parameter and the receiver's
+    reported accuracy, the simulated filter the parameter); the statistics side by side (over the
+    part flown, where the simulated flight crashed)."""
+    from dataclasses import replace
+
+    from flightlab.estimator.params import from_px4
     from flightlab.io.px4_gains import gains_from_log
     from flightlab.io.simlog import write_sim_log
     from flightlab.sim.runner import fly_run, prepare_run
@@ -152,15 +243,18 @@ def validate(log: str | Path, campaign: str | Path | None,
     start, end = _window(raw)
     mission = setpoint_mission(raw, start, end)
     run = prepare_run(mission=mission, campaign=str(campaign) if campaign else "paper-outdoor", seed=seed)
+    run = replace(run, filter=from_px4(raw.parameters))
     result = fly_run("px4", gains_from_log(log), run, keep_sensors=True)
     sim_path = Path(tempfile.mkdtemp(prefix="flightlab-validate-")) / f"sim-{Path(log).name.split('.')[0]}.ulg"
     write_sim_log(result, sim_path)
     sim_raw = read_topics(sim_path, TOPICS)
     real = flight_statistics(raw, start, end)
     s0 = float(seconds(sim_raw.table("vehicle_local_position"))[0])
-    sim = flight_statistics(sim_raw, s0, s0 + float(result.t[-1]))
+    s1 = s0 + float(result.t[-1])
+    sim = flight_statistics(sim_raw, s0, s1)
     stats = []
     for name in real:
         unit = next((u for k, u in UNITS.items() if k in name), "")
         stats.append(Statistic(name, unit, real[name], sim.get(name)))
-    return stats, sim_path, result.crashed_at
+    return Validation(Path(log), Path(campaign) if campaign else None, stats, sim_path, result.crashed_at,
+                      flight_series(raw, start, end), flight_series(sim_raw, s0, s1))

@@ -22,6 +22,10 @@ def calibrate(
     validate: Annotated[Optional[Path], typer.Option(
         help="A log to validate on: left out of the calibration, its setpoints flown by px4 with its own "
              "parameters on the calibrated vehicle, real and simulated statistics side by side.")] = None,
+    report: Annotated[Optional[Path], typer.Option(
+        help="With --validate: also write the validation as an HTML page (the table and the two flights' "
+             "series and spectra).")] = None,
+    static: Annotated[bool, typer.Option("--static", help="The page without scripts (inline SVG figures).")] = False,
 ) -> None:
     """Identify sensor noise, GPS, baro, thrust, rotational model and wind from PX4 logs; write a campaign."""
     from flightlab.atomic import write_atomic
@@ -30,7 +34,13 @@ def calibrate(
     from flightlab.campaign.spec import parse_campaign
     from flightlab.errors import ConfigError, FlightlabError, MissingDataError
 
+    if report is not None and validate is None:
+        raise ConfigError(None, "--report writes the validation page: it needs --validate LOG")
+    if static and report is None:
+        raise ConfigError(None, "--static makes the validation page script-free: it needs --report PAGE.html")
     check_output(output, inputs=logs + ([validate] if validate else []))
+    if report is not None:
+        check_output(report, inputs=logs, suffixes=(".html",))
     used = [log for log in logs if validate is None or log.resolve() != validate.resolve()]
     if validate is not None and not used:
         raise ConfigError(validate, "--validate needs at least one other log to calibrate from (leave one out)")
@@ -58,22 +68,25 @@ def calibrate(
     write_atomic(output, lambda p: p.write_text(text, encoding="utf-8"))
     typer.echo(f"wrote {output}")
     if validate is not None:
-        _validate(validate, output, [r.log for r in results])
+        _validate(validate, output, [r.log for r in results], report, not static)
 
 
-def _validate(log: Path, campaign: Path, sources: list[str]) -> None:
+def _validate(log: Path, campaign: Path, sources: list[str], report: Path | None, interactive: bool) -> None:
     from flightlab.calibrate.validate import validate
 
-    stats, sim_path, crashed_at = validate(log, campaign)
+    result = validate(log, campaign)
+    stats = result.statistics
     typer.echo(f"validation on {log} (calibrated from {', '.join(Path(s).name for s in sources)}; simulated: "
-               f"px4 with the log's parameters flying its setpoints, {sim_path})")
-    if crashed_at is not None:
-        typer.echo(f"  the simulated flight crashed at t = {crashed_at:.2f} s: its statistics cover that part")
-    typer.echo(f"  {'statistic':34s} {'real':>11s} {'sim':>11s} {'sim/real':>9s}")
+               f"px4 with the log's parameters flying its setpoints, {result.sim_path})")
+    if result.crashed_at is not None:
+        typer.echo(f"  the simulated flight crashed at t = {result.crashed_at:.2f} s: its statistics cover that part")
+    typer.echo(f"  {'statistic':44s} {'real':>11s} {'sim':>11s} {'sim/real':>9s}")
     for s in stats:
         real = f"{s.real:.4g}" if s.real is not None else "-"
         sim = f"{s.sim:.4g}" if s.sim is not None else "-"
         ratio = f"{s.ratio:.2f}" if s.ratio is not None else "-"
-        typer.echo(f"  {s.name + ' [' + s.unit + ']':34s} {real:>11s} {sim:>11s} {ratio:>9s}")
-    typer.echo("  not compared: attitude tracking error (the simulated log has no attitude setpoint), innovations "
-               "(the simulator logs none)")
+        typer.echo(f"  {s.name + ' [' + s.unit + ']':44s} {real:>11s} {sim:>11s} {ratio:>9s}")
+    if report is not None:
+        from flightlab.report.validation_page import write_validation_page
+
+        typer.echo(f"wrote {write_validation_page(result, report, interactive)}")

@@ -52,8 +52,8 @@ def simulate(
              "bs-smc and pd); off: the sets as they are, which must have it off. Default: the sets' own.")] = None,
     sensors: Annotated[bool, typer.Option(
         help="Also log the raw sensors (sensor_combined, vehicle_air_data, vehicle_gps_position, "
-             "vehicle_land_detected) from the preflight on, for flightlab calibrate; needs the onboard "
-             "estimator.")] = False,
+             "vehicle_land_detected) from the preflight on, the estimator's innovations and its EKF2 "
+             "parameters, for flightlab calibrate; needs the onboard estimator.")] = False,
 ) -> None:
     """Simulate the paper's mission and write PX4-style logs (defaults: the sample_logs/ conditions)."""
     from flightlab.control.controllers import Controller

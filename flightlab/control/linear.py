@@ -63,7 +63,10 @@ def hover_poles(gains: GainSet, vehicle: Vehicle | None = None) -> dict[str, np.
 
 
 def describe_poles(poles: np.ndarray) -> str:
-    """Poles as text, e.g. ``-1.21, -1.58, -6.00 +- 0.50j``."""
+    """Poles as text, e.g. ``-1.21, -1.58, -6.00 +- 0.50j``; ``not linearised`` where every pole
+    is NaN (a law :func:`hover_poles` does not linearise)."""
+    if len(poles) and not np.isfinite(poles).any():
+        return "not linearised"
     parts = []
     for p in poles:
         if p.imag < -1e-9:

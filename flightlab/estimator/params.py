@@ -6,6 +6,7 @@ outdoor fact sheet) and PX4 ``src/modules/attitude_estimator_q/attitude_estimato
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import NamedTuple
 
 
@@ -60,3 +61,29 @@ class EstimatorParams(NamedTuple):
 
 PX4_DEFAULTS = EstimatorParams()
 """The estimator as a PX4 vehicle runs it out of the box."""
+
+PX4_PARAMETERS = {"acc_noise": "EKF2_ACC_NOISE", "acc_bias_noise": "EKF2_ACC_B_NOISE", "acc_bias_init": "EKF2_ABIAS_INIT",
+                  "acc_bias_limit": "EKF2_ABL_LIM", "gps_pos_noise": "EKF2_GPS_P_NOISE",
+                  "gps_vel_noise": "EKF2_GPS_V_NOISE", "baro_noise": "EKF2_BARO_NOISE",
+                  "gps_delay_steps": "EKF2_GPS_DELAY", "w_acc": "ATT_W_ACC", "w_mag": "ATT_W_MAG",
+                  "w_gyro_bias": "ATT_W_GYRO_BIAS", "gyro_bias_max": "ATT_BIAS_MAX"}
+"""Each field of :class:`EstimatorParams` -> the PX4 parameter it is (``EKF2_GPS_DELAY`` in ms,
+the field in filter steps)."""
+
+
+def from_px4(parameters: Mapping[str, float], base: EstimatorParams = PX4_DEFAULTS) -> EstimatorParams:
+    """The filter a log's parameters set: each of :data:`PX4_PARAMETERS` the log has replaces
+    ``base``'s value; the others stay."""
+    values = {}
+    for name, px4 in PX4_PARAMETERS.items():
+        if px4 in parameters:
+            value = float(parameters[px4])
+            value = float(f"{value:.7g}")   # a float32 parameter, as it was set
+            values[name] = max(0, int(round(value * 1e-3 / base.dt))) if name == "gps_delay_steps" else value
+    return base._replace(**values)
+
+
+def to_px4(params: EstimatorParams) -> dict[str, float]:
+    """The PX4 parameters of a filter (the inverse of :func:`from_px4`)."""
+    return {px4: (getattr(params, name) * params.dt * 1e3 if name == "gps_delay_steps" else getattr(params, name))
+            for name, px4 in PX4_PARAMETERS.items()}

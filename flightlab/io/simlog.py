@@ -8,6 +8,7 @@ import numpy as np
 
 import flightlab
 from flightlab.atomic import write_atomic
+from flightlab.estimator.params import to_px4
 from flightlab.io.ulog.writer import Topic, encode_ulog
 from flightlab.sim.runner import SimResult
 from flightlab.vehicle import GRAVITY, motor_pwm, thrust_to_command
@@ -88,7 +89,27 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
         _topic("flightlab_true_state", stamps[truth_idx], position=truth[:, 0:3].astype(f4),
                velocity=truth[:, 3:6].astype(f4), q=truth[:, 6:10].astype(f4),
                rates=truth[:, 10:13].astype(f4)),
-    ] + _px4_setpoints(sim, stamps, inner, thrust) + (sensor_topics(sim) if sim.sensors is not None else [])
+    ] + _px4_setpoints(sim, stamps, inner, thrust) + (
+        sensor_topics(sim) + _innovation_topics(sim, stamps) if sim.sensors is not None else [])
+
+
+INNOVATION_FIELDS = {"gps_hpos": (0, 1), "gps_hvel": (2, 3), "gps_vvel": (4,), "baro_vpos": (5,)}
+"""estimator_innovations fields -> rows of the simulated estimator's innovations."""
+
+
+def _innovation_topics(sim: SimResult, stamps: np.ndarray) -> list[Topic]:
+    """``estimator_innovations`` and ``estimator_innovation_variances`` of a flight with the
+    onboard estimator, every control period, each measurement's last innovation held until the
+    next, with EKF2's sign (prediction minus measurement; the filter keeps measurement minus
+    prediction)."""
+    topics = []
+    for name, column, sign in (("estimator_innovations", 0, -1.0), ("estimator_innovation_variances", 1, 1.0)):
+        fields = {}
+        for field, rows in INNOVATION_FIELDS.items():
+            values = (sign * sim.innovations[:, list(rows), column]).astype(np.float32)
+            fields[field] = values if len(rows) > 1 else values[:, 0]
+        topics.append(_topic(name, stamps, **fields))
+    return topics
 
 
 def flown_by_px4(sim: SimResult) -> bool:
@@ -207,7 +228,9 @@ def _specific_force(truth: np.ndarray, dt: float) -> np.ndarray:
 
 def sensor_topics(sim: SimResult) -> list[Topic]:
     """Raw sensor topics of a flight flown with ``keep_sensors``: the preflight on the ground (landed,
-    disarmed) and the flight, one sample per control period (GPS at its rate, on arrival).
+    disarmed) and the flight, one sample per control period (GPS at its rate, on arrival). Such a
+    log also carries the estimator's innovations (:func:`_innovation_topics`) and its filter's
+    EKF2 parameters.
 
     ``sensor_combined`` (period means: true body rate and specific force plus the IMU errors),
     ``vehicle_air_data`` (height plus the barometer error, above GROUND_ALTITUDE),
@@ -264,6 +287,8 @@ def ulog_metadata(sim: SimResult) -> tuple[dict, dict]:
     params = {"MAV_TYPE": 2, "THR_MDL_FAC": float(sim.vehicle.thr_mdl_fac)}
     params.update({f"PWM_MAIN_FUNC{i}": 100 + i for i in range(1, 5)})
     params.update(px4_log_parameters(sim))
+    if sim.sensors is not None and sim.filter is not None:   # the logs calibrate and validate read
+        params.update(to_px4(sim.filter))
     return info, params
 
 

@@ -64,8 +64,10 @@ class FlightRecord(NamedTuple):
     """Per control period: true paper state (12), NED truth (13), the float32 estimate the
     controller saw (12), its attitude quaternion (4), the float32 reference (12), controller
     outputs (4 + its signals), motor thrust commands [N] (4), battery voltage [V], current [A] and
-    state of charge (3), and the time of the inner loop's last run in the period after its start
-    [s] (its outputs are that run's; 0 for a controller without one)."""
+    state of charge (3), the time of the inner loop's last run in the period after its start
+    [s] (its outputs are that run's; 0 for a controller without one), and the onboard estimator's
+    last innovation and its variance per measurement (6 x 2, the rows of
+    :attr:`flightlab.estimator.onboard.EstimatorMemory.innovations`; 0 without the estimator)."""
 
     true: np.ndarray
     truth: np.ndarray
@@ -76,6 +78,7 @@ class FlightRecord(NamedTuple):
     motor_thrust: np.ndarray
     battery: np.ndarray
     inner_offset: np.ndarray
+    innovations: np.ndarray
 
 
 @jit_inline
@@ -236,6 +239,9 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
             _sense_and_estimate(sensors, first + k, f_imu, w_imu, paper[8], truth[2], gps_truth,
                                 first + past, est_prm, est_mem, rate_m, f_m, gps_pos, gps_vel)
             estimate_as_paper_state(est_mem, rate_m, est, qe)
+            for i in range(est_mem.innovations.shape[0]):
+                rec.innovations[k, i, 0] = est_mem.innovations[i, 0]
+                rec.innovations[k, i, 1] = est_mem.innovations[i, 1]
         else:
             for i in range(12):
                 est[i] = paper[i] + errors[k, i]

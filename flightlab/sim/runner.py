@@ -11,7 +11,7 @@ from flightlab.control.controllers import Controller
 from flightlab.control.gains import GainSet
 from flightlab.errors import ConfigError
 from flightlab.estimator.onboard import initial_memory
-from flightlab.estimator.params import PX4_DEFAULTS
+from flightlab.estimator.params import PX4_DEFAULTS, EstimatorParams
 from flightlab.mission import Mission, get_mission
 from flightlab.registry import FALLBACK
 from flightlab.sim.battery import IDEAL_BATTERY, BatteryModel
@@ -64,6 +64,9 @@ class SimResult:
     inner_offset : ndarray (n,)
         Time of the inner loop's last run in each period after the period's start [s]: the gyro
         sample the logged rate-loop outputs come from (0 for a controller without one).
+    innovations : ndarray (n, 6, 2)
+        The onboard estimator's last innovation and its variance per period, by row GPS position
+        N, E [m], GPS velocity N, E, D [m/s], baro (down) [m] (0 without the onboard estimator).
     crashed_at : float or None
         Time of the crash [s], None if the flight completed.
     signal_names : tuple of str
@@ -75,6 +78,8 @@ class SimResult:
         keep_sensors=True)`` so the log can carry the raw sensor topics; None otherwise.
     preflight : int
         Control periods on the ground before t = 0 that ``sensors`` covers.
+    filter : EstimatorParams or None
+        What the onboard estimator assumed (None: the controller saw the true state plus errors).
     """
 
     settings: dict[str, Any]
@@ -89,11 +94,13 @@ class SimResult:
     motor_thrust: np.ndarray
     battery: np.ndarray
     inner_offset: np.ndarray
+    innovations: np.ndarray
     crashed_at: float | None = None
     signal_names: tuple[str, ...] = field(default=())
     gains: GainSet | None = None
     sensors: SensorSeries | None = None
     preflight: int = 0
+    filter: EstimatorParams | None = None
 
 
 def check_delay(control_delay: float) -> None:
@@ -207,6 +214,9 @@ class RunConditions:
         The drawn plant, wind, sensor errors, battery and schedules.
     conditions : dict or None
         The campaign's drawn conditions (None without a campaign).
+    filter : EstimatorParams
+        What the onboard estimator assumes (PX4's defaults, or a log's EKF2 parameters:
+        :func:`flightlab.estimator.params.from_px4`).
     """
 
     model: str
@@ -218,6 +228,7 @@ class RunConditions:
     refs: np.ndarray
     inputs: RunInputs
     conditions: dict | None
+    filter: EstimatorParams = PX4_DEFAULTS
 
 
 def prepare_run(mission: str | Mission = "paper-smooth", wind: str | WindSpec | None = None,
@@ -256,22 +267,23 @@ def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, co
     substeps = PHYSICS_HZ // CONTROL_HZ
     start = (refs[0, 0] + inputs.takeoff_offset[0], refs[0, 1] + inputs.takeoff_offset[1], refs[0, 2])
     state = initial_state(MODELS[model], inputs.plant.hover_thrust, start)
-    mem = initial_memory(PX4_DEFAULTS, (start[0], start[1], -start[2]))
+    mem = initial_memory(run.filter, (start[0], start[1], -start[2]))
     view = VIEW_ONBOARD if run.estimator == "ekf" else VIEW_TRUE_PLUS_ERRORS
     if view == VIEW_ONBOARD:
         truth0 = np.zeros(13)
         truth0[0:3] = (start[0], start[1], -start[2])
         truth0[6] = 1.0
-        align(inputs.preflight, truth0, inputs.sensors, PX4_DEFAULTS, mem)
+        align(inputs.preflight, truth0, inputs.sensors, run.filter, mem)
     record = FlightRecord(true=np.zeros((n, 12)), truth=np.zeros((n, 13)), seen=np.zeros((n, 12)),
                           q_seen=np.zeros((n, 4)), reference=np.zeros((n, 12)), control=np.zeros((n, ctrl.width)),
-                          motor_thrust=np.zeros((n, 4)), battery=np.zeros((n, 3)), inner_offset=np.zeros(n))
+                          motor_thrust=np.zeros((n, 4)), battery=np.zeros((n, 3)), inner_offset=np.zeros(n),
+                          innovations=np.zeros((n, 6, 2)))
     schedule = PlantSchedule(mass_scale=inputs.mass_scale, motor_gain=inputs.motor_gain,
                              delay_steps=inputs.delay_steps * substeps + int(round(control_delay * PHYSICS_HZ)))
     physics = physics_parameters(inputs.plant, inputs.cg_offset)
     steps, crashed = fly(MODELS[model], state, ctrl.kernel_id, ctrl.params, ctrl.memory, refs, inputs.wind,
                          physics, substeps, 1.0 / PHYSICS_HZ, view, inputs.errors, inputs.sensors, inputs.preflight,
-                         PX4_DEFAULTS, mem, schedule, inputs.battery, record)
+                         run.filter, mem, schedule, inputs.battery, record)
     settings = {"controller": ctrl.name, "gains": ctrl.gains.name, "seed": run.seed, "mission": run.plan.name,
                 **inputs.names, "model": model, "estimator": run.estimator}
     if control_delay:
@@ -286,6 +298,7 @@ def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, co
                      signal_names=ctrl.signal_names, gains=ctrl.gains,
                      **{k: v[:steps] for k, v in record._asdict().items()},
                      sensors=inputs.sensors if keep_sensors and view == VIEW_ONBOARD else None,
+                     filter=run.filter if view == VIEW_ONBOARD else None,
                      preflight=inputs.preflight if keep_sensors and view == VIEW_ONBOARD else 0)
 
 

@@ -59,6 +59,12 @@ def bisect_margin(stable: Callable[[float], bool], low: float = 0.0, high: float
         high = check
 
 
+def power_growth(delayed: float, reference: float) -> float:
+    """How many times the body-rate power of a delayed run exceeds the same run's without the
+    delay (a delay is unstable above :data:`GROWTH`)."""
+    return delayed / max(reference, 1e-12)
+
+
 def body_rate_power(result) -> float:
     """Power of the true body rates p, q, r (summed) in :data:`OSCILLATION_BAND_HZ` [rad^2/s^2]."""
     t = result.t
@@ -94,7 +100,7 @@ def seed_margin(controller: str, gains: str | GainSet | None, run: RunConditions
             return True
         if steps not in flown:
             result = fly_run(controller, gains, run, steps / PHYSICS_HZ)
-            flown[steps] = result.crashed_at is None and body_rate_power(result) <= GROWTH * reference
+            flown[steps] = result.crashed_at is None and power_growth(body_rate_power(result), reference) <= GROWTH
         return flown[steps]
 
     margin = bisect_margin(stable)

@@ -13,9 +13,10 @@ from flightlab.control.gains import GainSet
 from flightlab.control.linear import describe_poles, hover_poles
 from flightlab.control.sliding_mode import ultimate_bound
 from flightlab.mission import STEP
-from flightlab.tune.objective import Objective
+from flightlab.tune.delay_margin import GROWTH
+from flightlab.tune.objective import CHATTERING, Objective
 from flightlab.tune.search import RESTART_AGREEMENT, TuneResult
-from flightlab.tune.space import SEARCH_FACTOR, free_parameters
+from flightlab.tune.space import NEAR_BOUND, SEARCH_FACTOR, free_parameters
 
 
 def _value(v) -> str:
@@ -56,33 +57,99 @@ def gains_toml(gains: GainSet, header: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _chattering(value: float, unit: str) -> str:
+    """A chattering figure: %/s to 0.1, motor power [%^2] to 4 significant digits."""
+    return f"{value:.1f}" if unit == "%/s" else f"{value:.4g}"
+
+
+def _objective_line(objective: Objective) -> str:
+    over = "the runs and scenarios" if objective.scenarios else "the runs"
+    measure = ("summed chattering of the four Fig. 7 channels [%/s]" if objective.chattering == "variation"
+               else "mean motor-command power in 10-50 Hz [%^2]")
+    return (f"Protocol {objective.protocol} (docs/tuning.md). Objective: mean over {over} of the "
+            f"{objective.state}-state IAE x + y + z (sum of |e_k| at 100 Hz) + {objective.weight:g} x {measure}.")
+
+
+def _constraints_line(objective: Objective) -> str:
+    delay = f"{1000 * objective.delay:.0f} ms of added loop delay"
+    if objective.delay <= 0:
+        check = "no delay check"
+    elif objective.delay_check == "iae-ratio":
+        check = (f"stable with {delay} (every run completes, its true-state IAE at most "
+                 f"{objective.delay_iae_ratio:g} x the IAE without the delay)")
+    else:
+        check = (f"stable with {delay} on run 0 (it completes, its body-rate power in 1-10 Hz at most "
+                 f"{GROWTH:g} x that without the delay)")
+    if objective.min_margin > 0:
+        last = objective.first_seed + objective.margin_seeds - 1
+        check += (f"; each restart's best: delay margin by bisection >= {1000 * objective.min_margin:.0f} ms "
+                  f"(seeds {objective.first_seed}-{last})")
+    return (f"Constraints: no crash; motor saturation share <= {objective.max_saturation:g}; every linearised "
+            f"hover pole damped at least {objective.min_damping:g}; {check}.")
+
+
+def _box_lines(result: TuneResult, start: GainSet, objective: Objective) -> list[str]:
+    """What the search box did (protocols that widen it) and which gains ended at its bound."""
+    names = [p.name for p in free_parameters(start)]
+    side = {-1: "lower", 1: "upper"}
+    lines = []
+    if objective.max_box > SEARCH_FACTOR:
+        grown = "; ".join(f"restart {r + 1}: {names[h.index]} at its {side[h.side]} bound x{h.factor ** h.side:g}"
+                          for r, h in result.widened) or "none"
+        lines.append(f"Box widened (a gain within {100 * NEAR_BOUND:g} % of a bound): {grown}.")
+    if result.at_bound:
+        lines.append(f"At a bound of the final box (within {100 * NEAR_BOUND:g} %, the box at most "
+                     f"x{objective.max_box:g}): " + "; ".join(
+                         f"{names[h.index]} at x{h.factor ** h.side:g} of the start" for h in result.at_bound)
+                     + " (a finding, not a tuned value).")
+    return lines
+
+
+def margin_text(margin: float) -> str:
+    """A restart's delay margin [s] as text ("not bisected (infeasible)" where NaN)."""
+    return f"{1000 * margin:.0f} ms" if np.isfinite(margin) else "not bisected (infeasible)"
+
+
 def provenance(result: TuneResult, objective: Objective, start: GainSet, seed: int) -> list[str]:
     """Comment lines saying how the gain set was made and what it achieved."""
     ev = result.evaluation
     rec = objective.record()
     free = ", ".join(p.name for p in free_parameters(start))
-    return [
+    scenarios = f" and scenarios {', '.join(objective.scenarios)}" if objective.scenarios else ""
+    unit = CHATTERING[objective.chattering]
+    judged = (f" on seeds {objective.first_seed}-{objective.first_seed + max(objective.runs, objective.final_runs) - 1}"
+              if objective.final_runs else "")
+    box = (f", a side widened by x{SEARCH_FACTOR:g} up to x{objective.max_box:g} where a restart's best is at it"
+           if objective.max_box > SEARCH_FACTOR else "")
+    lines = [
         f"Tuned by flightlab tune {flightlab.__version__} on {datetime.now(timezone.utc).date().isoformat()} "
         f"from the gain set {start.name!r}.",
-        "Objective: mean over the runs of the true-state IAE x + y + z (sum of |e_k| at 100 Hz) "
-        f"+ {objective.weight:g} x summed chattering of the four Fig. 7 channels [%/s].",
-        f"Constraints: no crash; motor saturation share <= {objective.max_saturation:g}; every linearised "
-        f"hover pole damped at least {objective.min_damping:g}; stable with "
-        f"{1000 * objective.delay:.0f} ms of added loop delay (every run completes, its true-state IAE at most "
-        f"{objective.delay_iae_ratio:g} x the IAE without the delay).",
-        f"Conditions: campaign {rec['campaign']}, estimator {rec['estimator'] or 'default'}, mission "
+        _objective_line(objective),
+        _constraints_line(objective),
+        f"Conditions: campaign {rec['campaign']}{scenarios}, estimator {rec['estimator'] or 'default'}, mission "
         f"{rec['mission']}; seeds {rec['seeds'][0]}-{rec['seeds'][-1]} (common random numbers).",
-        f"Search: CMA-ES on log gains (within x{SEARCH_FACTOR:g} of the start), free: {free}; {result.budget_per_restart} "
-        f"evaluations per restart x {len(result.restart_values)} restarts = {result.evaluations}, seed {seed} "
+        f"Search: CMA-ES on log gains (within x{SEARCH_FACTOR:g} of the start{box}), free: {free}; {result.budget_per_restart} "
+        f"evaluations per restart x {len(result.restart_values)} restarts"
+        + (f" (+ {result.continuations} after a widening)" if result.continuations else "")
+        + f" = {result.evaluations}, seed {seed} "
         f"(restarts run until the {result.agreeing} best agree).",
-        f"Result: objective {ev.value:.2f} (IAE x {ev.iae[0]:.1f}, y {ev.iae[1]:.1f}, z {ev.iae[2]:.1f}; "
-        f"chattering {ev.chattering:.1f} %/s; saturation share {ev.saturation:.4f}; feasible {ev.feasible}).",
+        *_box_lines(result, start, objective),
+        f"Result{judged}: objective {ev.value:.2f} (IAE x {ev.iae[0]:.1f}, y {ev.iae[1]:.1f}, z {ev.iae[2]:.1f}; "
+        f"chattering {_chattering(ev.chattering, unit)} {unit}; saturation share {ev.saturation:.4f}; "
+        f"feasible {ev.feasible}).",
         "Linearised hover poles [1/s] (rigid body, no motor lag or delay): x loop "
         f"{describe_poles(hover_poles(result.gains)['x'])}; z loop {describe_poles(hover_poles(result.gains)['z'])}.",
         "Restarts' best objectives: " + ", ".join(f"{v:.2f}" for v in result.restart_values)
         + f" (the {result.agreeing} best spread {100 * result.spread:.2f} %; agree within {100 * RESTART_AGREEMENT:.0f} %: "
         f"{'yes' if result.restarts_agree else 'no'}).",
     ]
+    if result.final:
+        lines.append(f"Restarts' best judged again{judged}: " + ", ".join(
+            f"{e.value:.2f}" + ("" if e.feasible else f" (infeasible: {e.reason})") for e in result.final) + ".")
+    if result.margins:
+        lines.append("Restarts' best delay margins by bisection: " + ", ".join(
+            margin_text(m) for m in result.margins) + ".")
+    return lines
 
 
 def step_response(gains: GainSet) -> dict[str, tuple[float, float]]:

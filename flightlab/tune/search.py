@@ -2,17 +2,19 @@
 and every population's flights run in parallel (a fork pool)."""
 from __future__ import annotations
 
+import copy
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from flightlab.control.gains import GainSet
 from flightlab.errors import ConfigError
-from flightlab.tune.objective import (Evaluation, Flight, Objective, delay_violation, fly_once, hover_violation, judge,
-                                      underdamped_at_hover)
-from flightlab.tune.space import free_parameters, from_search, search_bounds
+from flightlab.tune.delay_margin import margin_of, seed_margin
+from flightlab.tune.objective import (INFEASIBLE, Evaluation, Flight, Objective, delay_violation, fly_once,
+                                      hover_violation, judge, prepared, underdamped_at_hover)
+from flightlab.tune.space import BoundHit, bound_hits, free_parameters, from_search, search_bounds, widen
 from flightlab.workers import awaited, fork_pool, stop_pool
 
 SIGMA0 = 0.5
@@ -43,6 +45,18 @@ class TuneResult:
         How many of the best restarts must agree (the ``restarts`` asked for).
     spread : float
         (worst - best) / best over the ``agreeing`` best restarts' objectives.
+    final : list of Evaluation
+        Each restart's best judged again on the objective's ``final_runs`` (empty: not judged).
+    margins : list of float
+        Each restart's best's delay margin by bisection [s] (empty: not checked).
+    widened : list of (int, BoundHit)
+        Each widening of the box: the restart it happened in and the gain at the bound.
+    continuations : int
+        Searches run on after a widening (each with the budget of a restart).
+    at_bound : list of BoundHit
+        The result's gains still within 2 % of a bound of the final box (at the cap).
+    lower, upper : list of float
+        The final box (log of gain over start gain).
     """
 
     gains: GainSet
@@ -53,6 +67,13 @@ class TuneResult:
     budget_per_restart: int = 0
     agreeing: int = 1
     spread: float = np.nan
+    final: list[Evaluation] = field(default_factory=list)
+    margins: list[float] = field(default_factory=list)
+    widened: list[tuple[int, BoundHit]] = field(default_factory=list)
+    continuations: int = 0
+    at_bound: list[BoundHit] = field(default_factory=list)
+    lower: list[float] = field(default_factory=list)
+    upper: list[float] = field(default_factory=list)
 
     @property
     def restarts_agree(self) -> bool:
@@ -71,47 +92,88 @@ def _fly(task):
     return fly_once(*task)
 
 
+def _margin(task):
+    controller, gains, seed, options = task
+    return seed_margin(controller, gains, prepared(seed, options))
+
+
+Plan = list[tuple[int, int, float]]
+"""Flights to fly per candidate: (index into the objective's conditions, seed, added delay [s])."""
+
 
 class Evaluator:
     """Evaluates populations of gain sets: the hover damping check first (no flight), then run 0
-    with and without the added delay, then the other runs of the candidates that passed (again
-    with and without it), all in one pool."""
+    of the campaign with and without the added delay, then the other runs and the scenarios of
+    the candidates that passed (with the delay again on every run for the ``iae-ratio`` check),
+    all in one pool."""
 
     def __init__(self, controller: str, objective: Objective, jobs: int) -> None:
         self.controller, self.objective = controller, objective
-        self.options = objective.simulate_options()
-        self.delays = (0.0, objective.delay) if objective.delay > 0 else (0.0,)
+        self.options = [objective.simulate_options(c) for c in objective.conditions]
         self.pool = fork_pool(jobs) if jobs > 1 else None
 
-    def _map(self, tasks):
+    def _map(self, work, tasks):
         if self.pool is None:
-            return [_fly(t) for t in tasks]
-        return awaited(self.pool.map_async(_fly, tasks, chunksize=1))
+            return [work(t) for t in tasks]
+        return awaited(self.pool.map_async(work, tasks, chunksize=1))
+
+    def judged_on(self, objective: Objective) -> Evaluator:
+        """This evaluator (its pool) with another objective."""
+        other = copy.copy(self)
+        other.objective, other.options = objective, [objective.simulate_options(c) for c in objective.conditions]
+        return other
+
+    def margins(self, candidates: list[GainSet]) -> list[float]:
+        """Each candidate's delay margin by bisection [s] over the objective's ``margin_seeds``
+        seeds of its campaign (:mod:`flightlab.tune.delay_margin`), flown in the pool."""
+        obj = self.objective
+        seeds = [obj.first_seed + i for i in range(obj.margin_seeds)]
+        tasks = [(self.controller, g, seed, self.options[0]) for g in candidates for seed in seeds]
+        found, m = self._map(_margin, tasks), len(seeds)
+        return [margin_of(found[i * m:(i + 1) * m]) for i in range(len(candidates))]
 
     def __call__(self, candidates: list[GainSet]) -> list[Evaluation]:
         deficits = [hover_violation(g, self.objective.min_damping) for g in candidates]
         flown = iter(self._fly_candidates([g for g, v in zip(candidates, deficits) if v == 0.0]))
         return [next(flown) if v == 0.0 else underdamped_at_hover(v, self.objective.min_damping) for v in deficits]
 
-    def _fly_runs(self, candidates: list[GainSet], seeds: list[int]) -> list[list[list[Flight]]]:
-        """``out[i][d][r]``: candidate i flown on ``seeds[r]`` with delay ``self.delays[d]``."""
-        tasks = [(self.controller, g, seed, self.options, delay) for g in candidates for delay in self.delays
-                 for seed in seeds]
-        flown, m = self._map(tasks), len(seeds)
-        per = len(self.delays) * m
-        return [[flown[i * per + d * m:i * per + (d + 1) * m] for d in range(len(self.delays))]
-                for i in range(len(candidates))]
+    def plans(self) -> tuple[Plan, Plan]:
+        """The flights of a candidate before and after its run 0 passed the delay check."""
+        obj = self.objective
+        first, *others = obj.seeds
+        before = [(0, first, 0.0)] + ([(0, first, obj.delay)] if obj.delay > 0 else [])
+        after = [(0, s, 0.0) for s in others] + [(c, s, 0.0) for c in range(1, len(obj.conditions)) for s in obj.seeds]
+        if obj.delay > 0 and obj.delay_check == "iae-ratio":
+            after += [(0, s, obj.delay) for s in others]
+        return before, after
+
+    def _fly_plan(self, candidates: list[GainSet], plan: Plan) -> list[dict]:
+        """Per candidate, each flight of ``plan`` by its (condition, seed, delay)."""
+        tasks = [(self.controller, g, seed, self.options[c], delay, self.objective.spectra)
+                 for g in candidates for c, seed, delay in plan]
+        flown, m = self._map(_fly, tasks), len(plan)
+        return [dict(zip(plan, flown[i * m:(i + 1) * m])) for i in range(len(candidates))]
+
+    def _split(self, flights: dict) -> tuple[list[Flight], list[Flight] | None]:
+        """The nominal flights (the campaign's seeds, then each scenario's) and the delayed ones
+        (None without a delay check), in the order :func:`judge` pairs them."""
+        obj = self.objective
+        nominal = [flights[(c, s, 0.0)] for c in range(len(obj.conditions)) for s in obj.seeds
+                   if (c, s, 0.0) in flights]
+        late = [flights[(0, s, obj.delay)] for s in obj.seeds if (0, s, obj.delay) in flights]
+        return nominal, late if obj.delay > 0 else None
 
     def _fly_candidates(self, candidates: list[GainSet]) -> list[Evaluation]:
-        obj = self.objective
-        first, rest = obj.seeds[:1], obj.seeds[1:]
-        runs = self._fly_runs(candidates, first)
-        checked = len(self.delays) > 1
-        passed = [i for i, r in enumerate(runs) if not checked or delay_violation(r[1], r[0], obj) == 0.0]
-        for i, more in zip(passed, self._fly_runs([candidates[i] for i in passed], rest)):
-            for d in range(len(self.delays)):
-                runs[i][d] += more[d]
-        return [judge(r[0], r[1] if checked else None, obj) for r in runs]
+        before, after = self.plans()
+        runs = self._fly_plan(candidates, before)
+        passed = []
+        for i, r in enumerate(runs):
+            nominal, late = self._split(r)
+            if delay_violation(late, nominal, self.objective) == 0.0:
+                passed.append(i)
+        for i, more in zip(passed, self._fly_plan([candidates[i] for i in passed], after)):
+            runs[i].update(more)
+        return [judge(*self._split(r), self.objective) for r in runs]
 
     def close(self, abandoned: bool = False) -> None:
         """Stop the worker processes: when they are idle, or at once if the search is ``abandoned``."""
@@ -125,13 +187,18 @@ class Evaluator:
 def tune(start: GainSet, objective: Objective, evals_per_parameter: int = 60, restarts: int = 3,
          seed: int = 1, jobs: int | None = None, popsize: int | None = None,
          max_restarts: int | None = None,
-         progress: Callable[[int, int, float], None] | None = None) -> TuneResult:
+         progress: Callable[[int, int, float], None] | None = None,
+         stage: Callable[[str], None] | None = None) -> TuneResult:
     """Tune ``start``'s free gains (:func:`~flightlab.tune.space.free_parameters`) by CMA-ES.
 
     The search runs ``restarts`` independent CMA-ES restarts, then more, up to ``max_restarts``,
     until the ``restarts`` best agree within :data:`RESTART_AGREEMENT`: a restart stuck at a worse
     local optimum does not cast doubt on an optimum that the others reach, and the stopping rule
-    looks only at the restarts' own values.
+    looks only at the restarts' own values. A restart whose best has a gain within 2 % of a bound
+    of the box widens that side (:func:`~flightlab.tune.space.widen`, up to the objective's
+    ``max_box`` x the start) and searches on from its best point with another budget, until no
+    gain is at a bound it can widen; the box stays widened for the restarts after it. Each restart's best is then judged again
+    (:func:`judge_again`) where the objective asks for it, and the result is the best of those.
 
     Parameters
     ----------
@@ -153,6 +220,8 @@ def tune(start: GainSet, objective: Objective, evals_per_parameter: int = 60, re
         Most restarts to run (default: ``restarts``, no extra restart).
     progress : callable, optional
         ``progress(evaluations_done, evaluations_planned, best_value)`` after each population.
+    stage : callable, optional
+        ``stage(text)`` when the search ends and each restart's best is judged again.
     """
     import cma
 
@@ -165,40 +234,86 @@ def tune(start: GainSet, objective: Objective, evals_per_parameter: int = 60, re
     evaluator = Evaluator(start.controller, objective, jobs or os.cpu_count() or 1)
     name = f"{start.name}-tuned"
     best_per_restart: list[tuple[float, np.ndarray, Evaluation]] = []
-    done = 0
+    widened: list[tuple[int, BoundHit]] = []
+    done = continuations = 0
+
+    def search(x0: np.ndarray, restart: int) -> tuple[float, np.ndarray, Evaluation]:
+        nonlocal done
+        planned = budget * (max(restarts, restart + 1) + continuations)
+        options = {"seed": seed + restart, "bounds": [lower, upper], "maxfevals": budget,
+                   "verbose": -9, "verb_log": 0, "verb_disp": 0}
+        if popsize:
+            options["popsize"] = popsize
+        es = cma.CMAEvolutionStrategy(x0, SIGMA0, options)
+        best: tuple[float, np.ndarray, Evaluation] | None = None
+        used = 0
+        while used < budget:
+            points = es.ask()[:budget - used]
+            evaluations = evaluator([from_search(start, x, name) for x in points])
+            values = [e.value for e in evaluations]
+            if len(points) == es.popsize:
+                es.tell(points, values)
+            for x, e in zip(points, evaluations):
+                if best is None or e.value < best[0]:
+                    best = (e.value, np.array(x), e)
+            used += len(points)
+            done += len(points)
+            if progress:
+                progress(done, planned, min(b[0] for b in best_per_restart + [best]))
+        return best
+
     try:
         while len(best_per_restart) < restarts or (
                 len(best_per_restart) < max_restarts
                 and best_spread([b[0] for b in best_per_restart], restarts) > RESTART_AGREEMENT):
-            planned = budget * max(restarts, len(best_per_restart) + 1)
-            options = {"seed": seed + len(best_per_restart), "bounds": [lower, upper], "maxfevals": budget,
-                       "verbose": -9, "verb_log": 0, "verb_disp": 0}
-            if popsize:
-                options["popsize"] = popsize
-            es = cma.CMAEvolutionStrategy(np.zeros(n), SIGMA0, options)
-            best: tuple[float, np.ndarray, Evaluation] | None = None
-            used = 0
-            while used < budget:
-                points = es.ask()[:budget - used]
-                evaluations = evaluator([from_search(start, x, name) for x in points])
-                values = [e.value for e in evaluations]
-                if len(points) == es.popsize:
-                    es.tell(points, values)
-                for x, e in zip(points, evaluations):
-                    if best is None or e.value < best[0]:
-                        best = (e.value, np.array(x), e)
-                used += len(points)
-                done += len(points)
-                if progress:
-                    progress(done, planned, min(b[0] for b in best_per_restart + [best]))
+            restart = len(best_per_restart)
+            best = search(np.zeros(n), restart)
+            while best[2].feasible:   # a gain at a bound of the box: widen that side and search on from the best
+                lower, upper, grown = widen(bound_hits(best[1], lower, upper), lower, upper, objective.max_box)
+                if not grown:
+                    break
+                widened += [(restart, hit) for hit in grown]
+                continuations += 1
+                further = search(best[1], restart)
+                best = further if further[0] < best[0] else best
             best_per_restart.append(best)
+        values = [b[0] for b in best_per_restart]
+        gains = [from_search(start, b[1], name) for b in best_per_restart]
+        if stage and (objective.final_runs or objective.min_margin > 0):
+            stage(f"judging each restart's best on {max(objective.runs, objective.final_runs)} seeds"
+                  + (" and bisecting its delay margin" if objective.min_margin > 0 else ""))
+        final, margins = judge_again(evaluator, gains, objective)
     except BaseException:
         evaluator.close(abandoned=True)
         raise
     evaluator.close()
-    values = [b[0] for b in best_per_restart]
-    k = int(np.argmin(values))
-    return TuneResult(gains=from_search(start, best_per_restart[k][1], name), evaluation=best_per_restart[k][2],
-                      restart_values=values, restart_gains=[from_search(start, b[1], name) for b in best_per_restart],
-                      evaluations=done, budget_per_restart=budget, agreeing=restarts,
-                      spread=best_spread(values, restarts))
+    ranked = [e.value for e in final] if final else values
+    k = int(np.argmin(ranked))
+    return TuneResult(gains=gains[k], evaluation=final[k] if final else best_per_restart[k][2],
+                      restart_values=values, restart_gains=gains, evaluations=done, budget_per_restart=budget,
+                      agreeing=restarts, spread=best_spread(values, restarts), final=final, margins=margins,
+                      widened=widened, continuations=continuations, at_bound=bound_hits(best_per_restart[k][1], lower, upper),
+                      lower=list(lower), upper=list(upper))
+
+
+def judge_again(evaluator: Evaluator, gains: list[GainSet], objective: Objective) -> tuple[list[Evaluation], list[float]]:
+    """Each restart's best judged on the objective's ``final_runs`` (at least its ``runs``) and,
+    where still feasible, its delay margin by bisection, where the objective asks for them: a
+    best whose margin is below ``min_margin`` is infeasible, at :data:`INFEASIBLE` times 2 plus
+    its shortfall over ``min_margin`` (2 to 3). Returns (evaluations, margins [s], NaN where not
+    bisected), each empty where not asked for."""
+    if not objective.final_runs and not objective.min_margin > 0:
+        return [], []
+    runs = max(objective.runs, objective.final_runs)
+    final = evaluator.judged_on(replace(objective, runs=runs))(gains) if runs > objective.runs else evaluator(gains)
+    if not objective.min_margin > 0:
+        return final, []
+    feasible = [i for i, e in enumerate(final) if e.feasible]
+    margins = [float("nan")] * len(gains)
+    for i, margin in zip(feasible, evaluator.margins([gains[i] for i in feasible])):
+        margins[i] = margin
+        if margin < objective.min_margin - 1e-9:
+            short = (objective.min_margin - margin) / objective.min_margin
+            final[i] = replace(final[i], value=INFEASIBLE * (2.0 + short), feasible=False,
+                               reason=f"delay margin {1000 * margin:.0f} ms < {1000 * objective.min_margin:.0f} ms")
+    return final, margins

@@ -10,7 +10,15 @@ from flightlab.control.gains import INTEGRAL_GAINS, GainSet, with_integral
 from flightlab.registry import SIMULATED, controller
 
 SEARCH_FACTOR = 10.0
-"""Each gain is searched within [start / SEARCH_FACTOR, start * SEARCH_FACTOR]."""
+"""Each gain is searched within [start / SEARCH_FACTOR, start * SEARCH_FACTOR] at first."""
+
+MAX_SEARCH_FACTOR = 100.0
+"""Protocol v3 widens the box, by SEARCH_FACTOR at a time, up to [start / 100, start * 100]
+(:attr:`flightlab.tune.objective.Objective.max_box`): a gain found at this cap is a finding, not
+a tuned value."""
+
+NEAR_BOUND = 0.02
+"""A gain within 2 % of a bound of its box (a ratio) is at that bound."""
 
 
 @dataclass(frozen=True)
@@ -85,3 +93,40 @@ def search_bounds(start: GainSet) -> tuple[list[float], list[float]]:
     """Lower and upper bounds of the search point (log of gain over start gain)."""
     n = len(free_parameters(start))
     return [-math.log(SEARCH_FACTOR)] * n, [math.log(SEARCH_FACTOR)] * n
+
+
+@dataclass(frozen=True)
+class BoundHit:
+    """A free gain found at a bound of its box: ``index`` (in :func:`free_parameters` order),
+    ``side`` (-1 lower, +1 upper) and ``factor``, the box's extent on that side (x start)."""
+
+    index: int
+    side: int
+    factor: float
+
+
+def bound_hits(x, lower, upper) -> list[BoundHit]:
+    """The coordinates of the search point ``x`` within :data:`NEAR_BOUND` of a bound."""
+    near = math.log(1.0 + NEAR_BOUND)
+    hits = []
+    for i, (xi, lo, hi) in enumerate(zip(x, lower, upper)):
+        if xi <= lo + near:
+            hits.append(BoundHit(i, -1, math.exp(-lo)))
+        elif xi >= hi - near:
+            hits.append(BoundHit(i, +1, math.exp(hi)))
+    return hits
+
+
+def widen(hits: list[BoundHit], lower: list[float], upper: list[float],
+          cap_factor: float = MAX_SEARCH_FACTOR) -> tuple[list[float], list[float], list[BoundHit]]:
+    """The box with each hit side that is below ``cap_factor`` (x start) widened by
+    :data:`SEARCH_FACTOR` (to the cap at most), and the hits widened (the others are at the cap)."""
+    lower, upper, grown = list(lower), list(upper), []
+    cap = math.log(cap_factor)
+    for hit in hits:
+        bounds = lower if hit.side < 0 else upper
+        extent = abs(bounds[hit.index])
+        if extent < cap - 1e-9:
+            bounds[hit.index] = hit.side * min(cap, extent + math.log(SEARCH_FACTOR))
+            grown.append(hit)
+    return lower, upper, grown

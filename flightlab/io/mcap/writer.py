@@ -32,6 +32,12 @@ MESSAGE_TYPES = {
     "actuator_outputs": "px4_msgs/msg/ActuatorOutputs",
     "vehicle_status": "px4_msgs/msg/VehicleStatus",
     "battery_status": "px4_msgs/msg/BatteryStatus",
+    "estimator_innovations": "px4_msgs/msg/EstimatorInnovations",
+    "estimator_innovation_variances": "px4_msgs/msg/EstimatorInnovations",
+    "sensor_combined": "px4_msgs/msg/SensorCombined",
+    "vehicle_air_data": "px4_msgs/msg/VehicleAirData",
+    "vehicle_gps_position": "px4_msgs/msg/SensorGps",
+    "vehicle_land_detected": "px4_msgs/msg/VehicleLandDetected",
     "flightlab_true_state": "flightlab_msgs/msg/TrueState",
 }
 """PX4 topic -> ROS 2 message type written for it."""

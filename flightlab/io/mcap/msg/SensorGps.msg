@@ -1,0 +1,13 @@
+uint64 timestamp
+float64 latitude_deg
+float64 longitude_deg
+float64 altitude_msl_m
+float32 eph
+float32 epv
+float32 vel_m_s
+float32 vel_n_m_s
+float32 vel_e_m_s
+float32 vel_d_m_s
+uint8 fix_type
+bool vel_ned_valid
+uint8 satellites_used
