@@ -83,8 +83,8 @@ def test_the_mixed_model_check_agrees_with_the_moments_on_a_balanced_design():
     assert check.converged and check.estimate != pytest.approx(compare_airframes(a, b, unbalanced).difference.estimate,
                                                                rel=1e-6)
     # one pair per airframe, or no spread in the differences: no fit, rather than a singular one
-    assert mixed_model_check(a[:5], b[:5], np.arange(5)) is None
-    assert mixed_model_check(b + 3.0, b, airframe) is None
+    assert mixed_model_check(a[:5], b[:5], np.arange(5)) == "one pair per airframe"
+    assert mixed_model_check(b + 3.0, b, airframe) == "the differences do not vary"
 
 
 def test_the_airframe_spread_interval_covers_the_true_sd():

@@ -150,10 +150,10 @@ def test_estimator_removes_the_altitude_chattering():
 def test_a_logs_ekf2_parameters_set_the_filter():
     """Each EKF2 or ATT parameter a log has replaces PX4's default (EKF2_GPS_DELAY from ms to filter
     steps); a float32 value reads as it was set; the rest stay; to_px4 inverts it."""
-    logged = {"EKF2_BARO_NOISE": np.float32(2.0), "EKF2_GPS_V_NOISE": np.float32(0.3), "EKF2_GPS_DELAY": 200.0,
+    logged = {"EKF2_BARO_NOISE": np.float32(2.0), "EKF2_GPS_V_NOISE": np.float32(0.4), "EKF2_GPS_DELAY": 200.0,
               "MC_ROLL_P": 6.5}
     params = from_px4(logged)
-    assert (params.baro_noise, params.gps_vel_noise, params.gps_delay_steps) == (2.0, 0.3, 20)
-    assert params._replace(baro_noise=3.5, gps_delay_steps=11) == PX4_DEFAULTS
+    assert (params.baro_noise, params.gps_vel_noise, params.gps_delay_steps) == (2.0, 0.4, 20)
+    assert params._replace(baro_noise=3.5, gps_vel_noise=0.3, gps_delay_steps=11) == PX4_DEFAULTS
     assert from_px4(to_px4(params)) == params and set(to_px4(params)) == set(PX4_PARAMETERS.values())
     assert to_px4(PX4_DEFAULTS)["EKF2_GPS_DELAY"] == pytest.approx(110.0)

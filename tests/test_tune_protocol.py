@@ -215,7 +215,8 @@ def test_the_feasible_px4_set_of_protocol_v3_holds_its_claims():
     again."""
     header = header_of(EXAMPLE.read_text())
     gains = load_gains(str(EXAMPLE))
-    assert objective_of(header) == replace(V3, protocol="v2", max_box=SEARCH_FACTOR)   # the header's v3 values
+    assert "Protocol v3 (docs/tuning.md)." not in header   # written before headers named it: the rest is v3's
+    assert replace(objective_of(header), protocol="v3") == V3
     result_holds(gains, header)
     margin_holds(gains, header)
     steps_hold(gains, header)

@@ -50,6 +50,12 @@ def objective_of(header: str) -> Objective:
     if "Result on seeds" in header:
         final0, final1 = claim(r"Result on seeds (\d+)-(\d+)", header)
         options["final_runs"] = int(final1) - int(final0) + 1
+    protocol = re.search(r"Protocol (\S+) \(docs/tuning.md\)", header)
+    if protocol:
+        options["protocol"] = protocol.group(1)
+    box = re.search(r"widened by x[\d.]+ up to x" + NUMBER, header)
+    if box:
+        options["max_box"] = float(box.group(1))
     return Objective(runs=int(last) - int(first) + 1, first_seed=int(first), weight=float(weight),
                      max_saturation=float(max_sat), min_damping=float(damping), delay=float(delay_ms) / 1000,
                      campaign=campaign, mission=mission, state=state,
@@ -65,7 +71,11 @@ def result_holds(gains: GainSet, header: str, label: str = "Result") -> None:
         label + r"(?: on seeds \d+-\d+)?: objective " + NUMBER + r" \(IAE x " + NUMBER + ", y " + NUMBER + ", z "
         + NUMBER + "; chattering " + NUMBER + r" (?:%/s|%\^2); saturation share " + NUMBER + "; feasible True", header))
     judged = replace(objective, runs=max(objective.runs, objective.final_runs))
-    ev = Evaluator(gains.controller, judged, jobs=2)([gains])[0]
+    evaluator = Evaluator(gains.controller, judged, jobs=2)
+    try:
+        ev = evaluator([gains])[0]
+    finally:
+        evaluator.close()
     assert ev.feasible and ev.delay_stable
     assert ev.value == pytest.approx(value, abs=0.006)
     np.testing.assert_allclose(ev.iae, (ix, iy, iz), atol=0.06)
@@ -80,7 +90,9 @@ def margin_holds(gains: GainSet, header: str) -> None:
     value, = claim(r"Result on seeds \d+-\d+: objective " + NUMBER, header)
     judged = claim(r"Restarts' best judged again on seeds \d+-\d+: (.*?)\. Restarts'", header)[0]
     values = [float(v.split(" ")[0]) for v in judged.split(", ") if re.match(r"^[\d.]+( |$)", v)]
-    margins = [float(m) for m in re.findall(NUMBER + " ms", claim(r"delay margins by bisection: (.*?)\.", header)[0])]
+    stated = claim(r"delay margins by bisection: (.*?)\.(?: |$)", header)[0].split(", ")
+    margins = [float(m.split(" ")[0]) if m.endswith(" ms") else np.nan for m in stated]   # by restart
+    assert len(margins) == len(values)
     seeds = range(objective.first_seed, objective.first_seed + objective.margin_seeds)
     found = margin_of(delay_margin(gains.controller, gains, seeds, campaign=objective.campaign,
                                    mission=objective.mission))
@@ -96,13 +108,17 @@ def step_response(gains: GainSet | str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def steps_hold(gains: GainSet | str, header: str, label: str = "Step response") -> None:
-    """The ``label`` claim: overshoot and 2 % settling time of the 1 m steps in x and z."""
+    """The ``label`` claim: overshoot and 2 % settling time of the 1 m steps in x and z (or that
+    a step does not settle within the step mission)."""
     t, moved = step_response(gains)
     for axis, k in (("x", 0), ("z", 2)):
-        overshoot, settle = map(float, claim(
-            rf"{label} \(full simulator[^)]*\): .*?1 m step in {axis}: overshoot {NUMBER} %, 2 % settling {NUMBER} s",
-            header))
+        overshoot, settle, window = claim(
+            rf"{label} \(full simulator[^)]*\): .*?1 m step in {axis}: overshoot {NUMBER} %, "
+            rf"(?:2 % settling {NUMBER} s|not settled within {NUMBER} s)", header)
         x = moved[:, k]
-        assert max(0.0, 100 * (x.max() - 1.0)) == pytest.approx(overshoot, abs=0.06)   # 0: never reached
+        assert max(0.0, 100 * (x.max() - 1.0)) == pytest.approx(float(overshoot), abs=0.06)   # 0: never reached
         outside = np.nonzero(np.abs(x - 1.0) > 0.02)[0]
-        assert t[outside[-1]] == pytest.approx(settle, abs=0.015)
+        if window is not None:
+            assert outside[-1] == len(x) - 1 and t[-1] == pytest.approx(float(window), abs=0.015)
+        else:
+            assert t[outside[-1]] == pytest.approx(float(settle), abs=0.015)

@@ -552,7 +552,7 @@ def airframe_findings(runs: pd.DataFrame, pairs: list[tuple[str, str]]) -> list[
     return [_airframe_finding(*row, p_holm) for row, p_holm in zip(rows, adjusted)]
 
 
-def _airframe_finding(axis: str, state: str, ga: str, gb: str, xb: np.ndarray, mixed: MixedModelCheck | None,
+def _airframe_finding(axis: str, state: str, ga: str, gb: str, xb: np.ndarray, mixed: MixedModelCheck | str,
                       r: AirframeComparison, p_holm: float) -> dict:
     scale = 100.0 / float(np.mean(xb))
     pct, pct_low, pct_high = (scale * v for v in (r.difference.estimate, r.difference.low, r.difference.high))
@@ -576,7 +576,7 @@ def _airframe_finding(axis: str, state: str, ga: str, gb: str, xb: np.ndarray, m
             f"{np.max(r.percent):+.1f} %{spread}; check, a mixed model (REML, a random intercept per airframe): "
             + (f"{ga} - {gb} = {mixed.estimate:+.1f} (SE {mixed.se:.1f}, Wald p = {mixed.p:.3g}), SD of the effect "
                f"across airframes {mixed.airframe_sd:.1f}{'' if mixed.converged else ' (not converged)'}."
-               if mixed else "not fitted (one pair per airframe, or no spread in the differences)."))
+               if isinstance(mixed, MixedModelCheck) else f"not fitted: {mixed}."))
     claim, sentence = _claim(lower, ga, gb, verdict)
     return {"kind": "airframe", "metric": f"IAE {axis} over airframes", "axis": axis, "state": state, "groups": [ga, gb],
             "verdict": verdict, "outcome": _outcome(verdict, claim), "lower": lower, "higher": higher,
@@ -584,8 +584,9 @@ def _airframe_finding(axis: str, state: str, ga: str, gb: str, xb: np.ndarray, m
             "pooled_p": float(r.pooled_p), "airframes": r.airframes, "pairs": r.pairs,
             "per_airframe_percent": [float(v) for v in r.percent],
             "spread": float(r.spread.estimate), "spread_ci": [float(r.spread.low), float(r.spread.high)],
-            "mixed_model": None if mixed is None else {"estimate": mixed.estimate, "se": mixed.se, "p": mixed.p,
-                                                       "airframe_sd": mixed.airframe_sd, "converged": mixed.converged},
+            "mixed_model": ({"estimate": mixed.estimate, "se": mixed.se, "p": mixed.p, "airframe_sd": mixed.airframe_sd,
+                             "converged": mixed.converged} if isinstance(mixed, MixedModelCheck)
+                            else {"not_fitted": mixed}),
             "paper_claim": claim,
             "effect": _effect(ga, gb, "the mean IAE over airframes", pct, (pct_low, pct_high), None),
             "text": text + sentence}

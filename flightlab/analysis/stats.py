@@ -443,9 +443,9 @@ class MixedModelCheck:
     converged: bool
 
 
-def mixed_model_check(a, b, airframe) -> MixedModelCheck | None:
-    """Fit :class:`MixedModelCheck` to pairs ``a[i]``, ``b[i]`` flown by ``airframe[i]``; None where
-    the model cannot be fitted: one pair per airframe (the random intercept and the residual are
+def mixed_model_check(a, b, airframe) -> MixedModelCheck | str:
+    """Fit :class:`MixedModelCheck` to pairs ``a[i]``, ``b[i]`` flown by ``airframe[i]``; where the
+    model cannot be fitted, why: one pair per airframe (the random intercept and the residual are
     not told apart), a difference that does not vary, or a fit that fails."""
     import warnings
 
@@ -453,16 +453,18 @@ def mixed_model_check(a, b, airframe) -> MixedModelCheck | None:
 
     d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
     groups = np.asarray(airframe)
-    if len(d) <= len(np.unique(groups)) or not np.ptp(d) > 0:
-        return None
+    if len(d) <= len(np.unique(groups)):
+        return "one pair per airframe"
+    if not np.ptp(d) > 0:
+        return "the differences do not vary"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")   # a boundary fit (tau = 0) warns; it is reported as it is
         try:
             fit = MixedLM(d, np.ones((len(d), 1)), groups=groups).fit(reml=True)
-        except (np.linalg.LinAlgError, ValueError):
-            return None
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            return f"the fit failed ({exc})"
     se = float(fit.bse_fe[0])
     if not np.isfinite(se) or se <= 0.0:
-        return None
+        return f"the fit gave no standard error (SE {se:g})"
     return MixedModelCheck(float(fit.fe_params[0]), se, float(fit.pvalues[0]),
                            float(np.sqrt(max(float(np.asarray(fit.cov_re)[0, 0]), 0.0))), bool(fit.converged))

@@ -35,8 +35,8 @@ def tune(
     min_damping: Annotated[Optional[float], typer.Option(
         min=0.0, max=1.0, help="Smallest damping ratio of a linearised hover pole. Default 0.3.")] = None,
     delay: Annotated[Optional[float], typer.Option(
-        min=0.0, help="Added loop delay of the search's stability check [s] (0: no check). Default: v3 0.06, "
-                      "v2 0.04.")] = None,
+        min=0.0, help="Added loop delay of the search's stability check [s] (0: no delay check, and no margin "
+                      "constraint). Default: v3 0.06, v2 0.04.")] = None,
     evals_per_parameter: Annotated[int, typer.Option(min=1, help="Evaluations per free parameter and restart.")] = 60,
     restarts: Annotated[int, typer.Option(min=1, help="Independent CMA-ES restarts whose best objectives must agree within 2 %.")] = 3,
     max_restarts: Annotated[int, typer.Option(min=1, help="Most restarts: more run until the best --restarts agree.")] = 6,
@@ -65,6 +65,8 @@ def tune(
         raise ConfigError(None, f"unknown protocol {protocol!r} (use {', '.join(PROTOCOLS)})")
     given = {"runs": runs, "first_seed": first_seed, "weight": weight, "max_saturation": max_saturation,
              "min_damping": min_damping, "delay": delay}
+    if delay == 0.0:   # no delay check at all: nor the margin constraint after the search
+        given["min_margin"] = 0.0
     objective = replace(PROTOCOLS[protocol], campaign=None if campaign == "none" else campaign, estimator=estimator,
                         mission=mission, **{k: v for k, v in given.items() if v is not None})
     total = evals_per_parameter * len(free_parameters(start)) * restarts

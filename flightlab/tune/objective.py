@@ -256,7 +256,7 @@ class Flight:
         return self.chattering if measure == "variation" else self.motor_power
 
 
-@lru_cache(maxsize=32)
+@lru_cache(maxsize=128)   # v3 judges each restart's best on 20 seeds x 6 conditions
 def _prepared(seed: int, options: tuple) -> RunConditions:
     return prepare_run(seed=seed, **dict(options))
 

@@ -152,9 +152,10 @@ def provenance(result: TuneResult, objective: Objective, start: GainSet, seed: i
     return lines
 
 
-def step_response(gains: GainSet) -> dict[str, tuple[float, float]]:
+def step_response(gains: GainSet) -> dict[str, tuple[float, float | None]]:
     """Overshoot [%] and 2 % settling time [s] of the x and z position loops on the 1 m step of
-    :data:`flightlab.mission.STEP` (full simulator, no wind, no sensor errors)."""
+    :data:`flightlab.mission.STEP` (full simulator, no wind, no sensor errors); the settling time
+    is None where the last sample is still outside the 2 % band (not settled in the mission)."""
     from flightlab.sim.runner import simulate
 
     result = simulate(gains.controller, gains, mission=STEP, wind="none", noise="none")
@@ -163,8 +164,15 @@ def step_response(gains: GainSet) -> dict[str, tuple[float, float]]:
     for axis, k in (("x", 0), ("z", 2)):
         moved = result.true[:, k] - result.true[0, k]
         outside = np.nonzero(np.abs(moved - 1.0) > 0.02)[0]
-        out[axis] = (max(0.0, 100.0 * (moved.max() - 1.0)), float(t[outside[-1]]) if len(outside) else 0.0)
+        settled = not len(outside) or outside[-1] < len(moved) - 1
+        out[axis] = (max(0.0, 100.0 * (moved.max() - 1.0)),
+                     (float(t[outside[-1]]) if len(outside) else 0.0) if settled else None)
     return out
+
+
+def _settling(settle: float | None) -> str:
+    window = STEP.duration - STEP.starts[0]
+    return f"2 % settling {settle:.2f} s" if settle is not None else f"not settled within {window:.2f} s"
 
 
 def response_claims(gains: GainSet) -> list[str]:
@@ -172,7 +180,7 @@ def response_claims(gains: GainSet) -> list[str]:
     altitude law's form and its ultimate bound under a constant 1 m/s^2 disturbance."""
     steps = step_response(gains)
     lines = ["Step response (full simulator, no wind or sensor errors): " + "; ".join(
-        f"1 m step in {axis}: overshoot {over:.2f} %, 2 % settling {settle:.2f} s"
+        f"1 m step in {axis}: overshoot {over:.2f} %, {_settling(settle)}"
         for axis, (over, settle) in steps.items()) + "."]
     if gains.sliding_mode is not None:
         smc = gains.sliding_mode

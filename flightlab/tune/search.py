@@ -282,7 +282,7 @@ def tune(start: GainSet, objective: Objective, evals_per_parameter: int = 60, re
         if stage and (objective.final_runs or objective.min_margin > 0):
             stage(f"judging each restart's best on {max(objective.runs, objective.final_runs)} seeds"
                   + (" and bisecting its delay margin" if objective.min_margin > 0 else ""))
-        final, margins = judge_again(evaluator, gains, objective)
+        final, margins = judge_again(evaluator, gains, objective, [b[2] for b in best_per_restart])
     except BaseException:
         evaluator.close(abandoned=True)
         raise
@@ -296,16 +296,18 @@ def tune(start: GainSet, objective: Objective, evals_per_parameter: int = 60, re
                       lower=list(lower), upper=list(upper))
 
 
-def judge_again(evaluator: Evaluator, gains: list[GainSet], objective: Objective) -> tuple[list[Evaluation], list[float]]:
+def judge_again(evaluator: Evaluator, gains: list[GainSet], objective: Objective,
+                searched: list[Evaluation]) -> tuple[list[Evaluation], list[float]]:
     """Each restart's best judged on the objective's ``final_runs`` (at least its ``runs``) and,
     where still feasible, its delay margin by bisection, where the objective asks for them: a
     best whose margin is below ``min_margin`` is infeasible, at :data:`INFEASIBLE` times 2 plus
     its shortfall over ``min_margin`` (2 to 3). Returns (evaluations, margins [s], NaN where not
-    bisected), each empty where not asked for."""
+    bisected), each empty where not asked for. ``searched`` holds the search's own evaluations,
+    which stand where the final runs are no more than the search's."""
     if not objective.final_runs and not objective.min_margin > 0:
         return [], []
     runs = max(objective.runs, objective.final_runs)
-    final = evaluator.judged_on(replace(objective, runs=runs))(gains) if runs > objective.runs else evaluator(gains)
+    final = evaluator.judged_on(replace(objective, runs=runs))(gains) if runs > objective.runs else list(searched)
     if not objective.min_margin > 0:
         return final, []
     feasible = [i for i, e in enumerate(final) if e.feasible]
