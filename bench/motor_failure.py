@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 from pyulog import ULog
 
+from flightlab.frames import quaternion_to_euler
+
 WINDOW_S = 1.0
 
 
@@ -45,9 +47,7 @@ def main() -> None:
     rpm = np.column_stack([esc[f"esc[{i}].esc_rpm"] for i in range(4)]).astype(float)
     current = np.column_stack([esc[f"esc[{i}].esc_current"] for i in range(4)]).astype(float)
     per_speed = current / np.maximum(rpm, 1.0) ** 2
-    q = np.column_stack([att[f"q[{i}]"] for i in range(4)]).astype(float)
-    roll = np.degrees(np.arctan2(2 * (q[:, 0] * q[:, 1] + q[:, 2] * q[:, 3]), 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2)))
-    pitch = np.degrees(np.arcsin(np.clip(2 * (q[:, 0] * q[:, 2] - q[:, 3] * q[:, 1]), -1, 1)))
+    roll, pitch = (np.degrees(a) for a in quaternion_to_euler(*(att[f"q[{i}]"] for i in range(4)))[:2])
     land = data[("vehicle_land_detected", 0)]
     flying = sec(land)[np.asarray(land["landed"]) == 0]
     start, end = float(flying[0]), float(sec(land)[-1])

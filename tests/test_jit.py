@@ -5,8 +5,6 @@ import os
 import subprocess
 import sys
 
-import pytest
-
 from flightlab import code_digest, jit
 
 from conftest import REPO
@@ -47,9 +45,9 @@ def _cache_path(env: dict[str, str]) -> str:
     return done.stdout.split("\n")[:2]
 
 
-@pytest.mark.skipif(not jit.JIT_ENABLED, reason="FLIGHTLAB_NO_JIT is set: nothing is compiled")
 def test_a_process_compiles_into_the_folder_of_its_code_unless_the_user_chose_one(tmp_path):
-    env = {k: v for k, v in os.environ.items() if k != jit.CACHE_ENVIRON}
+    # the processes compile whatever this one does: a FLIGHTLAB_NO_JIT of the caller is not theirs
+    env = {k: v for k, v in os.environ.items() if k not in (jit.CACHE_ENVIRON, "FLIGHTLAB_NO_JIT")}
     expected = REPO / "flightlab" / "__pycache__" / "numba" / code_digest.code_digest()[:16]
     path, setting = _cache_path(env)
     assert path.startswith(str(expected)) and setting == ""   # numba's own setting is left as it was

@@ -18,6 +18,7 @@ from flightlab.analysis.spectrum import band_power
 from flightlab.calibrate.gps import innovation_samples
 from flightlab.calibrate.segments import find_segments, held, seconds
 from flightlab.errors import MissingDataError
+from flightlab.frames import quaternion_to_euler
 from flightlab.io.ulog.topics import RawTopics, read_topics
 from flightlab.mission import Mission, sampled_mission
 
@@ -80,10 +81,10 @@ def setpoint_mission(raw: RawTopics, start: float, end: float) -> Mission:
 
 
 def roll_pitch(t: np.ndarray, table: dict, field: str) -> tuple[np.ndarray, np.ndarray]:
-    """Roll and pitch [rad] of the quaternion ``field[0..3]`` (w, x, y, z) of ``table``, held at ``t``."""
-    q = np.column_stack([held(t, table, f"{field}[{i}]").astype(float) for i in range(4)])
-    roll = np.arctan2(2 * (q[:, 0] * q[:, 1] + q[:, 2] * q[:, 3]), 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2))
-    pitch = np.arcsin(np.clip(2 * (q[:, 0] * q[:, 2] - q[:, 3] * q[:, 1]), -1, 1))
+    """Roll and pitch [rad] of the quaternion ``field[0..3]`` (w, x, y, z) of ``table``, held at
+    ``t`` (NaN where the quaternion is all zero)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        roll, pitch, _ = quaternion_to_euler(*(held(t, table, f"{field}[{i}]") for i in range(4)))
     return roll, pitch
 
 
@@ -97,42 +98,31 @@ def set_quaternion(t: np.ndarray, att_sp: dict) -> np.ndarray:
     return valid
 
 
-def flight_statistics(raw: RawTopics, start: float, end: float) -> dict[str, float | None]:
-    """Tracking, attitude, rate, thrust, motor and innovation statistics over [start, end] of a log."""
+def flight_statistics(raw: RawTopics, start: float, end: float, series: dict[str, np.ndarray]) -> dict[str, float | None]:
+    """Tracking, attitude, rate, thrust, motor and innovation statistics over [start, end] of a log,
+    the time series among them from ``series`` (its :func:`flight_series`)."""
     out: dict[str, float | None] = {}
-    t = np.arange(start, end, 0.02)
-    sp, lpos = raw.table("trajectory_setpoint"), raw.table("vehicle_local_position")
-    fields = SETPOINT["new"] if sp is not None and "position[0]" in sp else SETPOINT["old"]
-    for a, axis in enumerate("xyz"):
-        if sp is None or lpos is None:
-            out[f"position error std {axis}"] = None
-            continue
-        e = held(t, lpos, axis).astype(float) - held(t, sp, fields[a]).astype(float)
+    for axis in "xyz":
+        e = series[axis] - series[f"sp_{axis}"] if axis in series and f"sp_{axis}" in series else np.zeros(0)
         out[f"position error std {axis}"] = float(np.std(e[np.isfinite(e)])) if np.isfinite(e).sum() > 10 else None
-    att, att_sp = raw.table("vehicle_attitude"), raw.table("vehicle_attitude_setpoint")
-    if att is not None:
-        roll, pitch = roll_pitch(t, att, "q")
-        out["roll std"], out["pitch std"] = float(np.std(roll)), float(np.std(pitch))
-        if att_sp is not None and "q_d[0]" in att_sp:
-            valid = set_quaternion(t, att_sp)
-            for axis, angle, wanted in zip(("roll", "pitch"), (roll, pitch), roll_pitch(t, att_sp, "q_d")):
-                e = np.angle(np.exp(1j * (angle - wanted)))   # wrapped to [-pi, pi]
-                e = e[np.isfinite(e) & valid]
-                out[f"{axis} tracking error std"] = float(np.std(e)) if len(e) > 10 else None
-    rate = raw.table("vehicle_angular_velocity")
-    if rate is not None:
-        tr = seconds(rate)
-        inside = (tr >= start) & (tr < end)
-        for a, axis in enumerate(("roll", "pitch")):
-            out[f"{axis} rate power 1-10 Hz"] = band_power(tr[inside], np.asarray(rate[f"xyz[{a}]"], float)[inside],
-                                                           1.0, 10.0)
-    thrust = raw.table("vehicle_thrust_setpoint")
-    if thrust is not None:
-        th = -held(t, thrust, "xyz[2]").astype(float)
-        out["thrust mean"] = float(np.mean(th))
-        out["thrust power 1-10 Hz"] = band_power(t, th, 1.0, 10.0)
+    for axis in ("roll", "pitch"):
+        if axis not in series:
+            continue
+        angle = np.radians(series[axis])
+        out[f"{axis} std"] = float(np.std(angle))
+        if f"sp_{axis}" in series:
+            e = np.angle(np.exp(1j * (angle - np.radians(series[f"sp_{axis}"]))))   # wrapped to [-pi, pi]
+            e = e[np.isfinite(e)]
+            out[f"{axis} tracking error std"] = float(np.std(e)) if len(e) > 10 else None
+    for axis in ("roll", "pitch"):
+        if f"{axis}_rate" in series:
+            out[f"{axis} rate power 1-10 Hz"] = band_power(series["t_rate"], series[f"{axis}_rate"], 1.0, 10.0)
+    if "thrust" in series:
+        out["thrust mean"] = float(np.mean(series["thrust"]))
+        out["thrust power 1-10 Hz"] = band_power(series["t"], series["thrust"], 1.0, 10.0)
     motors = raw.table("actuator_motors")
     if motors is not None:
+        t = series["t"] + start
         m = np.mean([held(t, motors, f"control[{i}]").astype(float) for i in range(4)], axis=0)
         d = np.std([held(t, motors, f"control[{i}]").astype(float) for i in range(4)], axis=0)
         out["motor command power 1-10 Hz"] = band_power(t, m, 1.0, 10.0)
@@ -164,7 +154,8 @@ SERIES_DT = 0.02
 
 
 def flight_series(raw: RawTopics, start: float, end: float) -> dict[str, np.ndarray]:
-    """The time series a validation page draws, on a :data:`SERIES_DT` grid over [start, end]:
+    """The time series a validation compares and its page draws, on a :data:`SERIES_DT` grid over
+    [start, end]:
     ``t`` [s from start]; estimated position ``x y z`` and its setpoint ``sp_x sp_y sp_z``
     [m, paper frame: North, East, up]; ``roll pitch`` and their setpoints ``sp_roll sp_pitch``
     [deg]; the collective ``thrust`` setpoint [normalised]; ``roll_rate pitch_rate`` [rad/s] on
@@ -248,13 +239,14 @@ def validate(log: str | Path, campaign: str | Path | None, seed: int = 0) -> Val
     sim_path = Path(tempfile.mkdtemp(prefix="flightlab-validate-")) / f"sim-{Path(log).name.split('.')[0]}.ulg"
     write_sim_log(result, sim_path)
     sim_raw = read_topics(sim_path, TOPICS)
-    real = flight_statistics(raw, start, end)
     s0 = float(seconds(sim_raw.table("vehicle_local_position"))[0])
     s1 = s0 + float(result.t[-1])
-    sim = flight_statistics(sim_raw, s0, s1)
+    real_series, sim_series = flight_series(raw, start, end), flight_series(sim_raw, s0, s1)
+    real = flight_statistics(raw, start, end, real_series)
+    sim = flight_statistics(sim_raw, s0, s1, sim_series)
     stats = []
     for name in real:
         unit = next((u for k, u in UNITS.items() if k in name), "")
         stats.append(Statistic(name, unit, real[name], sim.get(name)))
     return Validation(Path(log), Path(campaign) if campaign else None, stats, sim_path, result.crashed_at,
-                      flight_series(raw, start, end), flight_series(sim_raw, s0, s1))
+                      real_series, sim_series)
