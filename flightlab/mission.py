@@ -4,6 +4,11 @@
 landing 58-73 s), including its reference jumps at t = 10 s (0 -> -10 m in x) and
 t = 58 s ((-6.69, -7.43) -> (0, 0)). ``paper-smooth``: the same pieces with each jump
 replaced by a quintic (minimum-jerk) blend from the previous piece to the next.
+
+A mission that starts on the ground is flown with a take-off (:func:`with_takeoff`): the
+vehicle climbs on the mission's altitude reference above the point where it stands, then
+blends into the mission's horizontal reference, as a PX4 vehicle takes off where it is before it
+flies to its first waypoint.
 """
 from __future__ import annotations
 
@@ -22,6 +27,18 @@ ARC_RATE = np.pi / 180.0
 
 BLEND_S = 8.0
 """Duration of each smoothing blend in ``paper-smooth`` [s]."""
+
+
+TAKEOFF_HOLD_S = 3.0
+"""Climb above the standing point before the horizontal reference moves [s]: PX4's take-off
+ramp, MPC_TKO_RAMP_T = 3 s (default)."""
+
+TAKEOFF_BLEND_S = 3.0
+"""Quintic blend from the standing point to the mission's horizontal reference after the hold [s]
+(the same 3 s: at most 1.9 m/s and 1.9 m/s^2 for the 3 m a GPS bias and the placement give)."""
+
+GROUND_Z = 0.0
+"""Height of the ground in the paper frame [m]: a mission that starts at or below it takes off."""
 
 
 def _stack(*cols):
@@ -79,6 +96,9 @@ class Mission:
         Blend duration at each switch [s]; 0 keeps the jumps.
     yaw : float
         Yaw reference [rad] (constant).
+    takeoff : bool
+        Whether a start on the ground is flown with a take-off (:func:`with_takeoff`); False
+        for a log's own setpoints, which carry the take-off that vehicle flew.
     """
 
     name: str
@@ -87,6 +107,7 @@ class Mission:
     duration: float
     blend: float = 0.0
     yaw: float = 0.0
+    takeoff: bool = True
 
     def reference(self, t) -> np.ndarray:
         """The reference at times ``t`` [s] as rows ``x y z vx vy vz ax ay az yaw yawrate yawacc``."""
@@ -156,9 +177,54 @@ class SampledPath:
 
 
 def sampled_mission(name: str, t: np.ndarray, position: np.ndarray, yaw: float = 0.0) -> Mission:
-    """A mission through sampled positions (paper frame) from t[0], which becomes t = 0 [s]."""
+    """A mission through sampled positions (paper frame) from t[0], which becomes t = 0 [s], flown
+    as sampled (no take-off of its own: a log's setpoints carry theirs)."""
     t = np.asarray(t, dtype=np.float64) - float(t[0])
-    return Mission(name, (SampledPath(t, np.asarray(position, dtype=np.float64)),), (), float(t[-1]), yaw=yaw)
+    return Mission(name, (SampledPath(t, np.asarray(position, dtype=np.float64)),), (), float(t[-1]), yaw=yaw,
+                   takeoff=False)
+
+
+def takeoff_end(plan: Mission) -> float:
+    """When the take-off of :func:`with_takeoff` is over [s]: 0 for a mission without one (it
+    starts in the air, or flies a log's own setpoints)."""
+    return TAKEOFF_HOLD_S + TAKEOFF_BLEND_S if plan.takeoff and plan.reference(0.0)[0, 2] <= GROUND_Z else 0.0
+
+
+def with_takeoff(plan: Mission, refs: np.ndarray, t: np.ndarray, standing_xy: tuple[float, float]) -> np.ndarray:
+    """The reference a vehicle standing at ``standing_xy`` flies: ``plan``'s, with a take-off.
+
+    For ``TAKEOFF_HOLD_S`` the horizontal reference is the standing point (the position the
+    vehicle believes it is at, at rest, velocity and acceleration zero) while the altitude follows
+    the mission; over the next ``TAKEOFF_BLEND_S`` it blends into the mission's horizontal
+    reference (quintic, with its velocity and acceleration). A mission without a take-off
+    (:func:`takeoff_end` 0) is returned as it is.
+
+    Parameters
+    ----------
+    plan : Mission
+    refs : ndarray (n, 12)
+        ``plan``'s reference at ``t`` (:meth:`Mission.reference`).
+    t : ndarray (n,)
+        Times [s] from 0.
+    standing_xy : tuple of float
+        The standing point, paper frame x, y [m].
+
+    Returns
+    -------
+    ndarray (n, 12)
+        A new reference; the mission's from :func:`takeoff_end` on.
+    """
+    if not takeoff_end(plan):
+        return refs
+    out = refs.copy()
+    s, ds, dds = _quintic((np.asarray(t) - TAKEOFF_HOLD_S) / TAKEOFF_BLEND_S)
+    ds, dds = ds / TAKEOFF_BLEND_S, dds / TAKEOFF_BLEND_S ** 2
+    for axis in range(2):
+        gap = refs[:, axis] - standing_xy[axis]
+        out[:, axis] = standing_xy[axis] + s * gap
+        out[:, 3 + axis] = s * refs[:, 3 + axis] + ds * gap
+        out[:, 6 + axis] = s * refs[:, 6 + axis] + 2 * ds * refs[:, 3 + axis] + dds * gap
+    return out
 
 
 def get_mission(name: str) -> Mission:

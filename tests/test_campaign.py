@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from flightlab.campaign.build import run_setup
 from flightlab.campaign.draw import component_streams, draw_conditions
 from flightlab.campaign.spec import campaign_data, load_campaign, parse_campaign, preset_names
 from flightlab.cli import app
+from flightlab.mission import get_mission
 from flightlab.sim.battery import IDEAL_BATTERY, compensation_scale, pack_state, thrust_factor
 from flightlab.sim.runner import simulate
 from flightlab.vehicle import Vehicle
@@ -23,10 +25,12 @@ def _digest(result) -> str:
 
 
 def test_without_a_campaign_the_earlier_flights_reproduce_exactly():
-    """Run 3 of the earlier sample logs (their gains, light turbulence, the paper's sensor errors, no estimator).
-    BS+SMC's flight changed once, with the rigid-body sign of the pitch gyroscopic pre-compensation."""
-    assert _digest(simulate("bs-smc", "tuned", seed=3)) == "c59a0a8fb125c3dd"
-    assert _digest(simulate("pd", "pd", seed=3)) == "d0e89fe5a056a5bb"
+    """Run 3 of the earlier sample logs (their gains, light turbulence, the paper's sensor errors, no
+    estimator), flown without the take-off as they were. BS+SMC's flight changed once, with the
+    rigid-body sign of the pitch gyroscopic pre-compensation."""
+    earlier = replace(get_mission("paper-smooth"), takeoff=False)
+    assert _digest(simulate("bs-smc", "tuned", earlier, seed=3)) == "c59a0a8fb125c3dd"
+    assert _digest(simulate("pd", "pd", earlier, seed=3)) == "d0e89fe5a056a5bb"
 
 
 def test_both_controllers_fly_the_same_drawn_conditions():

@@ -42,6 +42,17 @@ def test_windows_and_nan_references():
     assert Window.parse("20:30").mask(table).sum() == 1001
     assert Window.parse("whole").mask(table).all()
     assert "full position reference" in Window().describe()
+
+
+def test_the_reference_window_starts_after_take_off():
+    from flightlab.flight import ModeSegment
+
+    table = pd.DataFrame({"t": T, "x_ref": 0.0, "y_ref": 0.0, "z_ref": 0.0})
+    modes = [ModeSegment(0.0, 6.0, 17, "AUTO_TAKEOFF"), ModeSegment(6.0, 40.0, 14, "OFFBOARD"),
+             ModeSegment(40.0, 45.0, 22, "AUTO_VTOL_TAKEOFF"), ModeSegment(45.0, 73.0, 3, "AUTO_MISSION")]
+    mask = Window("reference").mask(table, modes)
+    assert mask.sum() == 7300 - 600 - 500 and not mask[T < 6].any() and mask[(T >= 6) & (T < 40)].all()
+    assert Window("whole").mask(table, modes).all() and Window.parse("0:10").mask(table, modes).sum() == 1001
     e = np.where(T < 10, np.nan, 0.1)
     assert error_metrics(T, e)["samples"] == 6300
     with pytest.raises(ConfigError, match="START:END"):

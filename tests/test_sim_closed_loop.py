@@ -101,3 +101,37 @@ def test_sample_logs_regenerate_exactly_with_the_readme_command(tmp_path):
         assert hashlib.sha256(gzip.decompress(fresh.read_bytes())).digest() == \
             hashlib.sha256(gzip.decompress(original.read_bytes())).digest(), original.name
     assert sum(p.stat().st_size for p in committed) < 30e6
+
+
+def test_the_reference_holds_the_standing_point_then_blends_into_the_mission():
+    from flightlab.mission import TAKEOFF_BLEND_S, TAKEOFF_HOLD_S, get_mission, takeoff_end, with_takeoff
+
+    plan = get_mission("paper-smooth")
+    t = np.arange(7301) / 100.0
+    mission = plan.reference(t)
+    refs = with_takeoff(plan, mission, t, (0.4, -1.2))
+    end = takeoff_end(plan)
+    assert end == TAKEOFF_HOLD_S + TAKEOFF_BLEND_S == 6.0 and takeoff_end(STEP) == 0.0
+    hold = t < TAKEOFF_HOLD_S
+    np.testing.assert_array_equal(refs[hold, :2], np.tile([0.4, -1.2], (hold.sum(), 1)))
+    np.testing.assert_array_equal(refs[hold, 3:5], 0.0)
+    np.testing.assert_array_equal(refs[:, 2], mission[:, 2])            # the altitude is the mission's
+    np.testing.assert_allclose(refs[t >= end], mission[t >= end], atol=1e-12)
+    for axis in range(2):   # velocity and acceleration are the position's derivatives through the blend
+        np.testing.assert_allclose(np.gradient(refs[:, axis], t)[1:-1], refs[1:-1, 3 + axis], atol=2e-4)
+        np.testing.assert_allclose(np.gradient(refs[:, 3 + axis], t)[1:-1], refs[1:-1, 6 + axis], atol=1e-2)
+
+
+@pytest.mark.parametrize("controller", ["bs-smc", "pd"])
+def test_take_off_climbs_level_and_the_log_says_so(controller, tmp_path):
+    """Tracking x = y = 0 from the ground tilted every run by 24-38 deg in its first 0.5 s (seeds
+    0-2); climbing above the standing point keeps the first second within PX4's 12 deg."""
+    from flightlab.io import load
+
+    for seed in (0, 1, 2):
+        result = simulate(controller, seed=seed, campaign="paper-outdoor")
+        first = result.t <= 1.0
+        assert np.degrees(np.abs(result.true[first, 6:8]).max()) < 12.0
+    path = write_sim_ulog(result, tmp_path / "run.ulg")
+    modes = [(m.name, m.start, m.end) for m in load(path).meta.modes]
+    assert modes == [("AUTO_TAKEOFF", 0.0, 6.0), ("OFFBOARD", 6.0, 73.0)]

@@ -84,20 +84,20 @@ def test_delay_check_by_simulation():
 
 
 def test_the_delay_check_covers_every_run():
-    """A set that rides out 40 ms of delay on run 0 but crashes with it on later runs is infeasible."""
+    """A set that rides out 40 ms of delay on run 0 but crashes with it on a later run is infeasible."""
     from flightlab.tune.search import Evaluator
 
     gains = load_gains(str(DATA / "bs-smc-one-run-delay-check.toml"))
     objective = Objective(runs=5, delay=0.04)
     assert fly_once("bs-smc", gains, 1000, objective.simulate_options(), 0.04).flown == 1.0
     crashed = [s for s in (1001, 1002, 1003, 1004) if fly_once("bs-smc", gains, s, objective.simulate_options(), 0.04).flown < 1.0]
-    assert crashed == [1001, 1003, 1004]
+    assert crashed == [1003]
     (ev,) = Evaluator("bs-smc", objective, jobs=2)([gains])
     assert not ev.feasible and ev.delay_stable is False and 2 * INFEASIBLE < ev.value <= 4 * INFEASIBLE
     flights = [fly_once("bs-smc", gains, s, objective.simulate_options()) for s in objective.seeds]
     late = [fly_once("bs-smc", gains, s, objective.simulate_options(), 0.04) for s in objective.seeds]
     assert delay_violation(late[:1], flights[:1], objective) == 0.0   # run 0 alone would pass
-    assert delay_violation(late, flights, objective) == pytest.approx(2.0 - late[4].flown)   # the worst run
+    assert delay_violation(late, flights, objective) == pytest.approx(2.0 - late[3].flown)   # the worst run
 
 
 def test_restarts_continue_until_the_best_agree():

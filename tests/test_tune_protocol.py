@@ -18,6 +18,7 @@ from flightlab.analysis.metrics import flight_metrics
 from flightlab.cli import app
 from flightlab.control.gains import load_gains
 from flightlab.io.simlog import write_sim_ulog
+from flightlab.mission import get_mission
 from flightlab.sim.runner import simulate
 from flightlab.tune import search
 from flightlab.tune.objective import (INFEASIBLE, PROTOCOLS, SCENARIOS, Evaluation, Flight, Objective, delay_violation,
@@ -217,6 +218,8 @@ def test_the_feasible_px4_set_of_protocol_v3_holds_its_claims():
     gains = load_gains(str(EXAMPLE))
     assert "Protocol v3 (docs/tuning.md)." not in header   # written before headers named it: the rest is v3's
     assert replace(objective_of(header), protocol="v3") == V3
-    result_holds(gains, header)
-    margin_holds(gains, header)
+    assert "before the take-off" in header   # flown, as then, on the paper mission without it
+    earlier = replace(get_mission(V3.mission), takeoff=False)
+    result_holds(gains, header, mission=earlier)
+    margin_holds(gains, header, mission=earlier)
     steps_hold(gains, header)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from flightlab.control.gains import GainSet, load_gains
-from flightlab.mission import STEP
+from flightlab.mission import STEP, Mission
 from flightlab.sim.runner import simulate
 from flightlab.tune.delay_margin import delay_margin, margin_of
 from flightlab.tune.objective import Objective
@@ -63,10 +63,13 @@ def objective_of(header: str) -> Objective:
                      scenarios=tuple(scenarios.split(", ")) if scenarios else (), **options)
 
 
-def result_holds(gains: GainSet, header: str, label: str = "Result") -> None:
+def result_holds(gains: GainSet, header: str, label: str = "Result", mission: Mission | None = None) -> None:
     """The objective's ``label`` claim (objective, IAE, chattering, saturation) re-evaluated:
-    flown again on the stated seeds, conditions and constraints."""
+    flown again on the stated seeds, conditions and constraints (on ``mission`` in place of the
+    stated one's name, where given)."""
     objective = objective_of(header)
+    if mission is not None:
+        objective = replace(objective, mission=mission)
     value, ix, iy, iz, chat, sat = map(float, claim(
         label + r"(?: on seeds \d+-\d+)?: objective " + NUMBER + r" \(IAE x " + NUMBER + ", y " + NUMBER + ", z "
         + NUMBER + "; chattering " + NUMBER + r" (?:%/s|%\^2); saturation share " + NUMBER + "; feasible True", header))
@@ -83,10 +86,12 @@ def result_holds(gains: GainSet, header: str, label: str = "Result") -> None:
     assert ev.saturation == pytest.approx(sat, abs=6e-5) and ev.saturation <= objective.max_saturation
 
 
-def margin_holds(gains: GainSet, header: str) -> None:
+def margin_holds(gains: GainSet, header: str, mission: Mission | None = None) -> None:
     """The result's delay margin by bisection, over the stated seeds, is the one stated for its
-    restart and meets the bound."""
+    restart and meets the bound (flown on ``mission`` where given, as :func:`result_holds`)."""
     objective = objective_of(header)
+    if mission is not None:
+        objective = replace(objective, mission=mission)
     value, = claim(r"Result on seeds \d+-\d+: objective " + NUMBER, header)
     judged = claim(r"Restarts' best judged again on seeds \d+-\d+: (.*?)\. Restarts'", header)[0]
     values = [float(v.split(" ")[0]) for v in judged.split(", ") if re.match(r"^[\d.]+( |$)", v)]

@@ -95,7 +95,7 @@ def controller_metrics(flight: Flight, window: Window = Window(), rate_hz: float
     from and kept in ``cache_dir`` (:func:`flightlab.analysis.replay_cache.cached_replay`), where
     the report finds it too."""
     table = flight.table(rate_hz)
-    mask = window.mask(table)
+    mask = window.mask(table, flight.meta.modes)
     out: dict[str, float] = {}
     if all(c in table for c in MOTORS) and mask.sum() >= 16:
         out.update(command_chattering(table["t"].to_numpy()[mask], table[list(MOTORS)].to_numpy()[mask]))

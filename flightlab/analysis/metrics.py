@@ -78,7 +78,7 @@ def flight_metrics(flight: Flight, window: Window = Window(), rate_hz: float = 1
     ``window_s`` = 0.
     """
     table = flight.table(rate_hz)
-    mask = window.mask(table)
+    mask = window.mask(table, flight.meta.modes)
     t = table["t"].to_numpy()[mask]
     out: dict[str, float] = {"window_s": float(mask.sum() / rate_hz)}
     if not mask.any():

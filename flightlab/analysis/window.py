@@ -1,4 +1,5 @@
-"""The evaluation window of every metric: the whole flight, the span with a reference, or [start, end].
+"""The evaluation window of every metric: the whole flight, the span with a reference after
+take-off, or [start, end].
 
 Light on purpose (no numpy or pandas at import): the command line parses ``--window`` with it
 before any heavy module is loaded.
@@ -7,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 from flightlab.errors import ConfigError
@@ -15,10 +17,17 @@ if TYPE_CHECKING:
     import numpy as np
     import pandas as pd
 
+    from flightlab.flight import ModeSegment
+
+TAKEOFF_MODES = frozenset({"AUTO_TAKEOFF", "AUTO_VTOL_TAKEOFF"})
+"""Flight modes (:data:`flightlab.io.px4.NAV_STATES` names) the ``reference`` window leaves out:
+the span starts after take-off."""
+
 
 @dataclass(frozen=True)
 class Window:
-    """Evaluation window: ``whole`` flight, the span with a position ``reference``, or [start, end] [s]."""
+    """Evaluation window: ``whole`` flight, the span with a position ``reference`` outside the
+    take-off modes, or [start, end] [s]."""
 
     kind: str = "reference"
     start: float | None = None
@@ -45,18 +54,31 @@ class Window:
         if self.kind == "whole":
             return "the whole flight"
         if self.kind == "reference":
-            return "the span where a full position reference exists"
+            return "the span where a full position reference exists, after take-off"
         return f"t = {self.start if self.start is not None else 'start'} to {self.end if self.end is not None else 'end'} s"
 
-    def mask(self, table: pd.DataFrame) -> np.ndarray:
-        """Boolean mask of the table rows inside the window."""
+    def mask(self, table: pd.DataFrame, modes: Sequence[ModeSegment] = ()) -> np.ndarray:
+        """Boolean mask of the table rows inside the window.
+
+        Parameters
+        ----------
+        table : DataFrame
+            A flight's table (:meth:`flightlab.flight.Flight.table`).
+        modes : sequence of ModeSegment
+            Its flight modes (:attr:`flightlab.flight.FlightMeta.modes`): the ``reference``
+            window leaves out the spans of :data:`TAKEOFF_MODES`.
+        """
         import numpy as np
 
         t = table["t"].to_numpy()
         if self.kind == "whole":
             return np.ones(len(t), dtype=bool)
         if self.kind == "reference":
-            return np.isfinite(table[["x_ref", "y_ref", "z_ref"]].to_numpy()).all(axis=1)
+            inside = np.isfinite(table[["x_ref", "y_ref", "z_ref"]].to_numpy()).all(axis=1)
+            for mode in modes:
+                if mode.name in TAKEOFF_MODES:
+                    inside &= (t < mode.start) | (t >= mode.end)
+            return inside
         lo = -np.inf if self.start is None else self.start
         hi = np.inf if self.end is None else self.end
         return (t >= lo) & (t <= hi)

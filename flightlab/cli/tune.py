@@ -37,6 +37,9 @@ def tune(
     delay: Annotated[Optional[float], typer.Option(
         min=0.0, help="Added loop delay of the search's stability check [s] (0: no delay check, and no margin "
                       "constraint). Default: v3 0.06, v2 0.04.")] = None,
+    max_box: Annotated[Optional[float], typer.Option(
+        min=10.0, help="Widest search box, as a factor of the start: a gain that ends within 2 % of a bound widens "
+                      "that side by x10 up to it. Default: v3 100, v2 10 (the box never widens).")] = None,
     evals_per_parameter: Annotated[int, typer.Option(min=1, help="Evaluations per free parameter and restart.")] = 60,
     restarts: Annotated[int, typer.Option(min=1, help="Independent CMA-ES restarts whose best objectives must agree within 2 %.")] = 3,
     max_restarts: Annotated[int, typer.Option(min=1, help="Most restarts: more run until the best --restarts agree.")] = 6,
@@ -64,7 +67,7 @@ def tune(
     if protocol not in PROTOCOLS:
         raise ConfigError(None, f"unknown protocol {protocol!r} (use {', '.join(PROTOCOLS)})")
     given = {"runs": runs, "first_seed": first_seed, "weight": weight, "max_saturation": max_saturation,
-             "min_damping": min_damping, "delay": delay}
+             "min_damping": min_damping, "delay": delay, "max_box": max_box}
     if delay == 0.0:   # no delay check at all: nor the margin constraint after the search
         given["min_margin"] = 0.0
     objective = replace(PROTOCOLS[protocol], campaign=None if campaign == "none" else campaign, estimator=estimator,

@@ -16,7 +16,7 @@ from flightlab.vehicle import GRAVITY, motor_pwm, thrust_to_command
 BOOT_US = 20_000_000
 """Timestamp of t = 0 [us since boot]."""
 
-NAV_OFFBOARD, ARMED, STANDBY = 14, 2, 1
+NAV_OFFBOARD, NAV_TAKEOFF, ARMED, STANDBY = 14, 17, 2, 1
 
 GZIP_LEVEL = 1
 """gzip level of ``.ulg.gz`` logs: a simulated log is 2 % larger than at level 6, written in half the time."""
@@ -28,7 +28,7 @@ BATTERY_DECIMATION = 10
 """``battery_status`` is logged every tenth control period (10 Hz)."""
 
 STATUS_DECIMATION = 100
-"""``vehicle_status`` is logged every 100th control period (1 Hz)."""
+"""``vehicle_status`` is logged every 100th control period (1 Hz), and when the take-off ends."""
 
 
 def _topic(name: str, stamps: np.ndarray, **fields: np.ndarray) -> Topic:
@@ -61,7 +61,8 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
     outputs = np.zeros((n, 16), dtype=f4)
     outputs[:, :4] = motor_pwm(sim.motor_thrust, veh)
     valid = np.ones(n, dtype=bool)
-    status_idx = np.arange(0, n, STATUS_DECIMATION)
+    takeoff = sim.t < sim.settings.get("takeoff_end", 0.0)
+    status_idx = np.union1d(np.arange(0, n, STATUS_DECIMATION), np.flatnonzero(np.diff(takeoff)) + 1)
     truth_idx = np.arange(0, n, TRUTH_DECIMATION)
     battery_idx = np.arange(0, n, BATTERY_DECIMATION)
     volts, amps, soc = (sim.battery[battery_idx, i] for i in range(3))
@@ -82,7 +83,7 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
         _topic("actuator_motors", inner, **sample, control=motors),
         _topic("actuator_outputs", inner, noutputs=np.full(n, 4, np.uint32), output=outputs),
         _topic("vehicle_status", stamps[status_idx],
-               nav_state=np.full(len(status_idx), NAV_OFFBOARD, np.uint8),
+               nav_state=np.where(takeoff[status_idx], NAV_TAKEOFF, NAV_OFFBOARD).astype(np.uint8),
                arming_state=np.full(len(status_idx), ARMED, np.uint8)),
         _topic("battery_status", stamps[battery_idx], connected=np.ones(len(battery_idx), dtype=bool),
                voltage_v=volts.astype(f4), current_a=amps.astype(f4), remaining=soc.astype(f4)),

@@ -10,9 +10,10 @@ import numpy as np
 from flightlab.control.controllers import Controller
 from flightlab.control.gains import GainSet
 from flightlab.errors import ConfigError
+from flightlab.estimator.kalman import P_POS
 from flightlab.estimator.onboard import initial_memory
 from flightlab.estimator.params import PX4_DEFAULTS, EstimatorParams
-from flightlab.mission import Mission, get_mission
+from flightlab.mission import Mission, get_mission, takeoff_end, with_takeoff
 from flightlab.registry import FALLBACK
 from flightlab.sim.battery import IDEAL_BATTERY, BatteryModel
 from flightlab.sim.dynamics import MODEL_FULL, MODELS, initial_state, physics_parameters
@@ -41,7 +42,9 @@ class SimResult:
     Attributes
     ----------
     settings : dict
-        What produced it: controller, gains, seed, mission, wind, noise, model.
+        What produced it: controller, gains, seed, mission, wind, noise, model, and ``takeoff_end``,
+        the end of the take-off [s] (:func:`flightlab.mission.with_takeoff`; 0 for a mission without
+        one).
     vehicle : Vehicle
     t : ndarray (n,)
         Time [s].
@@ -274,6 +277,10 @@ def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, co
         truth0[0:3] = (start[0], start[1], -start[2])
         truth0[6] = 1.0
         align(inputs.preflight, truth0, inputs.sensors, run.filter, mem)
+        standing = (mem.out[0, P_POS], mem.out[1, P_POS])
+    else:
+        standing = (start[0] + inputs.errors[0, 0], start[1] + inputs.errors[0, 1])
+    refs = with_takeoff(run.plan, refs, t, standing)
     record = FlightRecord(true=np.zeros((n, 12)), truth=np.zeros((n, 13)), seen=np.zeros((n, 12)),
                           q_seen=np.zeros((n, 4)), reference=np.zeros((n, 12)), control=np.zeros((n, ctrl.width)),
                           motor_thrust=np.zeros((n, 4)), battery=np.zeros((n, 3)), inner_offset=np.zeros(n),
@@ -285,7 +292,7 @@ def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, co
                          physics, substeps, 1.0 / PHYSICS_HZ, view, inputs.errors, inputs.sensors, inputs.preflight,
                          run.filter, mem, schedule, inputs.battery, record)
     settings = {"controller": ctrl.name, "gains": ctrl.gains.name, "seed": run.seed, "mission": run.plan.name,
-                **inputs.names, "model": model, "estimator": run.estimator}
+                **inputs.names, "model": model, "estimator": run.estimator, "takeoff_end": takeoff_end(run.plan)}
     if control_delay:
         settings["control_delay"] = control_delay
     if run.conditions is not None:

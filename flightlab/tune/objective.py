@@ -7,6 +7,9 @@ of its disturbance ``scenarios`` (the same seeds on each):
     J = mean over runs and scenarios [ IAE_x + IAE_y + IAE_z (sum of abs(e_k) at 100 Hz) ]
         + w * mean [ chattering ]                                          [IAE units]
 
+IAE and chattering over the analysis's window: from the end of the take-off
+(:func:`flightlab.mission.takeoff_end`) to the end of the mission.
+
 Two protocols are named in :data:`PROTOCOLS`. ``v2`` (the fair presets of docs/tuning.md): the
 true-state IAE, chattering as :func:`flightlab.analysis.metrics.chattering_index` (total
 variation per second of each Fig. 7 channel's percent signal: collective thrust over 4 T_max,
@@ -208,7 +211,7 @@ PROTOCOLS = {
 }
 """The named tuning protocols (module docstring). v3's weight, chosen before any v3 result: 1 %^2
 of motor power in 10-50 Hz (a ripple of 1.4 % of the PWM range on every motor) costs 1000 cm s,
-the IAE of a mean error of 13.7 cm over the 73 s mission."""
+the IAE of a mean error of 13.7 cm over the 73 s mission (14.9 cm over the 67 s after take-off)."""
 
 
 @dataclass(frozen=True)
@@ -275,17 +278,20 @@ def fly_once(controller: str, gains: GainSet, seed: int, options: dict, delay: f
     n = len(result.t)
     mission = options["mission"]
     total = int(round((mission if isinstance(mission, Mission) else get_mission(mission)).duration * CONTROL_HZ)) + 1
-    error = np.abs(result.true[:, :3] - result.reference[:, :3])
-    seen_error = np.abs(result.seen[:, :3] - result.reference[:, :3])
+    span = result.t >= result.settings["takeoff_end"]   # the IAE span of the analysis: after take-off
+    m = int(span.sum())
+    error = np.abs(result.true[span, :3] - result.reference[span, :3])
+    seen_error = np.abs(result.seen[span, :3] - result.reference[span, :3])
     vehicle = result.vehicle
     rp_max, yaw_max = vehicle.max_torques()
     scale = 100.0 / np.array([4.0 * vehicle.thrust_max, rp_max, rp_max, yaw_max])
-    duration = max(n / CONTROL_HZ, 1e-9)
-    chattering = sum(chattering_index(result.control[:, i] * scale[i], duration) for i in range(4)) if n > 1 else 0.0
+    duration = max(m / CONTROL_HZ, 1e-9)
+    chattering = (sum(chattering_index(result.control[span, i] * scale[i], duration) for i in range(4))
+                  if m > 1 else 0.0)
     motors = result.motor_thrust
     saturated = int(np.sum(np.any((motors <= 0.0) | (motors >= vehicle.thrust_max), axis=1)))
-    power = (command_chattering(result.t, motor_pwm(motors, vehicle))["chatter_motors"]
-             if spectra and n >= 16 else np.nan)
+    power = (command_chattering(result.t[span], motor_pwm(motors[span], vehicle))["chatter_motors"]
+             if spectra and m >= 16 else np.nan)
     return Flight(flown=1.0 if result.crashed_at is None else n / total,
                   iae=tuple(float(v) for v in error.sum(axis=0)), chattering=float(chattering),
                   saturated=saturated, periods=n, iae_estimated=tuple(float(v) for v in seen_error.sum(axis=0)),
