@@ -1,8 +1,9 @@
 """Estimator parameters, each with its source.
 
 Sources: PX4 ``src/modules/ekf2/module.yaml`` (EKF2 defaults, as tabulated in the project's
-outdoor fact sheet) and PX4 ``src/modules/attitude_estimator_q/attitude_estimator_q_params.c``
-(complementary-filter weights). See docs/simulator.md.
+outdoor fact sheet; the gyro-bias parameters from ``params_gyro_bias.yaml`` beside it) and PX4
+``src/modules/attitude_estimator_q/attitude_estimator_q_params.c`` (complementary-filter
+weights). See docs/simulator.md and docs/ekf2.md.
 """
 from __future__ import annotations
 
@@ -42,6 +43,23 @@ class EstimatorParams(NamedTuple):
         Gyro bias weight, ATT_W_GYRO_BIAS = 0.1 [1/s^2].
     gyro_bias_max : float
         Clamp of the gyro bias estimate, ATT_BIAS_MAX = 0.05 [rad/s].
+    gyro_noise : float
+        Rate gyro process noise of the joint filter (:mod:`~flightlab.estimator.ekf2`),
+        EKF2_GYR_NOISE = 0.015 [rad/s].
+    gyro_bias_noise : float
+        Gyro bias process noise, EKF2_GYR_B_NOISE = 0.001 [rad/s^2].
+    gyro_bias_init : float
+        Initial 1-sigma gyro bias, EKF2_GBIAS_INIT = 0.1 [rad/s].
+    gyro_bias_limit : float
+        Clamp of the joint filter's gyro bias estimate, EKF2_GYR_B_LIM = 0.15 [rad/s].
+    angle_err_init : float
+        Initial 1-sigma tilt error after alignment, EKF2_ANGERR_INIT = 0.1 [rad].
+    head_noise : float
+        Magnetic heading observation noise, EKF2_HEAD_NOISE = 0.3 [rad].
+    tau_vel : float
+        Time constant of the output predictor's velocity tracking, EKF2_TAU_VEL = 0.25 [s].
+    tau_pos : float
+        Time constant of the output predictor's position tracking, EKF2_TAU_POS = 0.25 [s].
     """
 
     dt: float = 0.01
@@ -57,6 +75,14 @@ class EstimatorParams(NamedTuple):
     w_mag: float = 0.1
     w_gyro_bias: float = 0.1
     gyro_bias_max: float = 0.05
+    gyro_noise: float = 0.015
+    gyro_bias_noise: float = 0.001
+    gyro_bias_init: float = 0.1
+    gyro_bias_limit: float = 0.15
+    angle_err_init: float = 0.1
+    head_noise: float = 0.3
+    tau_vel: float = 0.25
+    tau_pos: float = 0.25
 
 
 PX4_DEFAULTS = EstimatorParams()
@@ -66,7 +92,11 @@ PX4_PARAMETERS = {"acc_noise": "EKF2_ACC_NOISE", "acc_bias_noise": "EKF2_ACC_B_N
                   "acc_bias_limit": "EKF2_ABL_LIM", "gps_pos_noise": "EKF2_GPS_P_NOISE",
                   "gps_vel_noise": "EKF2_GPS_V_NOISE", "baro_noise": "EKF2_BARO_NOISE",
                   "gps_delay_steps": "EKF2_GPS_DELAY", "w_acc": "ATT_W_ACC", "w_mag": "ATT_W_MAG",
-                  "w_gyro_bias": "ATT_W_GYRO_BIAS", "gyro_bias_max": "ATT_BIAS_MAX"}
+                  "w_gyro_bias": "ATT_W_GYRO_BIAS", "gyro_bias_max": "ATT_BIAS_MAX",
+                  "gyro_noise": "EKF2_GYR_NOISE", "gyro_bias_noise": "EKF2_GYR_B_NOISE",
+                  "gyro_bias_init": "EKF2_GBIAS_INIT", "gyro_bias_limit": "EKF2_GYR_B_LIM",
+                  "angle_err_init": "EKF2_ANGERR_INIT", "head_noise": "EKF2_HEAD_NOISE",
+                  "tau_vel": "EKF2_TAU_VEL", "tau_pos": "EKF2_TAU_POS"}
 """Each field of :class:`EstimatorParams` -> the PX4 parameter it is (``EKF2_GPS_DELAY`` in ms,
 the field in filter steps)."""
 
