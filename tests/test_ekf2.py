@@ -491,3 +491,34 @@ def test_plain_python_is_the_compiled_filter():
         ekf2_step.py_func(b, prm, *args)
     for name in ("state", "P", "q", "out", "innovations", "now"):
         np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-12, atol=1e-12, err_msg=name)
+
+
+def test_the_simulator_flies_on_the_joint_filter_and_logs_its_innovations(tmp_path):
+    """``--estimator ekf2``: the paper-outdoor flight completes on the joint filter, whose estimate
+    tracks the truth as the split filters' does (the GPS slow error, shared, dominates position),
+    and the sensor log carries its innovations."""
+    from typer.testing import CliRunner
+
+    from flightlab.cli import app
+    from flightlab.estimator.choice import ONBOARD, estimator_step
+    from flightlab.io.ulog.topics import read_topics
+    from flightlab.sim.runner import ESTIMATORS, simulate
+
+    assert set(ONBOARD) <= set(ESTIMATORS) and "ekf2" in ONBOARD
+    split, joint = (simulate("bs-smc", seed=0, campaign="paper-outdoor", estimator=e) for e in ("ekf", "ekf2"))
+    assert split.crashed_at is None and joint.crashed_at is None and joint.settings["estimator"] == "ekf2"
+    error = {name: r.seen - r.true for name, r in (("ekf", split), ("ekf2", joint))}
+    rms = {name: np.sqrt(np.mean(e[:, :3] ** 2, axis=0)) for name, e in error.items()}
+    np.testing.assert_allclose(rms["ekf2"], rms["ekf"], rtol=0.2)
+    assert np.degrees(np.abs(error["ekf2"][:, 6:8]).max()) < 3.0
+    assert not np.array_equal(joint.seen, split.seen)   # the other filter did fly
+    result = CliRunner().invoke(app, ["simulate", "-c", "pd", "--runs", "1", "--estimator", "ekf2", "--sensors",
+                                      "-o", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    innovations = read_topics(next(tmp_path.glob("pd_*.ulg")), ["estimator_innovations"]).table("estimator_innovations")
+    assert np.std(innovations["gps_hpos[0]"]) > 0.05
+    for name, estimator in ONBOARD.items():   # called from Python, the step of the memory's own filter
+        mem = estimator.initial(PX4_DEFAULTS, (0.0, 0.0, 0.0))
+        estimator_step(mem, PX4_DEFAULTS, np.zeros(3), np.array([0.0, 0.0, -GRAVITY]), 0.0, 0.0, False,
+                       np.zeros(3), np.zeros(3))
+        assert isinstance(mem, estimator.memory) and mem.step[0] == 1, name

@@ -30,8 +30,9 @@ def simulate(
         help="Run-to-run conditions: a campaign name, a campaign TOML file, or none "
              "(then --wind, --mean-wind and --noise apply).")] = SAMPLE_CAMPAIGN.campaign,
     estimator: Annotated[Optional[str], typer.Option(
-        help="What the controllers see: ekf (onboard estimator), ideal (true state) or raw "
-             "(true state plus error series). Default: ekf with a campaign, raw without.")] = None,
+        help="What the controllers see: ekf (onboard estimator: Mahony attitude filter and Kalman filter), "
+             "ekf2 (joint error-state filter in the manner of EKF2), ideal (true state) or raw (true state "
+             "plus error series). Default: ekf with a campaign, raw without.")] = None,
     wind: Annotated[Optional[str], typer.Option(
         help="With --campaign none: none, light (default), moderate or severe (Dryden).")] = None,
     mean_wind: Annotated[Optional[float], typer.Option(
@@ -61,6 +62,7 @@ def simulate(
     from flightlab.io.px4_gains import gains_from_log, is_log
     from flightlab.io.simruns import conditions_label, plan_runs
     from flightlab.mission import get_mission
+    from flightlab.estimator.choice import ONBOARD
     from flightlab.sim.runner import check_conditions
 
     controllers = controller or list(SAMPLE_CAMPAIGN.controllers)
@@ -76,8 +78,8 @@ def simulate(
                       campaign=None if campaign == "none" else campaign, **explicit)
     resolved, _ = check_conditions(**{k: v for k, v in conditions.items() if k not in ("mission", "gains")})
     if sensors:
-        if resolved != "ekf":
-            raise ConfigError(None, f"--sensors needs the onboard estimator (ekf), not {resolved}")
+        if resolved not in ONBOARD:
+            raise ConfigError(None, f"--sensors needs an onboard estimator ({', '.join(ONBOARD)}), not {resolved}")
         conditions["keep_sensors"] = True
     per_controller = {}
     for name in controllers:

@@ -16,7 +16,7 @@ def tune(
     out: Annotated[Path, typer.Option("--out", "-o", help="Gain TOML to write.")],
     gains: Annotated[Optional[str], typer.Option(help="Starting gain set (default: the controller's).")] = None,
     campaign: Annotated[str, typer.Option(help="Campaign name or TOML file; 'none' for explicit conditions.")] = "paper-outdoor",
-    estimator: Annotated[Optional[str], typer.Option(help="ekf, ideal or raw (default: simulate's).")] = None,
+    estimator: Annotated[Optional[str], typer.Option(help="ekf, ekf2, ideal or raw (default: simulate's).")] = None,
     mission: Annotated[str, typer.Option(help="paper or paper-smooth.")] = "paper-smooth",
     protocol: Annotated[str, typer.Option(
         help="v3: estimated-state IAE, motor-command power in 10-50 Hz, the five disturbance scenarios, a delay "

@@ -9,7 +9,7 @@ Two ways for the controller to see the vehicle (``view``):
 
 - ``VIEW_TRUE_PLUS_ERRORS``: the true state plus a precomputed error series (zero errors: the
   ideal view; the estimate-error model of :func:`flightlab.sim.sensors.estimate_errors`);
-- ``VIEW_ONBOARD``: the onboard estimator (:mod:`flightlab.estimator`) fusing an IMU sampled at
+- ``VIEW_ONBOARD``: an onboard estimator (:mod:`flightlab.estimator`) fusing an IMU sampled at
   the physics rate, a magnetometer heading, a delayed GPS and a barometer.
 
 Between the mixer and the rotors: an optional added loop delay, per-motor thrust gains (motor
@@ -24,7 +24,8 @@ import numpy as np
 
 from flightlab.jit import jit, jit_inline
 from flightlab.control.controllers import inner_rate, inner_step, outer_step
-from flightlab.estimator.onboard import estimate_as_paper_state, onboard_step
+from flightlab.estimator.choice import estimator_step
+from flightlab.estimator.onboard import estimate_as_paper_state
 from flightlab.sim.battery import compensation_scale, pack_state, thrust_factor
 from flightlab.sim.dynamics import (MODEL_FULL, STATE_SIZE, V_INV_M, V_LEVER, V_TMAX, V_YPN, quat_to_euler,
                                     rk4_step, true_state)
@@ -111,7 +112,7 @@ def _sense_and_estimate(sensors, i, f_true, w_true, yaw_true, down_true, gps_tru
         for a in range(3):
             gps_pos[a] = gps_truth[a] + sensors.gps_pos[j, a]
             gps_vel[a] = gps_truth[3 + a] + sensors.gps_vel[j, a]
-    onboard_step(est_mem, est_prm, rate_m, f_m, psi_m, baro_down, gps_new, gps_pos, gps_vel)
+    estimator_step(est_mem, est_prm, rate_m, f_m, psi_m, baro_down, gps_new, gps_pos, gps_vel)
 
 
 @jit_inline
@@ -188,7 +189,8 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
         Estimate errors (VIEW_TRUE_PLUS_ERRORS).
     sensors : SensorSeries
         Sensor errors (VIEW_ONBOARD); flight period k uses sensor period ``first + k``.
-    est_prm, est_mem : EstimatorParams, EstimatorMemory
+    est_prm, est_mem : EstimatorParams, and the memory of an onboard estimator
+        (:data:`flightlab.estimator.choice.ONBOARD`)
         The onboard estimator (VIEW_ONBOARD; already aligned).
     plant : PlantSchedule
     battery : BatteryModel

@@ -11,7 +11,7 @@ from flightlab.control.controllers import Controller
 from flightlab.control.gains import GainSet
 from flightlab.errors import ConfigError
 from flightlab.estimator.kalman import P_POS
-from flightlab.estimator.onboard import initial_memory
+from flightlab.estimator.choice import ONBOARD
 from flightlab.estimator.params import PX4_DEFAULTS, EstimatorParams
 from flightlab.mission import Mission, get_mission, takeoff_end, with_takeoff
 from flightlab.registry import FALLBACK
@@ -25,9 +25,10 @@ from flightlab.vehicle import Vehicle
 
 SENSOR_STREAMS = ("imu", "mag", "gps", "baro")
 
-ESTIMATORS = ("ekf", "ideal", "raw")
-"""What the controllers see: the onboard estimator, the true state, or the true state plus
-the estimate-error series of :func:`flightlab.sim.sensors.estimate_errors`."""
+ESTIMATORS = (*ONBOARD, "ideal", "raw")
+"""What the controllers see: an onboard estimator (:data:`flightlab.estimator.choice.ONBOARD`),
+the true state, or the true state plus the estimate-error series of
+:func:`flightlab.sim.sensors.estimate_errors`."""
 
 PHYSICS_HZ = 1000
 CONTROL_HZ = 100
@@ -127,7 +128,7 @@ def check_conditions(model: str = "full", campaign: str | None = None, estimator
     estimator = estimator or ("ekf" if campaign else "raw")
     if estimator not in ESTIMATORS:
         raise ConfigError(None, f"unknown estimator {estimator!r} ({', '.join(ESTIMATORS)})")
-    if estimator == "ekf" and MODELS[model] != MODEL_FULL:
+    if estimator in ONBOARD and MODELS[model] != MODEL_FULL:
         raise ConfigError(None, "the onboard estimator needs the full 6-DOF model (--model full)")
     check_delay(control_delay)
     if campaign:
@@ -137,7 +138,7 @@ def check_conditions(model: str = "full", campaign: str | None = None, estimator
             raise ConfigError(None, "--wind, --mean-wind and --noise go with --campaign none; "
                                     "a campaign draws the wind and the sensors")
         if estimator == "raw":
-            raise ConfigError(None, "a campaign's sensors need an estimator: use ekf or ideal")
+            raise ConfigError(None, f"a campaign's sensors need an estimator: use {', '.join(ONBOARD)} or ideal")
         return estimator, campaign if isinstance(campaign, Campaign) else load_campaign(campaign)
     if not isinstance(wind, WindSpec):
         wind_preset(wind or "light", mean_wind or 0.0)
@@ -183,7 +184,8 @@ def simulate(controller: str = FALLBACK, gains: str | GainSet | None = None, mis
     campaign : str or Campaign, optional
         A shipped campaign name, a campaign TOML file or a loaded Campaign.
     estimator : str, optional
-        ``ekf`` (the onboard estimator; default with a campaign), ``ideal`` (the true state) or
+        ``ekf`` (the onboard estimator; default with a campaign), ``ekf2`` (the joint filter of
+        :mod:`flightlab.estimator.ekf2`), ``ideal`` (the true state) or
         ``raw`` (true state plus the ``noise`` error series; default without a campaign).
     control_delay : float
         Added loop delay between the controller and the motors [s], in whole physics steps (1 ms).
@@ -204,7 +206,7 @@ class RunConditions:
     model : str
         ``full`` or ``paper``.
     estimator : str
-        ``ekf``, ``ideal`` or ``raw``.
+        One of :data:`ESTIMATORS`.
     seed : int
     nominal : Vehicle
         The controller's design model.
@@ -270,8 +272,9 @@ def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, co
     substeps = PHYSICS_HZ // CONTROL_HZ
     start = (refs[0, 0] + inputs.takeoff_offset[0], refs[0, 1] + inputs.takeoff_offset[1], refs[0, 2])
     state = initial_state(MODELS[model], inputs.plant.hover_thrust, start)
-    mem = initial_memory(run.filter, (start[0], start[1], -start[2]))
-    view = VIEW_ONBOARD if run.estimator == "ekf" else VIEW_TRUE_PLUS_ERRORS
+    onboard = ONBOARD.get(run.estimator, ONBOARD["ekf"])   # a memory of the right type, read only when onboard
+    mem = onboard.initial(run.filter, (start[0], start[1], -start[2]))
+    view = VIEW_ONBOARD if run.estimator in ONBOARD else VIEW_TRUE_PLUS_ERRORS
     if view == VIEW_ONBOARD:
         truth0 = np.zeros(13)
         truth0[0:3] = (start[0], start[1], -start[2])
@@ -358,7 +361,7 @@ def _explicit_inputs(wind, noise, mean_wind: float, direction: float, nominal: V
     if estimator == "raw":
         errors = estimate_errors(noise_spec, len(t), dt, np.random.default_rng(noise_seq))
         series = _no_sensors()
-    elif estimator == "ekf":
+    elif estimator in ONBOARD:
         preflight = int(round(PREFLIGHT / dt))
         rngs = {name: np.random.default_rng(s) for name, s in zip(SENSOR_STREAMS, noise_seq.spawn(len(SENSOR_STREAMS)))}
         series = sensor_series(sensors_for_noise(noise_spec), preflight + len(t), dt, rngs)

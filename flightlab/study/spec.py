@@ -110,7 +110,7 @@ FACTOR_SCHEMA = {"quantity": Field(str), "levels": Field(list, required=False), 
 SCHEMA_STUDY = {
     "name": Field(str, required=False), "description": Field(str, required=False),
     "campaign": Field(str, required=False), "mission": Field(str, required=False),
-    "estimator": Field(str, required=False, choices=("ekf", "ideal")),
+    "estimator": Field(str, required=False, choices=("ekf", "ekf2", "ideal")),
     "design": Field(str, required=False, choices=DESIGNS), "samples": Field(int, required=False),
     "runs": Field(int), "seed": Field(int, required=False), "metrics": Field(list, required=False),
     "controllers": TableOf(Field(str)), "factors": TableOf(Field(dict)),
