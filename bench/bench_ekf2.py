@@ -2,13 +2,22 @@
 the split filters (``onboard_step``), in the same run, both called from compiled code as the
 simulator's loop calls them.
 
-Run:  python bench/bench_ekf2.py
+Then the closed loop: the paper-outdoor flights of seeds 0-19 (bs-smc, its default gains) on
+either filter, their estimate errors against the truth over the IAE span, and the whole
+``flightlab simulate --runs 10`` process (20 flights) with either ``--estimator``.
+
+Run:  python bench/bench_ekf2.py [--flights N]
 Goal: 20 runs x 8300 periods of ``ekf2_step`` <= 2 s (what the 5 s budget of the 20 sample runs
-leaves to it beside the rest of the simulator, 2-3 s): <= 12 us per period.
+leaves to it beside the rest of the simulator, 2-3 s): <= 12 us per period; the whole
+``simulate --runs 10 --estimator ekf2`` process <= 5 s.
 """
 from __future__ import annotations
 
+import argparse
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 
 import numba
@@ -58,7 +67,43 @@ def per_period(step, make_memory, data) -> float:
     return (time.perf_counter() - start) / PERIODS
 
 
+def closed_loop(flights: int) -> None:
+    """Estimate errors of the paper-outdoor flights on either filter, and the whole simulate process."""
+    from flightlab.sim.runner import simulate
+
+    print(f"closed loop: bs-smc, paper-outdoor seeds 0-{flights - 1}, errors of the estimate the controller saw "
+          "against the truth, after take-off")
+    for estimator in ("ekf", "ekf2"):
+        rows, crashed, start = [], 0, time.perf_counter()
+        for seed in range(flights):
+            result = simulate("bs-smc", seed=seed, campaign="paper-outdoor", estimator=estimator)
+            crashed += result.crashed_at is not None
+            span = result.t >= result.settings["takeoff_end"]
+            error = (result.seen - result.true)[span]
+            error[:, 8] = (error[:, 8] + np.pi) % (2 * np.pi) - np.pi
+            tilt = np.degrees(np.hypot(error[:, 6], error[:, 7]))
+            rows.append([*np.sqrt(np.mean(error[:, :3] ** 2, axis=0)), np.degrees(np.sqrt(np.mean(error[:, 8] ** 2))),
+                         np.sqrt(np.mean(tilt ** 2)), tilt.max()])
+        r = np.array(rows)
+        print(f"  {estimator:5s} position RMS N, E, D {r[:, 0].mean():.2f}, {r[:, 1].mean():.2f}, {r[:, 2].mean():.2f} m; "
+              f"yaw RMS {r[:, 3].mean():.2f} deg; tilt RMS {r[:, 4].mean():.2f} deg; largest tilt per flight "
+              f"median {np.median(r[:, 5]):.2f}, worst {r[:, 5].max():.2f} deg; crashed {crashed}; "
+              f"{time.perf_counter() - start:.2f} s in this process")
+    for estimator in ("ekf", "ekf2"):
+        times = []
+        for _ in range(3):
+            with tempfile.TemporaryDirectory() as out:
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "flightlab", "simulate", "--runs", "10", "--estimator", estimator,
+                                "-o", out], check=True, capture_output=True)
+                times.append(time.perf_counter() - t0)
+        print(f"  whole process, simulate --runs 10 --estimator {estimator}: {min(times):.2f} s (best of 3; goal <= 5 s)")
+
+
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--flights", type=int, default=20, help="closed-loop flights per filter (0: none)")
+    args = parser.parse_args()
     prm = PX4_DEFAULTS
     data = streams(prm)
     start = (0.0, 0.0, -10.0), (3.0, 0.0, 0.0)
@@ -87,6 +132,8 @@ def main() -> None:
         ekf2_step(mem, prm, data[0][k], data[1][k], data[2][k], data[3][k], data[4][k], data[5][k], data[6][k])
     per_call = (time.perf_counter() - t0) / calls
     print(f"ekf2_step called from Python (tests, notebooks): {per_call * 1e6:6.1f} us per call")
+    if args.flights:
+        closed_loop(args.flights)
 
 
 if __name__ == "__main__":

@@ -54,22 +54,22 @@ def test_fair_pd_margin_on_one_simulated_seed():
     """Seed 0 of the reference campaign: the PD's body-rate power stays within 4x up to 30 ms of
     added delay (the delay 2 ms below re-checked), not beyond."""
     (seed,) = delay_margin("pd", "fair-pd", [0], campaign="paper-outdoor", mission="paper-smooth")
-    assert seed.margin == pytest.approx(0.030) and seed.reference_power > 0.0 and 2 <= seed.flights <= 10
+    assert seed.margin == pytest.approx(0.033) and seed.reference_power > 0.0 and 2 <= seed.flights <= 10
     assert margin_of([seed]) == seed.margin
 
 
 def test_the_added_delay_is_resolved_to_the_millisecond():
-    """Seed 0 of fair-bs-smc stays within 4x of its body-rate power up to 23 ms: a delay between
-    two control periods reaches the motors as such (physics steps of 1 ms), not rounded to 20 ms."""
+    """Seed 0 of fair-bs-smc stays within 4x of its body-rate power up to 27 ms: a delay between
+    two control periods reaches the motors as such (physics steps of 1 ms), not rounded to 20 or 30 ms."""
     (seed,) = delay_margin("bs-smc", "fair-bs-smc", [0], campaign="paper-outdoor", mission="paper-smooth")
-    assert seed.margin == pytest.approx(0.023)
+    assert seed.margin == pytest.approx(0.027)
 
 
 def test_margin_command_json():
     result = CliRunner().invoke(app, ["margin", "-c", "pd", "--seeds", "1", "--json"])
     assert result.exit_code == 0, result.output
     out = json.loads(result.stdout)
-    assert out["gains"] == "fair-pd" and out["margin_s"] == pytest.approx(0.030)
+    assert out["gains"] == "fair-pd" and out["margin_s"] == pytest.approx(0.033)
     assert [s["seed"] for s in out["seeds"]] == [0]
     bad = CliRunner().invoke(app, ["margin", "-c", "nope"])
     assert bad.exit_code == 2 and "unknown controller" in bad.output

@@ -6,15 +6,19 @@ ultimate bound. Each line is parsed here and checked against a fresh evaluation.
 """
 from __future__ import annotations
 
+import re
+from dataclasses import replace
 from importlib import resources
 
 import numpy as np
 import pytest
 
-from flightlab.control.gains import DEFAULT_GAINS, INTEGRAL_SUFFIX, PRESETS, load_gains
+from flightlab.control.gains import DEFAULT_GAINS, INTEGRAL_GAINS, INTEGRAL_SUFFIX, PRESETS, load_gains
 from flightlab.control.linear import describe_poles, hover_poles
 from flightlab.control.sliding_mode import ultimate_bound
 from flightlab.tune.objective import damping_ratios
+from flightlab.tune.space import (BoundHit, bound_hits, free_parameters, integral_start, search_bounds, start_values,
+                                  widen)
 from tuned_headers import NUMBER, claim, header_of, result_holds, steps_hold
 
 
@@ -72,3 +76,26 @@ def test_altitude_law_and_its_bound_as_stated():
                                              + NUMBER + " cm", header))
     s_max, xi1_max = ultimate_bound("terminal", smc.R, smc.p / smc.q, smc.eps, smc.rho, smc.boundary_layer, 1.0)
     assert s_max == pytest.approx(s_stated, abs=6e-4) and 100 * xi1_max == pytest.approx(xi1_stated, abs=6e-3)
+
+
+@pytest.mark.parametrize("name, gains, label", RESULTS, ids=[g for _, g, _ in RESULTS])
+def test_no_tuned_gain_is_at_a_bound_of_its_search_box(name, gains, label):
+    """Every free gain ends clear (by more than 2 %) of its box, widened where the header says so:
+    the box did not decide the gain."""
+    header = _header(name)
+    tuned = load_gains(gains)
+    if label == "Result":
+        start = load_gains(claim(r"from the gain set '([^']+)'", header)[0])
+        widened = re.findall(r"restart \d+: (\S+) at its (lower|upper) bound x(\d+(?:\.\d+)?)",
+                             claim(r"Search: (.*?) Result", header)[0])
+    else:   # the integral gains, from INTEGRAL_START each, every other gain held
+        start, widened = tuned, []
+        for section, gain in INTEGRAL_GAINS[tuned.controller]:
+            start = replace(start, **{section: replace(getattr(start, section), **{gain: 0.0})})
+        start = integral_start(start)
+    names = [p.name for p in free_parameters(start)]
+    lower, upper = search_bounds(start)
+    for gain, side, factor in widened:
+        lower, upper, _ = widen([BoundHit(names.index(gain), -1 if side == "lower" else 1, float(factor))], lower, upper)
+    x = np.log(start_values(replace(tuned, integral=start.integral)) / start_values(start))
+    assert bound_hits(x, lower, upper) == [], [names[h.index] for h in bound_hits(x, lower, upper)]

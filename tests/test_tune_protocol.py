@@ -43,7 +43,7 @@ def test_v3_flies_the_estimated_state_motor_power_and_the_five_scenarios():
     for scenario in SCENARIOS:   # each a disturbance on the campaign the protocol flies
         text = (resources.files("flightlab.campaign") / f"presets/{scenario}.toml").read_text()
         assert tomllib.loads(text)["base"] == V3.campaign, scenario
-    assert PROTOCOLS["v2"] == Objective() and Objective().max_box == SEARCH_FACTOR   # v2: the box never widens
+    assert PROTOCOLS["v2"] == Objective() and Objective().max_box == MAX_SEARCH_FACTOR   # both widen the box
     with pytest.raises(flightlab.errors.ConfigError, match="unknown state 'measured'"):
         Objective(state="measured")
     with pytest.raises(flightlab.errors.ConfigError, match="would mix two campaigns"):
@@ -199,10 +199,12 @@ def test_a_v3_tuning_states_its_protocol_in_the_header(tmp_path):
         assert words in text, words
 
 
-def test_v2_keeps_its_box(monkeypatch):
-    """The same bowl with its optimum outside the x10 box: v2 ends on the bound, unwidened."""
+def test_a_box_capped_at_x10_is_kept(monkeypatch):
+    """The same bowl with its optimum outside the x10 box: with ``max_box`` 10 (``tune --max-box 10``)
+    the search ends on the bound, unwidened."""
     monkeypatch.setattr(search, "Evaluator", lambda controller, objective, jobs: _Bowl([math.log(30.0)] + [0.0] * 5))
-    result = tune(load_gains("fair-pd"), Objective(delay=0.0), evals_per_parameter=40, restarts=1, seed=2, jobs=1)
+    result = tune(load_gains("fair-pd"), Objective(delay=0.0, max_box=SEARCH_FACTOR), evals_per_parameter=40,
+                  restarts=1, seed=2, jobs=1)
     assert result.widened == [] and result.continuations == 0 and result.upper[0] == pytest.approx(math.log(10.0))
     assert [(h.index, h.side) for h in result.at_bound] == [(0, 1)]
 

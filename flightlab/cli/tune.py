@@ -39,7 +39,7 @@ def tune(
                       "constraint). Default: v3 0.06, v2 0.04.")] = None,
     max_box: Annotated[Optional[float], typer.Option(
         min=10.0, help="Widest search box, as a factor of the start: a gain that ends within 2 % of a bound widens "
-                      "that side by x10 up to it. Default: v3 100, v2 10 (the box never widens).")] = None,
+                      "that side by x10 up to it (10: the box never widens). Default 100.")] = None,
     evals_per_parameter: Annotated[int, typer.Option(min=1, help="Evaluations per free parameter and restart.")] = 60,
     restarts: Annotated[int, typer.Option(min=1, help="Independent CMA-ES restarts whose best objectives must agree within 2 %.")] = 3,
     max_restarts: Annotated[int, typer.Option(min=1, help="Most restarts: more run until the best --restarts agree.")] = 6,

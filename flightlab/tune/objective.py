@@ -56,7 +56,7 @@ from flightlab.errors import ConfigError
 from flightlab.mission import Mission, get_mission
 from flightlab.sim.runner import CONTROL_HZ, RunConditions, fly_run, prepare_run
 from flightlab.tune.delay_margin import GROWTH, body_rate_power, power_growth
-from flightlab.tune.space import MAX_SEARCH_FACTOR, SEARCH_FACTOR
+from flightlab.tune.space import MAX_SEARCH_FACTOR
 from flightlab.vehicle import motor_pwm
 
 INFEASIBLE = 1.0e6
@@ -131,8 +131,8 @@ class Objective:
     margin_seeds : int
         Seeds of that bisection (``first_seed`` on).
     max_box : float
-        How far the search box may widen, x the start gain
-        (:data:`~flightlab.tune.space.SEARCH_FACTOR`: not at all).
+        How far the search box may widen, x the start gain (every protocol:
+        :data:`~flightlab.tune.space.MAX_SEARCH_FACTOR`; ``SEARCH_FACTOR``: not at all).
     protocol : str
         The name of the protocol these values start from (:data:`PROTOCOLS`), for provenance.
     """
@@ -154,7 +154,7 @@ class Objective:
     final_runs: int = 0
     min_margin: float = 0.0
     margin_seeds: int = 5
-    max_box: float = SEARCH_FACTOR
+    max_box: float = MAX_SEARCH_FACTOR
     protocol: str = "v2"
 
     def __post_init__(self) -> None:
@@ -206,8 +206,7 @@ class Objective:
 PROTOCOLS = {
     "v2": Objective(),
     "v3": Objective(weight=1000.0, delay=0.06, state="estimated", chattering="spectral", scenarios=SCENARIOS,
-                    delay_check="oscillation", final_runs=20, min_margin=0.06, max_box=MAX_SEARCH_FACTOR,
-                    protocol="v3"),
+                    delay_check="oscillation", final_runs=20, min_margin=0.06, protocol="v3"),
 }
 """The named tuning protocols (module docstring). v3's weight, chosen before any v3 result: 1 %^2
 of motor power in 10-50 Hz (a ripple of 1.4 % of the PWM range on every motor) costs 1000 cm s,

@@ -13,7 +13,7 @@ SEARCH_FACTOR = 10.0
 """Each gain is searched within [start / SEARCH_FACTOR, start * SEARCH_FACTOR] at first."""
 
 MAX_SEARCH_FACTOR = 100.0
-"""Protocol v3 widens the box, by SEARCH_FACTOR at a time, up to [start / 100, start * 100]
+"""The tuning protocols widen the box, by SEARCH_FACTOR at a time, up to [start / 100, start * 100]
 (:attr:`flightlab.tune.objective.Objective.max_box`): a gain found at this cap is a finding, not
 a tuned value."""
 
