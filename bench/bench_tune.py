@@ -19,7 +19,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from flightlab.control.gains import load_gains
+from flightlab.control.gains import INTEGRAL_GAINS, load_gains
 from flightlab.tune.objective import CHATTERING, PROTOCOLS
 from flightlab.tune.output import write_tuned
 from flightlab.tune.search import tune
@@ -42,8 +42,17 @@ def cpu_seconds() -> float:
 
 
 def same_gains(a, b) -> bool:
-    """Whether two gain sets fly the same laws with the same values (names aside)."""
+    """Whether two gain sets fly the same laws with the same values (names aside), their integral
+    gains aside (a preset's are tuned after, with every other gain held: docs/tuning.md)."""
+    a, b = (without_integral_gains(g) for g in (a, b))
     return all(getattr(a, s) == getattr(b, s) for s in ("pd", "px4", "backstepping", "sliding_mode"))
+
+
+def without_integral_gains(gains):
+    """``gains`` with each of its integral gains at 0."""
+    for section, name in INTEGRAL_GAINS.get(gains.controller, ()):
+        gains = replace(gains, **{section: replace(getattr(gains, section), **{name: 0.0})})
+    return gains
 
 
 def main() -> None:

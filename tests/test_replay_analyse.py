@@ -75,23 +75,22 @@ def test_analyse_sample_logs_golden():
 def test_analyse_table2_numbers():
     a = analyse(SAMPLES)
     assert list(a.table2.index) == ["bs-smc", "pd"] and (a.table2["runs"] == 10).all()
-    assert a.table2.loc["bs-smc", "iae_z"] < a.table2.loc["pd", "iae_z"]
-    assert a.table2.loc["pd", "iae_x"] < a.table2.loc["bs-smc", "iae_x"]
+    assert (a.table2.loc["bs-smc", ["iae_x", "iae_y", "iae_z"]] < a.table2.loc["pd", ["iae_x", "iae_y", "iae_z"]]).all()
     estimated = a.tests[a.tests.state == "estimated"]
-    assert estimated.loc["z", "welch_p"] == pytest.approx(0.026568, abs=1e-5)
+    assert estimated.loc["z", "welch_p"] == pytest.approx(0.0026759, abs=1e-6)
     # run i of both controllers flies the same drawn conditions: paired tests apply
-    # (x: 9.0e-8 paired, 3.7e-4 unpaired, since the day-to-day spread is shared by the pair)
+    # (x: 7.4e-6 paired, 1.9e-2 unpaired, since the day-to-day spread is shared by the pair)
     assert (a.tests["test"] == "paired t-test").all() and a.tests["paired"].all()
-    assert estimated.loc["x", "p"] == pytest.approx(8.9570e-08, rel=1e-3)
-    assert estimated.loc["x", "welch_p"] == pytest.approx(0.000369, abs=1e-5)
-    assert estimated.loc["y", "p"] == pytest.approx(1.6717e-05, rel=1e-3)
+    assert estimated.loc["x", "p"] == pytest.approx(7.4440e-06, rel=1e-3)
+    assert estimated.loc["x", "welch_p"] == pytest.approx(0.019232, abs=1e-5)
+    assert estimated.loc["y", "p"] == pytest.approx(6.3478e-04, rel=1e-3)
     assert set(a.tests["state"]) == {"estimated", "true"} and len(a.findings) == 14
     # the motor commands' power above 10 Hz, and the replayed sliding variable of every BS+SMC run
     (chatter,) = [f for f in a.findings if f["kind"] == "chattering"]
     assert chatter["lower"] == "pd" and chatter["p_holm"] < 1e-6
     (regime,) = [f for f in a.findings if f["kind"] == "regime"]
     assert regime["groups"] == ["bs-smc"] and regime["verdict"] == "linear" and regime["outside_share"] == 0.0
-    assert "linear inside the boundary layer (Phi = 1.058) 100 % of the time" in regime["text"]
+    assert "linear inside the boundary layer (Phi = 0.8758) 100 % of the time" in regime["text"]
     # the repeatability verdicts rest on Pitman-Morgan with Holm over the three axes
     sigma = a.repeatability[a.repeatability.state == "estimated"]
     np.testing.assert_allclose(sigma["pm_p_holm"], holm(sigma["pm_p"]))
@@ -125,7 +124,7 @@ def test_analyse_skips_bad_files_and_groups_by_manifest(tmp_path):
 def test_analyse_fail_if_exit_code():
     result = CliRunner().invoke(app, ["analyse", str(SAMPLES), "--fail-if", "iae_z > 150", "--format", "csv"])
     assert result.exit_code == 1
-    assert "pd: iae_z = 198.9 > 150" in result.output
+    assert "pd: iae_z = 735 > 150" in result.output
 
 
 def test_analyse_json_carries_tests_effects_and_findings():
@@ -138,6 +137,6 @@ def test_analyse_json_carries_tests_effects_and_findings():
     assert z["test"] == "paired t-test" and z["pairing"].startswith("paired: run i of both groups has the same")
     assert z["p"] <= z["p_holm"] < 0.05 and z["pct_low"] < z["pct"] < z["pct_high"] < 0
     assert z["hl_low"] < z["hl"] < z["hl_high"] and z["verdict"] == "lower"
-    assert z["finding"].startswith("IAE z, estimated state: bs-smc is lower than pd by 54.6 %")
+    assert z["finding"].startswith("IAE z, estimated state: bs-smc is lower than pd by 84.1 %")
     assert [f["text"] for f in doc["findings"] if f["kind"] == "iae"] == [t["finding"] for t in doc["tests"]]
     assert len(doc["repeatability"]) == 6

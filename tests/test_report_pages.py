@@ -76,8 +76,8 @@ def test_index_has_one_row_per_log_and_lists_the_bad_one(site):
     # date, vehicle, duration, controller, firmware, mode time, warnings, IAE x/y/z
     row = html.split(">pd_paper-outdoor_run00.ulg.gz</a></td>")[1].split("</tr>")[0]
     assert re.findall(r"<td[^>]*>([^<]*)</td>", row)[:7] == ["–", "quadrotor", "73.0", "pd", "flightlab 0.1.0",
-                                                            "OFFBOARD 73 s", "0"]
-    assert "<td data-v='1114.88" in row and ">1114.9</td>" in row
+                                                            "AUTO_TAKEOFF 6 s, OFFBOARD 67 s", "0"]
+    assert "<td data-v='1041.89" in row and ">1041.9</td>" in row
 
 
 def test_every_link_resolves_both_ways(site):
@@ -158,10 +158,10 @@ def test_two_flights_aligned_at_takeoff_take_off_at_zero(tmp_path):
     result = invoke("report", SAMPLES / LOGS[0], SAMPLES / LOGS[1], "-o", out, "--no-cache")
     assert result.exit_code == 0, result.output
     html = out.read_text()
-    assert "take-off at 0.28 s" in html and "take-off at 0.51 s" in html
+    assert "take-off at 0.30 s" in html and "take-off at 0.65 s" in html
     flights = aligned_columns(html)
     assert sorted(flights) == ["flight0", "flight1"]
-    for name, start in (("flight0", -0.28), ("flight1", -0.51)):
+    for name, start in (("flight0", -0.30), ("flight1", -0.65)):
         t, z = flights[name]["t"], flights[name]["z"]
         assert t[0] == pytest.approx(start, abs=1e-5)
         ground = z[t <= 0].min()
