@@ -78,7 +78,7 @@ def closed_loop(flights: int) -> None:
         for seed in range(flights):
             result = simulate("bs-smc", seed=seed, campaign="paper-outdoor", estimator=estimator)
             crashed += result.crashed_at is not None
-            span = result.t >= result.settings["takeoff_end"]
+            span = result.mission_span
             error = (result.seen - result.true)[span]
             error[:, 8] = (error[:, 8] + np.pi) % (2 * np.pi) - np.pi
             tilt = np.degrees(np.hypot(error[:, 6], error[:, 7]))

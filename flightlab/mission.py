@@ -70,6 +70,18 @@ def _landing(t):
     return _stack(zero, zero, z), _stack(zero, zero, vz), _stack(zero, zero, zero)
 
 
+def _blend(old, new, tau, duration):
+    """Position, velocity and acceleration blended from ``old`` into ``new`` (each a triple of
+    arrays, (n, k)) by the quintic of ``tau`` = (t - start) / ``duration`` [s], with the blend's
+    own derivatives."""
+    s, ds, dds = _quintic(tau)
+    ds, dds = ds / duration, dds / duration ** 2
+    s, ds, dds = s[:, None], ds[:, None], dds[:, None]
+    (pos, vel, acc), (p_new, v_new, a_new) = old, new
+    return ((1 - s) * pos + s * p_new, (1 - s) * vel + s * v_new + ds * (p_new - pos),
+            (1 - s) * acc + s * a_new + 2 * ds * (v_new - vel) + dds * (p_new - pos))
+
+
 def _quintic(tau):
     tau = np.clip(tau, 0.0, 1.0)
     s = tau**3 * (10 - 15 * tau + 6 * tau**2)
@@ -116,12 +128,7 @@ class Mission:
         for start, piece in zip(self.starts, self.pieces[1:]):
             p_new, v_new, a_new = piece(t)
             if self.blend > 0:
-                s, ds, dds = _quintic((t - start) / self.blend)
-                ds, dds = ds / self.blend, dds / self.blend**2
-                s, ds, dds = s[:, None], ds[:, None], dds[:, None]
-                acc = (1 - s) * acc + s * a_new + 2 * ds * (v_new - vel) + dds * (p_new - pos)
-                vel = (1 - s) * vel + s * v_new + ds * (p_new - pos)
-                pos = (1 - s) * pos + s * p_new
+                pos, vel, acc = _blend((pos, vel, acc), (p_new, v_new, a_new), (t - start) / self.blend, self.blend)
             else:
                 after = (t >= start)[:, None]
                 pos, vel, acc = (np.where(after, p_new, pos), np.where(after, v_new, vel),
@@ -185,8 +192,19 @@ def sampled_mission(name: str, t: np.ndarray, position: np.ndarray, yaw: float =
 
 
 def takeoff_end(plan: Mission) -> float:
-    """When the take-off of :func:`with_takeoff` is over [s]: 0 for a mission without one (it
-    starts in the air, or flies a log's own setpoints)."""
+    """When the take-off of :func:`with_takeoff` is over.
+
+    Parameters
+    ----------
+    plan : Mission
+
+    Returns
+    -------
+    float
+        Time [s]: ``TAKEOFF_HOLD_S + TAKEOFF_BLEND_S`` for a mission that starts on the ground
+        and takes off, 0 for one without a take-off (it starts in the air, or flies a log's own
+        setpoints).
+    """
     return TAKEOFF_HOLD_S + TAKEOFF_BLEND_S if plan.takeoff and plan.reference(0.0)[0, 2] <= GROUND_Z else 0.0
 
 
@@ -217,13 +235,11 @@ def with_takeoff(plan: Mission, refs: np.ndarray, t: np.ndarray, standing_xy: tu
     if not takeoff_end(plan):
         return refs
     out = refs.copy()
-    s, ds, dds = _quintic((np.asarray(t) - TAKEOFF_HOLD_S) / TAKEOFF_BLEND_S)
-    ds, dds = ds / TAKEOFF_BLEND_S, dds / TAKEOFF_BLEND_S ** 2
-    for axis in range(2):
-        gap = refs[:, axis] - standing_xy[axis]
-        out[:, axis] = standing_xy[axis] + s * gap
-        out[:, 3 + axis] = s * refs[:, 3 + axis] + ds * gap
-        out[:, 6 + axis] = s * refs[:, 6 + axis] + 2 * ds * refs[:, 3 + axis] + dds * gap
+    standing = np.broadcast_to(np.asarray(standing_xy, dtype=np.float64), (len(refs), 2))
+    still = np.zeros_like(standing)
+    mission = (refs[:, 0:2], refs[:, 3:5], refs[:, 6:8])
+    out[:, 0:2], out[:, 3:5], out[:, 6:8] = _blend((standing, still, still), mission,
+                                                   (np.asarray(t) - TAKEOFF_HOLD_S) / TAKEOFF_BLEND_S, TAKEOFF_BLEND_S)
     return out
 
 

@@ -51,7 +51,7 @@ def test_bisection_finds_the_analytic_margin_of_a_delayed_integrator():
 
 
 def test_fair_pd_margin_on_one_simulated_seed():
-    """Seed 0 of the reference campaign: the PD's body-rate power stays within 4x up to 30 ms of
+    """Seed 0 of the reference campaign: the PD's body-rate power stays within 4x up to 33 ms of
     added delay (the delay 2 ms below re-checked), not beyond."""
     (seed,) = delay_margin("pd", "fair-pd", [0], campaign="paper-outdoor", mission="paper-smooth")
     assert seed.margin == pytest.approx(0.033) and seed.reference_power > 0.0 and 2 <= seed.flights <= 10

@@ -16,7 +16,7 @@ import pytest
 from scipy import stats
 
 from flightlab.estimator.ekf2 import (E_ACC_BIAS, E_ATT, E_GYRO_BIAS, E_POS, E_VEL, N_ERR, S_ACC_BIAS, S_GYRO_BIAS,
-                                      S_POS, S_QUAT, S_VEL, ekf2_initial_memory, ekf2_step)
+                                      S_POS, S_QUAT, S_VEL, Ekf2Memory, ekf2_initial_memory, ekf2_step)
 from flightlab.estimator.kalman import P_BIAS, P_POS, P_VEL
 from flightlab.estimator.onboard import estimate_as_paper_state, initial_memory
 from flightlab.estimator.params import PX4_DEFAULTS
@@ -475,22 +475,34 @@ def test_estimate_as_paper_state_reads_an_ekf2_memory_in_the_same_layout():
     assert abs(est[8] - _yaw(truth.q[-1:])[0]) < np.radians(2.0)
 
 
-def test_plain_python_is_the_compiled_filter():
-    """The same filter run as plain Python (what FLIGHTLAB_NO_JIT=1 runs) gives the compiled result."""
-    if not hasattr(ekf2_step, "py_func") or ekf2_step.py_func is ekf2_step:
-        pytest.skip("not compiled")
-    n = 40
+def _plain_run(n: int = 40) -> Ekf2Memory:
+    """The filter over a short noisy circle (GPS delayed 3 periods), from a fresh memory."""
     streams = _sense(_circle(n), np.random.default_rng(4), gyro_noise=0.01, acc_noise=0.1, delay=3)
     prm = PRM._replace(gps_delay_steps=3)
-    a = ekf2_initial_memory(prm, (0.0, 0.0, -10.0), (3.0, 0.0, 0.0))
-    b = ekf2_initial_memory(prm, (0.0, 0.0, -10.0), (3.0, 0.0, 0.0))
+    mem = ekf2_initial_memory(prm, (0.0, 0.0, -10.0), (3.0, 0.0, 0.0))
     for k in range(n):
-        args = (streams.rate[k], streams.force[k], streams.heading[k], streams.baro[k], bool(streams.gps_new[k]),
-                streams.gps_pos[k], streams.gps_vel[k])
-        ekf2_step(a, prm, *args)
-        ekf2_step.py_func(b, prm, *args)
-    for name in ("state", "P", "q", "out", "innovations", "now"):
-        np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-12, atol=1e-12, err_msg=name)
+        ekf2_step(mem, prm, streams.rate[k], streams.force[k], streams.heading[k], streams.baro[k],
+                  bool(streams.gps_new[k]), streams.gps_pos[k], streams.gps_vel[k])
+    return mem
+
+
+def test_plain_python_is_the_compiled_filter(tmp_path):
+    """The filter run in a process with FLIGHTLAB_NO_JIT=1 (every helper plain Python) gives this
+    process's result, to rounding."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    out = tmp_path / "plain.npz"
+    code = ("import numpy as np, test_ekf2 as t; m = t._plain_run(); "
+            f"np.savez({str(out)!r}, **{{k: getattr(m, k) for k in ('state', 'P', 'q', 'out', 'innovations', 'now')}})")
+    env = {**os.environ, "FLIGHTLAB_NO_JIT": "1", "PYTHONPATH": os.pathsep.join([str(here), str(here.parent)])}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env, cwd=here, timeout=300)
+    plain, compiled = np.load(out), _plain_run()
+    for name in plain.files:
+        np.testing.assert_allclose(plain[name], getattr(compiled, name), rtol=1e-12, atol=1e-12, err_msg=name)
 
 
 def test_the_simulator_flies_on_the_joint_filter_and_logs_its_innovations(tmp_path):

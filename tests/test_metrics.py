@@ -42,9 +42,13 @@ def test_windows_and_nan_references():
     assert Window.parse("20:30").mask(table).sum() == 1001
     assert Window.parse("whole").mask(table).all()
     assert "full position reference" in Window().describe()
+    e = np.where(T < 10, np.nan, 0.1)
+    assert error_metrics(T, e)["samples"] == 6300
+    with pytest.raises(ConfigError, match="START:END"):
+        Window.parse("soon")
 
 
-def test_the_reference_window_starts_after_take_off():
+def test_the_reference_window_leaves_out_the_take_off_modes():
     from flightlab.flight import ModeSegment
 
     table = pd.DataFrame({"t": T, "x_ref": 0.0, "y_ref": 0.0, "z_ref": 0.0})
@@ -53,10 +57,8 @@ def test_the_reference_window_starts_after_take_off():
     mask = Window("reference").mask(table, modes)
     assert mask.sum() == 7300 - 600 - 500 and not mask[T < 6].any() and mask[(T >= 6) & (T < 40)].all()
     assert Window("whole").mask(table, modes).all() and Window.parse("0:10").mask(table, modes).sum() == 1001
-    e = np.where(T < 10, np.nan, 0.1)
-    assert error_metrics(T, e)["samples"] == 6300
-    with pytest.raises(ConfigError, match="START:END"):
-        Window.parse("soon")
+    # a take-off the log ends in (a crash during it) leaves nothing, its last sample included
+    assert not Window("reference").mask(table, [ModeSegment(0.0, float(T[-1]), 17, "AUTO_TAKEOFF")]).any()
 
 
 def test_thresholds():

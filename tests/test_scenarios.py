@@ -213,3 +213,19 @@ def test_the_gps_error_free_reading_removes_the_gps_error_and_the_static_torque_
         assert {k for k in base if base[k] != clean[k]} == {"campaign", "vehicle", "gps"}
         assert clean["vehicle"] == {**base["vehicle"], "motor_spread": [0.0] * 4}
         assert clean["gps"] == {**base["gps"], "jitter": 0.0, "bias": 0.0, "bias_tau": clean["gps"]["bias_tau"]}
+
+
+def test_a_run_that_crashes_in_its_take_off_is_counted_not_skipped(tmp_path):
+    """Airframe 2 of paper-outdoor-airframes overturns BS+SMC 3.3 s into run 17, inside the
+    take-off: its log holds no sample of the evaluation window, yet it is a crashed run of its
+    group (Table 2's crashed column), not a skipped file, and its pair leaves the tests."""
+    from flightlab.analysis.analyse import analyse
+
+    result = CliRunner().invoke(app, ["simulate", "--campaign", "paper-outdoor-airframes", "--runs", "1", "--seed", "17",
+                                      "-o", str(tmp_path)])
+    assert result.exit_code == 0 and "crashed at t = 3.30 s" in result.output, result.output
+    a = analyse(tmp_path)
+    assert a.skipped == [] and len(a.runs) == 2
+    crashed = a.runs[a.runs["group"] == "bs-smc"].iloc[0]
+    assert crashed["crashed_at"] == pytest.approx(3.3) and crashed["window_s"] == 0.0
+    assert a.table2.loc["bs-smc", "crashed"] == 1 and a.table2.loc["pd", "crashed"] == 0

@@ -124,8 +124,8 @@ def test_the_reference_holds_the_standing_point_then_blends_into_the_mission():
 
 @pytest.mark.parametrize("controller", ["bs-smc", "pd"])
 def test_take_off_climbs_level_and_the_log_says_so(controller, tmp_path):
-    """Tracking x = y = 0 from the ground tilted every run by 24-38 deg in its first 0.5 s (seeds
-    0-2); climbing above the standing point keeps the first second within PX4's 12 deg."""
+    """Climbing above the standing point keeps the first second within PX4's 12 deg (seeds 0-2;
+    tracking x = y = 0 from the ground tilts these runs by 24-38 deg in their first 0.5 s)."""
     from flightlab.io import load
 
     for seed in (0, 1, 2):

@@ -5,7 +5,7 @@ from pathlib import Path, PurePosixPath
 
 from flightlab.analysis.control_metrics import controller_metrics
 from flightlab.analysis.metrics import flight_metrics
-from flightlab.analysis.window import Window
+from flightlab.analysis.window import TAKEOFF_MODES, Window
 from flightlab.errors import FlightlabError
 from flightlab.flight import Flight
 
@@ -66,8 +66,10 @@ def flight_row(flight: Flight, name: str, manifest: dict[str, str], window: Wind
     if window.kind == "reference" and not meta.reference_segments:
         raise FlightlabError(name, "no position-setpoint segment to evaluate tracking over")
     metrics = flight_metrics(flight, window)
-    if not metrics["window_s"]:
-        raise FlightlabError(name, "the evaluation window holds no samples")
+    if not metrics["window_s"] and crashed_at(meta.info) is None:   # a crashed run is counted as such
+        inside = (" (its reference lies inside PX4's take-off modes)"
+                  if window.kind == "reference" and any(m.name in TAKEOFF_MODES for m in meta.modes) else "")
+        raise FlightlabError(name, "the evaluation window holds no samples" + inside)
     group, source = label_of(name, meta.controller, manifest)
     return {"file": name, "group": group, "label_source": source,
             "sha256": meta.sha256, "mapping": meta.mapping, **pair_columns(meta.info),

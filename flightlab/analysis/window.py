@@ -1,5 +1,5 @@
-"""The evaluation window of every metric: the whole flight, the span with a reference after
-take-off, or [start, end].
+"""The evaluation window of every metric: the whole flight, the span with a reference outside
+PX4's take-off modes, or [start, end].
 
 Light on purpose (no numpy or pandas at import): the command line parses ``--window`` with it
 before any heavy module is loaded.
@@ -54,7 +54,7 @@ class Window:
         if self.kind == "whole":
             return "the whole flight"
         if self.kind == "reference":
-            return "the span where a full position reference exists, after take-off"
+            return "the span where a full position reference exists, outside PX4's take-off modes"
         return f"t = {self.start if self.start is not None else 'start'} to {self.end if self.end is not None else 'end'} s"
 
     def mask(self, table: pd.DataFrame, modes: Sequence[ModeSegment] = ()) -> np.ndarray:
@@ -76,8 +76,9 @@ class Window:
         if self.kind == "reference":
             inside = np.isfinite(table[["x_ref", "y_ref", "z_ref"]].to_numpy()).all(axis=1)
             for mode in modes:
-                if mode.name in TAKEOFF_MODES:
-                    inside &= (t < mode.start) | (t >= mode.end)
+                if mode.name in TAKEOFF_MODES:   # a mode still on at the end of the log ends with it
+                    before_end = t <= mode.end if len(t) and mode.end >= t[-1] else t < mode.end
+                    inside &= ~((t >= mode.start) & before_end)
             return inside
         lo = -np.inf if self.start is None else self.start
         hi = np.inf if self.end is None else self.end

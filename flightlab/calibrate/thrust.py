@@ -15,7 +15,6 @@ its B and tau) whose residual the data cannot tell from the best: delay and lag 
 from __future__ import annotations
 
 import math
-
 from pathlib import Path
 
 import numpy as np
@@ -95,9 +94,9 @@ def _hover(h: float, ci: tuple[float, float], src: str) -> list[Quantity]:
 
 def _lag(u: np.ndarray, dt: float, tau: float) -> np.ndarray:
     """``u`` through a first-order lag of time constant ``tau`` [s], sampled every ``dt`` [s]: the
-    exact discretisation for an input held over each sample (pole exp(-dt / tau)), so that ``tau``
-    does not absorb the sampling (a backward-Euler pole tau / (tau + dt) reads a 50 ms motor at
-    100 Hz as 45 ms)."""
+    exact discretisation (pole exp(-dt / tau)) of an input ``u[k]`` held over the interval that
+    ends at sample k; a command that applies from sample k on reaches the output one sample later,
+    which the fitted pure delay takes up."""
     a = -math.expm1(-dt / tau)
     return signal.lfilter([a], [1.0, a - 1.0], u, zi=[u[0] * (1 - a)])[0]
 

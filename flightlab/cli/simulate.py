@@ -8,6 +8,7 @@ import typer
 
 from flightlab.cli.app import app, check_output, number, progress_bar, user_errors
 from flightlab.errors import ConfigError
+from flightlab.estimator import ONBOARD_NAMES
 from flightlab.registry import SIMULATED, names_text
 from flightlab.samples import SAMPLE_CAMPAIGN
 
@@ -62,7 +63,6 @@ def simulate(
     from flightlab.io.px4_gains import gains_from_log, is_log
     from flightlab.io.simruns import conditions_label, plan_runs
     from flightlab.mission import get_mission
-    from flightlab.estimator.choice import ONBOARD
     from flightlab.sim.runner import check_conditions
 
     controllers = controller or list(SAMPLE_CAMPAIGN.controllers)
@@ -78,8 +78,8 @@ def simulate(
                       campaign=None if campaign == "none" else campaign, **explicit)
     resolved, _ = check_conditions(**{k: v for k, v in conditions.items() if k not in ("mission", "gains")})
     if sensors:
-        if resolved not in ONBOARD:
-            raise ConfigError(None, f"--sensors needs an onboard estimator ({', '.join(ONBOARD)}), not {resolved}")
+        if resolved not in ONBOARD_NAMES:
+            raise ConfigError(None, f"--sensors needs an onboard estimator ({', '.join(ONBOARD_NAMES)}), not {resolved}")
         conditions["keep_sensors"] = True
     per_controller = {}
     for name in controllers:

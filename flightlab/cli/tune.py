@@ -6,6 +6,7 @@ from typing import Annotated, Optional
 import typer
 
 from flightlab.cli.app import EXIT_THRESHOLD, app, check_output, progress_bar, user_errors
+from flightlab.estimator import ONBOARD_NAMES
 from flightlab.registry import SIMULATED, names_text
 
 
@@ -16,7 +17,8 @@ def tune(
     out: Annotated[Path, typer.Option("--out", "-o", help="Gain TOML to write.")],
     gains: Annotated[Optional[str], typer.Option(help="Starting gain set (default: the controller's).")] = None,
     campaign: Annotated[str, typer.Option(help="Campaign name or TOML file; 'none' for explicit conditions.")] = "paper-outdoor",
-    estimator: Annotated[Optional[str], typer.Option(help="ekf, ekf2, ideal or raw (default: simulate's).")] = None,
+    estimator: Annotated[Optional[str], typer.Option(
+        help=f"{', '.join(ONBOARD_NAMES)}, ideal or raw (default: simulate's).")] = None,
     mission: Annotated[str, typer.Option(help="paper or paper-smooth.")] = "paper-smooth",
     protocol: Annotated[str, typer.Option(
         help="v3: estimated-state IAE, motor-command power in 10-50 Hz, the five disturbance scenarios, a delay "

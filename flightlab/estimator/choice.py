@@ -11,8 +11,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
+
+from flightlab.estimator import ONBOARD_NAMES
 from flightlab.estimator.ekf2 import Ekf2Memory, ekf2_initial_memory, ekf2_step
 from flightlab.estimator.onboard import EstimatorMemory, initial_memory, onboard_step
+from flightlab.estimator.params import EstimatorParams
 from flightlab.jit import JIT_ENABLED
 
 
@@ -30,29 +34,27 @@ class OnboardEstimator:
         ``initial(params, position_ned)`` -> its memory at start-up (EKF2's initial uncertainties).
     step : callable
         The compiled step (:func:`~flightlab.estimator.onboard.onboard_step`'s arguments).
-    description : str
-        One line for help texts.
     """
 
     name: str
     memory: type
     initial: Callable
     step: Callable
-    description: str
 
 
 ONBOARD = {e.name: e for e in (
-    OnboardEstimator("ekf", EstimatorMemory, initial_memory, onboard_step,
-                     "Mahony attitude filter and per-axis Kalman filter on EKF2's delayed horizon"),
-    OnboardEstimator("ekf2", Ekf2Memory, ekf2_initial_memory, ekf2_step,
-                     "joint error-state filter in the manner of EKF2 (docs/ekf2.md)"),
+    OnboardEstimator("ekf", EstimatorMemory, initial_memory, onboard_step),   # Mahony + per-axis Kalman filter
+    OnboardEstimator("ekf2", Ekf2Memory, ekf2_initial_memory, ekf2_step),     # the joint filter (docs/ekf2.md)
 )}
-"""The onboard estimators by name."""
+"""The onboard estimators by name (:data:`flightlab.estimator.ONBOARD_NAMES`, in that order)."""
+assert tuple(ONBOARD) == ONBOARD_NAMES
 
 _STEPS = {e.memory: e.step for e in ONBOARD.values()}
 
 
-def estimator_step(mem, prm, rate_meas, f_body, psi_meas, baro_down, gps_new, gps_pos, gps_vel) -> None:
+def estimator_step(mem: EstimatorMemory | Ekf2Memory, prm: EstimatorParams, rate_meas: np.ndarray,
+                   f_body: np.ndarray, psi_meas: float, baro_down: float, gps_new: bool, gps_pos: np.ndarray,
+                   gps_vel: np.ndarray) -> None:
     """Advance the estimator ``mem`` belongs to by one period (the arguments of
     :func:`~flightlab.estimator.onboard.onboard_step`)."""
     _STEPS[type(mem)](mem, prm, rate_meas, f_body, psi_meas, baro_down, gps_new, gps_pos, gps_vel)
@@ -66,7 +68,10 @@ if JIT_ENABLED:
         """The step of the estimator whose memory type ``mem`` is, chosen when the caller compiles."""
         step = _STEPS.get(getattr(mem, "instance_class", None))
         if step is None:
-            return None
+            from numba.core.errors import TypingError
+
+            raise TypingError(f"estimator_step: {mem} is no onboard estimator's memory "
+                              f"({', '.join(c.__name__ for c in _STEPS)})")
 
         def run(mem, prm, rate_meas, f_body, psi_meas, baro_down, gps_new, gps_pos, gps_vel):
             step(mem, prm, rate_meas, f_body, psi_meas, baro_down, gps_new, gps_pos, gps_vel)

@@ -9,6 +9,7 @@ import numpy as np
 import flightlab
 from flightlab.atomic import write_atomic
 from flightlab.estimator.params import to_px4
+from flightlab.io.px4 import NAV_STATES
 from flightlab.io.ulog.writer import Topic, encode_ulog
 from flightlab.sim.runner import SimResult
 from flightlab.vehicle import GRAVITY, motor_pwm, thrust_to_command
@@ -16,7 +17,8 @@ from flightlab.vehicle import GRAVITY, motor_pwm, thrust_to_command
 BOOT_US = 20_000_000
 """Timestamp of t = 0 [us since boot]."""
 
-NAV_OFFBOARD, NAV_TAKEOFF, ARMED, STANDBY = 14, 17, 2, 1
+NAV_OFFBOARD, NAV_TAKEOFF = (next(k for k, v in NAV_STATES.items() if v == name) for name in ("OFFBOARD", "AUTO_TAKEOFF"))
+ARMED, STANDBY = 2, 1
 
 GZIP_LEVEL = 1
 """gzip level of ``.ulg.gz`` logs: a simulated log is 2 % larger than at level 6, written in half the time."""
@@ -61,7 +63,7 @@ def ulog_topics(sim: SimResult) -> list[Topic]:
     outputs = np.zeros((n, 16), dtype=f4)
     outputs[:, :4] = motor_pwm(sim.motor_thrust, veh)
     valid = np.ones(n, dtype=bool)
-    takeoff = sim.t < sim.settings.get("takeoff_end", 0.0)
+    takeoff = ~sim.mission_span
     status_idx = np.union1d(np.arange(0, n, STATUS_DECIMATION), np.flatnonzero(np.diff(takeoff)) + 1)
     truth_idx = np.arange(0, n, TRUTH_DECIMATION)
     battery_idx = np.arange(0, n, BATTERY_DECIMATION)

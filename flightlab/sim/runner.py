@@ -11,6 +11,7 @@ from flightlab.control.controllers import Controller
 from flightlab.control.gains import GainSet
 from flightlab.errors import ConfigError
 from flightlab.estimator.kalman import P_POS
+from flightlab.estimator import ONBOARD_NAMES
 from flightlab.estimator.choice import ONBOARD
 from flightlab.estimator.params import PX4_DEFAULTS, EstimatorParams
 from flightlab.mission import Mission, get_mission, takeoff_end, with_takeoff
@@ -25,7 +26,7 @@ from flightlab.vehicle import Vehicle
 
 SENSOR_STREAMS = ("imu", "mag", "gps", "baro")
 
-ESTIMATORS = (*ONBOARD, "ideal", "raw")
+ESTIMATORS = (*ONBOARD_NAMES, "ideal", "raw")
 """What the controllers see: an onboard estimator (:data:`flightlab.estimator.choice.ONBOARD`),
 the true state, or the true state plus the estimate-error series of
 :func:`flightlab.sim.sensors.estimate_errors`."""
@@ -43,9 +44,7 @@ class SimResult:
     Attributes
     ----------
     settings : dict
-        What produced it: controller, gains, seed, mission, wind, noise, model, and ``takeoff_end``,
-        the end of the take-off [s] (:func:`flightlab.mission.with_takeoff`; 0 for a mission without
-        one).
+        What produced it: controller, gains, seed, mission, wind, noise, model, ``takeoff_end``.
     vehicle : Vehicle
     t : ndarray (n,)
         Time [s].
@@ -84,6 +83,9 @@ class SimResult:
         Control periods on the ground before t = 0 that ``sensors`` covers.
     filter : EstimatorParams or None
         What the onboard estimator assumed (None: the controller saw the true state plus errors).
+    takeoff_end : float
+        End of the take-off [s] (:func:`flightlab.mission.with_takeoff`; 0 for a mission without
+        one): the metrics' span starts there.
     """
 
     settings: dict[str, Any]
@@ -105,6 +107,13 @@ class SimResult:
     sensors: SensorSeries | None = None
     preflight: int = 0
     filter: EstimatorParams | None = None
+    takeoff_end: float = 0.0
+
+    @property
+    def mission_span(self) -> np.ndarray:
+        """Boolean mask of the periods after take-off: the span Table 2's window and the tuner's
+        objective evaluate."""
+        return self.t >= self.takeoff_end
 
 
 def check_delay(control_delay: float) -> None:
@@ -309,7 +318,8 @@ def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, co
                      **{k: v[:steps] for k, v in record._asdict().items()},
                      sensors=inputs.sensors if keep_sensors and view == VIEW_ONBOARD else None,
                      filter=run.filter if view == VIEW_ONBOARD else None,
-                     preflight=inputs.preflight if keep_sensors and view == VIEW_ONBOARD else 0)
+                     preflight=inputs.preflight if keep_sensors and view == VIEW_ONBOARD else 0,
+                     takeoff_end=settings["takeoff_end"])
 
 
 @dataclass

@@ -3,8 +3,8 @@
 A task is one pair: run i of a cell, drawn once (:func:`flightlab.sim.runner.prepare_run`) and
 flown by both controllers, so they share the conditions and the noise. A flight is reduced on
 the worker to one row of metrics (no log is written): IAE per axis of the true and of the
-estimated state (the sum of abs(e_k) at 100 Hz over the mission, the tuner's measure), the
-chattering of the four Fig. 7 channels, whether and when it crashed, and with the metric
+estimated state (the sum of abs(e_k) at 100 Hz over the mission after take-off, the tuner's
+measure), the chattering of the four Fig. 7 channels, whether and when it crashed, and with the metric
 ``delay_margin`` the largest extra loop delay it tolerates (:func:`delay_margin`: up to 8 more
 flights).
 
@@ -87,18 +87,19 @@ def _reduce(result) -> dict:
     from flightlab.analysis.metrics import chattering_index
     from flightlab.sim.runner import CONTROL_HZ
 
-    n = len(result.t)
+    span = result.mission_span
+    n = int(span.sum())
     row = {"crashed": result.crashed_at is not None, "crashed_at": result.crashed_at}
     for state, prefix in STATES.items():
         seen = result.true if state == "true" else result.seen
-        error = np.abs(seen[:, :3].astype(float) - result.reference[:, :3].astype(float)).sum(axis=0)
+        error = np.abs(seen[span, :3].astype(float) - result.reference[span, :3].astype(float)).sum(axis=0)
         for axis, value in zip(AXES, error):
             row[prefix + axis] = None if row["crashed"] else float(value)
     vehicle = result.vehicle
     rp_max, yaw_max = vehicle.max_torques()
     scale = 100.0 / np.array([4.0 * vehicle.thrust_max, rp_max, rp_max, yaw_max])
     duration = max(n / CONTROL_HZ, 1e-9)
-    row["chattering"] = (float(sum(chattering_index(result.control[:, i] * scale[i], duration) for i in range(4)))
+    row["chattering"] = (float(sum(chattering_index(result.control[span, i] * scale[i], duration) for i in range(4)))
                          if n > 1 and not row["crashed"] else None)
     return row
 

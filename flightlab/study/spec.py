@@ -37,6 +37,7 @@ from typing import Any
 
 from flightlab.campaign.spec import DISTRIBUTIONS, EVENTS, SCHEMA, Campaign, load_campaign
 from flightlab.config import Field, TableOf, check, parse_toml, read_text
+from flightlab.estimator import ONBOARD_NAMES
 from flightlab.errors import ConfigError
 from flightlab.registry import SIMULATED
 
@@ -110,7 +111,7 @@ FACTOR_SCHEMA = {"quantity": Field(str), "levels": Field(list, required=False), 
 SCHEMA_STUDY = {
     "name": Field(str, required=False), "description": Field(str, required=False),
     "campaign": Field(str, required=False), "mission": Field(str, required=False),
-    "estimator": Field(str, required=False, choices=("ekf", "ekf2", "ideal")),
+    "estimator": Field(str, required=False, choices=(*ONBOARD_NAMES, "ideal")),
     "design": Field(str, required=False, choices=DESIGNS), "samples": Field(int, required=False),
     "runs": Field(int), "seed": Field(int, required=False), "metrics": Field(list, required=False),
     "controllers": TableOf(Field(str)), "factors": TableOf(Field(dict)),

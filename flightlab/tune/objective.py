@@ -7,8 +7,9 @@ of its disturbance ``scenarios`` (the same seeds on each):
     J = mean over runs and scenarios [ IAE_x + IAE_y + IAE_z (sum of abs(e_k) at 100 Hz) ]
         + w * mean [ chattering ]                                          [IAE units]
 
-IAE and chattering over the analysis's window: from the end of the take-off
-(:func:`flightlab.mission.takeoff_end`) to the end of the mission.
+IAE, chattering and motor power over the analysis's window: from the end of the take-off
+(:attr:`flightlab.sim.runner.SimResult.mission_span`) to the end of the mission; the saturation
+share, the flown share and the body-rate power of the delay check over the whole flight.
 
 Two protocols are named in :data:`PROTOCOLS`. ``v2`` (the fair presets of docs/tuning.md): the
 true-state IAE, chattering as :func:`flightlab.analysis.metrics.chattering_index` (total
@@ -111,7 +112,7 @@ class Objective:
     campaign : str or None
         Campaign name or TOML file (None: ``simulate``'s explicit conditions).
     estimator : str or None
-        ``ekf``, ``ideal`` or ``raw`` (None: ``simulate``'s default).
+        One of :data:`flightlab.sim.runner.ESTIMATORS` (None: ``simulate``'s default).
     mission : str or Mission
     state : str
         Whose tracking error the IAE is of (:data:`STATES`).
@@ -277,7 +278,7 @@ def fly_once(controller: str, gains: GainSet, seed: int, options: dict, delay: f
     n = len(result.t)
     mission = options["mission"]
     total = int(round((mission if isinstance(mission, Mission) else get_mission(mission)).duration * CONTROL_HZ)) + 1
-    span = result.t >= result.settings["takeoff_end"]   # the IAE span of the analysis: after take-off
+    span = result.mission_span
     m = int(span.sum())
     error = np.abs(result.true[span, :3] - result.reference[span, :3])
     seen_error = np.abs(result.seen[span, :3] - result.reference[span, :3])
