@@ -235,11 +235,13 @@ def with_takeoff(plan: Mission, refs: np.ndarray, t: np.ndarray, standing_xy: tu
     if not takeoff_end(plan):
         return refs
     out = refs.copy()
-    standing = np.broadcast_to(np.asarray(standing_xy, dtype=np.float64), (len(refs), 2))
-    still = np.zeros_like(standing)
-    mission = (refs[:, 0:2], refs[:, 3:5], refs[:, 6:8])
-    out[:, 0:2], out[:, 3:5], out[:, 6:8] = _blend((standing, still, still), mission,
-                                                   (np.asarray(t) - TAKEOFF_HOLD_S) / TAKEOFF_BLEND_S, TAKEOFF_BLEND_S)
+    s, ds, dds = _quintic((np.asarray(t) - TAKEOFF_HOLD_S) / TAKEOFF_BLEND_S)
+    ds, dds = ds / TAKEOFF_BLEND_S, dds / TAKEOFF_BLEND_S ** 2
+    for axis in range(2):   # _blend from a point at rest, written out (the tuned presets' arithmetic)
+        gap = refs[:, axis] - standing_xy[axis]
+        out[:, axis] = standing_xy[axis] + s * gap
+        out[:, 3 + axis] = s * refs[:, 3 + axis] + ds * gap
+        out[:, 6 + axis] = s * refs[:, 6 + axis] + 2 * ds * refs[:, 3 + axis] + dds * gap
     return out
 
 
