@@ -237,7 +237,7 @@ def with_takeoff(plan: Mission, refs: np.ndarray, t: np.ndarray, standing_xy: tu
     out = refs.copy()
     s, ds, dds = _quintic((np.asarray(t) - TAKEOFF_HOLD_S) / TAKEOFF_BLEND_S)
     ds, dds = ds / TAKEOFF_BLEND_S, dds / TAKEOFF_BLEND_S ** 2
-    for axis in range(2):   # _blend from a point at rest, written out (the tuned presets' arithmetic)
+    for axis in range(2):   # _blend from a point at rest, written out: the arithmetic the presets were tuned with
         gap = refs[:, axis] - standing_xy[axis]
         out[:, axis] = standing_xy[axis] + s * gap
         out[:, 3 + axis] = s * refs[:, 3 + axis] + ds * gap

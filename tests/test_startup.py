@@ -23,7 +23,11 @@ HEAVY = ("pandas", "matplotlib", "pyarrow", "pyulog", "flightlab.sim", "flightla
          "flightlab.analysis.metrics", "flightlab.analysis.replay", "flightlab.analysis.stats",
          "flightlab.report", "flightlab.control", "flightlab.estimator", "flightlab.campaign")
 """What a reading command must not load. The option parsers' own modules (``analysis.window``,
-``analysis.thresholds``) are light and allowed."""
+``analysis.thresholds``) are light and allowed, and so is :data:`LIGHT`."""
+
+LIGHT = frozenset({"flightlab.estimator"})
+"""Package files of HEAVY that hold names only and import nothing (the onboard estimators' names
+the command line states); their submodules stay HEAVY."""
 
 
 def _modules(*args: str) -> set[str]:
@@ -58,7 +62,7 @@ def test_help_imports_neither_numpy_nor_numba():
 def test_info_loads_no_pandas_scipy_numba_matplotlib_or_simulator(tmp_path):
     loaded = _modules("info", str(_small_log(tmp_path / "small.ulg")))
     assert "flightlab.io.ulog.fast" in loaded
-    assert not {m for m in loaded for heavy in HEAVY if m == heavy or m.startswith(heavy + ".")}
+    assert not {m for m in loaded for heavy in HEAVY if (m == heavy or m.startswith(heavy + ".")) and m not in LIGHT}
     assert not {m for m in loaded if m.split(".")[0] in ("numba", "scipy")}
 
 

@@ -79,6 +79,7 @@ Conventions: NED, FRD body, quaternion (w, x, y, z) body to NED, SI units. Compi
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -180,8 +181,9 @@ class Ekf2Memory(NamedTuple):
     gain: np.ndarray
 
 
-def ekf2_initial_memory(params: EstimatorParams, position_ned, velocity_ned=(0.0, 0.0, 0.0),
-                        q=(1.0, 0.0, 0.0, 0.0)) -> Ekf2Memory:
+def ekf2_initial_memory(params: EstimatorParams, position_ned: Sequence[float],
+                        velocity_ned: Sequence[float] = (0.0, 0.0, 0.0),
+                        q: Sequence[float] = (1.0, 0.0, 0.0, 0.0)) -> Ekf2Memory:
     """Memory at start-up: state at the given position, velocity and attitude, zero biases,
     EKF2's initial uncertainties.
 

@@ -10,9 +10,9 @@ import numpy as np
 from flightlab.control.controllers import Controller
 from flightlab.control.gains import GainSet
 from flightlab.errors import ConfigError
-from flightlab.estimator.kalman import P_POS
 from flightlab.estimator import ONBOARD_NAMES
 from flightlab.estimator.choice import ONBOARD
+from flightlab.estimator.kalman import P_POS
 from flightlab.estimator.params import PX4_DEFAULTS, EstimatorParams
 from flightlab.mission import Mission, get_mission, takeoff_end, with_takeoff
 from flightlab.registry import FALLBACK
