@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 
 from flightlab.jit import jit_inline
+from flightlab.rotations import quat_mul, rotation_vector_quat
 
 SPIN_RATE_BIAS_LIMIT = 0.175
 """Above this body rate [rad/s] the gyro bias is not learnt (attitude_estimator_q)."""
@@ -70,15 +71,9 @@ def mahony_update(q, b, rate_meas, f_body, psi_meas, dt, w_acc, w_mag, w_bias, b
     wx = (rate_meas[0] - b[0] + c0) * dt
     wy = (rate_meas[1] - b[1] + c1) * dt
     wz = (rate_meas[2] - b[2] + c2) * dt
-    angle = math.sqrt(wx * wx + wy * wy + wz * wz)
-    if angle > 1e-12:
-        s = math.sin(0.5 * angle) / angle
-        dw, dx, dy, dz = math.cos(0.5 * angle), wx * s, wy * s, wz * s
-        w, x, y, z = q[0], q[1], q[2], q[3]
-        q[0] = w * dw - x * dx - y * dy - z * dz
-        q[1] = w * dx + x * dw + y * dz - z * dy
-        q[2] = w * dy - x * dz + y * dw + z * dx
-        q[3] = w * dz + x * dy - y * dx + z * dw
+    if wx * wx + wy * wy + wz * wz > 1e-24:   # a rotation above 1e-12 rad
+        dw, dx, dy, dz = rotation_vector_quat(wx, wy, wz)
+        q[0], q[1], q[2], q[3] = quat_mul(q[0], q[1], q[2], q[3], dw, dx, dy, dz)
     norm = math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
     for i in range(4):
         q[i] /= norm

@@ -84,9 +84,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from flightlab.estimator.attitude import yaw_of
 from flightlab.estimator.kalman import P_BIAS, P_POS, P_VEL
 from flightlab.estimator.params import EstimatorParams
 from flightlab.jit import jit, jit_inline
+from flightlab.rotations import quat_mul, rotation_vector_quat
 from flightlab.vehicle import GRAVITY
 
 N_STATE = 16
@@ -221,8 +223,7 @@ def ekf2_initial_memory(params: EstimatorParams, position_ned: Sequence[float],
     variances[E_GYRO_BIAS:E_GYRO_BIAS + 3] = params.gyro_bias_init ** 2
     variances[E_ACC_BIAS:E_ACC_BIAS + 3] = params.acc_bias_init ** 2
     ring = params.gps_delay_steps + 1
-    w, x, y, z = quat
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    yaw = yaw_of(quat)
     out = np.zeros((3, 3))
     out[:, P_POS] = position_ned
     out[:, P_VEL] = velocity_ned
@@ -234,25 +235,6 @@ def ekf2_initial_memory(params: EstimatorParams, position_ned: Sequence[float],
                       work=np.zeros((N_ERR, N_ERR)), gain=np.zeros(N_ERR))
 
 
-@jit_inline
-def _quat_mul(aw, ax, ay, az, bw, bx, by, bz):
-    """Hamilton product a * b."""
-    return (aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw)
-
-
-@jit_inline
-def _rotation_quat(x, y, z):
-    """The quaternion of the rotation vector (x, y, z) [rad]."""
-    angle = math.sqrt(x * x + y * y + z * z)
-    if angle > 1e-12:
-        s = math.sin(0.5 * angle) / angle
-        return math.cos(0.5 * angle), x * s, y * s, z * s
-    return 1.0, 0.5 * x, 0.5 * y, 0.5 * z
-
-
 @jit
 def _integrate(x, dax, day, daz, dvx, dvy, dvz, dt):
     """Propagate ``x[0:10]`` (quaternion, velocity, position, in place) by one period.
@@ -262,8 +244,8 @@ def _integrate(x, dax, day, daz, dvx, dvy, dvz, dt):
     the delta velocity.
     """
     w, i, j, k = x[0], x[1], x[2], x[3]
-    cw, cx, cy, cz = _rotation_quat(dax, day, daz)
-    nw, nx, ny, nz = _quat_mul(w, i, j, k, cw, cx, cy, cz)
+    cw, cx, cy, cz = rotation_vector_quat(dax, day, daz)
+    nw, nx, ny, nz = quat_mul(w, i, j, k, cw, cx, cy, cz)
     norm = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
     nw, nx, ny, nz = nw / norm, nx / norm, ny / norm, nz / norm
     # the normalised sum of two unit quaternions is their geodesic midpoint
@@ -360,8 +342,8 @@ def _fuse(mem, prm, s, innovation):
         for j in range(N_ERR):
             P[i, j] -= g[i] * g[j] * inv
     scale = innovation * inv
-    dw, dx, dy, dz = _rotation_quat(g[0] * scale, g[1] * scale, g[2] * scale)
-    w, qx, qy, qz = _quat_mul(dw, dx, dy, dz, x[0], x[1], x[2], x[3])
+    dw, dx, dy, dz = rotation_vector_quat(g[0] * scale, g[1] * scale, g[2] * scale)
+    w, qx, qy, qz = quat_mul(dw, dx, dy, dz, x[0], x[1], x[2], x[3])
     norm = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
     x[0], x[1], x[2], x[3] = w / norm, qx / norm, qy / norm, qz / norm
     gyro_limit, acc_limit = prm.gyro_bias_limit, prm.acc_bias_limit
@@ -414,7 +396,7 @@ def _correct_output(mem, prm, h, slot, delay):
     dt = prm.dt
     x, o, now, c = mem.state, mem.output, mem.now, mem.correction
     # body-frame rotation from the horizon state to the output of the same time
-    ew, ex, ey, ez = _quat_mul(x[0], -x[1], -x[2], -x[3], o[h, 0], o[h, 1], o[h, 2], o[h, 3])
+    ew, ex, ey, ez = quat_mul(x[0], -x[1], -x[2], -x[3], o[h, 0], o[h, 1], o[h, 2], o[h, 3])
     norm = math.sqrt(ew * ew + ex * ex + ey * ey + ez * ez)
     att_gain = 0.5 * dt / max(delay * dt, dt)
     scalar = (-2.0 if ew >= 0.0 else 2.0) * att_gain / norm
