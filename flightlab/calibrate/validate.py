@@ -18,7 +18,7 @@ from flightlab.analysis.spectrum import band_power
 from flightlab.calibrate.gps import innovation_samples
 from flightlab.calibrate.segments import find_segments, held, seconds
 from flightlab.errors import MissingDataError
-from flightlab.frames import quaternion_to_euler
+from flightlab.frames import quaternion_to_euler, wrap_angle
 from flightlab.io.ulog.topics import RawTopics, read_topics
 from flightlab.mission import Mission, sampled_mission
 
@@ -111,7 +111,7 @@ def flight_statistics(raw: RawTopics, start: float, end: float, series: dict[str
         angle = np.radians(series[axis])
         out[f"{axis} std"] = float(np.std(angle))
         if f"sp_{axis}" in series:
-            e = np.angle(np.exp(1j * (angle - np.radians(series[f"sp_{axis}"]))))   # wrapped to [-pi, pi]
+            e = wrap_angle(angle - np.radians(series[f"sp_{axis}"]))
             e = e[np.isfinite(e)]
             out[f"{axis} tracking error std"] = float(np.std(e)) if len(e) > 10 else None
     for axis in ("roll", "pitch"):

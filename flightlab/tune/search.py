@@ -109,8 +109,12 @@ class Evaluator:
 
     def __init__(self, controller: str, objective: Objective, jobs: int) -> None:
         self.controller, self.objective = controller, objective
-        self.options = [objective.simulate_options(c) for c in objective.conditions]
         self.pool = fork_pool(jobs) if jobs > 1 else None
+
+    @property
+    def options(self) -> list[dict]:
+        """The simulate options of each of the objective's conditions (campaign, then scenarios)."""
+        return [self.objective.simulate_options(c) for c in self.objective.conditions]
 
     def _map(self, work, tasks):
         if self.pool is None:
@@ -120,7 +124,7 @@ class Evaluator:
     def judged_on(self, objective: Objective) -> Evaluator:
         """This evaluator (its pool) with another objective."""
         other = copy.copy(self)
-        other.objective, other.options = objective, [objective.simulate_options(c) for c in objective.conditions]
+        other.objective = objective
         return other
 
     def margins(self, candidates: list[GainSet]) -> list[float]:
@@ -128,7 +132,8 @@ class Evaluator:
         seeds of its campaign (:mod:`flightlab.tune.delay_margin`), flown in the pool."""
         obj = self.objective
         seeds = [obj.first_seed + i for i in range(obj.margin_seeds)]
-        tasks = [(self.controller, g, seed, self.options[0]) for g in candidates for seed in seeds]
+        campaign = self.options[0]
+        tasks = [(self.controller, g, seed, campaign) for g in candidates for seed in seeds]
         found, m = self._map(_margin, tasks), len(seeds)
         return [margin_of(found[i * m:(i + 1) * m]) for i in range(len(candidates))]
 
@@ -149,7 +154,8 @@ class Evaluator:
 
     def _fly_plan(self, candidates: list[GainSet], plan: Plan) -> list[dict]:
         """Per candidate, each flight of ``plan`` by its (condition, seed, delay)."""
-        tasks = [(self.controller, g, seed, self.options[c], delay, self.objective.spectra)
+        options = self.options
+        tasks = [(self.controller, g, seed, options[c], delay, self.objective.spectra)
                  for g in candidates for c, seed, delay in plan]
         flown, m = self._map(_fly, tasks), len(plan)
         return [dict(zip(plan, flown[i * m:(i + 1) * m])) for i in range(len(candidates))]
