@@ -84,6 +84,34 @@ def test_cli_writes_campaign_and_says_what_is_unsupported(real_logs, tmp_path):
     assert load_campaign(out).name == "cal"
 
 
+PAPER_CALIBRATED_LOGS = ("battery_brownout.ulg", "quadrotor_local.ulg", "motor_failure.ulg", "sample_log_small.ulg",
+                         "sample_appended_multiple.ulg")
+"""The five real logs with the topics, in the order the shipped ``paper-calibrated`` preset names them."""
+
+
+def test_the_shipped_paper_calibrated_preset_is_what_calibrate_writes_from_the_real_logs(real_logs, tmp_path):
+    from importlib import resources
+
+    out = tmp_path / "paper-calibrated.toml"
+    args = ["calibrate", *(str(real_logs / "ulog" / n) for n in PAPER_CALIBRATED_LOGS), "--only", "imu", "--only",
+            "baro", "--only", "gps", "-o", str(out)]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    shipped = resources.files("flightlab.campaign").joinpath("presets/paper-calibrated.toml").read_text()
+    assert out.read_text() == shipped
+    written, base = tomllib.loads(shipped), load_campaign("paper-outdoor")
+    assert written["baro"]["noise"] == pytest.approx(0.594, abs=1e-3) and written["gps"]["delay"] == 0.06
+    for kept in ("wind", "gusts", "battery", "vehicle", "mag", "takeoff"):    # the vehicle and weather stay the paper's
+        assert load_campaign("paper-calibrated").sections[kept] == base.sections[kept]
+
+
+def test_only_refuses_a_section_it_cannot_calibrate(real_logs, tmp_path):
+    result = CliRunner().invoke(app, ["calibrate", str(real_logs / "ulog" / "sample_log_small.ulg"), "--only", "mag",
+                                      "-o", str(tmp_path / "o.toml")])
+    assert result.exit_code == 2 and "--only mag: not a calibrated section" in result.output
+    assert not (tmp_path / "o.toml").exists()
+
+
 def test_cli_refuses_a_non_ulog_in_one_line(tmp_path):
     bad = tmp_path / "x.ulg"
     bad.write_bytes(b"not a log")

@@ -17,14 +17,32 @@ def _value(q: Quantity) -> str:
     return f"{q.value:.6g}"  # a constant applies to every axis or motor of its key
 
 
-def campaign_text(results: list[LogCalibration], name: str) -> str:
-    """TOML text of the calibrated campaign (accepted by ``flightlab simulate --campaign``)."""
+SECTIONS = ("imu", "baro", "gps", "vehicle", "wind")
+"""The campaign sections a log can calibrate (the first part of every quantity's key)."""
+
+
+def campaign_text(results: list[LogCalibration], name: str, sections: tuple[str, ...] = SECTIONS) -> str:
+    """TOML text of the calibrated campaign (accepted by ``flightlab simulate --campaign``).
+
+    Parameters
+    ----------
+    results : list of LogCalibration
+        One per log.
+    name : str
+        The campaign's name.
+    sections : tuple of str
+        The sections (of :data:`SECTIONS`) that take calibrated values; the others keep the base
+        preset's whole, e.g. ``("imu", "baro", "gps")`` for the calibrated sensors on the paper's vehicle.
+    """
     base = resources.files("flightlab.campaign").joinpath(f"presets/{BASE}.toml").read_text(encoding="utf-8")
-    best = best_per_key(results)
+    best = {key: q for key, q in best_per_key(results).items() if key.split(".")[0] in sections}
     logs = ", ".join(Path(r.log).name + (" (simulated)" if r.simulated else "") for r in results)
+    kept = [s for s in SECTIONS if s not in sections]
     head = [f"# Calibrated from {logs} by flightlab calibrate; values without a calibration comment are",
-            f"# the {BASE} defaults. Each calibrated value: its 95 % interval and source segment.",
-            f'name = "{name}"', f'description = "Calibrated from {logs}"']
+            f"# the {BASE} defaults. Each calibrated value: its 95 % interval and source segment."]
+    if kept:
+        head.append(f"# Calibrated sections: {', '.join(sections)}; {', '.join(kept)} kept whole from {BASE}.")
+    head += [f'name = "{name}"', f'description = "Calibrated from {logs}"']
     lines, section = [], ""
     for line in base.splitlines():
         if re.match(r"^(name|description) = ", line) or (line.startswith("#") and not section):
@@ -39,7 +57,7 @@ def campaign_text(results: list[LogCalibration], name: str) -> str:
         full = f"{section}.{key.group(1)}" if key else ""
         lines.append(_line(best[full]) if full in best else line)
     unsupported = sorted({f"{u.key} ({u.name}: {u.reason})" for r in results for u in r.unsupported if u.key
-                          and u.key not in best})
+                          and u.key not in best and u.key.split(".")[0] in sections})
     tail = [""] + [f"# default kept, {u}" for u in unsupported]
     return "\n".join(head + lines + tail) + "\n"
 

@@ -26,11 +26,15 @@ def calibrate(
         help="With --validate: also write the validation as an HTML page (the table and the two flights' "
              "series and spectra).")] = None,
     static: Annotated[bool, typer.Option("--static", help="The page without scripts (inline SVG figures).")] = False,
+    only: Annotated[Optional[list[str]], typer.Option(
+        "--only", help="A section to calibrate (imu, baro, gps, vehicle, wind; repeat for several): the others "
+                       "keep the paper-outdoor values whole, e.g. --only imu --only baro --only gps for the "
+                       "calibrated sensors on the paper's vehicle. Default: every section.")] = None,
 ) -> None:
     """Identify sensor noise, GPS, baro, thrust, rotational model and wind from PX4 logs; write a campaign."""
     from flightlab.atomic import write_atomic
     from flightlab.calibrate.identify import calibrate_log
-    from flightlab.calibrate.write import campaign_text
+    from flightlab.calibrate.write import SECTIONS, campaign_text
     from flightlab.campaign.spec import parse_campaign
     from flightlab.errors import ConfigError, FlightlabError, MissingDataError
 
@@ -38,6 +42,10 @@ def calibrate(
         raise ConfigError(None, "--report writes the validation page: it needs --validate LOG")
     if static and report is None:
         raise ConfigError(None, "--static makes the validation page script-free: it needs --report PAGE.html")
+    unknown = sorted(set(only or ()) - set(SECTIONS))
+    if unknown:
+        raise ConfigError(None, f"--only {unknown[0]}: not a calibrated section (one of {', '.join(SECTIONS)})")
+    sections = tuple(s for s in SECTIONS if s in only) if only else SECTIONS
     check_output(output, inputs=logs + ([validate] if validate else []))
     if report is not None:
         check_output(report, inputs=logs, suffixes=(".html",))
@@ -61,7 +69,7 @@ def calibrate(
             typer.echo(_row(q))
         for u in r.unsupported:
             typer.echo(f"  not supported: {u.name}: {u.reason}{'; ' + u.key + ' left at its default' if u.key else ''}")
-    text = campaign_text(results, output.name.split(".")[0])
+    text = campaign_text(results, output.name.split(".")[0], sections)
     import tomllib
 
     parse_campaign(tomllib.loads(text), str(output))
