@@ -36,18 +36,21 @@ def test_mixer_era_log_shows_its_attitude_stage_its_findings_and_the_motors(real
 def test_v1_16_log_shows_the_four_inner_stages_interactive(real_logs, tmp_path):
     log = real_logs / "ulog" / "quadrotor_local.ulg"
     section = _section(build_flight_report(log, tmp_path / "q.html", command_line="test").read_text())
-    for stage in ("attitude", "rate", "allocation", "output"):
+    for stage in ("attitude", "rate", "allocation", "output", "hover_thrust"):
         assert f"id='px4-{stage}'" in section, stage
     table = section.split("<table id='px4-replay'>")[1].split("</table>")[0]
-    assert table.count("<tr>") == 1 + 1 + 3 + 3 + 4 + 4
+    assert table.count("<tr>") == 1 + 1 + 3 + 3 + 4 + 4 + 2
     # a flight in STAB: position control did not run
     assert ("<p class='missing note'>position -&gt; thrust: not compared: 1 vehicle_local_position_setpoint "
             "samples (position control did not run).") in section
     assert "<td>rates -&gt; torque</td>" not in table  # stage names are in name cells
     assert re.search(r"rates -&gt; torque</td><td>roll</td><td>2684</td><td>0\.36 %</td><td>1\.0000</td>"
                      r"<td>65\.67 %</td>", table)
-    # within twice their goals: no segment shaded, no finding; no ESC feedback in this log
-    assert "-worst" not in section and "class='findings'" not in section
+    # the inner stages within twice their goals: no segment shaded, no finding; the hover thrust
+    # estimator's are not (1 in 11 of its local positions logged); no ESC feedback in this log
+    inner = section.split("id='px4-hover_thrust'")[0]
+    assert "-worst" not in inner and "class='findings'" not in inner
+    assert "id='px4-hover_thrust-findings'" in section
     assert "Per-motor divergence: not compared: esc_status (ESC feedback) not logged." in section
 
 

@@ -14,6 +14,9 @@ rates -> torque            vehicle_angular_velocity, rates setpoint,    vehicle_
                                                                         v1.13)
 allocation -> motors       vehicle_torque/thrust_setpoint               actuator_motors
 motors -> outputs          actuator_motors                              actuator_outputs
+hover thrust               vehicle_local_position, vehicle_thrust_      hover_thrust_estimate
+                           setpoint, vehicle_attitude, control_         (hover_thrust, accel_innov)
+                           allocator_status
 =========================  ==========================================  ===============================
 
 Figures are taken over the in-air span (``vehicle_land_detected.landed`` false).
@@ -25,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flightlab.analysis.px4_hover_thrust import hover_thrust_stage
 from flightlab.analysis.px4_log import LogView, log_view, stamps, version_text
 from flightlab.analysis.px4_motors import MotorDivergence, motor_divergence
 from flightlab.analysis.px4_position import position_stage
@@ -34,7 +38,7 @@ from flightlab.registry import PX4_CASCADE
 
 
 GOALS = {"position": 0.10, "attitude": 0.10, "rate": {"roll": 0.05, "pitch": 0.05, "yaw": 0.10}, "allocation": 0.03,
-         "output": 0.01}
+         "output": 0.01, "hover_thrust": 0.10}
 """NRMSE goals per stage (v1.13 and later)."""
 
 
@@ -121,11 +125,31 @@ def hover_change(log: LogView, stage: str, lo: int, hi: int) -> list[str]:
     return [f"hover thrust ({source}) steps from {hover[0]:.3f} to {hover[-1]:.3f}"]
 
 
+def estimator_inputs(log: LogView, stage: str, lo: int, hi: int) -> list[str]:
+    """What the hover thrust estimator logged of [lo, hi) [us] (hover thrust stage): the share of its
+    local positions in the log, its acceleration noise and the estimate's variance."""
+    from flightlab.analysis.px4_hover_thrust import decimation
+
+    hte, lp = log.table("hover_thrust_estimate"), log.table("vehicle_local_position")
+    if stage != "hover_thrust" or hte is None or lp is None:
+        return []
+    t = stamps(hte)
+    rows = (t >= lo) & (t < hi) & np.isfinite(np.asarray(hte["hover_thrust_var"], dtype=np.float64))
+    if not rows.any():
+        return []
+    one_in, _ = decimation(stamps(lp))
+    noise = np.sqrt(np.mean(np.asarray(hte["accel_noise_var"], dtype=np.float64)[rows]))
+    var = np.asarray(hte["hover_thrust_var"], dtype=np.float64)[rows]
+    return [f"1 in {one_in:.0f} of the estimator's local positions logged, acceleration noise {noise:.2g} m/s^2 "
+            f"RMS (accel_noise_var), hover_thrust_var {var[0]:.1e} -> {var[-1]:.1e}"]
+
+
 def causes(log: LogView, t0_s: float, t1_s: float, stage: str) -> list[str]:
     """What the log says about the span [t0, t1) [s]: failure detector flags, allocator saturation,
     parameter changes, a mode in which ``stage`` does not run."""
     lo, hi = log.t0_us + int(t0_s * 1e6), log.t0_us + int(t1_s * 1e6)
-    found = modes_not_run(log, stage, lo, hi) + takeoff_ramp(log, stage, lo, hi) + hover_change(log, stage, lo, hi)
+    found = (modes_not_run(log, stage, lo, hi) + takeoff_ramp(log, stage, lo, hi) + hover_change(log, stage, lo, hi)
+             + estimator_inputs(log, stage, lo, hi))
     fd = log.table("failure_detector_status")
     if fd is not None:
         rows = (stamps(fd) >= lo) & (stamps(fd) < hi)
@@ -197,16 +221,16 @@ class Px4Replay:
     def text(self) -> str:
         """The stage table: one line per stage and channel, notes and findings below each stage."""
         lines = [f"{self.source}: PX4 {self.version}, stage-by-stage replay (in-air samples with logged inputs)",
-                 f"{'stage':<11} {'channel':<8} {'samples':>7} {'NRMSE':>8} {'RMSE':>10} {'corr':>7} "
+                 f"{'stage':<12} {'channel':<8} {'samples':>7} {'NRMSE':>8} {'RMSE':>10} {'corr':>7} "
                  f"{'worst at [s]':>12} {'worst NRMSE':>11}"]
         for s in self.stages:
             for name, c in s.channels.items():
-                lines.append(f"{s.name:<11} {name:<8} {c.samples:>7} {c.nrmse:>8.2%} {c.rmse:>10.4g} "
+                lines.append(f"{s.name:<12} {name:<8} {c.samples:>7} {c.nrmse:>8.2%} {c.rmse:>10.4g} "
                              f"{c.correlation:>7.4f} {c.worst_t:>12.1f} {c.worst_nrmse:>11.2%}")
-            lines.append(f"{s.name:<11} {'':<8} {s.note}")
-            lines.extend(f"{s.name:<11} {'':<8} finding: {f}" for f in s.findings)
-        lines.append(f"{'motors':<11} {'':<8} {self.motors.text()}")
-        lines.extend(f"{'motors':<11} {'':<8} finding: {f}" for f in self.motors.findings)
+            lines.append(f"{s.name:<12} {'':<8} {s.note}")
+            lines.extend(f"{s.name:<12} {'':<8} finding: {f}" for f in s.findings)
+        lines.append(f"{'motors':<12} {'':<8} {self.motors.text()}")
+        lines.extend(f"{'motors':<12} {'':<8} finding: {f}" for f in self.motors.findings)
         return "\n".join(lines)
 
 
@@ -221,7 +245,7 @@ def replay_px4(path: str | Path) -> Px4Replay:
     log = log_view(path)
     other = log.flown_by_other()
     stages = []
-    for func in (position_stage, attitude_stage, rate_stage, allocation_stage, output_stage):
+    for func in (position_stage, attitude_stage, rate_stage, allocation_stage, output_stage, hover_thrust_stage):
         if other:
             stage = Stage(func.__name__.removesuffix("_stage"), "",
                           note=f"not compared: simulated with {other}, not PX4's cascade")

@@ -2,7 +2,7 @@
 
 For a ULog, each stage of :func:`flightlab.analysis.px4_replay.replay_px4` (position -> thrust,
 attitude -> rates setpoint, rates -> torque, allocation -> actuator_motors, mapping ->
-actuator_outputs) is drawn as
+actuator_outputs, the hover thrust estimator) is drawn as
 logged against replayed per channel, its worst segment shaded where it is a finding; a table gives
 each stage's agreement (NRMSE, correlation, matched share) and the per-motor ESC comparison; a
 stage that did not run says why in one line.
@@ -27,11 +27,12 @@ if TYPE_CHECKING:  # the replay (and PX4's laws) are imported only for a log PX4
 LOGGED, REPLAYED, DIVERGING = "#1f4e79", "#2e7d32", "#f5c6c6"
 
 STAGE_TITLES = {"position": "position -> thrust", "attitude": "attitude -> rates setpoint", "rate": "rates -> torque",
-                "allocation": "allocation -> actuator_motors", "output": "mapping -> actuator_outputs"}
+                "allocation": "allocation -> actuator_motors", "output": "mapping -> actuator_outputs",
+                "hover_thrust": "hover thrust estimator"}
 
 UNITS = {"attitude": "rad/s", "rate": "normalised", "allocation": "0..1", "output": "us", "velocity": "m/s",
-         "acceleration": "m/s²", "thrust": "normalised"}
-"""Unit of a stage's channels, or of a position channel by its first word."""
+         "acceleration": "m/s²", "thrust": "normalised", "hover": "normalised", "accel": "m/s²"}
+"""Unit of a stage's channels, or of a position or hover thrust channel by its first word."""
 
 
 class Sections(Protocol):

@@ -21,11 +21,14 @@ DEFAULTS: dict[str, float] = {
     "MPC_Z_VEL_P_ACC": 4.0, "MPC_Z_VEL_I_ACC": 2.0, "MPC_Z_VEL_D_ACC": 0.0, "MPC_XY_VEL_MAX": 12.0,
     "MPC_Z_VEL_MAX_UP": 3.0, "MPC_Z_VEL_MAX_DN": 1.5, "MPC_TILTMAX_AIR": 45.0, "MPC_THR_MIN": 0.12,
     "MPC_THR_MAX": 1.0, "MPC_THR_HOVER": 0.5, "MPC_USE_HTE": 1, "MPC_THR_XY_MARG": 0.3, "MPC_ACC_DECOUPLE": 1, "MPC_VELD_LP": 5.0, "MPC_LAND_SPEED": 0.7, "MPC_TKO_RAMP_T": 3.0,
+    "HTE_HT_NOISE": 0.0036, "HTE_ACC_GATE": 3.0, "HTE_HT_ERR_INIT": 0.1, "HTE_VXY_THR": 10.0, "HTE_VZ_THR": 2.0,
+    "HTE_THR_RANGE": 0.2,
     "CA_AIRFRAME": 0, "CA_ROTOR_COUNT": 4,
     "PWM_MAIN_MIN": 1000, "PWM_MAIN_MAX": 2000, "PWM_MAIN_DIS": 900,
     "PWM_MIN": 1000, "PWM_MAX": 2000, "PWM_DISARMED": 900,
 }
-"""PX4's default values (v1.13-v1.16 parameter definitions) of the parameters the cascade reads;
+"""PX4's default values (v1.13-v1.16 parameter definitions) of the parameters the cascade and its hover
+thrust estimator read;
 ``PWM_MAIN_MIN`` etc. stand for every channel's ``PWM_MAIN_MINn``."""
 
 ROTOR_DEFAULTS = {"PX": 0.0, "PY": 0.0, "PZ": 0.0, "AX": 0.0, "AY": 0.0, "AZ": -1.0, "CT": 6.5, "KM": 0.05}
