@@ -44,7 +44,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--skip-200", action="store_true", help="skip the 200-log jobs comparison")
     args = parser.parse_args()
-    flight = flightlab.load(SAMPLES / "bs-smc_paper-outdoor_run00.ulg.gz")
+    flight = flightlab.load(SAMPLES / "bs-smc_paper-calibrated_run00.ulg.gz")
     replay(flight, "bs-smc")  # warm-up (compiled cache)
     parse = best_of(bare_parse)
     cold = best_of(lambda: analyse(SAMPLES))

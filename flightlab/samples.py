@@ -18,6 +18,8 @@ class SampleCampaign:
     ----------
     campaign : str
         Campaign that draws each run's conditions (wind, gusts, battery, vehicle, sensors).
+    estimator : str
+        The onboard estimator whose state the controllers fly on.
     mission : str
         Reference trajectory.
     model : str
@@ -32,7 +34,8 @@ class SampleCampaign:
         The controllers flown: the paper's two (``flightlab simulate -c px4`` adds PX4's cascade).
     """
 
-    campaign: str = "paper-outdoor"
+    campaign: str = "paper-calibrated"
+    estimator: str = "ekf2"
     mission: str = "paper-smooth"
     model: str = "full"
     runs: int = 10
@@ -41,11 +44,11 @@ class SampleCampaign:
     controllers: tuple[str, ...] = ("bs-smc", "pd")
 
     def conditions(self) -> dict[str, str]:
-        """Keyword arguments of :func:`flightlab.sim.runner.simulate` shared by every run (the
-        estimator follows the campaign: the onboard one)."""
-        return {k: v for k, v in asdict(self).items() if k in ("campaign", "mission", "model")}
+        """Keyword arguments of :func:`flightlab.sim.runner.simulate` shared by every run."""
+        return {k: v for k, v in asdict(self).items() if k in ("campaign", "estimator", "mission", "model")}
 
 
 SAMPLE_CAMPAIGN = SampleCampaign()
 """The conditions of sample_logs/: the paper mission without its jumps, flown in the
-``paper-outdoor`` campaign with the onboard estimator, 10 paired runs per controller."""
+``paper-calibrated`` campaign (paper-outdoor with the sensors calibrated from real flights) on the
+joint ``ekf2`` filter's state, 10 paired runs per controller."""

@@ -15,7 +15,7 @@ SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
 
 
 def test_round_trip_sim_log(tmp_path):
-    flight = flightlab.load(SAMPLES / "bs-smc_paper-outdoor_run03.ulg.gz")
+    flight = flightlab.load(SAMPLES / "bs-smc_paper-calibrated_run03.ulg.gz")
     save_flight(flight, tmp_path / "c.parquet")
     back = read_flight(tmp_path / "c.parquet")
     assert back.meta == flight.meta
@@ -34,7 +34,7 @@ def test_round_trip_real_log(real_logs, tmp_path):
 
 
 def test_damaged_entry_is_reparsed(tmp_path):
-    log = SAMPLES / "pd_paper-outdoor_run02.ulg.gz"
+    log = SAMPLES / "pd_paper-calibrated_run02.ulg.gz"
     entry = tmp_path / f"{cache_key(log)}.parquet"
     entry.write_bytes(b"not parquet")
     flight = load_cached(log, tmp_path)
@@ -55,7 +55,7 @@ def test_temporary_files_of_killed_writers_are_removed_once_old(tmp_path, monkey
     hours_ago = time.time() - 7200
     for path in (old, *kept[1:]):
         os.utime(path, (hours_ago, hours_ago))
-    assert load_cached(SAMPLES / "pd_paper-outdoor_run02.ulg.gz", tmp_path).meta.controller == "pd"
+    assert load_cached(SAMPLES / "pd_paper-calibrated_run02.ulg.gz", tmp_path).meta.controller == "pd"
     assert not old.exists() and all(path.exists() for path in kept)
 
 
@@ -73,7 +73,7 @@ def test_cached_and_parallel_analysis_match_plain(tmp_path):
 
 def test_warm_cache_serves_the_reader_asked_for(tmp_path):
     """A cache warmed by the fast reader does not answer for pyulog, nor the other way round."""
-    log = SAMPLES / "bs-smc_paper-outdoor_run00.ulg.gz"
+    log = SAMPLES / "bs-smc_paper-calibrated_run00.ulg.gz"
     assert load_cached(log, tmp_path).meta.reader == "fast"
     assert load_cached(log, tmp_path, reader="pyulog").meta.reader == "pyulog"
     assert load_cached(log, tmp_path).meta.reader == "fast"            # each parse kept under its own key
@@ -91,7 +91,7 @@ def test_cli_reader_with_a_warm_cache(tmp_path, monkeypatch):
 
     folder = tmp_path / "logs"
     folder.mkdir()
-    names = ["bs-smc_paper-outdoor_run00.ulg.gz", "pd_paper-outdoor_run00.ulg.gz", "pd_paper-outdoor_run01.ulg.gz"]
+    names = ["bs-smc_paper-calibrated_run00.ulg.gz", "pd_paper-calibrated_run00.ulg.gz", "pd_paper-calibrated_run01.ulg.gz"]
     for name in names:
         shutil.copy(SAMPLES / name, folder / name)
     monkeypatch.setenv("FLIGHTLAB_CACHE", str(tmp_path / "cache"))
@@ -176,7 +176,7 @@ def test_an_edited_reader_is_a_cache_miss(tmp_path, monkeypatch):
     import flightlab.io
     import flightlab.io.parse_digest as parse_digest
 
-    log = SAMPLES / "pd_paper-outdoor_run03.ulg.gz"
+    log = SAMPLES / "pd_paper-calibrated_run03.ulg.gz"
     load_cached(log, tmp_path)
     parses = []
     real_load = flightlab.io.load

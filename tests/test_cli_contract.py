@@ -32,7 +32,7 @@ from flightlab.errors import ConfigError, MissingDataError
 
 from conftest import REPO
 SAMPLES = REPO / "sample_logs"
-SAMPLE = SAMPLES / "bs-smc_paper-outdoor_run01.ulg.gz"
+SAMPLE = SAMPLES / "bs-smc_paper-calibrated_run01.ulg.gz"
 PRESET_TUNED = (REPO / "flightlab" / "control" / "presets" / "tuned.toml").read_text()
 PRESET_PD = (REPO / "flightlab" / "control" / "presets" / "pd.toml").read_text()
 ERROR_PREFIX = "flightlab: error: "
@@ -69,8 +69,8 @@ def assert_one_line_error(stderr: str, *fragments: str) -> str:
 def four_runs(tmp_path_factory) -> Path:
     """Two BS+SMC and two PD sample runs."""
     folder = tmp_path_factory.mktemp("four_runs")
-    for name in ("bs-smc_paper-outdoor_run00.ulg.gz", "bs-smc_paper-outdoor_run01.ulg.gz",
-                 "pd_paper-outdoor_run00.ulg.gz", "pd_paper-outdoor_run01.ulg.gz"):
+    for name in ("bs-smc_paper-calibrated_run00.ulg.gz", "bs-smc_paper-calibrated_run01.ulg.gz",
+                 "pd_paper-calibrated_run00.ulg.gz", "pd_paper-calibrated_run01.ulg.gz"):
         shutil.copy(SAMPLES / name, folder / name)
     return folder
 
@@ -302,7 +302,7 @@ def test_export_default_output_in_current_folder(tmp_path):
     shutil.copy(SAMPLE, logs / SAMPLE.name)
     result = run("export", str(logs / SAMPLE.name), "--rate", "10", cwd=here)
     assert result.returncode == 0, result.stderr
-    written = here / "bs-smc_paper-outdoor_run01.csv"
+    written = here / "bs-smc_paper-calibrated_run01.csv"
     assert result.stdout.startswith(f"wrote {written.name} (731 rows")
     assert sorted(p.name for p in logs.iterdir()) == [SAMPLE.name]
     assert len(pd.read_csv(written)) == 731

@@ -41,8 +41,8 @@ def test_sliding_regime_counts_the_boundary_layer_and_sign_changes():
 def test_sample_bs_smc_log_stays_inside_its_boundary_layer():
     """The shipped fair BS+SMC set never leaves its boundary layer on a sample log (replayed S), and
     its motor commands carry more power above 10 Hz than the PD's."""
-    bs = controller_metrics(flightlab.load(SAMPLES / "bs-smc_paper-outdoor_run00.ulg.gz"))
-    pd_ = controller_metrics(flightlab.load(SAMPLES / "pd_paper-outdoor_run00.ulg.gz"))
+    bs = controller_metrics(flightlab.load(SAMPLES / "bs-smc_paper-calibrated_run00.ulg.gz"))
+    pd_ = controller_metrics(flightlab.load(SAMPLES / "pd_paper-calibrated_run00.ulg.gz"))
     assert bs["smc_boundary_layer"] == pytest.approx(0.8758173396619835)
     assert bs["smc_outside_share"] == 0.0 and bs["smc_sign_changes_per_s"] > 0.0
     assert "smc_outside_share" not in pd_

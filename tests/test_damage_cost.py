@@ -26,7 +26,7 @@ from flightlab.io.ulog.file import QUIET_BYTES, read_log
 from flightlab.io.ulog.walk import walk
 
 REPO = Path(__file__).resolve().parent.parent
-SAMPLE = REPO / "sample_logs" / "pd_paper-outdoor_run00.ulg.gz"
+SAMPLE = REPO / "sample_logs" / "pd_paper-calibrated_run00.ulg.gz"
 MIB = 1 << 20
 
 

@@ -31,7 +31,7 @@ def simulated(tmp_path_factory) -> Path:
 
 
 def test_simulate_writes_plain_ulog(simulated):
-    assert simulated.name == "pd_paper-outdoor_run00.ulg"
+    assert simulated.name == "pd_paper-calibrated_run00.ulg"
     assert simulated.read_bytes()[:7] == b"ULog\x01\x12\x35"
 
 

@@ -172,9 +172,9 @@ def test_json_mapping_in_enu(tmp_path):
 def test_simulate_writes_mcap(tmp_path):
     result = CliRunner().invoke(app, ["simulate", "-c", "pd", "--runs", "1", "--format", "mcap", "-o", str(tmp_path)])
     assert result.exit_code == 0, result.output
-    flight = flightlab.load(tmp_path / "pd_paper-outdoor_run00.mcap")
+    flight = flightlab.load(tmp_path / "pd_paper-calibrated_run00.mcap")
     assert flight.meta.format == "mcap" and flight.meta.controller == "pd"
-    export = CliRunner().invoke(app, ["export", str(tmp_path / "pd_paper-outdoor_run00.mcap"), "--to", "csv",
+    export = CliRunner().invoke(app, ["export", str(tmp_path / "pd_paper-calibrated_run00.mcap"), "--to", "csv",
                                       "-o", str(tmp_path / "t.csv")])
     assert export.exit_code == 0 and len(pd.read_csv(tmp_path / "t.csv")) == 7301
 

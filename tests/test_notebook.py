@@ -29,7 +29,7 @@ def test_readme_notebook_example_runs(tmp_path, monkeypatch):
     exec(compile(_readme_notebook_example(), "README.md", "exec"), namespace)
     flight, result = namespace["flight"], namespace["result"]
     html = flight._repr_html_()
-    assert "bs-smc_paper-outdoor_run00.ulg.gz" in html and "73.00 s" in html and "controller" in html
+    assert "bs-smc_paper-calibrated_run00.ulg.gz" in html and "73.00 s" in html and "controller" in html
     assert namespace["table"].shape == flight.table().shape and namespace["table"] is not flight.table()
     assert isinstance(namespace["fig"], Figure) and (tmp_path / "positions.png").stat().st_size > 10_000
     summary = result._repr_html_()
@@ -40,7 +40,7 @@ def test_readme_notebook_example_runs(tmp_path, monkeypatch):
 
 
 def test_flight_plots_draw_the_data():
-    flight = flightlab.load(REPO / "sample_logs" / "pd_paper-outdoor_run01.ulg.gz")
+    flight = flightlab.load(REPO / "sample_logs" / "pd_paper-calibrated_run01.ulg.gz")
     table = flight.to_pandas(rate_hz=50.0)
     fig = flight.plot("attitude", rate_hz=50.0)
     roll_line = fig.axes[0].get_lines()[0]
@@ -59,7 +59,7 @@ def test_flight_plots_draw_the_data():
 
 
 def test_notebook_helpers_keep_matplotlib_unloaded_until_a_figure_is_drawn():
-    code = ("import sys, flightlab; f = flightlab.load('sample_logs/pd_paper-outdoor_run00.ulg.gz'); "
+    code = ("import sys, flightlab; f = flightlab.load('sample_logs/pd_paper-calibrated_run00.ulg.gz'); "
             "f._repr_html_(); f.to_pandas(); assert 'matplotlib' not in sys.modules, 'matplotlib loaded'; "
             "f.plot(); assert 'matplotlib' in sys.modules")
     subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True)

@@ -205,7 +205,7 @@ def test_cli_replay_px4_json(real_logs):
     assert result.exit_code == 0, result.output
     doc = json.loads(result.stdout, parse_constant=lambda c: pytest.fail(f"non-standard JSON token {c}"))
     assert doc["controller"] == "px4" and doc["firmware"] == "v1.16.1 rc"
-    assert list(doc["stages"]) == ["position", "attitude", "rate", "allocation", "output"]
+    assert list(doc["stages"]) == ["position", "attitude", "rate", "allocation", "output", "hover_thrust"]
     rate = doc["stages"]["rate"]
     assert rate["compared_with"] == "vehicle_torque_setpoint"
     assert rate["channels"]["yaw"]["nrmse"] == pytest.approx(0.00589, abs=2e-5)
@@ -216,7 +216,7 @@ def test_cli_replay_px4_text_and_errors(real_logs, tmp_path):
     log = str(real_logs / "ulog" / "battery_brownout.ulg")
     result = CliRunner().invoke(app, ["replay", log, "-c", "px4"])
     assert result.exit_code == 0, result.output
-    assert "PX4 v1.15.1" in result.stdout and "allocation  motor_1" in result.stdout
+    assert "PX4 v1.15.1" in result.stdout and "allocation   motor_1" in result.stdout
     result = CliRunner().invoke(app, ["replay", log, "-c", "px4", "--gains", "pd"])
     assert result.exit_code == 2 and "--gains do not apply to -c px4" in result.stderr
     bad = tmp_path / "x.ulg"
@@ -295,7 +295,7 @@ def test_fixed_wing_log_is_refused(tmp_path):
 
 def test_multicopter_log_without_cascade_topics_says_so_per_stage(tmp_path):
     result = replay_px4(_status_log(tmp_path, 1))
-    assert [s.note.split(":")[0] for s in result.stages] == ["inputs not logged"] * 5
+    assert [s.note.split(":")[0] for s in result.stages] == ["inputs not logged"] * 6
     assert all(not s.channels for s in result.stages)
 
 
@@ -442,6 +442,6 @@ def test_replay_of_a_simulated_px4_flight_matches_its_own_outputs(tmp_path):
 def test_a_flight_simulated_with_another_controller_is_not_compared():
     from conftest import REPO
 
-    result = replay_px4(REPO / "sample_logs" / "bs-smc_paper-outdoor_run00.ulg.gz")
+    result = replay_px4(REPO / "sample_logs" / "bs-smc_paper-calibrated_run00.ulg.gz")
     assert {s.note for s in result.stages} == {"not compared: simulated with bs-smc, not PX4's cascade"}
     assert all(not s.channels for s in result.stages)

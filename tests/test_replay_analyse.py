@@ -37,7 +37,7 @@ def test_replay_reproduces_logged_pwm(log):
 
 
 def test_replay_other_controller_says_what_it_means():
-    flight = flightlab.load(SAMPLES / "pd_paper-outdoor_run00.ulg.gz")
+    flight = flightlab.load(SAMPLES / "pd_paper-calibrated_run00.ulg.gz")
     result = replay(flight, "bs-smc")
     assert result.note.startswith("log flown by pd: shows what bs-smc (fair-bs-smc) would have commanded")
     pct = result.table["pct_altitude"]
@@ -55,7 +55,7 @@ def test_replay_real_log(real_logs):
 
 def test_replay_cli(tmp_path):
     out, plot = tmp_path / "r.parquet", tmp_path / "r.png"
-    result = CliRunner().invoke(app, ["replay", str(SAMPLES / "bs-smc_paper-outdoor_run01.ulg.gz"),
+    result = CliRunner().invoke(app, ["replay", str(SAMPLES / "bs-smc_paper-calibrated_run01.ulg.gz"),
                                       "-o", str(out), "--plot", str(plot), "--json"])
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout, parse_constant=lambda c: pytest.fail(f"non-standard JSON token {c}"))
@@ -77,13 +77,13 @@ def test_analyse_table2_numbers():
     assert list(a.table2.index) == ["bs-smc", "pd"] and (a.table2["runs"] == 10).all()
     assert (a.table2.loc["bs-smc", ["iae_x", "iae_y", "iae_z"]] < a.table2.loc["pd", ["iae_x", "iae_y", "iae_z"]]).all()
     estimated = a.tests[a.tests.state == "estimated"]
-    assert estimated.loc["z", "welch_p"] == pytest.approx(0.0026759, abs=1e-6)
+    assert estimated.loc["z", "welch_p"] == pytest.approx(0.0020034, abs=1e-6)
     # run i of both controllers flies the same drawn conditions: paired tests apply
-    # (x: 7.4e-6 paired, 1.9e-2 unpaired, since the day-to-day spread is shared by the pair)
+    # (x: 1.9e-8 paired, 3.8e-3 unpaired, since the day-to-day spread is shared by the pair)
     assert (a.tests["test"] == "paired t-test").all() and a.tests["paired"].all()
-    assert estimated.loc["x", "p"] == pytest.approx(7.4440e-06, rel=1e-3)
-    assert estimated.loc["x", "welch_p"] == pytest.approx(0.019232, abs=1e-5)
-    assert estimated.loc["y", "p"] == pytest.approx(6.3478e-04, rel=1e-3)
+    assert estimated.loc["x", "p"] == pytest.approx(1.8632e-08, rel=1e-3)
+    assert estimated.loc["x", "welch_p"] == pytest.approx(0.0037554, abs=1e-5)
+    assert estimated.loc["y", "p"] == pytest.approx(6.2543e-04, rel=1e-3)
     assert set(a.tests["state"]) == {"estimated", "true"} and len(a.findings) == 14
     # the motor commands' power above 10 Hz, and the replayed sliding variable of every BS+SMC run
     (chatter,) = [f for f in a.findings if f["kind"] == "chattering"]
@@ -112,7 +112,7 @@ def test_analyse_real_logs(real_logs):
 
 def test_analyse_skips_bad_files_and_groups_by_manifest(tmp_path):
     for name in ("a.ulg.gz", "b.ulg.gz"):
-        (tmp_path / name).write_bytes((SAMPLES / "pd_paper-outdoor_run00.ulg.gz").read_bytes())
+        (tmp_path / name).write_bytes((SAMPLES / "pd_paper-calibrated_run00.ulg.gz").read_bytes())
     (tmp_path / "broken.ulg").write_bytes(b"junk")
     manifest = tmp_path / "m.csv"
     manifest.write_text("file,label\na.ulg.gz,first\n")
@@ -124,7 +124,7 @@ def test_analyse_skips_bad_files_and_groups_by_manifest(tmp_path):
 def test_analyse_fail_if_exit_code():
     result = CliRunner().invoke(app, ["analyse", str(SAMPLES), "--fail-if", "iae_z > 150", "--format", "csv"])
     assert result.exit_code == 1
-    assert "pd: iae_z = 735 > 150" in result.output
+    assert "pd: iae_z = 739.5 > 150" in result.output
 
 
 def test_analyse_json_carries_tests_effects_and_findings():
@@ -137,6 +137,6 @@ def test_analyse_json_carries_tests_effects_and_findings():
     assert z["test"] == "paired t-test" and z["pairing"].startswith("paired: run i of both groups has the same")
     assert z["p"] <= z["p_holm"] < 0.05 and z["pct_low"] < z["pct"] < z["pct_high"] < 0
     assert z["hl_low"] < z["hl"] < z["hl_high"] and z["verdict"] == "lower"
-    assert z["finding"].startswith("IAE z, estimated state: bs-smc is lower than pd by 84.1 %")
+    assert z["finding"].startswith("IAE z, estimated state: bs-smc is lower than pd by 83.2 %")
     assert [f["text"] for f in doc["findings"] if f["kind"] == "iae"] == [t["finding"] for t in doc["tests"]]
     assert len(doc["repeatability"]) == 6

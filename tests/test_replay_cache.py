@@ -19,7 +19,7 @@ from flightlab.code_digest import tree_digest
 from flightlab.errors import FlightlabWarning
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
-LOG = SAMPLES / "bs-smc_paper-outdoor_run00.ulg.gz"
+LOG = SAMPLES / "bs-smc_paper-calibrated_run00.ulg.gz"
 
 
 def _same(a, b) -> None:
@@ -49,7 +49,7 @@ def test_controller_gains_rate_and_flight_are_in_the_key():
     flight = flightlab.load(LOG)
     keys = {replay_key(flight, "bs-smc", None, 100.0), replay_key(flight, "pd", None, 100.0),
             replay_key(flight, "bs-smc", "paper", 100.0), replay_key(flight, "bs-smc", None, 50.0),
-            replay_key(flightlab.load(SAMPLES / "bs-smc_paper-outdoor_run01.ulg.gz"), "bs-smc", None, 100.0)}
+            replay_key(flightlab.load(SAMPLES / "bs-smc_paper-calibrated_run01.ulg.gz"), "bs-smc", None, 100.0)}
     flight.meta = replace(flight.meta, info={**flight.meta.info, "flightlab_gains": "paper"})
     keys.add(replay_key(flight, "bs-smc", None, 100.0))  # the log's own gain set is metadata
     assert len(keys) == 6

@@ -56,7 +56,7 @@ def test_report_contents(sample_report):
     # no resource is referenced from anywhere (SVG namespace URIs are names, not requests)
     refs = re.findall(r"""(?:src|href)\s*=\s*["']([^"']+)""", html.split("<script>")[0])
     assert all(r.startswith(("#", "data:")) for r in refs), refs
-    assert "bs-smc_paper-outdoor_run07.ulg.gz (median IAE)" in html
+    assert "bs-smc_paper-calibrated_run01.ulg.gz (median IAE)" in html
     assert "id='overlay-positions'" in html and "id='iae-distribution'" in html and "id='replay-pd'" in html
     assert "<td class='name'>paired t-test</td>" in html and "Welch" not in html   # the findings' own tests
     assert "sha256" in html and "flightlab report" in html

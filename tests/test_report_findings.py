@@ -78,9 +78,10 @@ def test_every_finding_carries_one_effect_test_and_outcome(analysed):
             assert e["ci"] == pytest.approx([100 * (r - 1) for r in f["ratio_ci"]])
             assert f["p_holm"] >= f["p"] and f["test"] == "Pitman-Morgan (paired variances)"
     outcome = {(f["metric"], f["state"]): f["outcome"] for f in findings}
-    # the sample campaign: bs-smc lower on x and z (estimated) supports the claim; the true state shows neither
+    # the sample campaign: bs-smc lower on x and z (estimated) supports the claim; in the true state x is
+    # inconclusive and y equivalent within 5 %
     assert outcome[("IAE x", "estimated")] == "supports" and outcome[("IAE z", "estimated")] == "supports"
-    assert outcome[("IAE y", "true")] == "inconclusive" and outcome[("IAE x", "true")] == "inconclusive"
+    assert outcome[("IAE y", "true")] == "equivalent" and outcome[("IAE x", "true")] == "inconclusive"
 
 
 def page_text_has_controller_section(path, findings) -> bool:

@@ -19,7 +19,7 @@ from flightlab.report.site import build_site, page_path
 from flightlab.sources import resolve_source
 
 SAMPLES = REPO / "sample_logs"
-LOGS = ("bs-smc_paper-outdoor_run00.ulg.gz", "pd_paper-outdoor_run00.ulg.gz", "pd_paper-outdoor_run01.ulg.gz")
+LOGS = ("bs-smc_paper-calibrated_run00.ulg.gz", "pd_paper-calibrated_run00.ulg.gz", "pd_paper-calibrated_run01.ulg.gz")
 MB = 2**20
 
 
@@ -74,10 +74,10 @@ def test_index_has_one_row_per_log_and_lists_the_bad_one(site):
     assert "broken.ulg</code>: not a ULog file" in skipped
     assert sorted(p.name for p in (site / "flights").iterdir()) == sorted(Path(p).name for p in pages)
     # date, vehicle, duration, controller, firmware, mode time, warnings, IAE x/y/z
-    row = html.split(">pd_paper-outdoor_run00.ulg.gz</a></td>")[1].split("</tr>")[0]
+    row = html.split(">pd_paper-calibrated_run00.ulg.gz</a></td>")[1].split("</tr>")[0]
     assert re.findall(r"<td[^>]*>([^<]*)</td>", row)[:7] == ["–", "quadrotor", "73.0", "pd", "flightlab 0.1.0",
                                                             "AUTO_TAKEOFF 6 s, OFFBOARD 67 s", "0"]
-    assert "<td data-v='1041.89" in row and ">1041.9</td>" in row
+    assert "<td data-v='1026.45" in row and ">1026.5</td>" in row
 
 
 def test_every_link_resolves_both_ways(site):
@@ -140,7 +140,7 @@ def test_rerun_rebuilds_only_the_changed_pages(tmp_path):
     now = {p.name: p.stat().st_mtime_ns for p in (site / "flights").iterdir()}
     assert {k: v for k, v in now.items() if k in stamps} == stamps and len(now) == 3
 
-    shutil.copy(SAMPLES / "bs-smc_paper-outdoor_run05.ulg.gz", logs / LOGS[0])     # other bytes, same name
+    shutil.copy(SAMPLES / "bs-smc_paper-calibrated_run05.ulg.gz", logs / LOGS[0])     # other bytes, same name
     changed = build(logs, site, cache)
     assert changed.built == [LOGS[0]]
     (logs / LOGS[1]).unlink()
@@ -158,10 +158,10 @@ def test_two_flights_aligned_at_takeoff_take_off_at_zero(tmp_path):
     result = invoke("report", SAMPLES / LOGS[0], SAMPLES / LOGS[1], "-o", out, "--no-cache")
     assert result.exit_code == 0, result.output
     html = out.read_text()
-    assert "take-off at 0.30 s" in html and "take-off at 0.65 s" in html
+    assert "take-off at 0.25 s" in html and "take-off at 0.54 s" in html
     flights = aligned_columns(html)
     assert sorted(flights) == ["flight0", "flight1"]
-    for name, start in (("flight0", -0.30), ("flight1", -0.65)):
+    for name, start in (("flight0", -0.25), ("flight1", -0.54)):
         t, z = flights[name]["t"], flights[name]["z"]
         assert t[0] == pytest.approx(start, abs=1e-5)
         ground = z[t <= 0].min()
@@ -236,7 +236,7 @@ def test_browser_index_sorts_and_filters(site):
         page.click("#flights th:nth-child(1)")
         assert column(0) == sorted(LOGS)
         page.fill("#filter", "pd run01")
-        assert column(0) == ["pd_paper-outdoor_run01.ulg.gz"] and page.text_content("#shown") == "1 of 3 flights"
+        assert column(0) == ["pd_paper-calibrated_run01.ulg.gz"] and page.text_content("#shown") == "1 of 3 flights"
         page.fill("#filter", "")
         assert len(column(0)) == 3
         assert index.violations() == [] and index.problems == []

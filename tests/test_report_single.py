@@ -12,7 +12,7 @@ from flightlab.io.simlog import write_sim_log
 from flightlab.sim.runner import simulate
 
 from conftest import REPO
-SAMPLE = REPO / "sample_logs" / "bs-smc_paper-outdoor_run00.ulg.gz"
+SAMPLE = REPO / "sample_logs" / "bs-smc_paper-calibrated_run00.ulg.gz"
 SECTIONS = ("tracking", "attitude", "rates", "motors", "setpoints", "battery", "vibration", "modes", "estimator",
             "metrics", "parameters")
 

@@ -19,7 +19,7 @@ from flightlab.sim.runner import simulate
 from flightlab.sources import resolve_source
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
-LOG = "pd_paper-outdoor_run03.ulg.gz"
+LOG = "pd_paper-calibrated_run03.ulg.gz"
 
 
 def _job(name: str = LOG, labels: dict[str, str] | None = None) -> LogJob:

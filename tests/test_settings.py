@@ -17,7 +17,7 @@ from flightlab.cli.batch_options import FOLDER_ONLY
 from flightlab.errors import ConfigError
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
-LOG = SAMPLES / "pd_paper-outdoor_run00.ulg.gz"
+LOG = SAMPLES / "pd_paper-calibrated_run00.ulg.gz"
 SHARED = ("manifest", "window", "cache", "jobs", "mapping", "reader", "engine", "scheduler", "workers",
           "out_dataset", "verify")
 """The options both batch commands take."""
@@ -26,7 +26,7 @@ SHARED = ("manifest", "window", "cache", "jobs", "mapping", "reader", "engine", 
 @pytest.fixture(scope="module")
 def three_runs(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("three_runs")
-    for name in ("bs-smc_paper-outdoor_run00.ulg.gz", "pd_paper-outdoor_run00.ulg.gz", "pd_paper-outdoor_run01.ulg.gz"):
+    for name in ("bs-smc_paper-calibrated_run00.ulg.gz", "pd_paper-calibrated_run00.ulg.gz", "pd_paper-calibrated_run01.ulg.gz"):
         shutil.copy(SAMPLES / name, folder / name)
     return folder
 

@@ -33,7 +33,8 @@ def simulate(
     estimator: Annotated[Optional[str], typer.Option(
         help="What the controllers see: ekf (onboard estimator: Mahony attitude filter and Kalman filter), "
              "ekf2 (joint error-state filter in the manner of EKF2), ideal (true state) or raw (true state "
-             "plus error series). Default: ekf with a campaign, raw without.")] = None,
+             "plus error series). Default: "
+             f"{SAMPLE_CAMPAIGN.estimator} with a campaign, raw without.")] = None,
     wind: Annotated[Optional[str], typer.Option(
         help="With --campaign none: none, light (default), moderate or severe (Dryden).")] = None,
     mean_wind: Annotated[Optional[float], typer.Option(
@@ -74,6 +75,8 @@ def simulate(
     if is_log(gains):
         gains = gains_from_log(gains)
     explicit = {k: v for k, v in dict(wind=wind, mean_wind=mean_wind, noise=noise).items() if v is not None}
+    if estimator is None and campaign != "none":
+        estimator = SAMPLE_CAMPAIGN.estimator
     conditions = dict(mission=mission, gains=gains, model=model, estimator=estimator,
                       campaign=None if campaign == "none" else campaign, **explicit)
     resolved, _ = check_conditions(**{k: v for k, v in conditions.items() if k not in ("mission", "gains")})
