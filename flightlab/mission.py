@@ -111,6 +111,12 @@ class Mission:
     takeoff : bool
         Whether a start on the ground is flown with a take-off (:func:`with_takeoff`); False
         for a log's own setpoints, which carry the take-off that vehicle flew.
+    heading : SampledHeading or None
+        A yaw reference that varies (a log's), instead of the constant ``yaw``.
+    attitude : bool
+        The horizontal reference is an acceleration alone, a logged attitude setpoint's tilt (its
+        position and velocity NaN), as PX4's cascade flies a manual mode's sticks; only the
+        ``px4`` controller flies it (:func:`attitude_mission`).
     """
 
     name: str
@@ -120,6 +126,8 @@ class Mission:
     blend: float = 0.0
     yaw: float = 0.0
     takeoff: bool = True
+    heading: SampledHeading | None = None
+    attitude: bool = False
 
     def reference(self, t) -> np.ndarray:
         """The reference at times ``t`` [s] as rows ``x y z vx vy vz ax ay az yaw yawrate yawacc``."""
@@ -133,8 +141,11 @@ class Mission:
                 after = (t >= start)[:, None]
                 pos, vel, acc = (np.where(after, p_new, pos), np.where(after, v_new, vel),
                                  np.where(after, a_new, acc))
-        yaw = np.full((len(t), 1), self.yaw)
-        return np.hstack([pos, vel, acc, yaw, np.zeros((len(t), 2))])
+        if self.heading is None:
+            yaw, rate = np.full(len(t), self.yaw), np.zeros(len(t))
+        else:
+            yaw, rate = self.heading(t)
+        return np.hstack([pos, vel, acc, yaw[:, None], rate[:, None], np.zeros((len(t), 1))])
 
 
 def _hover(t):
@@ -164,23 +175,47 @@ MISSIONS = {
 @dataclass(frozen=True)
 class SampledPath:
     """A piece through sampled positions: linear between samples, velocity their time derivative,
-    no acceleration feed-forward (a picklable :data:`Piece`).
+    the sampled acceleration feed-forward or none (a picklable :data:`Piece`).
 
     Attributes
     ----------
     t : ndarray (n,)
         Sample times [s], increasing.
     position : ndarray (n, 3)
-        Positions [m], paper frame.
+        Positions [m], paper frame (NaN: no position reference on that axis).
+    acceleration : ndarray (n, 3) or None
+        Acceleration feed-forward [m/s^2], paper frame (None: zero).
     """
 
     t: np.ndarray
     position: np.ndarray
+    acceleration: np.ndarray | None = None
 
     def __call__(self, t: np.ndarray):
         p = np.column_stack([np.interp(t, self.t, self.position[:, a]) for a in range(3)])
         v = np.column_stack([np.interp(t, self.t, np.gradient(self.position[:, a], self.t)) for a in range(3)])
-        return p, v, np.zeros_like(p)
+        if self.acceleration is None:
+            return p, v, np.zeros_like(p)
+        return p, v, np.column_stack([np.interp(t, self.t, self.acceleration[:, a]) for a in range(3)])
+
+
+@dataclass(frozen=True)
+class SampledHeading:
+    """A sampled yaw reference: linear between samples (unwrapped), its rate the time derivative.
+
+    Attributes
+    ----------
+    t : ndarray (n,)
+        Sample times [s], increasing.
+    yaw : ndarray (n,)
+        Yaw [rad], unwrapped.
+    """
+
+    t: np.ndarray
+    yaw: np.ndarray
+
+    def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.interp(t, self.t, self.yaw), np.interp(t, self.t, np.gradient(self.yaw, self.t))
 
 
 def sampled_mission(name: str, t: np.ndarray, position: np.ndarray, yaw: float = 0.0) -> Mission:
@@ -189,6 +224,39 @@ def sampled_mission(name: str, t: np.ndarray, position: np.ndarray, yaw: float =
     t = np.asarray(t, dtype=np.float64) - float(t[0])
     return Mission(name, (SampledPath(t, np.asarray(position, dtype=np.float64)),), (), float(t[-1]), yaw=yaw,
                    takeoff=False)
+
+
+def attitude_mission(name: str, t: np.ndarray, acceleration_xy: np.ndarray, altitude: np.ndarray,
+                     yaw: np.ndarray) -> Mission:
+    """A mission flown as PX4 flies a manual mode's attitude setpoints with the altitude held.
+
+    The horizontal reference is the acceleration ``acceleration_xy`` alone (no position or
+    velocity reference: PositionControl then adds no velocity term and holds its horizontal
+    integrator), the vertical one the altitude track ``altitude``, the heading ``yaw``.
+
+    Parameters
+    ----------
+    name : str
+    t : ndarray (n,)
+        Sample times [s] from t[0], which becomes t = 0.
+    acceleration_xy : ndarray (n, 2)
+        Horizontal acceleration [m/s^2], paper frame (North, East).
+    altitude : ndarray (n,)
+        Altitude [m, up].
+    yaw : ndarray (n,)
+        Heading [rad] (unwrapped here).
+
+    Returns
+    -------
+    Mission
+        Its ``attitude`` is True: only the ``px4`` controller flies it.
+    """
+    t = np.asarray(t, dtype=np.float64) - float(t[0])
+    n = len(t)
+    position = np.column_stack([np.full(n, np.nan), np.full(n, np.nan), np.asarray(altitude, dtype=np.float64)])
+    acceleration = np.column_stack([np.asarray(acceleration_xy, dtype=np.float64), np.zeros(n)])
+    return Mission(name, (SampledPath(t, position, acceleration),), (), float(t[-1]), takeoff=False,
+                   heading=SampledHeading(t, np.unwrap(np.asarray(yaw, dtype=np.float64))), attitude=True)
 
 
 def takeoff_end(plan: Mission) -> float:

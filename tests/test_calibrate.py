@@ -13,6 +13,7 @@ from flightlab.campaign.build import run_setup
 from flightlab.campaign.draw import draw_conditions
 from flightlab.campaign.spec import load_campaign, parse_campaign
 from flightlab.cli import app
+from flightlab.errors import ConfigError
 from flightlab.vehicle import Vehicle
 
 
@@ -149,16 +150,62 @@ def test_validate_leaves_the_log_out_and_compares_sim_with_real(real_logs, tmp_p
         inside = 0.5 <= float(ratio) <= 2.0
         assert f"<td>{float(real):.4g}</td><td>{float(sim):.4g}</td><td>{ratio}</td>" in cells
         assert ("'outcome-supports'>within" if inside else "'outcome-contradicts'>missed") in cells
-    for figure in ("position", "attitude", "thrust", "rate-spectra"):
+    for figure in ("position", "attitude", "thrust", "rate-spectra", "model-error-0"):
         assert f"<figure id='{figure}'" in html
+    # the model error of quadrotor_local's rotational model (the calibration log), on its held-out blocks
+    assert "Model error: quadrotor_local.ulg" in html and "roll [rad/s^2], held-out R^2 0.02" in html
     assert "id='position-x-real'" in html and "id='position-x-simulated'" in html and "id='position-x-setpoint'" in html
 
 
-def test_validate_refuses_attitude_setpoint_flights_in_one_line(real_logs, tmp_path):
-    logs = [str(real_logs / "ulog" / name) for name in ("quadrotor_local.ulg", "battery_brownout.ulg")]
-    result = CliRunner().invoke(app, ["calibrate", *logs, "--validate", logs[0], "-o", str(tmp_path / "v.toml")])
-    assert result.exit_code == 2
-    assert "flown in STAB on attitude setpoints" in result.output and "Traceback" not in result.output
+def test_a_stab_flight_is_flown_on_its_attitude_setpoints_with_its_altitude_held(real_logs):
+    """quadrotor_local flew in STAB: its mission is the tilt and heading of each logged q_d, the
+    altitude its own track; the cascade's attitude setpoint then has q_d's tilt."""
+    from dataclasses import replace
+
+    from flightlab.calibrate.segments import held
+    from flightlab.calibrate.validate import TOPICS, flight_mission
+    from flightlab.frames import quaternion_to_euler
+    from flightlab.io.px4_gains import gains_from_log
+    from flightlab.io.ulog.topics import read_topics
+    from flightlab.mission import attitude_mission
+    from flightlab.sim.runner import fly_run, prepare_run
+
+    log = real_logs / "ulog" / "quadrotor_local.ulg"
+    raw = read_topics(log, TOPICS)
+    mission, start, end = flight_mission(raw)
+    assert mission.attitude and mission.name == "attitude setpoints of quadrotor_local.ulg"
+    t = np.arange(0.0, mission.duration, 0.5)
+    ref = mission.reference(t)
+    assert np.isnan(ref[:, [0, 1, 3, 4]]).all() and np.isfinite(ref[:, [2, 6, 7, 9]]).all()
+    sp = raw.table("vehicle_attitude_setpoint")
+    q = np.column_stack([held(t + start, sp, f"q_d[{i}]").astype(float) for i in range(4)])
+    roll, pitch, yaw = quaternion_to_euler(*q.T)
+    body_z = np.column_stack([-ref[:, 6], -ref[:, 7], np.full(len(t), 9.80665)])   # NED, from the acceleration
+    tilt = np.degrees(np.arccos(body_z[:, 2] / np.linalg.norm(body_z, axis=1)))
+    np.testing.assert_allclose(tilt, np.degrees(np.arccos(np.cos(roll) * np.cos(pitch))), atol=1e-4)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (ref[:, 9] - yaw))), 0.0, atol=1e-6)
+    # the first 8 s flown by px4 on the bundled vehicle: its attitude setpoint tilts as q_d does
+    first = np.arange(800) * 0.01
+    head = mission.reference(first)
+    part = attitude_mission(mission.name, first, head[:, 6:8], head[:, 2], head[:, 9])
+    run = prepare_run(mission=part, wind="none", noise="none", estimator="ideal")
+    flown = fly_run("px4", gains_from_log(log), run)
+    assert flown.crashed_at is None
+    names = list(flown.signal_names)
+    q_sim = flown.control[:, [4 + names.index(f"attitude_setpoint_{c}") for c in "wxyz"]]
+    r_sim, p_sim, _ = quaternion_to_euler(*q_sim.T)
+    r_log, p_log, _ = quaternion_to_euler(*np.column_stack([held(flown.t + start, sp, f"q_d[{i}]").astype(float)
+                                                             for i in range(4)]).T)
+    assert np.degrees(np.median(np.abs(r_sim - r_log))) < 0.5 and np.degrees(np.median(np.abs(p_sim - p_log))) < 0.5
+    with pytest.raises(ConfigError, match="attitude setpoints, which only px4's cascade flies, not bs-smc"):
+        fly_run("bs-smc", None, replace(run))
+
+
+def test_simulate_refuses_a_manual_flight_for_the_papers_laws_in_one_line(real_logs, tmp_path):
+    log = str(real_logs / "ulog" / "quadrotor_local.ulg")
+    result = CliRunner().invoke(app, ["simulate", "-c", "pd", "-c", "px4", "--setpoints", log, "-o", str(tmp_path)])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert "flown in a manual mode on attitude setpoints, which only px4 flies (not pd)" in result.output
 
 
 def test_validate_needs_another_log(real_logs, tmp_path):

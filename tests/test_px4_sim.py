@@ -82,6 +82,42 @@ def test_kernel_allocation_is_the_replayed_allocation(airmode):
     assert unsaturated.any(axis=1).mean() > 0.3   # most rows needed desaturation
 
 
+def test_with_the_hover_thrust_estimator_the_position_loop_holds_the_flown_vehicles_hover_thrust():
+    """MPC_USE_HTE: the converged estimate is the plant's hover thrust, not the design vehicle's."""
+    from dataclasses import replace
+
+    nominal = Vehicle()
+    heavy = replace(nominal, mass=1.5 * nominal.mass)
+    ctrl = Controller.for_name("px4", vehicle=nominal, plant=heavy)
+    state, reference = np.zeros(12), np.zeros(12)
+    state[2] = reference[2] = 5.0
+    outs = ctrl.run(np.tile(state, (50, 1)), np.tile(reference, (50, 1)))
+    np.testing.assert_allclose(outs[:, 0], heavy.mass * GRAVITY, rtol=1e-12)     # hover of the heavy vehicle
+    fixed = Controller.for_name("px4", "px4-default", vehicle=nominal, plant=heavy)
+    assert Controller(replace(fixed.gains, px4=replace(fixed.gains.px4, MPC_USE_HTE=0.0)), nominal,
+                      plant=heavy).run(state[None], reference[None])[0, 7] == pytest.approx(0.5)  # MPC_THR_HOVER
+
+
+def test_a_horizontal_acceleration_alone_is_flown_as_positioncontrol_flies_nan_velocity_setpoints():
+    from flightlab.control.px4.kernel import M_ACC_SP, M_VEL_INT, M_VEL_SP, px4_outer
+
+    ctrl = Controller.for_name("px4")
+    state = np.zeros(12)
+    state[2], state[3] = 5.0, 0.7                 # moving North at 0.7 m/s: no velocity term brakes it
+    reference = np.full(12, np.nan)
+    reference[2], reference[5:9], reference[9:12] = 5.0, (0.0, 1.0, -0.5, 0.0), (0.3, 0.0, 0.0)
+    memory = ctrl.memory.copy()
+    memory[M_VEL_INT:M_VEL_INT + 2] = (0.2, -0.1)
+    for _ in range(20):
+        px4_outer(state, reference, ctrl.params, memory)
+    np.testing.assert_allclose(memory[M_ACC_SP:M_ACC_SP + 2], (1.0, -0.5), atol=1e-12)   # the feed-forward
+    np.testing.assert_allclose(memory[M_VEL_INT:M_VEL_INT + 2], (0.2, -0.1), atol=0)     # the integrator holds
+    assert np.isnan(memory[M_VEL_SP:M_VEL_SP + 2]).all() and np.isfinite(memory[M_VEL_SP + 2])
+    reference[6] = np.nan                         # neither a position nor an acceleration: control stops
+    px4_outer(state, reference, ctrl.params, memory)
+    assert np.isnan(memory[M_ACC_SP:M_ACC_SP + 3]).all()
+
+
 def test_the_cascade_holds_a_hover_at_the_trim_thrust():
     vehicle = Vehicle()
     ctrl = Controller.for_name("px4", vehicle=vehicle)

@@ -221,7 +221,7 @@ def test_a_run_that_crashes_in_its_take_off_is_counted_not_skipped(tmp_path):
     group (Table 2's crashed column), not a skipped file, and its pair leaves the tests."""
     from flightlab.analysis.analyse import analyse
 
-    result = CliRunner().invoke(app, ["simulate", "--campaign", "paper-outdoor-airframes", "--runs", "1", "--seed", "17",
+    result = CliRunner().invoke(app, ["simulate", "--campaign", "paper-outdoor-airframes", "--estimator", "ekf", "--runs", "1", "--seed", "17",
                                       "-o", str(tmp_path)])
     assert result.exit_code == 0 and "crashed at t = 3.30 s" in result.output, result.output
     a = analyse(tmp_path)

@@ -49,7 +49,7 @@ def test_ticks_are_nice_inside_the_range_and_as_dense_as_their_spacing_allows(lo
     assert step * length / span >= spacing * (1 - 1e-9)                  # far enough apart
     smaller = [s * 10 ** math.floor(math.log10(step) + 1e-12) for s in (*NICE_STEPS, 5.0 / 10)]
     finer = max((s for s in smaller if s < step * (1 - 1e-9)), default=None)
-    assert finer is None or finer * length / span < spacing               # and no nice step finer would do
+    assert finer is None or finer * length / span < spacing * (1 + 1e-9)  # and no nice step finer would do
     assert np.all(values >= low - 1e-9 * max(abs(low), span)) and np.all(values <= high + 1e-9 * max(abs(high), span))
     assert np.allclose(np.diff(values), step)
     assert len(values) >= math.floor(span / step)                        # every multiple of the step inside

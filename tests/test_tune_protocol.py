@@ -222,6 +222,6 @@ def test_the_feasible_px4_set_of_protocol_v3_holds_its_claims():
     assert replace(objective_of(header), protocol="v3") == V3
     assert "before the take-off" in header   # flown, as then, on the paper mission without it
     earlier = replace(get_mission(V3.mission), takeoff=False)
-    result_holds(gains, header, mission=earlier)
+    result_holds(gains, header, "Re-evaluated with the flown vehicle's hover thrust", mission=earlier)
     margin_holds(gains, header, mission=earlier)
     steps_hold(gains, header)

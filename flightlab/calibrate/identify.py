@@ -7,7 +7,7 @@ from pathlib import Path
 from flightlab.calibrate.baro import baro_model
 from flightlab.calibrate.gps import gps_model
 from flightlab.calibrate.imu import imu_noise, vibration
-from flightlab.calibrate.quantity import Quantity, Unsupported
+from flightlab.calibrate.quantity import ModelFit, Quantity, Unsupported
 from flightlab.calibrate.segments import Segment, find_segments
 from flightlab.calibrate.thrust import hover_thrust, rotational_model
 from flightlab.calibrate.wind import wind_model
@@ -35,6 +35,8 @@ class LogCalibration:
     segments : list of Segment
     quantities : list of Quantity
     unsupported : list of Unsupported
+    fits : list of ModelFit
+        The identified models against the log, axis by axis (the model-error figure).
     """
 
     log: str
@@ -42,6 +44,7 @@ class LogCalibration:
     segments: list[Segment] = field(default_factory=list)
     quantities: list[Quantity] = field(default_factory=list)
     unsupported: list[Unsupported] = field(default_factory=list)
+    fits: list[ModelFit] = field(default_factory=list)
 
 
 def calibrate_log(path: str | Path) -> LogCalibration:
@@ -62,9 +65,10 @@ def calibrate_log(path: str | Path) -> LogCalibration:
     simulated = "SITL" in hw.upper() or str(raw.info.get("sys_name", "")).startswith("flightlab")
     segments = find_segments(raw)
     out = LogCalibration(str(path), simulated, segments)
+    kinds = ((Quantity, out.quantities), (Unsupported, out.unsupported), (ModelFit, out.fits))
     for step in STEPS:
         for item in step(raw, segments):
-            (out.quantities if isinstance(item, Quantity) else out.unsupported).append(item)
+            next(found for kind, found in kinds if isinstance(item, kind)).append(item)
     return out
 
 

@@ -1,7 +1,9 @@
-"""One identified quantity, or one a log cannot support."""
+"""One identified quantity, one a log cannot support, or the evidence a figure draws."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+import numpy as np
 
 
 @dataclass(frozen=True)
@@ -50,3 +52,33 @@ class Unsupported:
     log: str
     reason: str
     key: str | None = None
+
+
+@dataclass(frozen=True)
+class ModelFit:
+    """One axis of an identified model against what the log measured, for the model-error figure.
+
+    Attributes
+    ----------
+    log : str
+    axis : str
+        ``roll``, ``pitch`` or ``yaw``.
+    t : ndarray (n,)
+        Time [s in the log].
+    measured : ndarray (n,)
+        The measured angular acceleration [rad/s^2].
+    predicted : ndarray (n,)
+        The model's free run from the logged torque setpoint alone [rad/s^2].
+    held_out : ndarray (n,) of bool
+        The samples not used for fitting (every third block, chosen before the fit).
+    r2 : float
+        R^2 of ``predicted`` on the held-out samples.
+    """
+
+    log: str
+    axis: str
+    t: np.ndarray
+    measured: np.ndarray
+    predicted: np.ndarray
+    held_out: np.ndarray
+    r2: float

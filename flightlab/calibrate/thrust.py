@@ -22,7 +22,7 @@ from scipy import optimize, signal
 
 from flightlab.calibrate.allan import chi2_interval
 from flightlab.calibrate.gps import effective_dof
-from flightlab.calibrate.quantity import Quantity, Unsupported
+from flightlab.calibrate.quantity import ModelFit, Quantity, Unsupported
 from flightlab.calibrate.segments import Segment, held, seconds
 from flightlab.io.ulog.topics import RawTopics
 from flightlab.vehicle import Vehicle
@@ -119,8 +119,10 @@ def _fit_axis(u, alpha, fit, dt):
     return r, b, tau, x, c
 
 
-def rotational_model(raw: RawTopics, segments: list[Segment], seed: int = 0) -> list[Quantity | Unsupported]:
-    """Torque effectiveness and motor time constant per axis, and the held-out free-run R^2."""
+def rotational_model(raw: RawTopics, segments: list[Segment], seed: int = 0
+                     ) -> list[Quantity | Unsupported | ModelFit]:
+    """Torque effectiveness and motor time constant per axis, the held-out free-run R^2, and each
+    axis' measured and predicted angular acceleration (:class:`ModelFit`, the model-error figure)."""
     rate, torque = raw.table("vehicle_angular_velocity"), raw.table("vehicle_torque_setpoint")
     flying = [s for s in segments if s.kind in ("hover", "manoeuvre")]
     if rate is None or torque is None or not flying:
@@ -143,6 +145,7 @@ def rotational_model(raw: RawTopics, segments: list[Segment], seed: int = 0) -> 
     rng = np.random.default_rng(seed)
     fit_blocks = np.unique(block[fit])
     out: list[Quantity | Unsupported] = []
+    evidence: list[ModelFit] = []
     for a, axis in enumerate(AXES):
         u0 = held(t, torque, f"xyz[{a}]").astype(float)
         alpha = np.interp(t, tr, np.gradient(np.asarray(rate[f"xyz[{a}]"], float), tr))
@@ -164,8 +167,10 @@ def rotational_model(raw: RawTopics, segments: list[Segment], seed: int = 0) -> 
         b_lo, b_hi = min(b_lo, *(f[0][1] for f in near)), max(b_hi, *(f[0][1] for f in near))
         tau_lo, tau_hi = min(tau_lo, *(f[0][2] for f in near)), max(tau_hi, *(f[0][2] for f in near))
         d_lo, d_hi = min(f[1] for f in near), max(f[1] for f in near)
-        resid = alpha[held_out] - b * x[held_out] - c
+        predicted = b * x + c
+        resid = alpha[held_out] - predicted[held_out]
         r2 = float(1.0 - np.sum(resid ** 2) / np.sum((alpha[held_out] - alpha[held_out].mean()) ** 2))
+        evidence.append(ModelFit(raw.source, axis, t, alpha, predicted, held_out, r2))
         out.append(Quantity(f"{axis} torque effectiveness", b, (float(b_lo), float(b_hi)), "rad/s^2 per unit torque", src))
         out.append(Quantity(f"{axis} motor time constant", tau, (float(tau_lo), float(tau_hi)), "s", src))
         out.append(Quantity(f"{axis} pure delay", delay, (d_lo, d_hi), "s", src + " (grid of 1 ms)"))
@@ -174,8 +179,8 @@ def rotational_model(raw: RawTopics, segments: list[Segment], seed: int = 0) -> 
     r2 = min(by[f"{axis} held-out free-run R^2"].value for axis in AXES[:2])
     if r2 < R2_MIN:
         reason = f"the rotational model explains too little of the held-out blocks (R^2 {r2:.2f} < {R2_MIN})"
-        return out + [Unsupported("inertia ratio", raw.source, reason, "vehicle.inertia_ratio"),
-                      Unsupported("motor time constant", raw.source, reason, "vehicle.motor_tau")]
+        return out + evidence + [Unsupported("inertia ratio", raw.source, reason, "vehicle.inertia_ratio"),
+                                 Unsupported("motor time constant", raw.source, reason, "vehicle.motor_tau")]
     roll_pitch = [by[f"{axis} torque effectiveness"] for axis in AXES[:2]]
     if all(q.value > 0 and q.ci[0] > 0 for q in roll_pitch):
         ratio = [NOMINAL_EFFECTIVENESS[0] / q.value for q in roll_pitch]
@@ -187,4 +192,4 @@ def rotational_model(raw: RawTopics, segments: list[Segment], seed: int = 0) -> 
     taus = [by[f"{axis} motor time constant"] for axis in AXES[:2]]
     out.append(Quantity("motor time constant (roll and pitch)", float(np.mean([q.value for q in taus])),
                         (min(q.ci[0] for q in taus), max(q.ci[1] for q in taus)), "s", src, "vehicle.motor_tau"))
-    return out
+    return out + evidence

@@ -2,8 +2,9 @@
 
 The simulator flies the log's ``trajectory_setpoint`` sequence over its flight (positions the
 log leaves unset, velocity-controlled stretches of POSCTL, are the vehicle's own estimated
-track) with the ``px4`` controller and the log's own PX4 parameters, on the campaign calibrated
-from the other logs (leave one out), with the raw sensors kept. Both logs then go through the
+track), or for a flight in a manual mode (STAB, ALTCTL, MANUAL) its attitude setpoints with the
+altitude held on its own track, with the ``px4`` controller and the log's own PX4 parameters, on
+the campaign calibrated from the other logs (leave one out), with the raw sensors kept. Both logs then go through the
 same statistics (:func:`flight_statistics`), and each is shown with the ratio sim/real.
 """
 from __future__ import annotations
@@ -20,7 +21,8 @@ from flightlab.calibrate.segments import find_segments, held, seconds
 from flightlab.errors import MissingDataError
 from flightlab.frames import quaternion_to_euler, wrap_angle
 from flightlab.io.ulog.topics import RawTopics, read_topics
-from flightlab.mission import Mission, sampled_mission
+from flightlab.mission import Mission, attitude_mission, sampled_mission
+from flightlab.vehicle import GRAVITY
 
 TOPICS = ("trajectory_setpoint", "vehicle_local_position", "vehicle_attitude", "vehicle_attitude_setpoint",
           "vehicle_angular_velocity",
@@ -46,23 +48,29 @@ class Statistic:
         return self.sim / self.real if self.real and self.sim is not None else None
 
 
-MANUAL_MODES = {0: "MANUAL", 1: "ALTCTL", 10: "ACRO", 15: "STAB"}
-"""``vehicle_status.nav_state`` of modes flown on attitude setpoints, which the simulator cannot replay."""
+ATTITUDE_MODES = {0: "MANUAL", 1: "ALTCTL", 15: "STAB"}
+"""``vehicle_status.nav_state`` of the modes whose sticks give an attitude setpoint: flown as an
+attitude mission (:func:`attitude_setpoint_mission`)."""
+
+RATE_MODES = {10: "ACRO"}
+"""``vehicle_status.nav_state`` of the modes whose sticks give rate setpoints, which are not flown."""
 
 
-def _window(raw: RawTopics) -> tuple[float, float]:
+def _window(raw: RawTopics) -> tuple[float, float, bool]:
+    """The flight's span [s] and whether it was flown on attitude setpoints (most of it in
+    :data:`ATTITUDE_MODES`)."""
     flying = [s for s in find_segments(raw) if s.kind in ("hover", "manoeuvre")]
     if not flying:
         raise MissingDataError(raw.source, "no flight (hover or manoeuvre segment) to validate against")
     start, end = flying[0].start, flying[-1].end
     status = raw.table("vehicle_status")
-    if status is not None:
-        nav = held(np.arange(start, end, 0.1), status, "nav_state").astype(int)
-        manual = sorted({MANUAL_MODES[n] for n in nav if n in MANUAL_MODES})
-        if np.isin(nav, list(MANUAL_MODES)).mean() > 0.5:
-            raise MissingDataError(raw.source, f"flown in {'/'.join(manual)} on attitude setpoints: flying them is not "
-                                   "supported, only position setpoints are validated")
-    return start, end
+    if status is None:
+        return start, end, False
+    nav = held(np.arange(start, end, 0.1), status, "nav_state").astype(int)
+    if np.isin(nav, list(RATE_MODES)).mean() > 0.5:
+        raise MissingDataError(raw.source, "flown in ACRO on rate setpoints: flying them is not supported, only "
+                               "position and attitude setpoints are flown")
+    return start, end, bool(np.isin(nav, list(ATTITUDE_MODES)).mean() > 0.5)
 
 
 def setpoint_mission(raw: RawTopics, start: float, end: float) -> Mission:
@@ -78,6 +86,47 @@ def setpoint_mission(raw: RawTopics, start: float, end: float) -> Mission:
     yaw = held(t, sp, fields[3]).astype(float)
     yaw0 = float(yaw[np.isfinite(yaw)][0]) if np.any(np.isfinite(yaw)) else 0.0
     return sampled_mission(f"setpoints of {Path(raw.source).name}", t, pos, yaw0)
+
+
+def attitude_setpoint_mission(raw: RawTopics, start: float, end: float) -> Mission:
+    """A manual-mode flight's attitude setpoints over [start, end] as a mission (t = 0 at ``start``).
+
+    The tilt of each ``vehicle_attitude_setpoint.q_d`` is the horizontal acceleration that gives
+    it (``a = -g (z_N, z_E) / z_D`` for the setpoint's body z axis ``z``, as PositionControl turns
+    an acceleration into a tilt), its yaw the heading; the altitude is held on the log's own
+    estimated altitude, as ALTCTL holds it (a pilot's thrust stick does not carry over to another
+    vehicle). Where the log sets no quaternion the previous one holds.
+    """
+    att_sp, lpos = raw.table("vehicle_attitude_setpoint"), raw.table("vehicle_local_position")
+    if att_sp is None or lpos is None or "q_d[0]" not in att_sp:
+        raise MissingDataError(raw.source, "no vehicle_attitude_setpoint quaternion or vehicle_local_position: no "
+                               "attitude setpoints to fly")
+    t = np.arange(start, end, 0.01)
+    valid = set_quaternion(t, att_sp)
+    if not valid.any():
+        raise MissingDataError(raw.source, "vehicle_attitude_setpoint sets no quaternion over the flight")
+    q = np.column_stack([held(t, att_sp, f"q_d[{i}]").astype(float) for i in range(4)])
+    last = np.maximum.accumulate(np.where(valid, np.arange(len(t)), -1))
+    q = q[np.where(last >= 0, last, np.flatnonzero(valid)[0])]
+    w, x, y, z = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
+    body_z = np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+    acceleration = -GRAVITY * body_z[:, 0:2] / body_z[:, 2:3]
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    altitude = -held(t, lpos, "z").astype(float)
+    return attitude_mission(f"attitude setpoints of {Path(raw.source).name}", t, acceleration, altitude, yaw)
+
+
+def flight_mission(raw: RawTopics) -> tuple[Mission, float, float]:
+    """The mission a log's flight is flown as (its position setpoints, or its attitude setpoints in a
+    manual mode) and the flight's span [s]."""
+    start, end, attitude = _window(raw)
+    build = attitude_setpoint_mission if attitude else setpoint_mission
+    return build(raw, start, end), start, end
+
+
+def log_mission(log: str | Path) -> Mission:
+    """The setpoints of ``log``'s flight as a mission (``simulate --setpoints LOG``)."""
+    return flight_mission(read_topics(log, TOPICS))[0]
 
 
 def roll_pitch(t: np.ndarray, table: dict, field: str) -> tuple[np.ndarray, np.ndarray]:
@@ -143,12 +192,6 @@ UNITS = {"position error std": "m", "roll std": "rad", "pitch std": "rad", "trac
          "GPS velocity innovation std": "m/s", "baro innovation std": "m"}
 
 
-def log_mission(log: str | Path) -> Mission:
-    """The position setpoints of ``log``'s flight as a mission (``simulate --setpoints LOG``)."""
-    raw = read_topics(log, TOPICS)
-    return setpoint_mission(raw, *_window(raw))
-
-
 SERIES_DT = 0.02
 """Grid of the compared time series [s] (50 Hz)."""
 
@@ -206,6 +249,9 @@ class Validation:
         When the simulated flight crashed [s from its start] (None: it flew to the end).
     real, sim : dict
         :func:`flight_series` of each flight, over the compared span.
+    flown : str
+        What the simulator flew: the log's ``position setpoints``, or a manual flight's ``attitude
+        setpoints`` (its altitude held on its own track).
     """
 
     log: Path
@@ -215,6 +261,7 @@ class Validation:
     crashed_at: float | None
     real: dict[str, np.ndarray]
     sim: dict[str, np.ndarray]
+    flown: str = "position setpoints"
 
 
 def validate(log: str | Path, campaign: str | Path | None, seed: int = 0) -> Validation:
@@ -231,8 +278,7 @@ def validate(log: str | Path, campaign: str | Path | None, seed: int = 0) -> Val
     from flightlab.sim.runner import fly_run, prepare_run
 
     raw = read_topics(log, TOPICS)
-    start, end = _window(raw)
-    mission = setpoint_mission(raw, start, end)
+    mission, start, end = flight_mission(raw)
     run = prepare_run(mission=mission, campaign=str(campaign) if campaign else "paper-outdoor", seed=seed)
     run = replace(run, filter=from_px4(raw.parameters))
     result = fly_run("px4", gains_from_log(log), run, keep_sensors=True)
@@ -249,4 +295,4 @@ def validate(log: str | Path, campaign: str | Path | None, seed: int = 0) -> Val
         unit = next((u for k, u in UNITS.items() if k in name), "")
         stats.append(Statistic(name, unit, real[name], sim.get(name)))
     return Validation(Path(log), Path(campaign) if campaign else None, stats, sim_path, result.crashed_at,
-                      real_series, sim_series)
+                      real_series, sim_series, "attitude setpoints" if mission.attitude else "position setpoints")

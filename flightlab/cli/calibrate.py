@@ -76,16 +76,16 @@ def calibrate(
     write_atomic(output, lambda p: p.write_text(text, encoding="utf-8"))
     typer.echo(f"wrote {output}")
     if validate is not None:
-        _validate(validate, output, [r.log for r in results], report, not static)
+        _validate(validate, output, results, report, not static)
 
 
-def _validate(log: Path, campaign: Path, sources: list[str], report: Path | None, interactive: bool) -> None:
+def _validate(log: Path, campaign: Path, results: list, report: Path | None, interactive: bool) -> None:
     from flightlab.calibrate.validate import validate
 
     result = validate(log, campaign)
     stats = result.statistics
-    typer.echo(f"validation on {log} (calibrated from {', '.join(Path(s).name for s in sources)}; simulated: "
-               f"px4 with the log's parameters flying its setpoints, {result.sim_path})")
+    typer.echo(f"validation on {log} (calibrated from {', '.join(Path(r.log).name for r in results)}; simulated: "
+               f"px4 with the log's parameters flying its {result.flown}, {result.sim_path})")
     if result.crashed_at is not None:
         typer.echo(f"  the simulated flight crashed at t = {result.crashed_at:.2f} s: its statistics cover that part")
     typer.echo(f"  {'statistic':44s} {'real':>11s} {'sim':>11s} {'sim/real':>9s}")
@@ -97,4 +97,5 @@ def _validate(log: Path, campaign: Path, sources: list[str], report: Path | None
     if report is not None:
         from flightlab.report.validation_page import write_validation_page
 
-        typer.echo(f"wrote {write_validation_page(result, report, interactive)}")
+        fits = [fit for r in results for fit in r.fits]
+        typer.echo(f"wrote {write_validation_page(result, report, interactive, fits)}")

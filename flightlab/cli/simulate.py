@@ -9,7 +9,7 @@ import typer
 from flightlab.cli.app import app, check_output, number, progress_bar, user_errors
 from flightlab.errors import ConfigError
 from flightlab.estimator import ONBOARD_NAMES
-from flightlab.registry import SIMULATED, names_text
+from flightlab.registry import PX4_CASCADE, SIMULATED, names_text
 from flightlab.samples import SAMPLE_CAMPAIGN
 
 
@@ -48,8 +48,9 @@ def simulate(
     compress: Annotated[bool, typer.Option(help="Gzip the ULogs (.ulg.gz).")] = False,
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")] = Path("sample_logs"),
     setpoints: Annotated[Optional[Path], typer.Option(
-        help="Fly a PX4 log's own position setpoints over its flight instead of --mission (flown in a "
-             "position mode: POSCTL, AUTO, OFFBOARD).")] = None,
+        help="Fly a PX4 log's own setpoints over its flight instead of --mission: its position setpoints "
+             "(POSCTL, AUTO, OFFBOARD), or in a manual mode (STAB, ALTCTL, MANUAL) its attitude setpoints "
+             "with its altitude held, which only px4 flies.")] = None,
     integral: Annotated[Optional[str], typer.Option(
         help="on: fly every controller's gain set with its integral action on (NAME+integral; "
              "bs-smc and pd); off: the sets as they are, which must have it off. Default: the sets' own.")] = None,
@@ -72,6 +73,10 @@ def simulate(
         from flightlab.calibrate.validate import log_mission
 
         mission = log_mission(setpoints)
+        others = [c for c in controllers if c != PX4_CASCADE]
+        if mission.attitude and others:
+            raise ConfigError(setpoints, f"flown in a manual mode on attitude setpoints, which only {PX4_CASCADE} "
+                                         f"flies (not {', '.join(others)}): pass -c {PX4_CASCADE}")
     if is_log(gains):
         gains = gains_from_log(gains)
     explicit = {k: v for k, v in dict(wind=wind, mean_wind=mean_wind, noise=noise).items() if v is not None}

@@ -267,8 +267,9 @@ def _vector(layout: tuple[str, ...], values: dict[str, float]) -> np.ndarray:
     return np.array([float(values[name]) for name in layout], dtype=np.float64)
 
 
-def bs_smc_parameters(gains: GainSet, vehicle: Vehicle, dt: float) -> np.ndarray:
-    """Parameter vector of :func:`bs_smc_step` (layout :data:`BS_SMC_PARAMETERS`)."""
+def bs_smc_parameters(gains: GainSet, vehicle: Vehicle, dt: float, plant: Vehicle | None = None) -> np.ndarray:
+    """Parameter vector of :func:`bs_smc_step` (layout :data:`BS_SMC_PARAMETERS`); the law is
+    designed for ``vehicle`` alone and learns nothing in flight, so ``plant`` is not read."""
     bs, smc = gains.backstepping, gains.sliding_mode
     values = _common(vehicle) | {
         "dt": dt, "thrust_filter_s": bs.thrust_filter_s, "thrust_floor": bs.thrust_floor,
@@ -287,8 +288,9 @@ def bs_smc_parameters(gains: GainSet, vehicle: Vehicle, dt: float) -> np.ndarray
     return _vector(BS_SMC_PARAMETERS, values)
 
 
-def pd_parameters(gains: GainSet, vehicle: Vehicle, dt: float) -> np.ndarray:
-    """Parameter vector of :func:`pd_step` (layout :data:`PD_PARAMETERS`)."""
+def pd_parameters(gains: GainSet, vehicle: Vehicle, dt: float, plant: Vehicle | None = None) -> np.ndarray:
+    """Parameter vector of :func:`pd_step` (layout :data:`PD_PARAMETERS`); the law is designed for
+    ``vehicle`` alone and learns nothing in flight, so ``plant`` is not read."""
     g = gains.pd
     values = _common(vehicle) | {
         "kp_xy": g.kp_xy, "kd_xy": g.kd_xy, "kp_z": g.kp_z, "kd_z": g.kd_z, "kp_att": g.kp_att,
@@ -304,7 +306,8 @@ KERNEL_STEPS = (bs_smc_step, pd_step, px4_step)
 cannot reliably cache functions that take another compiled function as an argument."""
 
 KERNEL_PARAMETERS = (bs_smc_parameters, pd_parameters, px4_parameters)
-"""By kernel id: ``(gains, vehicle, dt) -> parameter vector`` of that kernel."""
+"""By kernel id: ``(gains, vehicle, dt, plant) -> parameter vector`` of that kernel (``plant``: the
+vehicle flown, or None for ``vehicle``)."""
 
 
 def hover_memory(vehicle: Vehicle) -> np.ndarray:
@@ -337,13 +340,16 @@ class Controller:
     gains : GainSet or str
         A gain set, a preset name or a TOML path.
     vehicle : Vehicle
-        Vehicle parameters the laws use.
+        Vehicle parameters the laws are designed for.
     dt : float
         Control period [s].
+    plant : Vehicle, optional
+        The vehicle flown, where it differs from ``vehicle`` (a campaign's drawn mass): what a
+        controller learns in flight comes from it (PX4's hover thrust estimate, with MPC_USE_HTE).
     """
 
     def __init__(self, gains: GainSet | str, vehicle: Vehicle | None = None,
-                 dt: float = CONTROL_PERIOD) -> None:
+                 dt: float = CONTROL_PERIOD, plant: Vehicle | None = None) -> None:
         self.gains = load_gains(gains) if isinstance(gains, str) else gains
         self.vehicle = vehicle or Vehicle()
         self.dt = dt
@@ -354,16 +360,16 @@ class Controller:
             raise ConfigError(self.gains.source, f"controller {self.name!r} does not run as a compiled kernel")
         self.kernel_id = source.kernel_id
         self.kernel = KERNEL_STEPS[self.kernel_id]
-        self.params = KERNEL_PARAMETERS[self.kernel_id](self.gains, self.vehicle, dt)
+        self.params = KERNEL_PARAMETERS[self.kernel_id](self.gains, self.vehicle, dt, plant)
         self.memory = KERNEL_MEMORY[self.kernel_id](self.vehicle)
         self.width = 4 + len(self.spec.signals)
         """Output slots of a step: thrust [N], three torques [N m], then the signals."""
 
     @classmethod
     def for_name(cls, name: str, gains: str | None = None, vehicle: Vehicle | None = None,
-                 dt: float = CONTROL_PERIOD) -> Controller:
+                 dt: float = CONTROL_PERIOD, plant: Vehicle | None = None) -> Controller:
         """The controller named ``name`` with the named gains (or its default set)."""
-        obj = cls(gains or simulated(name).default_gains, vehicle, dt)
+        obj = cls(gains or simulated(name).default_gains, vehicle, dt, plant)
         if obj.name != name:
             raise ConfigError(obj.gains.source, f"gain set is for {obj.name}, not {name}")
         return obj

@@ -201,8 +201,8 @@ def px4_log_parameters(sim: SimResult) -> dict[str, float]:
         return {}
     params = {name: float(getattr(sim.gains.px4, name)) for name in PX4_GAINS}
     # the hover thrust the position loop used: MPC_THR_HOVER, or with MPC_USE_HTE what PX4's
-    # estimator converges to on the nominal vehicle (no hover_thrust_estimate is logged)
-    params["MPC_THR_HOVER"] = float(px4_parameters(sim.gains, sim.vehicle, CONTROL_PERIOD)[K_HOVER])
+    # estimator converges to on the vehicle flown (no hover_thrust_estimate is logged)
+    params["MPC_THR_HOVER"] = float(px4_parameters(sim.gains, sim.vehicle, CONTROL_PERIOD, sim.plant)[K_HOVER])
     params.update({"CA_AIRFRAME": 0, "CA_ROTOR_COUNT": 4})
     for i, rotor in enumerate(vehicle_rotors(sim.vehicle)):
         params.update({f"CA_ROTOR{i}_{k}": float(v) for k, v in zip(("PX", "PY", "PZ", "AX", "AY", "AZ", "CT", "KM"),

@@ -5,17 +5,21 @@ The table of :func:`flightlab.calibrate.validate.validate`'s statistics with the
 and whether it lies in :data:`GOAL` (0.5-2x), then the two flights drawn on one time base (s from
 the start of each flight): position against its setpoint, roll and pitch against theirs, the
 collective thrust setpoint, and the roll and pitch rate spectra. Every series is the estimate
-the controller saw (the real log's, and the simulated log's onboard estimator), as logged.
+the controller saw (the real log's, and the simulated log's onboard estimator), as logged. Last,
+the model error of each calibration log's identified rotational model: the measured angular
+acceleration against the model's free run from the torque setpoint, on the held-out blocks.
 """
 from __future__ import annotations
 
 from html import escape
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from flightlab.analysis.spectrum import welch_psd
 from flightlab.atomic import write_atomic
+from flightlab.calibrate.quantity import ModelFit
 from flightlab.calibrate.validate import Validation
 from flightlab.report.charts import Book, Chart, Line, Panel, group_style
 from flightlab.report.page import figure_html, page, provenance, provenance_html, render_charts
@@ -65,6 +69,20 @@ def _spectrum_chart(book: Book, validation: Validation) -> Chart | None:
     return Chart("rate-spectra", panels, xlabel="frequency [Hz]") if panels else None
 
 
+def _model_error_chart(book: Book, log: str, fits: list[ModelFit], index: int) -> Chart:
+    """One calibration log's model error: per axis, measured and predicted angular acceleration on
+    the held-out samples (the fitted ones left blank)."""
+    panels = []
+    for fit in fits:
+        blank = np.where(fit.held_out, 1.0, np.nan)
+        source = book.add(f"model-{index}/{fit.axis}", {"t": fit.t, "measured": fit.measured * blank,
+                                                        "predicted": fit.predicted * blank})
+        panels.append(Panel(f"{fit.axis} [rad/s^2], held-out R^2 {fit.r2:.2f}", [
+            Line(source, "t", "measured", "measured", *REAL, 1.0, key=f"model-{index}-{fit.axis}-measured"),
+            Line(source, "t", "predicted", "model, free run", *SIM, 1.0, key=f"model-{index}-{fit.axis}-predicted")]))
+    return Chart(f"model-error-{index}", panels, xlabel=f"time in {Path(log).name} [s]")
+
+
 def _ratio_cell(ratio: float | None) -> str:
     if ratio is None:
         return "<td>–</td><td>not compared</td>"
@@ -85,8 +103,9 @@ def statistics_table(validation: Validation) -> str:
             f"<th>sim / real</th><th>{GOAL[0]:g}-{GOAL[1]:g}x</th></tr></thead><tbody>{rows}</tbody></table>")
 
 
-def validation_page(validation: Validation, interactive: bool = True, command_line: str | None = None) -> str:
-    """The whole page (module docstring)."""
+def validation_page(validation: Validation, interactive: bool = True, command_line: str | None = None,
+                    fits: Sequence[ModelFit] = ()) -> str:
+    """The whole page (module docstring); ``fits``: the calibration logs' rotational model, axis by axis."""
     book = Book()
     figures = [
         (_time_chart(book, validation, "position", [(f"{a} [m]", a, f"sp_{a}") for a in "xyz"]),
@@ -97,6 +116,13 @@ def validation_page(validation: Validation, interactive: bool = True, command_li
          "Thrust", "The collective thrust setpoint (vehicle_thrust_setpoint, -z)."),
         (_spectrum_chart(book, validation), "Rate spectra", "Welch spectra of the roll and pitch rates the rate loop ran on."),
     ]
+    by_log: dict[str, list[ModelFit]] = {}
+    for fit in fits:
+        by_log.setdefault(fit.log, []).append(fit)
+    figures += [(_model_error_chart(book, log, axes, i), f"Model error: {Path(log).name}",
+                 "The identified rotational model (alpha = B lag(u(t - D)) + c) of a calibration log run free from "
+                 "its torque setpoint alone, against the measured angular acceleration, on every third 5 s "
+                 "block (held out before the fit).") for i, (log, axes) in enumerate(by_log.items())]
     charts = [chart for chart, _, _ in figures if chart is not None]
     rendered = render_charts(charts, book.used_by(charts), interactive)
     met = [s for s in validation.statistics if s.ratio is not None]
@@ -105,7 +131,7 @@ def validation_page(validation: Validation, interactive: bool = True, command_li
                f"<p class='note'>The simulated flight crashed at {validation.crashed_at:.2f} s: its statistics "
                "and series cover that part.</p>")
     intro = (f"<p>The real flight <code>{escape(validation.log.name)}</code> beside the simulator flying its own "
-             "position setpoints with <code>px4</code> and the log's parameters, on the campaign "
+             f"{escape(validation.flown)} with <code>px4</code> and the log's parameters, on the campaign "
              f"<code>{escape(str(validation.campaign or 'paper-outdoor'))}</code> (calibrated with the real log left "
              f"out). {inside} of {len(met)} compared statistics lie within {GOAL[0]:g}-{GOAL[1]:g}x. Every series is the "
              "estimate the controller saw.</p>" + crashed)
@@ -117,7 +143,8 @@ def validation_page(validation: Validation, interactive: bool = True, command_li
     return page(f"Validation: {validation.log.name}", intro, sections, rendered)
 
 
-def write_validation_page(validation: Validation, path: str | Path, interactive: bool = True) -> Path:
+def write_validation_page(validation: Validation, path: str | Path, interactive: bool = True,
+                          fits: Sequence[ModelFit] = ()) -> Path:
     """Write :func:`validation_page` to ``path`` (atomically)."""
-    text = validation_page(validation, interactive)
+    text = validation_page(validation, interactive, fits=fits)
     return write_atomic(Path(path), lambda p: p.write_text(text, encoding="utf-8"))

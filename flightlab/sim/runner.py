@@ -15,7 +15,7 @@ from flightlab.estimator.choice import ONBOARD
 from flightlab.estimator.kalman import P_POS
 from flightlab.estimator.params import PX4_DEFAULTS, EstimatorParams
 from flightlab.mission import Mission, get_mission, takeoff_end, with_takeoff
-from flightlab.registry import FALLBACK
+from flightlab.registry import FALLBACK, PX4_CASCADE
 from flightlab.sim.battery import IDEAL_BATTERY, BatteryModel
 from flightlab.sim.dynamics import MODEL_FULL, MODELS, initial_state, physics_parameters
 from flightlab.sim.loop import VIEW_ONBOARD, VIEW_TRUE_PLUS_ERRORS, FlightRecord, PlantSchedule, align, fly
@@ -86,6 +86,8 @@ class SimResult:
     takeoff_end : float
         End of the take-off [s] (:func:`flightlab.mission.with_takeoff`; 0 for a mission without
         one): the metrics' span starts there.
+    plant : Vehicle or None
+        The vehicle flown (a campaign's drawn mass, inertia, motors), None for ``vehicle``.
     """
 
     settings: dict[str, Any]
@@ -108,6 +110,7 @@ class SimResult:
     preflight: int = 0
     filter: EstimatorParams | None = None
     takeoff_end: float = 0.0
+    plant: Vehicle | None = None
 
     @property
     def mission_span(self) -> np.ndarray:
@@ -276,10 +279,14 @@ def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, co
     only), so its log carries raw sensor topics (``flightlab.io.simlog``)."""
     check_delay(control_delay)
     nominal, inputs, refs, t, model = run.nominal, run.inputs, run.refs, run.t, run.model
-    ctrl = Controller.for_name(controller, gains, nominal, dt=1.0 / CONTROL_HZ)
+    ctrl = Controller.for_name(controller, gains, nominal, dt=1.0 / CONTROL_HZ, plant=inputs.plant)
     n = len(t)
     substeps = PHYSICS_HZ // CONTROL_HZ
-    start = (refs[0, 0] + inputs.takeoff_offset[0], refs[0, 1] + inputs.takeoff_offset[1], refs[0, 2])
+    if run.plan.attitude and ctrl.name != PX4_CASCADE:
+        raise ConfigError(None, f"{run.plan.name}: flown on attitude setpoints, which only px4's cascade flies, "
+                                f"not {ctrl.name}")
+    x0, y0 = np.nan_to_num(refs[0, 0:2])   # an attitude mission has no horizontal position: from the origin
+    start = (x0 + inputs.takeoff_offset[0], y0 + inputs.takeoff_offset[1], refs[0, 2])
     state = initial_state(MODELS[model], inputs.plant.hover_thrust, start)
     onboard = ONBOARD.get(run.estimator, ONBOARD["ekf"])   # a memory of the right type, read only when onboard
     mem = onboard.initial(run.filter, (start[0], start[1], -start[2]))
@@ -319,7 +326,7 @@ def fly_run(controller: str, gains: str | GainSet | None, run: RunConditions, co
                      sensors=inputs.sensors if keep_sensors and view == VIEW_ONBOARD else None,
                      filter=run.filter if view == VIEW_ONBOARD else None,
                      preflight=inputs.preflight if keep_sensors and view == VIEW_ONBOARD else 0,
-                     takeoff_end=settings["takeoff_end"])
+                     takeoff_end=settings["takeoff_end"], plant=inputs.plant)
 
 
 @dataclass

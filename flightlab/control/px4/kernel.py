@@ -302,24 +302,35 @@ acceleration_to_thrust = jit(position_law.acceleration_to_thrust)
 @jit
 def px4_outer(st, rf, prm, mem):
     """Position, velocity and attitude control, once per control period: the rates setpoint
-    and the collective thrust into ``mem`` (NaN for a missing position or yaw reference)."""
-    for i in (0, 1, 2, 9):
-        if math.isnan(rf[i]):
-            for a in range(3):
-                mem[M_RATE_SP + a] = math.nan
-                mem[M_VEL_SP + a] = math.nan
-                mem[M_ACC_SP + a] = math.nan
-                mem[M_THRUST_SP + a] = math.nan
-            for a in range(4):
-                mem[M_QUAT_SP + a] = math.nan
-            mem[M_THRUST] = math.nan
-            mem[M_VEL_STARTED] = 0.0   # position control stops: its derivative starts afresh
-            return
+    and the collective thrust into ``mem`` (NaN for a missing altitude or yaw reference, or a
+    horizontal reference with neither position nor acceleration).
+
+    A horizontal reference that is an acceleration alone (x and y position NaN, as a manual mode's
+    attitude setpoint: :func:`flightlab.mission.attitude_mission`) is flown as PositionControl flies
+    NaN velocity setpoints: the acceleration feed-forward is the horizontal acceleration setpoint,
+    no velocity term is added and the horizontal integrator holds."""
+    horizontal = not (math.isnan(rf[0]) or math.isnan(rf[1]))
+    tilted = not (math.isnan(rf[6]) or math.isnan(rf[7]))
+    if math.isnan(rf[2]) or math.isnan(rf[9]) or not (horizontal or tilted):
+        for a in range(3):
+            mem[M_RATE_SP + a] = math.nan
+            mem[M_VEL_SP + a] = math.nan
+            mem[M_ACC_SP + a] = math.nan
+            mem[M_THRUST_SP + a] = math.nan
+        for a in range(4):
+            mem[M_QUAT_SP + a] = math.nan
+        mem[M_THRUST] = math.nan
+        mem[M_VEL_STARTED] = 0.0   # position control stops: its derivative starts afresh
+        return
     dt, g, hover = prm[K_DT], GRAVITY, prm[K_HOVER]
     pos = (st[0], st[1], -st[2])
     vel = (st[3], st[4], -st[5])
-    pos_sp = (rf[0], rf[1], -rf[2])
-    vel_ff = (rf[3], rf[4], -rf[5])
+    if horizontal:
+        pos_sp = (rf[0], rf[1], -rf[2])
+        vel_ff = (rf[3], rf[4], -rf[5])
+    else:  # no horizontal position term: its velocity setpoint is not used below
+        pos_sp = (st[0], st[1], -rf[2])
+        vel_ff = (0.0, 0.0, -rf[5])
     acc_ff = (rf[6], rf[7], -rf[8])
     kp = (prm[K_XY_P], prm[K_XY_P], prm[K_Z_P])
     vp = (prm[K_XY_VP], prm[K_XY_VP], prm[K_Z_VP])
@@ -343,21 +354,25 @@ def px4_outer(st, rf, prm, mem):
             mem[M_VEL_PREV + a] = vel[a]
         else:
             mem[M_VEL_DOT + a] = 0.0
-        err[a] = vel_sp[a] - vel[a]
-        acc[a] = acc_ff[a] + vp[a] * err[a] + mem[M_VEL_INT + a] - vd[a] * mem[M_VEL_DOT + a]
+        if horizontal or a == 2:
+            err[a] = vel_sp[a] - vel[a]
+            acc[a] = acc_ff[a] + vp[a] * err[a] + mem[M_VEL_INT + a] - vd[a] * mem[M_VEL_DOT + a]
+        else:  # a NaN velocity setpoint: the feed-forward alone, the integrator held
+            err[a] = 0.0
+            acc[a] = acc_ff[a]
     thr_min, thr_max = prm[K_THR_MIN], prm[K_THR_MAX]
     tx, ty, tz, tz_free = acceleration_to_thrust(acc[0], acc[1], acc[2], hover, prm[K_TILT], thr_min, thr_max,
                                                  prm[K_XY_MARG], prm[K_DECOUPLE])
     if (tz_free >= -thr_min and err[2] >= 0.0) or (tz_free <= -thr_max and err[2] <= 0.0):
         err[2] = 0.0
     px, py = tx * g / hover, ty * g / hover
-    if acc[0] * acc[0] + acc[1] * acc[1] > px * px + py * py:
+    if horizontal and acc[0] * acc[0] + acc[1] * acc[1] > px * px + py * py:
         arw = 2.0 / vp[0]
         err[0] -= arw * (acc[0] - px)
         err[1] -= arw * (acc[1] - py)
     for a in range(3):
         mem[M_VEL_INT + a] += err[a] * vi[a] * dt
-        mem[M_VEL_SP + a] = vel_sp[a]
+        mem[M_VEL_SP + a] = vel_sp[a] if horizontal or a == 2 else math.nan
         mem[M_ACC_SP + a] = acc[a]
     mem[M_THRUST_SP], mem[M_THRUST_SP + 1], mem[M_THRUST_SP + 2] = tx, ty, tz
     q_d, q = mem[M_QUAT_SP:M_QUAT_SP + 4], mem[M_QUAT:M_QUAT + 4]
@@ -446,22 +461,24 @@ def px4_step(st, rf, prm, mem, out):
     px4_rate(st[9:12], prm[K_DT], prm, mem, out)
 
 
-def px4_parameters(gains, vehicle: Vehicle, dt: float) -> np.ndarray:
+def px4_parameters(gains, vehicle: Vehicle, dt: float, plant: Vehicle | None = None) -> np.ndarray:
     """Parameter vector of :func:`px4_step` (layout :data:`~flightlab.registry.PX4_PARAMETERS`).
 
     PX4's thrust and torques are normalised; on the bundled vehicle a rotor command u in [0, 1]
     gives u times its maximum thrust, so collective thrust 1 is ``4 thrust_max`` [N], roll or pitch
     torque 1 is ``2 sqrt(2) lever thrust_max`` [N m] and yaw torque 1 is ``4 yaw_per_newton
     thrust_max`` [N m] (see docs/simulator.md). With MPC_USE_HTE (PX4's default) the position loop's
-    hover thrust is the vehicle's own, ``m g / (4 thrust_max)`` (what the hover thrust estimator
-    converges to); without it MPC_THR_HOVER.
+    hover thrust is that of the vehicle flown, ``plant`` (``vehicle`` where None), ``m g / (4
+    thrust_max)``: what the hover thrust estimator converges to; without it MPC_THR_HOVER. The
+    mixing and the rotors are ``vehicle``'s (the CA_ROTOR* parameters).
     """
     g = gains.px4
     values = {name: float(getattr(g, name)) for name in PX4_GAINS}
     values["MPC_TILTMAX_AIR"] = math.radians(values["MPC_TILTMAX_AIR"])
     for name in ("MC_ROLLRATE_MAX", "MC_PITCHRATE_MAX", "MC_YAWRATE_MAX"):
         values[name] = math.radians(values[name])
-    trim = vehicle.mass * GRAVITY / (4.0 * vehicle.thrust_max)
+    flown = plant or vehicle
+    trim = flown.mass * GRAVITY / (4.0 * flown.thrust_max)
     values["hover_thrust"] = trim if values["MPC_USE_HTE"] > 0.5 else values["MPC_THR_HOVER"]
     values["dt"] = dt
     effect = effectiveness(vehicle_rotors(vehicle))
