@@ -50,6 +50,8 @@ def test_older_topic_names_count(real_logs):
     assert "ekf2_innovations" in names["GPS position noise (innovation RMS)"].source
     assert "wind_estimate" in names["mean wind speed"].source
     assert 0.0 < names["GPS delay"].value < 0.4
+    vertical = names["GPS vertical position noise (innovation RMS)"]
+    assert vertical.key == "gps.jitter_down" and vertical.bound == "<=" and 0.1 < vertical.value < 0.2
 
 
 def test_sitl_log_is_labelled_simulated_and_does_not_count_beside_a_real_one(real_logs, quadrotor):

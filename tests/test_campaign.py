@@ -117,3 +117,19 @@ def test_every_preset_round_trips_through_its_data():
     for name in preset_names():
         campaign = load_campaign(name)
         assert parse_campaign(campaign_data(campaign), campaign.source) == campaign, name
+
+
+def test_the_gps_vertical_error_is_drawn_last_and_changes_no_other_series():
+    """gps.jitter_down: white vertical position noise of its sigma; every other series (and the
+    horizontal GPS error) is the one a campaign without it draws."""
+    from flightlab.sim.sensors import SensorSpec, sensor_series
+
+    def series(spec):
+        return sensor_series(spec, 20000, 0.01, {k: np.random.default_rng(i) for i, k in
+                                                  enumerate(("imu", "mag", "gps", "baro"))})
+
+    plain, vertical = series(SensorSpec()), series(replace(SensorSpec(), gps_jitter_down=0.24))
+    for name in ("gyro", "accel", "heading", "gps_vel", "baro"):
+        np.testing.assert_array_equal(getattr(plain, name), getattr(vertical, name))
+    np.testing.assert_array_equal(plain.gps_pos[:, :2], vertical.gps_pos[:, :2])
+    assert (plain.gps_pos[:, 2] == 0).all() and np.std(vertical.gps_pos[:, 2]) == pytest.approx(0.24, rel=0.03)

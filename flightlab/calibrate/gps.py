@@ -22,9 +22,9 @@ NEW = {"position": ("gps_hpos[0]", "gps_hpos[1]"), "vertical position": ("gps_vp
        "velocity": ("gps_hvel[0]", "gps_hvel[1]"), "vertical velocity": ("gps_vvel",)}
 OLD = {"position": ("vel_pos_innov[3]", "vel_pos_innov[4]"), "vertical position": ("vel_pos_innov[5]",),
        "velocity": ("vel_pos_innov[0]", "vel_pos_innov[1]"), "vertical velocity": ("vel_pos_innov[2]",)}
-KEYS = {"position": ("gps.jitter", "m"), "vertical position": (None, "m"),
+KEYS = {"position": ("gps.jitter", "m"), "vertical position": ("gps.jitter_down", "m"),
         "velocity": ("gps.velocity_noise", "m/s"), "vertical velocity": ("gps.velocity_noise_down", "m/s")}
-"""Innovation groups -> campaign key (None: the simulator's GPS has no vertical position error) and unit."""
+"""Innovation groups -> campaign key and unit."""
 
 GATE = 5.0
 """Innovation gate [SD] (EKF2_GPS_P_GATE, EKF2_GPS_V_GATE defaults)."""

@@ -70,6 +70,7 @@ def _sensors(conditions: dict[str, Any]) -> SensorSpec:
     pick = {"gps_rate_hz": gps.get("rate"), "gps_delay": gps.get("delay"), "gps_jitter": gps.get("jitter"),
             "gps_bias": gps.get("bias"), "gps_bias_tau": gps.get("bias_tau"),
             "gps_vel_noise": gps.get("velocity_noise"), "gps_vel_noise_down": gps.get("velocity_noise_down"),
+            "gps_jitter_down": gps.get("jitter_down"),
             "baro_noise": baro.get("noise"), "baro_drift": baro.get("drift"),
             "gyro_density": imu.get("gyro_density"), "accel_density": imu.get("accel_density"),
             "gyro_bias": tuple(imu["gyro_bias"]) if "gyro_bias" in imu else None,

@@ -139,6 +139,9 @@ class SensorSpec:
         Its correlation time [s].
     gps_vel_noise, gps_vel_noise_down : float
         White velocity noise per sample, horizontal and down [m/s].
+    gps_jitter_down : float
+        White vertical position noise per sample, 1 sigma [m]: in the logged GPS altitude; the
+        simulated filters take their height from the barometer and do not read it.
     baro_noise : float
         White barometric height noise per control period [m].
     baro_drift : float
@@ -160,6 +163,7 @@ class SensorSpec:
     gps_bias_tau: float = 120.0
     gps_vel_noise: float = 0.05
     gps_vel_noise_down: float = 0.08
+    gps_jitter_down: float = 0.0
     baro_noise: float = 0.1
     baro_drift: float = 0.0
     gyro_density: float = 8.7e-5
@@ -232,6 +236,8 @@ def sensor_series(spec: SensorSpec, n: int, dt: float, rngs: dict[str, np.random
         gps_pos[:, axis] = slow + spec.gps_jitter * gps.standard_normal(n)
     gps_vel = gps.standard_normal((n, 3)) * np.array([spec.gps_vel_noise, spec.gps_vel_noise,
                                                       spec.gps_vel_noise_down])
+    if spec.gps_jitter_down:   # drawn last: a campaign without it flies the same series as before
+        gps_pos[:, 2] = spec.gps_jitter_down * gps.standard_normal(n)
     height = spec.baro_drift * dt * np.arange(n) + spec.baro_noise * baro.standard_normal(n)
     return SensorSeries(gyro=gyro, accel=accel, heading=heading, gps_pos=gps_pos, gps_vel=gps_vel,
                         baro=height, gps_period=max(int(round(1.0 / (spec.gps_rate_hz * dt))), 1),

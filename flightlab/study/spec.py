@@ -95,7 +95,7 @@ DOMAINS: dict[str, Domain] = {
     "battery.compensation": Domain(0.0, 1.0), "vehicle.mass_ratio": _POSITIVE, "vehicle.inertia_ratio": _POSITIVE,
     "vehicle.motor_spread": Domain(-0.5, 0.5), "gps.rate": Domain(0.0, 100.0, True), "gps.delay": Domain(0.0, 1.0),
     "gps.jitter": _NONNEG, "gps.bias": _NONNEG, "gps.bias_tau": _POSITIVE, "gps.velocity_noise": _NONNEG,
-    "gps.velocity_noise_down": _NONNEG, "baro.noise": _NONNEG, "imu.gyro_density": _NONNEG,
+    "gps.velocity_noise_down": _NONNEG, "gps.jitter_down": _NONNEG, "baro.noise": _NONNEG, "imu.gyro_density": _NONNEG,
     "imu.accel_density": _NONNEG, "imu.gyro_bias_walk": _NONNEG, "imu.accel_bias_walk": _NONNEG,
     "mag.heading_noise": _NONNEG, CONTROL_DELAY: Domain(0.0, 0.5), AIRFRAMES: Domain(1.0, integer=True),
     "events.mass_step.ratio": _POSITIVE, "events.mass_step.time": _NONNEG, "events.motor_loss.share": Domain(0.0, 1.0),
