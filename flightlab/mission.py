@@ -183,20 +183,24 @@ class SampledPath:
         Sample times [s], increasing.
     position : ndarray (n, 3)
         Positions [m], paper frame (NaN: no position reference on that axis).
+    velocity : ndarray (n, 3) or None
+        Velocity feed-forward [m/s], paper frame (None: the positions' time derivative).
     acceleration : ndarray (n, 3) or None
         Acceleration feed-forward [m/s^2], paper frame (None: zero).
     """
 
     t: np.ndarray
     position: np.ndarray
+    velocity: np.ndarray | None = None
     acceleration: np.ndarray | None = None
 
     def __call__(self, t: np.ndarray):
-        p = np.column_stack([np.interp(t, self.t, self.position[:, a]) for a in range(3)])
-        v = np.column_stack([np.interp(t, self.t, np.gradient(self.position[:, a], self.t)) for a in range(3)])
-        if self.acceleration is None:
-            return p, v, np.zeros_like(p)
-        return p, v, np.column_stack([np.interp(t, self.t, self.acceleration[:, a]) for a in range(3)])
+        def sampled(columns: np.ndarray) -> np.ndarray:
+            return np.column_stack([np.interp(t, self.t, columns[:, a]) for a in range(3)])
+
+        velocity = self.velocity if self.velocity is not None else np.gradient(self.position, self.t, axis=0)
+        acceleration = sampled(self.acceleration) if self.acceleration is not None else np.zeros((len(t), 3))
+        return sampled(self.position), sampled(velocity), acceleration
 
 
 @dataclass(frozen=True)
@@ -215,19 +219,23 @@ class SampledHeading:
     yaw: np.ndarray
 
     def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Yaw [rad] and yaw rate [rad/s] at times ``t`` [s]."""
         return np.interp(t, self.t, self.yaw), np.interp(t, self.t, np.gradient(self.yaw, self.t))
 
 
-def sampled_mission(name: str, t: np.ndarray, position: np.ndarray, yaw: float = 0.0) -> Mission:
+def sampled_mission(name: str, t: np.ndarray, position: np.ndarray, yaw: float = 0.0,
+                    velocity: np.ndarray | None = None) -> Mission:
     """A mission through sampled positions (paper frame) from t[0], which becomes t = 0 [s], flown
-    as sampled (no take-off of its own: a log's setpoints carry theirs)."""
+    as sampled (no take-off of its own: a log's setpoints carry theirs); ``velocity`` the velocity
+    feed-forward [m/s] (None: the positions' time derivative)."""
     t = np.asarray(t, dtype=np.float64) - float(t[0])
-    return Mission(name, (SampledPath(t, np.asarray(position, dtype=np.float64)),), (), float(t[-1]), yaw=yaw,
+    feed = None if velocity is None else np.asarray(velocity, dtype=np.float64)
+    return Mission(name, (SampledPath(t, np.asarray(position, dtype=np.float64), feed),), (), float(t[-1]), yaw=yaw,
                    takeoff=False)
 
 
 def attitude_mission(name: str, t: np.ndarray, acceleration_xy: np.ndarray, altitude: np.ndarray,
-                     yaw: np.ndarray) -> Mission:
+                     yaw: np.ndarray, climb_rate: np.ndarray) -> Mission:
     """A mission flown as PX4 flies a manual mode's attitude setpoints with the altitude held.
 
     The horizontal reference is the acceleration ``acceleration_xy`` alone (no position or
@@ -245,6 +253,8 @@ def attitude_mission(name: str, t: np.ndarray, acceleration_xy: np.ndarray, alti
         Altitude [m, up].
     yaw : ndarray (n,)
         Heading [rad] (unwrapped here).
+    climb_rate : ndarray (n,)
+        Vertical velocity feed-forward [m/s, up].
 
     Returns
     -------
@@ -254,8 +264,9 @@ def attitude_mission(name: str, t: np.ndarray, acceleration_xy: np.ndarray, alti
     t = np.asarray(t, dtype=np.float64) - float(t[0])
     n = len(t)
     position = np.column_stack([np.full(n, np.nan), np.full(n, np.nan), np.asarray(altitude, dtype=np.float64)])
+    velocity = np.column_stack([np.full(n, np.nan), np.full(n, np.nan), np.asarray(climb_rate, dtype=np.float64)])
     acceleration = np.column_stack([np.asarray(acceleration_xy, dtype=np.float64), np.zeros(n)])
-    return Mission(name, (SampledPath(t, position, acceleration),), (), float(t[-1]), takeoff=False,
+    return Mission(name, (SampledPath(t, position, velocity, acceleration),), (), float(t[-1]), takeoff=False,
                    heading=SampledHeading(t, np.unwrap(np.asarray(yaw, dtype=np.float64))), attitude=True)
 
 

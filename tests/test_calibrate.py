@@ -164,7 +164,7 @@ def test_a_stab_flight_is_flown_on_its_attitude_setpoints_with_its_altitude_held
     altitude its own track; the cascade's attitude setpoint then has q_d's tilt."""
     from dataclasses import replace
 
-    from flightlab.calibrate.segments import held
+    from flightlab.calibrate.segments import held, seconds
     from flightlab.calibrate.validate import TOPICS, flight_mission
     from flightlab.frames import quaternion_to_euler
     from flightlab.io.px4_gains import gains_from_log
@@ -176,20 +176,24 @@ def test_a_stab_flight_is_flown_on_its_attitude_setpoints_with_its_altitude_held
     raw = read_topics(log, TOPICS)
     mission, start, end = flight_mission(raw)
     assert mission.attitude and mission.name == "attitude setpoints of quadrotor_local.ulg"
-    t = np.arange(0.0, mission.duration, 0.5)
-    ref = mission.reference(t)
-    assert np.isnan(ref[:, [0, 1, 3, 4]]).all() and np.isfinite(ref[:, [2, 6, 7, 9]]).all()
     sp = raw.table("vehicle_attitude_setpoint")
-    q = np.column_stack([held(t + start, sp, f"q_d[{i}]").astype(float) for i in range(4)])
+    at = seconds(sp)[(seconds(sp) > start + 1.0) & (seconds(sp) < end - 1.0)][::10]   # logged q_d samples
+    ref = mission.reference(at - start)
+    assert np.isnan(ref[:, [0, 1, 3, 4]]).all() and np.isfinite(ref[:, [2, 5, 6, 7, 9]]).all()
+    q = np.column_stack([held(at, sp, f"q_d[{i}]").astype(float) for i in range(4)])
     roll, pitch, yaw = quaternion_to_euler(*q.T)
-    body_z = np.column_stack([-ref[:, 6], -ref[:, 7], np.full(len(t), 9.80665)])   # NED, from the acceleration
+    body_z = np.column_stack([-ref[:, 6], -ref[:, 7], np.full(len(at), 9.80665)])   # NED, from the acceleration
     tilt = np.degrees(np.arccos(body_z[:, 2] / np.linalg.norm(body_z, axis=1)))
-    np.testing.assert_allclose(tilt, np.degrees(np.arccos(np.cos(roll) * np.cos(pitch))), atol=1e-4)
-    np.testing.assert_allclose(np.angle(np.exp(1j * (ref[:, 9] - yaw))), 0.0, atol=1e-6)
+    # (the mission is sampled at 100 Hz: between its samples a logged sample's corner is cut by a little)
+    np.testing.assert_allclose(tilt, np.degrees(np.arccos(np.cos(roll) * np.cos(pitch))), atol=0.1)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (ref[:, 9] - yaw))), 0.0, atol=2e-3)
+    lpos = raw.table("vehicle_local_position")   # the altitude and its climb rate, between their samples
+    np.testing.assert_allclose(ref[:, 2], -np.interp(at, seconds(lpos), lpos["z"]), atol=2e-3)
+    np.testing.assert_allclose(ref[:, 5], -np.interp(at, seconds(lpos), lpos["vz"]), atol=2e-2)
     # the first 8 s flown by px4 on the bundled vehicle: its attitude setpoint tilts as q_d does
     first = np.arange(800) * 0.01
     head = mission.reference(first)
-    part = attitude_mission(mission.name, first, head[:, 6:8], head[:, 2], head[:, 9])
+    part = attitude_mission(mission.name, first, head[:, 6:8], head[:, 2], head[:, 9], head[:, 5])
     run = prepare_run(mission=part, wind="none", noise="none", estimator="ideal")
     flown = fly_run("px4", gains_from_log(log), run)
     assert flown.crashed_at is None

@@ -170,7 +170,8 @@ def _estimated_flight(unallocated: bool = True) -> LogView:
     cas = {"timestamp": t - 200, **{f"unallocated_thrust[{i}]": v for i, v in enumerate((np.zeros(n, f),
                                                                                          np.zeros(n, f),
                                                                                          unalloc_z.astype(f)))}}
-    hte = {"timestamp": t[rows] + 50, "timestamp_sample": t[rows], "hover_thrust": np.array(hover, f),
+    # published as the local position arrives, timestamp_sample the thrust setpoint's (as PX4 does)
+    hte = {"timestamp": t[rows], "timestamp_sample": t[rows] - 300, "hover_thrust": np.array(hover, f),
            "accel_innov": np.array(innov, f), "valid": np.ones(len(rows), bool)}
     status = {"timestamp": T0 + np.array([0, int(ARM_S * 1e6) + 1]), "arming_state": np.array([1, 2])}
     land = {"timestamp": T0 + np.array([0, int(TAKEOFF_S * 1e6)]), "landed": np.array([1, 0])}
@@ -212,8 +213,8 @@ def test_a_log_without_the_estimate_says_so():
 # NRMSE, RMSE per channel over the logged estimates; the estimator ran on every local position
 # (every 8-9 ms), the logs keep one in 11-12
 PINNED = {
-    "battery_brownout.ulg": {"hover_thrust": (4.20677, 0.039146), "accel_innov": (0.907549, 4.69322)},
-    "quadrotor_local.ulg": {"hover_thrust": (0.975792, 0.00387379), "accel_innov": (0.503223, 0.530757)},
+    "battery_brownout.ulg": {"hover_thrust": (4.20677, 0.0391459), "accel_innov": (0.907522, 4.69308)},
+    "quadrotor_local.ulg": {"hover_thrust": (0.975792, 0.00387379), "accel_innov": (0.504337, 0.531932)},
     "sample_px4_events.ulg": {"hover_thrust": (0.0721967, 0.000387276), "accel_innov": (0.0265088, 0.0597731)},
 }
 

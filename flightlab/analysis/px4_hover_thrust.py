@@ -27,7 +27,7 @@ import numpy as np
 from flightlab.analysis.px4_log import LogView, hold, publication_period_us, quaternions, stamps, vec
 from flightlab.analysis.px4_stages import Stage, compare_channels
 from flightlab.control.px4.hover_thrust import (M_HOVER, MEMORY_SIZE, accel_innovation, hover_thrust_bounds,
-                                                reset_hover_thrust, update_hover_thrust)
+                                                predict_hover_thrust, reset_hover_thrust, update_hover_thrust)
 
 ARMED = 2
 """vehicle_status.arming_state of an armed vehicle (ARMING_STATE_ARMED)."""
@@ -106,12 +106,14 @@ def replay_estimate(log: LogView, t_us: np.ndarray, lp: dict, thrust: np.ndarray
             in_air = True
         dt = (t_us[k] - previous) * 1e-6 if previous is not None else 0.0
         previous = t_us[k]
-        if is_armed[k] and in_air and DT_RANGE[0] < dt < DT_RANGE[1] and np.isfinite(acc_up[k]) \
-                and np.isfinite(thrust[k]):
-            lo, hi = hover_thrust_bounds(hover_param[k], thr_range[k])
-            update_hover_thrust(mem, 0, dt, acc_up[k], thrust[k], speed_xy[k], speed_z[k], noise[k], gate[k],
-                                vxy_thr[k], vz_thr[k], lo, hi)
-            fused[k] = True
+        if is_armed[k] and in_air and DT_RANGE[0] < dt < DT_RANGE[1] and np.isfinite(acc_up[k]):
+            if np.isfinite(thrust[k]):
+                lo, hi = hover_thrust_bounds(hover_param[k], thr_range[k])
+                update_hover_thrust(mem, 0, dt, acc_up[k], thrust[k], speed_xy[k], speed_z[k], noise[k], gate[k],
+                                    vxy_thr[k], vz_thr[k], lo, hi)
+                fused[k] = True
+            else:   # no thrust setpoint yet: PX4 predicts without fusing
+                predict_hover_thrust(mem, 0, dt, noise[k])
         elif not is_armed[k]:
             reset_hover_thrust(mem, 0, hover_param[k], err_init[k])
         out[k] = mem[M_HOVER]
@@ -131,13 +133,14 @@ def hover_thrust_stage(log: LogView) -> Stage:
     thrust, has_unallocated = thrust_up(log, lp_t)
     estimate, fused = replay_estimate(log, lp_t, lp, thrust)
     hte_t = stamps(hte)
-    sample = stamps(hte, "timestamp_sample") if "timestamp_sample" in hte else hte_t
-    sample = np.where(sample > 0, sample, hte_t)  # an invalidating sample carries no timestamp_sample
     logged_hover = np.asarray(hte["hover_thrust"], dtype=np.float64)
     replayed_hover, _ = hold(lp_t, estimate, hte_t)
-    acc_up = -np.interp(sample, lp_t, np.asarray(lp["az"], dtype=np.float64))
+    # the estimator runs (and publishes) as a local position arrives, on the latest thrust setpoint,
+    # attitude and allocator status: all taken at the estimate's timestamp (its timestamp_sample is
+    # the thrust setpoint's)
+    acc_up = -np.interp(hte_t, lp_t, np.asarray(lp["az"], dtype=np.float64))
     previous_hover = np.concatenate([[np.nan], logged_hover[:-1]])
-    innov = accel_innovation(acc_up, thrust_up(log, sample)[0], previous_hover)  # the scalar law, on arrays
+    innov = accel_innovation(acc_up, thrust_up(log, hte_t)[0], previous_hover)  # the scalar law, on arrays
     replayed = np.column_stack([replayed_hover, innov])
     logged = np.column_stack([logged_hover, np.asarray(hte["accel_innov"], dtype=np.float64)])
     published = np.isfinite(logged_hover)
@@ -149,7 +152,8 @@ def hover_thrust_stage(log: LogView) -> Stage:
     notes = [f"the filter run on the {fused.sum()} logged local positions where the estimator runs (armed, in the "
              f"air), 1 in {one_in:.0f} of those it ran on (published every {period / 1e3:.0f} ms); thrust setpoint, "
              f"attitude and unallocated thrust the latest logged; accel_innov on the local position interpolated at "
-             f"each estimate's timestamp_sample, with the previous logged estimate"]
+             f"each estimate's timestamp, the latest thrust, attitude and allocator status then, and the previous "
+             f"logged estimate"]
     if not has_unallocated:
         notes.append("control_allocator_status.unallocated_thrust not logged (taken as 0)")
     stage.note = "; ".join(notes)

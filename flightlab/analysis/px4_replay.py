@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flightlab.analysis.px4_hover_thrust import hover_thrust_stage
+from flightlab.analysis.px4_hover_thrust import decimation, hover_thrust_stage
 from flightlab.analysis.px4_log import LogView, log_view, stamps, version_text
 from flightlab.analysis.px4_motors import MotorDivergence, motor_divergence
 from flightlab.analysis.px4_position import position_stage
@@ -128,8 +128,6 @@ def hover_change(log: LogView, stage: str, lo: int, hi: int) -> list[str]:
 def estimator_inputs(log: LogView, stage: str, lo: int, hi: int) -> list[str]:
     """What the hover thrust estimator logged of [lo, hi) [us] (hover thrust stage): the share of its
     local positions in the log, its acceleration noise and the estimate's variance."""
-    from flightlab.analysis.px4_hover_thrust import decimation
-
     hte, lp = log.table("hover_thrust_estimate"), log.table("vehicle_local_position")
     if stage != "hover_thrust" or hte is None or lp is None:
         return []
@@ -221,16 +219,16 @@ class Px4Replay:
     def text(self) -> str:
         """The stage table: one line per stage and channel, notes and findings below each stage."""
         lines = [f"{self.source}: PX4 {self.version}, stage-by-stage replay (in-air samples with logged inputs)",
-                 f"{'stage':<12} {'channel':<8} {'samples':>7} {'NRMSE':>8} {'RMSE':>10} {'corr':>7} "
+                 f"{'stage':<12} {'channel':<12} {'samples':>7} {'NRMSE':>8} {'RMSE':>10} {'corr':>7} "
                  f"{'worst at [s]':>12} {'worst NRMSE':>11}"]
         for s in self.stages:
             for name, c in s.channels.items():
-                lines.append(f"{s.name:<12} {name:<8} {c.samples:>7} {c.nrmse:>8.2%} {c.rmse:>10.4g} "
+                lines.append(f"{s.name:<12} {name:<12} {c.samples:>7} {c.nrmse:>8.2%} {c.rmse:>10.4g} "
                              f"{c.correlation:>7.4f} {c.worst_t:>12.1f} {c.worst_nrmse:>11.2%}")
-            lines.append(f"{s.name:<12} {'':<8} {s.note}")
-            lines.extend(f"{s.name:<12} {'':<8} finding: {f}" for f in s.findings)
-        lines.append(f"{'motors':<12} {'':<8} {self.motors.text()}")
-        lines.extend(f"{'motors':<12} {'':<8} finding: {f}" for f in self.motors.findings)
+            lines.append(f"{s.name:<12} {'':<12} {s.note}")
+            lines.extend(f"{s.name:<12} {'':<12} finding: {f}" for f in s.findings)
+        lines.append(f"{'motors':<12} {'':<12} {self.motors.text()}")
+        lines.extend(f"{'motors':<12} {'':<12} finding: {f}" for f in self.motors.findings)
         return "\n".join(lines)
 
 

@@ -5,7 +5,9 @@ that a replay read back from the cache (:mod:`flightlab.analysis.replay_cache`) 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -102,7 +104,7 @@ def replay(flight: Flight, controller: str, gains: str | None = None, vehicle: V
     logged_ctrl = flight.meta.controller
     gains = replay_gains(flight, controller, gains)
     vehicle = vehicle or Vehicle()
-    ctrl = Controller.for_name(controller, gains, vehicle, dt=1.0 / rate_hz)
+    ctrl = Controller.for_name(controller, gains, vehicle, dt=1.0 / rate_hz, plant=flown_vehicle(flight, vehicle))
     states, refs = replay_inputs(table)
     outs = ctrl.run(states, refs)
     motors = np.empty((len(outs), 4))
@@ -136,6 +138,18 @@ def replay(flight: Flight, controller: str, gains: str | None = None, vehicle: V
         note = (f"log flown by the vehicle's own controller: shows what {controller} ({ctrl.gains.name}) "
                 "would have commanded on these states, not an error")
     return ReplayResult(result, comparison, note)
+
+
+def flown_vehicle(flight: Flight, vehicle: Vehicle) -> Vehicle:
+    """The vehicle a simulated log flew: ``vehicle`` with the mass its campaign drew (the
+    ``flightlab_conditions`` info field), what a controller that learns in flight adapts to (PX4's
+    hover thrust estimate); ``vehicle`` itself for a log without drawn conditions."""
+    try:
+        drawn = json.loads(flight.meta.info.get("flightlab_conditions") or "{}")
+    except (TypeError, ValueError):
+        return vehicle
+    ratio = drawn.get("vehicle", {}).get("mass_ratio") if isinstance(drawn, dict) else None
+    return replace(vehicle, mass=vehicle.mass * float(ratio)) if isinstance(ratio, (int, float)) else vehicle
 
 
 def replay_gains(flight: Flight, controller: str, gains: str | None) -> str | None:

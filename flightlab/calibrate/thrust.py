@@ -144,7 +144,7 @@ def rotational_model(raw: RawTopics, segments: list[Segment], seed: int = 0
            f"held out: every third {BLOCK:.0f} s block")
     rng = np.random.default_rng(seed)
     fit_blocks = np.unique(block[fit])
-    out: list[Quantity | Unsupported] = []
+    out: list[Quantity | Unsupported | ModelFit] = []
     evidence: list[ModelFit] = []
     for a, axis in enumerate(AXES):
         u0 = held(t, torque, f"xyz[{a}]").astype(float)

@@ -18,6 +18,7 @@ import numpy as np
 from flightlab.analysis.spectrum import band_power
 from flightlab.calibrate.gps import innovation_samples
 from flightlab.calibrate.segments import find_segments, held, seconds
+from flightlab.control.px4.attitude import dcm_z
 from flightlab.errors import MissingDataError
 from flightlab.frames import quaternion_to_euler, wrap_angle
 from flightlab.io.ulog.topics import RawTopics, read_topics
@@ -73,19 +74,36 @@ def _window(raw: RawTopics) -> tuple[float, float, bool]:
     return start, end, bool(np.isin(nav, list(ATTITUDE_MODES)).mean() > 0.5)
 
 
+def _sampled(t: np.ndarray, table: dict, field: str) -> np.ndarray:
+    """``field`` of ``table`` linearly interpolated at ``t`` [s] between the samples' own times
+    (a log keeps one in several of a topic's samples: holding them would make a staircase)."""
+    return np.interp(t, seconds(table), np.asarray(table[field], dtype=np.float64))
+
+
 def setpoint_mission(raw: RawTopics, start: float, end: float) -> Mission:
-    """The log's position setpoints over [start, end] as a mission (paper frame, t = 0 at ``start``)."""
+    """The log's position setpoints over [start, end] as a mission (paper frame, t = 0 at ``start``).
+
+    Position and velocity feed-forward are the logged ``trajectory_setpoint`` (no feed-forward where
+    its velocity is NaN); where its position is NaN (a velocity-controlled stretch of POSCTL), the
+    vehicle's own estimated track and velocity."""
     sp, lpos = raw.table("trajectory_setpoint"), raw.table("vehicle_local_position")
     if sp is None or lpos is None:
         raise MissingDataError(raw.source, "no trajectory_setpoint or vehicle_local_position: no setpoints to fly")
-    fields = SETPOINT["new"] if "position[0]" in sp else SETPOINT["old"]
+    new = "position[0]" in sp
+    fields = SETPOINT["new" if new else "old"]
+    speeds = tuple(f"velocity[{a}]" for a in range(3)) if new else ("vx", "vy", "vz")
     t = np.arange(start, end, 0.01)
-    own = np.column_stack([held(t, lpos, k).astype(float) for k in ("x", "y", "z")])
-    pos = np.column_stack([held(t, sp, k).astype(float) for k in fields[:3]])
-    pos = np.where(np.isfinite(pos), pos, own) * np.array([1.0, 1.0, -1.0])
+    flip = np.array([1.0, 1.0, -1.0])
+    own = np.column_stack([_sampled(t, lpos, k) for k in ("x", "y", "z")])
+    own_velocity = np.column_stack([_sampled(t, lpos, k) for k in ("vx", "vy", "vz")])
+    pos = np.column_stack([_sampled(t, sp, k) for k in fields[:3]])
+    feed = np.column_stack([_sampled(t, sp, k) if k in sp else np.full(len(t), np.nan) for k in speeds])
+    given = np.isfinite(pos)
+    pos = np.where(given, pos, own) * flip
+    velocity = np.where(given, np.nan_to_num(feed), own_velocity) * flip
     yaw = held(t, sp, fields[3]).astype(float)
     yaw0 = float(yaw[np.isfinite(yaw)][0]) if np.any(np.isfinite(yaw)) else 0.0
-    return sampled_mission(f"setpoints of {Path(raw.source).name}", t, pos, yaw0)
+    return sampled_mission(f"setpoints of {Path(raw.source).name}", t, pos, yaw0, velocity)
 
 
 def attitude_setpoint_mission(raw: RawTopics, start: float, end: float) -> Mission:
@@ -94,26 +112,29 @@ def attitude_setpoint_mission(raw: RawTopics, start: float, end: float) -> Missi
     The tilt of each ``vehicle_attitude_setpoint.q_d`` is the horizontal acceleration that gives
     it (``a = -g (z_N, z_E) / z_D`` for the setpoint's body z axis ``z``, as PositionControl turns
     an acceleration into a tilt), its yaw the heading; the altitude is held on the log's own
-    estimated altitude, as ALTCTL holds it (a pilot's thrust stick does not carry over to another
-    vehicle). Where the log sets no quaternion the previous one holds.
+    estimated altitude, its climb rate the feed-forward, as ALTCTL holds it (a pilot's thrust stick
+    does not carry over to another vehicle). Each is interpolated between its logged samples;
+    samples that set no quaternion are left out.
     """
     att_sp, lpos = raw.table("vehicle_attitude_setpoint"), raw.table("vehicle_local_position")
     if att_sp is None or lpos is None or "q_d[0]" not in att_sp:
         raise MissingDataError(raw.source, "no vehicle_attitude_setpoint quaternion or vehicle_local_position: no "
                                "attitude setpoints to fly")
-    t = np.arange(start, end, 0.01)
-    valid = set_quaternion(t, att_sp)
-    if not valid.any():
+    q = np.column_stack([np.asarray(att_sp[f"q_d[{i}]"], dtype=np.float64) for i in range(4)])
+    norm = np.linalg.norm(q, axis=1)
+    valid = norm > 0.5
+    if "q_d_valid" in att_sp:
+        valid &= np.asarray(att_sp["q_d_valid"]).astype(bool)
+    if valid.sum() < 2:
         raise MissingDataError(raw.source, "vehicle_attitude_setpoint sets no quaternion over the flight")
-    q = np.column_stack([held(t, att_sp, f"q_d[{i}]").astype(float) for i in range(4)])
-    last = np.maximum.accumulate(np.where(valid, np.arange(len(t)), -1))
-    q = q[np.where(last >= 0, last, np.flatnonzero(valid)[0])]
-    w, x, y, z = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
-    body_z = np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+    ts, q = seconds(att_sp)[valid], q[valid] / norm[valid, None]
+    body_z = dcm_z(q)
     acceleration = -GRAVITY * body_z[:, 0:2] / body_z[:, 2:3]
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    altitude = -held(t, lpos, "z").astype(float)
-    return attitude_mission(f"attitude setpoints of {Path(raw.source).name}", t, acceleration, altitude, yaw)
+    yaw = np.unwrap(quaternion_to_euler(*q.T)[2])
+    t = np.arange(start, end, 0.01)
+    tilt = np.column_stack([np.interp(t, ts, acceleration[:, a]) for a in range(2)])
+    return attitude_mission(f"attitude setpoints of {Path(raw.source).name}", t, tilt, -_sampled(t, lpos, "z"),
+                            np.interp(t, ts, yaw), -_sampled(t, lpos, "vz"))
 
 
 def flight_mission(raw: RawTopics) -> tuple[Mission, float, float]:

@@ -80,6 +80,8 @@ def calibrate(
 
 
 def _validate(log: Path, campaign: Path, results: list, report: Path | None, interactive: bool) -> None:
+    """Validate on ``log`` against ``campaign`` (calibrated from ``results``, a list of
+    :class:`~flightlab.calibrate.identify.LogCalibration`), print the table, write the page."""
     from flightlab.calibrate.validate import validate
 
     result = validate(log, campaign)

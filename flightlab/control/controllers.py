@@ -368,7 +368,8 @@ class Controller:
     @classmethod
     def for_name(cls, name: str, gains: str | None = None, vehicle: Vehicle | None = None,
                  dt: float = CONTROL_PERIOD, plant: Vehicle | None = None) -> Controller:
-        """The controller named ``name`` with the named gains (or its default set)."""
+        """The controller named ``name`` with the named gains (or its default set), designed for
+        ``vehicle`` and flying ``plant`` (see the class)."""
         obj = cls(gains or simulated(name).default_gains, vehicle, dt, plant)
         if obj.name != name:
             raise ConfigError(obj.gains.source, f"gain set is for {obj.name}, not {name}")

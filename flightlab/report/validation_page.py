@@ -20,6 +20,7 @@ import numpy as np
 from flightlab.analysis.spectrum import welch_psd
 from flightlab.atomic import write_atomic
 from flightlab.calibrate.quantity import ModelFit
+from flightlab.calibrate.thrust import BLOCK
 from flightlab.calibrate.validate import Validation
 from flightlab.report.charts import Book, Chart, Line, Panel, group_style
 from flightlab.report.page import figure_html, page, provenance, provenance_html, render_charts
@@ -121,8 +122,8 @@ def validation_page(validation: Validation, interactive: bool = True, command_li
         by_log.setdefault(fit.log, []).append(fit)
     figures += [(_model_error_chart(book, log, axes, i), f"Model error: {Path(log).name}",
                  "The identified rotational model (alpha = B lag(u(t - D)) + c) of a calibration log run free from "
-                 "its torque setpoint alone, against the measured angular acceleration, on every third 5 s "
-                 "block (held out before the fit).") for i, (log, axes) in enumerate(by_log.items())]
+                 f"its torque setpoint alone, against the measured angular acceleration, on every third "
+                 f"{BLOCK:g} s block (held out before the fit).") for i, (log, axes) in enumerate(by_log.items())]
     charts = [chart for chart, _, _ in figures if chart is not None]
     rendered = render_charts(charts, book.used_by(charts), interactive)
     met = [s for s in validation.statistics if s.ratio is not None]

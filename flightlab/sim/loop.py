@@ -232,6 +232,7 @@ def fly(model, s, kind, ctrl_params, ctrl_mem, refs, wind, veh0, substeps, dt,
         for i in range(12):
             if not math.isfinite(paper[i]):
                 ok = False
+        # NaN without a horizontal reference (an attitude mission), which then has no fly-away check
         dist = math.sqrt((paper[0] - refs[k, 0]) ** 2 + (paper[1] - refs[k, 1]) ** 2)
         if not ok or paper[2] < CRASH_ALTITUDE or tilt < 0.0 or dist > CRASH_DISTANCE:
             return k, True

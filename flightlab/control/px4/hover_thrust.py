@@ -129,6 +129,24 @@ def accel_innovation(acc_up: float, thrust_up: float, hover: float) -> float:
     return acc_up - (ONE_G * thrust_up / hover - ONE_G)
 
 
+def predict_hover_thrust(mem: np.ndarray, i: int, dt: float, ht_noise: float) -> None:
+    """The predict step alone (ZeroOrderHoverThrustEkf::predict), as PX4 runs it on a local
+    position without a new thrust setpoint: ``P += HTE_HT_NOISE^2 dt^2``.
+
+    Parameters
+    ----------
+    mem : ndarray
+        float64 memory; the estimator's slots start at ``i``.
+    i : int
+        Offset of the slots in ``mem``.
+    dt : float
+        Time since the previous update [s].
+    ht_noise : float
+        HTE_HT_NOISE [normalised/s].
+    """
+    mem[i + M_HOVER_VAR] += ht_noise * ht_noise * dt * dt
+
+
 def update_hover_thrust(mem: np.ndarray, i: int, dt: float, acc_up: float, thrust_up: float, speed_xy: float,
                         speed_z: float, ht_noise: float, gate: float, vxy_thr: float, vz_thr: float, lo: float,
                         hi: float) -> None:
