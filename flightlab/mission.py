@@ -174,8 +174,9 @@ MISSIONS = {
 
 @dataclass(frozen=True)
 class SampledPath:
-    """A piece through sampled positions: linear between samples, velocity their time derivative,
-    the sampled acceleration feed-forward or none (a picklable :data:`Piece`).
+    """A piece through sampled positions: linear between samples, with the sampled velocity
+    feed-forward or the positions' time derivative, and the sampled acceleration feed-forward or
+    none (a picklable :data:`Piece`).
 
     Attributes
     ----------

@@ -32,9 +32,11 @@ def real_logs() -> Path:
     return folder
 
 
-LONGEST_FIRST = ("test_report_install.py", "test_report_single.py", "test_dataset_commit.py", "test_interrupts.py",
-                 "test_os_faults.py", "test_report.py", "test_report_flightreview.py", "test_report_findings.py",
-                 "test_cli_contract.py", "test_scale.py", "test_remote_faults.py", "test_concurrency.py")
+LONGEST_FIRST = ("test_report_single.py", "test_interrupts.py", "test_report_install.py", "test_os_faults.py",
+                 "test_report_flightreview.py", "test_report.py", "test_dataset_commit.py", "test_scale.py",
+                 "test_mcap_damage.py", "test_cli_contract.py", "test_remote_faults.py", "test_report_findings.py",
+                 "test_concurrency.py", "test_replay_cache.py", "test_tune_protocol.py", "test_damage_cost.py",
+                 "test_report_pages.py", "test_study.py", "test_fuzz.py")
 """The test files that take longest, longest first (measured with ``--durations``): the workers
 take files in collection order, so these start first and the short ones fill in around them."""
 

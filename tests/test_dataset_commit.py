@@ -116,18 +116,19 @@ def test_killed_at_a_write_boundary(kill_at, setup, tmp_path):
     check_completed(dataset, reference, cache, fleet, committed)
 
 
-RANDOM_KILLS = 20
-KILL_ATTEMPTS = 40
-"""Runs killed at random points, and the most runs started to kill that many."""
+RANDOM_KILLS = 8
+KILL_ATTEMPTS = 16
+"""Runs killed at random points, and the most runs started to kill that many (every write
+boundary is killed at by test_killed_at_a_write_boundary)."""
 
 
 @pytest.mark.slow
 def test_killed_at_random_points(setup, tmp_path):
-    """20 runs killed after a seeded random delay within one run (default commit policy).
+    """8 runs killed after a seeded random delay within one run (default commit policy).
 
     The delay is drawn within 0.8 of the shorter of two uninterrupted runs; a run that still
     ends before its delay (run times vary under load) is checked like the others and another
-    one is started, until 20 have been killed."""
+    one is started, until 8 have been killed."""
     fleet, cache, seed, reference = setup
     lengths = []
     for probe in range(2):

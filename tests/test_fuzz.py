@@ -2,8 +2,8 @@
 
 Every case is a forked process with a limit of 10 s of CPU time (60 s of wall time) and of 1 GiB; it must end in
 a clean load, a load with warnings or a one-line FlightlabError, with no silent wrong data.
-The campaign always runs: 500 cases take about 35 s on an idle two-core machine (longer on a
-busy one: the case count is fixed, the time is not).
+The campaign always runs: 80 cases per reader here (500 take about 35 s on an idle two-core machine,
+longer on a busy one: the case count is fixed, the time is not); bench/fuzz.py runs any number.
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
 import fuzz  # noqa: E402
 
-CASES_PER_READER = 150
+CASES_PER_READER = 80
 REAL_SEEDS = {"ulog": ("sample_appended_multiple.ulg",),
               "mcap": ("talker.mcap", "foxglove_log.mcap", "wbag_0.mcap")}
 

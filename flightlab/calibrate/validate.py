@@ -4,8 +4,9 @@ The simulator flies the log's ``trajectory_setpoint`` sequence over its flight (
 log leaves unset, velocity-controlled stretches of POSCTL, are the vehicle's own estimated
 track), or for a flight in a manual mode (STAB, ALTCTL, MANUAL) its attitude setpoints with the
 altitude held on its own track, with the ``px4`` controller and the log's own PX4 parameters, on
-the campaign calibrated from the other logs (leave one out), with the raw sensors kept. Both logs then go through the
-same statistics (:func:`flight_statistics`), and each is shown with the ratio sim/real.
+the campaign calibrated from the other logs (leave one out), with the raw sensors kept. Both logs
+then go through the same statistics (:func:`flight_statistics`), and each is shown with the ratio
+sim/real.
 """
 from __future__ import annotations
 
