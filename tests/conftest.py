@@ -32,7 +32,7 @@ def real_logs() -> Path:
     return folder
 
 
-LONGEST_FIRST = ("test_report_single.py", "test_interrupts.py", "test_report_install.py", "test_os_faults.py",
+LONGEST_FIRST = ("test_report_install.py", "test_interrupts.py", "test_os_faults.py", "test_report_single.py",
                  "test_report_flightreview.py", "test_report.py", "test_dataset_commit.py", "test_scale.py",
                  "test_mcap_damage.py", "test_cli_contract.py", "test_remote_faults.py", "test_report_findings.py",
                  "test_concurrency.py", "test_replay_cache.py", "test_tune_protocol.py", "test_damage_cost.py",

@@ -7,6 +7,7 @@ from typer.testing import CliRunner
 
 from browser import ARTIFACTS, CHART_FRAMES_JS, LoadedPage, launch, need_chromium
 from flightlab.cli import app
+from flightlab.report.interactive import read_chart_data
 from flightlab.report.single import build_flight_report
 from flightlab.io.simlog import write_sim_log
 from flightlab.sim.runner import simulate
@@ -57,17 +58,26 @@ def test_largest_real_log_report_size(real_logs, tmp_path):
     assert out.stat().st_size <= 5 * 2**20
 
 
+IN_BROWSER = ("battery_brownout.ulg", "motor_failure.ulg", "sample.ulg")
+"""Real logs whose pages a browser renders: the newest firmware's full topic set, an older one's
+(actuator_controls, ekf2_innovations) and one without a land detector; every real log's page is built."""
+
+
 def test_every_real_ulog_renders(real_logs, tmp_path):
     need_chromium()
     from playwright.sync_api import sync_playwright
 
     ARTIFACTS.mkdir(exist_ok=True)
     logs = sorted((real_logs / "ulog").glob("*.ulg"))
-    assert logs
+    assert logs and set(IN_BROWSER) <= {log.name for log in logs}
+    pages = {log.name: build_flight_report(log, tmp_path / f"{log.stem}.html", command_line="test") for log in logs}
+    for name, out in pages.items():   # every page carries its charts and their data
+        charts, sources = read_chart_data(out.read_text())
+        assert charts and sources, name
     with sync_playwright() as p:
         browser = launch(p)
-        for log in logs:
-            out = build_flight_report(log, tmp_path / f"{log.stem}.html", command_line="test")
+        for log in (real_logs / "ulog" / name for name in IN_BROWSER):
+            out = pages[log.name]
             loaded = LoadedPage(browser, out)
             page = loaded.page
             charts = page.evaluate("JSON.parse(document.getElementById('flightlab-charts').textContent)"
