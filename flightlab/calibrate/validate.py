@@ -121,14 +121,11 @@ def attitude_setpoint_mission(raw: RawTopics, start: float, end: float) -> Missi
     if att_sp is None or lpos is None or "q_d[0]" not in att_sp:
         raise MissingDataError(raw.source, "no vehicle_attitude_setpoint quaternion or vehicle_local_position: no "
                                "attitude setpoints to fly")
-    q = np.column_stack([np.asarray(att_sp[f"q_d[{i}]"], dtype=np.float64) for i in range(4)])
-    norm = np.linalg.norm(q, axis=1)
-    valid = norm > 0.5
-    if "q_d_valid" in att_sp:
-        valid &= np.asarray(att_sp["q_d_valid"]).astype(bool)
+    valid = quaternions_set(att_sp)
     if valid.sum() < 2:
         raise MissingDataError(raw.source, "vehicle_attitude_setpoint sets no quaternion over the flight")
-    ts, q = seconds(att_sp)[valid], q[valid] / norm[valid, None]
+    q = np.column_stack([np.asarray(att_sp[f"q_d[{i}]"], dtype=np.float64)[valid] for i in range(4)])
+    ts, q = seconds(att_sp)[valid], q / np.linalg.norm(q, axis=1, keepdims=True)
     body_z = dcm_z(q)
     acceleration = -GRAVITY * body_z[:, 0:2] / body_z[:, 2:3]
     yaw = np.unwrap(quaternion_to_euler(*q.T)[2])
@@ -159,14 +156,19 @@ def roll_pitch(t: np.ndarray, table: dict, field: str) -> tuple[np.ndarray, np.n
     return roll, pitch
 
 
-def set_quaternion(t: np.ndarray, att_sp: dict) -> np.ndarray:
-    """Where the attitude setpoint held at ``t`` is a quaternion at all: older firmware logs an
+def quaternions_set(att_sp: dict) -> np.ndarray:
+    """Per logged attitude setpoint, whether it is a quaternion at all: older firmware logs an
     all-zero ``q_d`` (with ``q_d_valid`` false) where only the Euler setpoints were set."""
-    q = np.column_stack([held(t, att_sp, f"q_d[{i}]").astype(float) for i in range(4)])
+    q = np.column_stack([np.asarray(att_sp[f"q_d[{i}]"], dtype=np.float64) for i in range(4)])
     valid = np.linalg.norm(q, axis=1) > 0.5
     if "q_d_valid" in att_sp:
-        valid &= held(t, att_sp, "q_d_valid").astype(bool)
+        valid &= np.asarray(att_sp["q_d_valid"]).astype(bool)
     return valid
+
+
+def set_quaternion(t: np.ndarray, att_sp: dict) -> np.ndarray:
+    """Where the attitude setpoint held at ``t`` is a quaternion at all (:func:`quaternions_set`)."""
+    return held(t, {"timestamp": att_sp["timestamp"], "set": quaternions_set(att_sp)}, "set")
 
 
 def flight_statistics(raw: RawTopics, start: float, end: float, series: dict[str, np.ndarray]) -> dict[str, float | None]:

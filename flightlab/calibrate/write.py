@@ -6,19 +6,13 @@ import re
 from importlib import resources
 from pathlib import Path
 
+from flightlab.calibrate import BASE, SECTIONS
 from flightlab.calibrate.identify import LogCalibration, best_per_key
 from flightlab.calibrate.quantity import Quantity
-
-BASE = "paper-outdoor"
-"""The preset whose values stand where the logs support none."""
 
 
 def _value(q: Quantity) -> str:
     return f"{q.value:.6g}"  # a constant applies to every axis or motor of its key
-
-
-SECTIONS = ("imu", "baro", "gps", "vehicle", "wind")
-"""The campaign sections a log can calibrate (the first part of every quantity's key)."""
 
 
 def campaign_text(results: list[LogCalibration], name: str, sections: tuple[str, ...] = SECTIONS) -> str:

@@ -5,6 +5,7 @@ from typing import Annotated, Optional
 
 import typer
 
+from flightlab.calibrate import BASE, SECTIONS
 from flightlab.cli.app import app, check_output, user_errors
 
 
@@ -27,14 +28,14 @@ def calibrate(
              "series and spectra).")] = None,
     static: Annotated[bool, typer.Option("--static", help="The page without scripts (inline SVG figures).")] = False,
     only: Annotated[Optional[list[str]], typer.Option(
-        "--only", help="A section to calibrate (imu, baro, gps, vehicle, wind; repeat for several): the others "
-                       "keep the paper-outdoor values whole, e.g. --only imu --only baro --only gps for the "
-                       "calibrated sensors on the paper's vehicle. Default: every section.")] = None,
+        "--only", help=f"A section to calibrate ({', '.join(SECTIONS)}; repeat for several): the others keep "
+                       f"the {BASE} values whole, e.g. --only imu --only baro --only gps for the calibrated "
+                       "sensors on the paper's vehicle. Default: every section.")] = None,
 ) -> None:
     """Identify sensor noise, GPS, baro, thrust, rotational model and wind from PX4 logs; write a campaign."""
     from flightlab.atomic import write_atomic
     from flightlab.calibrate.identify import calibrate_log
-    from flightlab.calibrate.write import SECTIONS, campaign_text
+    from flightlab.calibrate.write import campaign_text
     from flightlab.campaign.spec import parse_campaign
     from flightlab.errors import ConfigError, FlightlabError, MissingDataError
 
